@@ -1,0 +1,238 @@
+"""Encoder odometry (MODELS.md §4): counter wrap, exact constant-curvature replay, covariance."""
+
+import math
+
+import numpy as np
+import pytest
+
+from wmr_fmu.models.diffdrive import DiffDrive
+from wmr_fmu.models.integrate import body_step
+from wmr_fmu.models.odometry import DiffDriveOdometry, step_jacobians, wrap_delta
+
+
+# ---------------------------------------------------------------- wrap_delta
+@pytest.mark.parametrize("n,n_prev,bits,expected", [
+    (5, 65530, 16, 11),             # forward over the wrap: 65530 → 65535 → 0 → 5
+    (65530, 5, 16, -11),            # backward over the wrap
+    (32767, 0, 16, 32767),          # largest forward step
+    (32768, 0, 16, -32768),         # half range reads as backwards (range is [-2^15, 2^15))
+    (100, 100, 16, 0),
+    (0, 3, 2, 1), (2, 0, 2, -2), (1, 2, 2, -1),
+    (-1, 0, 16, -1),                # signed reading of 0xFFFF
+    (0x800, 0x7FF, 12, 1), (0, 0xFFF, 12, 1), (0xFFF, 0, 12, -1),
+    (0, 2**64 - 1, 64, 1),
+    (2**64 - 1, 0, 64, -1),
+    (2**63, 0, 64, -2**63),
+    (2**63 - 1, 0, 64, 2**63 - 1),
+    (3, 2**63 + 5, 64, 2**63 - 2),
+    (2**32 + 7, 2**32 - 9, 33, 16),
+])
+def test_wrap_delta_hand_cases(n, n_prev, bits, expected):
+    got = wrap_delta(n, n_prev, bits)
+    assert int(got) == expected
+    # the MODELS.md formula in Python's exact integers
+    assert int(got) == ((n - n_prev + 2 ** (bits - 1)) % 2 ** bits) - 2 ** (bits - 1)
+
+
+def test_wrap_delta_matches_exact_integer_formula_for_random_widths():
+    rng = np.random.default_rng(7)
+    for bits in (2, 3, 8, 15, 16, 31, 32, 33, 53, 62, 63, 64):
+        n = [int(x) % 2 ** bits for x in rng.integers(0, 2 ** 63, 50, dtype=np.int64) * 3 + 1]
+        p = [int(x) % 2 ** bits for x in rng.integers(0, 2 ** 63, 50, dtype=np.int64) * 5]
+        got = wrap_delta(np.array(n, dtype=np.uint64), np.array(p, dtype=np.uint64), bits)
+        want = [((a - b + 2 ** (bits - 1)) % 2 ** bits) - 2 ** (bits - 1) for a, b in zip(n, p)]
+        assert got.dtype == np.int64
+        assert got.tolist() == want
+
+
+@pytest.mark.parametrize("bits", [1, 65, 0, 16.5, None])
+def test_wrap_delta_refuses_bad_width(bits):
+    with pytest.raises(ValueError, match="bits"):
+        wrap_delta(1, 0, bits)
+
+
+def test_wrap_delta_refuses_non_integer_counts():
+    with pytest.raises(ValueError, match="^n must be finite"):
+        wrap_delta(np.nan, 0, 16)
+    with pytest.raises(ValueError, match="^n_prev must be whole"):
+        wrap_delta(1, 0.5, 16)
+
+
+# ---------------------------------------------------------------- pose replay
+def arc_pose(s, dphi, phi0=0.0):
+    """Closed-form pose after an arc of length s and turn dphi from (0, 0, phi0)."""
+    if dphi == 0:
+        return np.array([s * math.cos(phi0), s * math.sin(phi0), phi0])
+    R = s / dphi
+    return np.array([R * (math.sin(phi0 + dphi) - math.sin(phi0)),
+                     -R * (math.cos(phi0 + dphi) - math.cos(phi0)), phi0 + dphi])
+
+
+def test_models_md_check_value_from_counts():
+    # r = L = 1, wheel turns 1 rad (left) and 2 rad (right): cpr = 2000π makes that 1000 and 2000 counts
+    for method, want in [("exact", (1.26221, 0.68955, 1)), ("rk2", (1.31637, 0.71914, 1)),
+                         ("euler", (1.5, 0.0, 1))]:
+        odo = DiffDriveOdometry(1.0, 1.0, cpr=2000 * math.pi, bits=16, method=method)
+        odo.update([65000, 100])
+        q = odo.update([(65000 + 1000) % 65536, 2100], dt=1.0)
+        np.testing.assert_allclose(q, want, atol=5e-6)
+        assert odo.v == pytest.approx(1.5) and odo.omega == pytest.approx(1.0)
+
+
+def test_constant_curvature_counts_reproduce_the_exact_arc_for_any_sampling():
+    r, L, cpr, bits = 0.04, 0.3, 2048, 16
+    rng = np.random.default_rng(3)
+    # left:right increments always 3:7 -> constant curvature; irregular sampling, many wraps
+    m = rng.integers(0, 40, 3000)
+    inc = np.stack([3 * m, 7 * m], -1)
+    cum = np.concatenate([np.zeros((1, 2), dtype=np.int64), np.cumsum(inc, 0)])
+    start = np.array([60000, 12345])
+    s_L = r * 2 * math.pi * cum[-1, 0] / cpr
+    s_R = r * 2 * math.pi * cum[-1, 1] / cpr
+    want = arc_pose((s_L + s_R) / 2, (s_R - s_L) / L)
+    assert abs(want[2]) > 40  # several full turns
+    for stride in (1, 7, 100):
+        odo = DiffDriveOdometry(r, L, cpr, bits)
+        for c in cum[::stride]:
+            q = odo.update((start + c) % 2 ** bits)
+        odo.update((start + cum[-1]) % 2 ** bits)
+        np.testing.assert_allclose(odo.pose, want, rtol=0, atol=1e-10)
+        assert odo.total_counts.tolist() == cum[-1].tolist()
+        np.testing.assert_allclose(odo.distance, [s_L, s_R], rtol=1e-15)
+
+
+def test_16_bit_counter_equals_64_bit_counter_after_many_wraps():
+    rng = np.random.default_rng(11)
+    steps = rng.integers(-2000, 9000, size=(5000, 2))
+    cum = np.cumsum(steps, 0)
+    assert cum.max() > 50 * 2 ** 16
+    start16 = np.array([65000, 3])
+    start64 = [2 ** 64 - 1_000_000, 2 ** 63 - 5]   # the 64-bit counters wrap too (uint64 and signed)
+    o16 = DiffDriveOdometry(0.05, 0.4, 4096, 16)
+    o64 = DiffDriveOdometry(0.05, 0.4, 4096, 64)
+    o16.update(start16)
+    o64.update(np.array(start64, dtype=np.uint64))
+    for c in cum:
+        o16.update((start16 + c) % 2 ** 16)
+        o64.update(np.array([(s + int(x)) % 2 ** 64 for s, x in zip(start64, c)], dtype=np.uint64))
+    assert o16.total_counts.tolist() == o64.total_counts.tolist() == cum[-1].tolist()
+    np.testing.assert_array_equal(o16.pose, o64.pose)
+    np.testing.assert_array_equal(o16.P, o64.P)
+
+
+def test_batch_of_robots_with_python_int_counts():
+    odo = DiffDriveOdometry(1.0, 1.0, cpr=2000 * math.pi, bits=64)
+    odo.update([[0, 0], [2 ** 64 - 1, 5]])
+    q = odo.update([[1000, 2000], [999, 2005]])
+    np.testing.assert_allclose(q[0], (1.26221, 0.68955, 1), atol=5e-6)
+    np.testing.assert_allclose(q[1], arc_pose(1.5, 1.0), atol=1e-12)
+    assert q.shape == (2, 3) and odo.P.shape == (2, 3, 3)
+
+
+# ---------------------------------------------------------------- covariance
+@pytest.mark.parametrize("method", ["euler", "rk2", "exact"])
+def test_step_jacobians_match_central_differences(method):
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        q, d = rng.normal(size=3), rng.normal(size=3) * [1, 0.5, 1]
+        d[2] *= rng.choice([1, 1e-3])  # both branches of the sinc series
+        F_q, F_d = step_jacobians(q, *d, method=method)
+        h = 1e-6
+        for j in range(3):
+            e = np.eye(3)[j] * h
+            np.testing.assert_allclose((body_step(q + e, *d, method) - body_step(q - e, *d, method)) / (2 * h),
+                                       F_q[:, j], atol=1e-8)
+            np.testing.assert_allclose((body_step(q, *(d + e), method) - body_step(q, *(d - e), method)) / (2 * h),
+                                       F_d[:, j], atol=1e-8)
+
+
+def _wheel_plan(n=60):
+    """Increments [count_L, count_R] of a path that drives straight, turns and reverses a bit."""
+    a = np.stack([np.full(n, 40), 40 + 15 * np.sin(np.linspace(0, 3, n)).round().astype(int)], -1)
+    a[n // 2: n // 2 + 5] *= -1
+    return a
+
+
+def test_covariance_is_symmetric_psd_and_grows_with_distance():
+    odo = DiffDriveOdometry(0.05, 0.3, 1000, 16, k=1e-4)
+    odo.update([0, 0])
+    c = np.zeros(2, dtype=np.int64)
+    traces, lengths = [], []
+    for inc in _wheel_plan():
+        c += inc
+        odo.update(c % 2 ** 16)
+        P = odo.P
+        np.testing.assert_allclose(P, P.T, rtol=0, atol=1e-18)
+        assert np.linalg.eigvalsh(P).min() > -1e-15
+        traces.append(np.trace(P))
+        lengths.append(odo.path_length.sum())
+    assert np.all(np.diff(traces) > 0) and np.all(np.diff(lengths) > 0)
+    # straight-line closed form: heading variance k(|ΔsL|+|ΔsR|)/L² per step, summed
+    odo2 = DiffDriveOdometry(0.05, 0.3, 1000, 16, k=1e-4)
+    odo2.update([0, 0])
+    for i in range(1, 21):
+        odo2.update([50 * i, 50 * i])
+    s_wheel = 0.05 * 2 * math.pi * 50 / 1000
+    assert odo2.P[2, 2] == pytest.approx(20 * 1e-4 * 2 * s_wheel / 0.3 ** 2, rel=1e-12)
+    assert odo2.P[0, 0] == pytest.approx(20 * 1e-4 * 2 * s_wheel / 4, rel=1e-12)
+    # no motion, no growth
+    P_before = odo2.P.copy()
+    odo2.update([1000, 1000])
+    np.testing.assert_array_equal(odo2.P, P_before)
+
+
+@pytest.mark.parametrize("method", ["exact", "euler"])
+def test_covariance_matches_monte_carlo_of_the_slip_model(method):
+    r, L, cpr, k = 0.05, 0.3, 1000, 2e-4
+    plan = _wheel_plan()
+    odo = DiffDriveOdometry(r, L, cpr, 16, method=method, k=k)
+    odo.update([0, 0])
+    c = np.zeros(2, dtype=np.int64)
+    for inc in plan:
+        c += inc
+        odo.update(c % 2 ** 16)
+    # Monte Carlo: the true wheel travel is Δs + N(0, k|Δs|); drive the model with it
+    rng = np.random.default_rng(2024)
+    N = 20000
+    dd = DiffDrive(r, L)
+    q = np.zeros((N, 3))
+    for inc in plan:
+        ds = r * 2 * math.pi * inc / cpr
+        true = ds + rng.standard_normal((N, 2)) * np.sqrt(k * np.abs(ds))
+        q = dd.step(q, true[:, 0] / r, true[:, 1] / r, T=1.0, method=method)
+    err = q - odo.pose
+    C = np.cov(err.T)
+    sd = np.sqrt(np.diag(odo.P))
+    assert np.all(np.abs(err.mean(0)) < 4 * sd / np.sqrt(N) + 0.02 * sd)  # unbiased to first order
+    Lc = np.linalg.cholesky(odo.P)
+    W = np.linalg.solve(Lc, np.linalg.solve(Lc, C).T)  # L⁻¹ C L⁻ᵀ: identity if P is right
+    np.testing.assert_allclose(W, np.eye(3), atol=0.06)
+
+
+# ---------------------------------------------------------------- bad input
+@pytest.mark.parametrize("kw,name", [
+    (dict(cpr=0), "cpr"), (dict(cpr=-5), "cpr"), (dict(cpr=np.nan), "cpr"),
+    (dict(bits=1), "bits"), (dict(bits=65), "bits"), (dict(bits=12.5), "bits"),
+    (dict(r=0.0), "r"), (dict(L=np.inf), "L"), (dict(k=-1e-3), "k"), (dict(method="rk4"), "integrator"),
+])
+def test_bad_parameters_name_the_parameter(kw, name):
+    args = dict(r=0.05, L=0.3, cpr=1024, bits=16) | kw
+    with pytest.raises(ValueError, match=rf"^{name} must"):
+        DiffDriveOdometry(**args)
+
+
+def test_bad_signals_name_the_signal():
+    odo = DiffDriveOdometry(0.05, 0.3, 1024, 16)
+    with pytest.raises(ValueError, match=r"counts must have shape \(\.\.\., 2\)"):
+        odo.update([1, 2, 3])
+    odo.update([1, 2])
+    with pytest.raises(ValueError, match="^counts must be finite"):
+        odo.update([np.nan, 2.0])
+    with pytest.raises(ValueError, match="^counts must keep the latched shape"):
+        odo.update([[1, 2]])
+    with pytest.raises(ValueError, match="^dt must be > 0"):
+        odo.update([1, 2], dt=0.0)
+    with pytest.raises(ValueError, match="^dt must be finite"):
+        odo.update([1, 2], dt=np.nan)
+    with pytest.raises(ValueError, match="unexpected.*alpha"):
+        odo.update([1, 2], alpha=0.1)

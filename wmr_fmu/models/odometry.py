@@ -1,0 +1,274 @@
+"""Odometry from wheel encoders (MODELS.md §4).
+
+Encoders report raw counter values of a ``bits``-wide counter that wraps;
+``wrap_delta`` turns two readings into the signed increment (a wrap is not
+motion). An estimator converts increments to wheel ground displacements
+Δs_i = r·2π·Δn_i/cpr [m], maps them through its drive's forward kinematics in
+displacement form (the drive's ``twist`` fed with wheel-angle increments
+instead of wheel speeds, which is linear in them) to a body displacement
+(dx, dy, dphi), and applies it with ``integrate.body_step``.
+
+Pose covariance P uses the wheel-slip error model: each wheel's true ground
+displacement is Δs_i + ε_i with ε_i ~ N(0, k·|Δs_i|), independent between
+wheels and steps (k [m] is the slip variance per metre of wheel travel). P is
+propagated through the step's Jacobians, P⁺ = F_q P F_qᵀ + G diag(k|Δs|) Gᵀ,
+so it grows with travelled distance.
+
+Counter arithmetic is integer (uint64 modulo 2^bits) for every width up to
+64 bits; ``total_counts`` accumulates the increments as int64 and
+``distance`` is computed from it, so no distance is lost to float rounding.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import _checks
+from .diffdrive import DiffDrive
+from .integrate import body_step, check_method
+
+_U64 = np.uint64
+
+
+def _one_count(name: str, x, n) -> int:
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be integer counter values, got {x!r} in {n!r}")
+    if isinstance(x, (float, np.floating)):
+        if not math.isfinite(x):
+            raise ValueError(f"{name} must be finite, got {n!r}")
+        if x != int(x):
+            raise ValueError(f"{name} must be whole counter values, got {n!r}")
+    return int(x) % (1 << 64)
+
+
+def _counter(name: str, n, bits: int) -> np.ndarray:
+    """Raw counter values as uint64 reduced modulo 2^bits (signed or unsigned readings)."""
+    a = np.array(n, dtype=object) if isinstance(n, (list, tuple)) else np.asarray(n)
+    kind = a.dtype.kind
+    if kind == "b":
+        raise ValueError(f"{name} must be integer counter values, got booleans {n!r}")
+    if kind == "u":
+        u = a.astype(_U64)
+    elif kind == "i":
+        u = a.astype(np.int64).astype(_U64)  # two's complement: congruent modulo 2^64
+    elif kind == "f":
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name} must be finite, got {n!r}")
+        if np.any(a != np.round(a)) or np.any(np.abs(a) >= 2.0 ** 63):
+            raise ValueError(f"{name} must be whole counter values, got {n!r}")
+        u = a.astype(np.int64).astype(_U64)
+    elif kind == "O":
+        u = np.array([_one_count(name, x, n) for x in a.ravel()], dtype=_U64).reshape(a.shape)
+    else:
+        raise ValueError(f"{name} must be integer counter values, got {n!r}")
+    if bits < 64:
+        u = u & _U64((1 << bits) - 1)
+    return u
+
+
+def wrap_delta(n, n_prev, bits):
+    """Signed increment of a wrapping ``bits``-wide counter from n_prev to n (MODELS.md §4).
+
+    Δn = ((n − n_prev + 2^(bits−1)) mod 2^bits) − 2^(bits−1), in [−2^(bits−1), 2^(bits−1)),
+    computed in integer arithmetic for any width 2..64. Readings may be unsigned
+    (0..2^bits−1) or signed; they are taken modulo 2^bits. Returns int64, broadcast.
+    """
+    bits = _checks.integer("bits", bits, 2, 64)
+    u = _counter("n", n, bits)
+    u_prev = _counter("n_prev", n_prev, bits)
+    with np.errstate(over="ignore"):
+        d = np.subtract(u, u_prev, dtype=_U64)
+        # sign-extend the low `bits` bits: the signed increment in [-2^(bits-1), 2^(bits-1))
+        shift = np.int64(64 - bits)
+        d = (d << _U64(64 - bits)).astype(np.int64) >> shift
+    d = np.asarray(d, dtype=np.int64)
+    return d[()] if d.ndim == 0 else d
+
+
+def _sinc_and_derivative(a):
+    """sin(a)/a and its derivative (cos a − sinc a)/a, series below |a| < 1e-2."""
+    a = np.asarray(a, dtype=float)
+    small = np.abs(a) < 1e-2
+    safe = np.where(small, 1.0, a)
+    a2 = a * a
+    s = np.where(small, 1.0 - a2 / 6.0 + a2 * a2 / 120.0, np.sin(safe) / safe)
+    ds = np.where(small, -a / 3.0 + a * a2 / 30.0, (np.cos(safe) - np.sin(safe) / safe) / safe)
+    return s, ds
+
+
+def step_jacobians(q, dx, dy, dphi, method: str = "exact"):
+    """Jacobians of ``body_step(q, dx, dy, dphi, method)``.
+
+    Returns (F_q, F_d), shapes (..., 3, 3): derivatives of the new pose with
+    respect to the pose q and to the body displacement (dx, dy, dphi).
+    """
+    check_method(method)
+    q = np.asarray(q, dtype=float)
+    dx, dy, dphi = (np.asarray(a, dtype=float) for a in (dx, dy, dphi))
+    phi, dx, dy, dphi = np.broadcast_arrays(q[..., 2], dx, dy, dphi)
+    if method == "euler":
+        ang, s, ds, h = phi, np.ones_like(phi), np.zeros_like(phi), 0.0
+    elif method == "rk2":
+        ang, s, ds, h = phi + 0.5 * dphi, np.ones_like(phi), np.zeros_like(phi), 0.5
+    else:
+        ang, h = phi + 0.5 * dphi, 0.5
+        s, ds = _sinc_and_derivative(0.5 * dphi)
+        ds = 0.5 * ds
+    c, sn = np.cos(ang), np.sin(ang)
+    gx = c * dx - sn * dy  # global displacement before scaling
+    gy = sn * dx + c * dy
+    z, o = np.zeros_like(phi), np.ones_like(phi)
+    F_q = np.stack([np.stack([o, z, -s * gy], -1),
+                    np.stack([z, o, s * gx], -1),
+                    np.stack([z, z, o], -1)], -2)
+    F_d = np.stack([np.stack([s * c, -s * sn, -h * s * gy + ds * gx], -1),
+                    np.stack([s * sn, s * c, h * s * gx + ds * gy], -1),
+                    np.stack([z, z, o], -1)], -2)
+    return F_q, F_d
+
+
+class EncoderOdometry:
+    """Dead reckoning from ``len(wheels)`` wrapping wheel encoders through a drive's kinematics.
+
+    Subclasses set ``wheels`` (the counts' last-axis order), ``aux`` (names of
+    extra measured signals, e.g. the steering angle alpha [rad]) and
+    ``_body(ds, **aux) -> (dx, dy, dphi)``, linear in the wheel ground
+    displacements ds (shape (..., n_wheels)) [m].
+
+    Before the first ``update`` (or ``reset``), the batch shape is unknown; the
+    first update only latches the counts and sets pose and P to zero.
+    Attributes after latching: ``pose`` (..., 3), ``P`` (..., 3, 3),
+    ``total_counts`` (..., n_wheels) int64, ``distance`` (..., n_wheels) [m] net
+    signed wheel travel, ``path_length`` (..., n_wheels) [m] travel summed in
+    absolute value, and, after an update with dt, ``v`` (forward) [m/s],
+    ``v_y`` (left) [m/s] and ``omega`` [rad/s] over the last step (None before).
+    """
+
+    wheels: tuple[str, ...] = ()
+    aux: tuple[str, ...] = ()
+
+    def __init__(self, r, cpr, bits, method="exact", k=1e-4):
+        self.r = _checks.positive("r", r)
+        self.cpr = _checks.positive("cpr", cpr)
+        self.bits = _checks.integer("bits", bits, 2, 64)
+        self.method = check_method(method)
+        self.k = _checks.nonnegative("k", k)
+        self._last = None
+        self.pose = None
+        self.P = None
+        self.total_counts = None
+        self.path_length = None
+        self.v = self.v_y = self.omega = None
+
+    @property
+    def n_wheels(self) -> int:
+        return len(self.wheels)
+
+    def _counts(self, counts) -> np.ndarray:
+        a = np.asarray(counts)
+        m = self.n_wheels
+        if a.ndim == 0 or a.shape[-1] != m:
+            raise ValueError(f"counts must have shape (..., {m}) = [{', '.join(self.wheels)}], "
+                             f"got shape {a.shape}")
+        if self._last is not None and a.shape != self._last.shape:
+            raise ValueError(f"counts must keep the latched shape {self._last.shape}, got {a.shape}")
+        return _counter("counts", counts, self.bits)
+
+    def reset(self, counts, pose=None, P=None):
+        """Latch raw counts as the zero of motion; set pose (default 0) and covariance (default 0)."""
+        self._last = None
+        u = self._counts(counts)
+        batch = u.shape[:-1]
+        pose = np.zeros(3) if pose is None else _checks.finite("pose", pose)
+        if np.shape(pose)[-1:] != (3,):
+            raise ValueError(f"pose must have shape (..., 3), got {np.shape(pose)}")
+        P = np.zeros((3, 3)) if P is None else _checks.finite("P", P)
+        if np.shape(P)[-2:] != (3, 3):
+            raise ValueError(f"P must have shape (..., 3, 3), got {np.shape(P)}")
+        self.pose = np.array(np.broadcast_to(pose, batch + (3,)), dtype=float)
+        self.P = np.array(np.broadcast_to(P, batch + (3, 3)), dtype=float)
+        self.total_counts = np.zeros(u.shape, dtype=np.int64)
+        self.path_length = np.zeros(u.shape)
+        self.v = self.v_y = self.omega = None
+        self._last = u
+        return self.pose
+
+    @property
+    def distance(self):
+        """Net signed travel of each wheel [m] from the cumulative integer counts."""
+        if self.total_counts is None:
+            return None
+        return self.r * (2.0 * math.pi) * self.total_counts / self.cpr
+
+    def _aux(self, aux: dict) -> dict:
+        missing = [a for a in self.aux if a not in aux]
+        extra = [a for a in aux if a not in self.aux]
+        if missing or extra:
+            want = ", ".join(self.aux) if self.aux else "none"
+            raise ValueError(f"{type(self).__name__}.update needs signals ({want}); "
+                             f"missing {missing}, unexpected {extra}")
+        return {a: _checks.finite(a, aux[a]) for a in self.aux}
+
+    def _body(self, ds, **aux):
+        raise NotImplementedError
+
+    def update(self, counts, dt=None, **aux):
+        """Advance by the encoder increments since the last call; returns the pose (..., 3).
+
+        counts: raw counter values (..., n_wheels) in the order ``wheels``; dt [s]
+        (optional) gives v, v_y, omega; aux: the estimator's extra signals over
+        the step (e.g. alpha [rad]).
+        """
+        aux = self._aux(aux)
+        if dt is not None:
+            dt = _checks.positive("dt", dt)
+        if self._last is None:
+            return self.reset(counts)
+        u = self._counts(counts)
+        dn = wrap_delta(u, self._last, self.bits)
+        self._last = u
+        self.total_counts = self.total_counts + dn
+        ds = self.r * (2.0 * math.pi) * np.asarray(dn, dtype=float) / self.cpr
+        self.path_length = self.path_length + np.abs(ds)
+        dx, dy, dphi = (np.broadcast_to(np.asarray(a, dtype=float), ds.shape[:-1])
+                        for a in self._body(ds, **aux))
+        F_q, F_d = step_jacobians(self.pose, dx, dy, dphi, self.method)
+        B = self._wheel_jacobian(ds.shape, aux)
+        G = F_d @ B
+        Q = self.k * np.abs(ds)
+        self.P = F_q @ self.P @ np.swapaxes(F_q, -1, -2) + (G * Q[..., None, :]) @ np.swapaxes(G, -1, -2)
+        self.pose = body_step(self.pose, dx, dy, dphi, self.method)
+        if dt is not None:
+            self.v, self.v_y, self.omega = dx / dt, dy / dt, dphi / dt
+        return self.pose
+
+    def _wheel_jacobian(self, shape, aux) -> np.ndarray:
+        """∂(dx, dy, dphi)/∂ds, shape (..., 3, n_wheels), from the linearity of ``_body``."""
+        cols = []
+        for i in range(self.n_wheels):
+            e = np.zeros(shape)
+            e[..., i] = 1.0
+            cols.append(np.stack([np.broadcast_to(np.asarray(a, dtype=float), shape[:-1])
+                                  for a in self._body(e, **aux)], -1))
+        return np.stack(cols, -1)
+
+
+class DiffDriveOdometry(EncoderOdometry):
+    """Differential-drive odometry from left/right wheel encoders (MODELS.md §2, §4).
+
+    r: wheel radius [m]; L: wheel separation [m]; cpr: counts per wheel
+    revolution; bits: counter width (2..64); method: euler|rk2|exact; k: slip
+    variance per metre of wheel travel [m]. counts = [count_L, count_R].
+    """
+
+    wheels = ("count_L", "count_R")
+
+    def __init__(self, r, L, cpr, bits, method="exact", k=1e-4):
+        self.drive = DiffDrive(r, L)
+        super().__init__(r, cpr, bits, method, k)
+        self.L = self.drive.L
+
+    def _body(self, ds):
+        return self.drive.twist(ds[..., 0] / self.r, ds[..., 1] / self.r)
