@@ -5,7 +5,7 @@ type, unit, description, start, and for outputs the inputs they depend on direct
 The master drives it in this order::
 
     c.set_parameters({"r": 0.05})          # optional, before setup
-    c.bind(["omega_L"], ["v", "omega"])    # once: which inputs it sets / outputs it reads, in order
+    c.bind(["omega_L"], ["v", "omega"])    # once: inputs it sets / variables it reads, in order
     c.setup(start_time, stop_time)         # initial outputs available after this
     loop:
         c.set_inputs(u)                    # float64 array in bound input order
@@ -83,8 +83,6 @@ class Component(ABC):
             v = self.variables.get(n)
             if v is None:
                 raise KeyError(f"{self.name!r} has no variable {n!r}")
-            if want == "output" and v.causality not in ("output", "local"):
-                raise ValueError(f"{self.name}.{n} is a {v.causality}, not an output")
             if want == "input" and v.causality not in ("input", "parameter"):
                 raise ValueError(f"{self.name}.{n} is a {v.causality}, not an input")
         self.bound_inputs, self.bound_outputs = list(inputs), list(outputs)

@@ -1,0 +1,272 @@
+"""An FMI 2 or FMI 3 co-simulation FMU as a :class:`~co_sim.component.Component`, through fmpy.
+
+fmpy loads the FMU (``read_model_description``, ``FMU2Slave``/``FMU3Slave``) and runs its
+life cycle. The hot path bypasses fmpy's per-call wrappers: after ``bind`` the value
+references and value buffers are preallocated numpy arrays, so one step is one batched
+set per type, one doStep and one batched get per type, each a single C call.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+from collections import deque
+from ctypes import POINTER, byref, c_bool, c_double, c_int, c_int32, c_uint32
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+from fmpy import read_model_description
+
+from .archive import parse_xml, safe_extract
+from .component import Component, StepFailed, Variable
+
+_TYPE = {"Real": "Real", "Float64": "Real", "Float32": "Real", "Integer": "Integer", "Int32": "Integer",
+         "Int8": "Integer", "Int16": "Integer", "Int64": "Integer", "UInt8": "Integer",
+         "UInt16": "Integer", "UInt32": "Integer", "UInt64": "Integer", "Boolean": "Boolean",
+         "Enumeration": "Integer", "String": "String"}
+_LABEL = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+
+
+class FmuError(RuntimeError):
+    pass
+
+
+def load_model_description(path: Path, unzipdir: Path, instance: str):
+    md_file = unzipdir / "modelDescription.xml"
+    if not md_file.is_file():
+        raise FmuError(f"instance {instance!r}: {path} has no modelDescription.xml")
+    parse_xml(md_file.read_bytes(), f"{path}:modelDescription.xml")
+    md = read_model_description(str(unzipdir), validate=False)
+    if md.coSimulation is None:
+        raise FmuError(f"instance {instance!r}: {path} does not support co-simulation")
+    return md
+
+
+def variables_of(md) -> dict[str, Variable]:
+    deps = {u.variable.name: u.dependencies for u in md.outputs}
+    out = {}
+    for v in md.modelVariables:
+        if v.causality not in ("input", "output", "parameter", "calculatedParameter", "local",
+                               "independent", "structuralParameter"):
+            continue
+        d = deps.get(v.name) if v.causality == "output" else None
+        depends_on = None if d is None else tuple(x.name for x in d)
+        out[v.name] = Variable(v.name, v.causality, _TYPE.get(v.type, "String"),
+                               v.unit or (v.declaredType.unit if v.declaredType is not None else None),
+                               v.description or "", v.start, depends_on)
+    return out
+
+
+class FmuComponent(Component):
+    """One instance of an FMU file (FMI 2 or 3, co-simulation)."""
+
+    def __init__(self, name: str, path: str | Path, unzipdir: str | Path | None = None,
+                 model_description=None):
+        self.name = name
+        self.path = Path(path)
+        if unzipdir is None:
+            if not self.path.is_file():
+                raise FileNotFoundError(f"instance {name!r}: FMU file {self.path} does not exist")
+            self.unzipdir, self._own_dir = safe_extract(self.path), True
+        else:
+            self.unzipdir, self._own_dir = Path(unzipdir), False
+        self.md = model_description or load_model_description(self.path, self.unzipdir, name)
+        self.fmi = int(self.md.fmiVersion.split(".")[0])
+        if self.fmi not in (2, 3):
+            raise FmuError(f"instance {name!r}: FMI {self.md.fmiVersion} is not supported (2 or 3)")
+        self._mv = {v.name: v for v in self.md.modelVariables}
+        self.variables = variables_of(self.md)
+        self.can_get_set_state = bool(self.md.coSimulation.canGetAndSetFMUstate)
+        self.fmu = None
+        self._params: dict[str, Any] = {}
+        self._log = deque(maxlen=200)
+        self.step_calls = 0
+
+    # -- set-up ---------------------------------------------------------------------------
+    def set_parameters(self, values: Mapping[str, Any]) -> None:
+        for n, val in values.items():
+            v = self.variables.get(n)
+            if v is None:
+                raise KeyError(f"instance {self.name!r} has no variable {n!r}")
+            if v.causality not in ("parameter", "input", "structuralParameter"):
+                raise ValueError(f"{self.name}.{n} is a {v.causality}; only parameters and inputs "
+                                 f"take a value")
+            self._params[n] = val
+
+    def bind(self, inputs, outputs) -> None:
+        super().bind(inputs, outputs)
+        self._in = self._groups(self.bound_inputs)
+        self._out = self._groups(self.bound_outputs)
+        self._u = np.zeros(len(self.bound_inputs))
+        self._y = np.zeros(len(self.bound_outputs))
+        self._real_only_in = len(self._in) <= 1 and all(g[0] == "Real" for g in self._in)
+        self._real_only_out = len(self._out) <= 1 and all(g[0] == "Real" for g in self._out)
+
+    def _groups(self, names):
+        """Per type: (type, positions in the float vector, vr array, value buffer, their pointers)."""
+        groups = []
+        for t in ("Real", "Integer", "Boolean"):
+            pos = [i for i, n in enumerate(names) if self.variables[n].type == t]
+            if not pos:
+                continue
+            vr = np.array([self._mv[names[i]].valueReference for i in pos], dtype=np.uint32)
+            if t == "Real":
+                buf = np.zeros(len(pos), dtype=np.float64)
+                ctype = c_double
+            elif t == "Integer":
+                buf = np.zeros(len(pos), dtype=np.int32)
+                ctype = c_int32
+            elif self.fmi == 2:
+                buf = np.zeros(len(pos), dtype=np.int32)
+                ctype = c_int
+            else:
+                buf = np.zeros(len(pos), dtype=np.bool_)
+                ctype = c_bool
+            groups.append((t, np.array(pos, dtype=np.intp), vr, buf,
+                           vr.ctypes.data_as(POINTER(c_uint32)), buf.ctypes.data_as(POINTER(ctype)),
+                           len(pos)))
+        for n in names:
+            if self.variables[n].type not in ("Real", "Integer", "Boolean"):
+                raise FmuError(f"{self.name}.{n}: type {self.variables[n].type} cannot be exchanged")
+        return groups
+
+    def _logger2(self, env, instance, status, category, message):
+        self._log.append(f"[{_LABEL[status] if 0 <= status < 6 else status}] "
+                         f"{(category or b'').decode(errors='replace')}: "
+                         f"{(message or b'').decode(errors='replace')}")
+
+    def _logger3(self, env, status, category, message):
+        self._logger2(env, None, status, category, message)
+
+    def setup(self, start_time: float, stop_time: float | None = None) -> None:
+        kw = dict(guid=self.md.guid, unzipDirectory=str(self.unzipdir),
+                  modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
+        if self.fmi == 2:
+            from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                                   fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+            from fmpy import calloc, free
+            self.fmu = FMU2Slave(**kw)
+            cb = fmi2CallbackFunctions()
+            cb.logger = fmi2CallbackLoggerTYPE(self._logger2)
+            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            try:
+                from fmpy.logging import addLoggerProxy
+                addLoggerProxy(byref(cb))
+            except Exception:  # formatting of printf arguments only
+                pass
+            self._callbacks = cb
+            self._call(lambda: self.fmu.instantiate(callbacks=cb, loggingOn=True), "instantiate", start_time)
+            self._call(lambda: self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time),
+                       "setupExperiment", start_time)
+            self._set_named(self._params)
+            self._call(self.fmu.enterInitializationMode, "enterInitializationMode", start_time)
+            self._call(self.fmu.exitInitializationMode, "exitInitializationMode", start_time)
+            f = self.fmu._functions
+            self._c_set = {"Real": f["fmi2SetReal"], "Integer": f["fmi2SetInteger"], "Boolean": f["fmi2SetBoolean"]}
+            self._c_get = {"Real": f["fmi2GetReal"], "Integer": f["fmi2GetInteger"], "Boolean": f["fmi2GetBoolean"]}
+            self._c_step = f["fmi2DoStep"]
+        else:
+            from fmpy.fmi3 import FMU3Slave
+            self.fmu = FMU3Slave(**kw)
+            self._call(lambda: self.fmu.instantiate(loggingOn=True, logMessage=self._logger3),
+                       "instantiate", start_time)
+            self._set_named(self._params)
+            self._call(lambda: self.fmu.enterInitializationMode(startTime=start_time, stopTime=stop_time),
+                       "enterInitializationMode", start_time)
+            self._call(self.fmu.exitInitializationMode, "exitInitializationMode", start_time)
+            f = self.fmu._functions
+            self._c_set = {"Real": f["fmi3SetFloat64"], "Integer": f["fmi3SetInt32"], "Boolean": f["fmi3SetBoolean"]}
+            self._c_get = {"Real": f["fmi3GetFloat64"], "Integer": f["fmi3GetInt32"], "Boolean": f["fmi3GetBoolean"]}
+            self._c_step = f["fmi3DoStep"]
+            self._flags = [c_bool(), c_bool(), c_bool(), c_double()]
+            self._flag_refs = [byref(x) for x in self._flags]
+        self._comp = self.fmu.component
+        self._fast_in = [(self._c_set[g[0]],) + g for g in self._in]
+        self._fast_out = [(self._c_get[g[0]],) + g for g in self._out]
+
+    def _call(self, fn, what, t):
+        try:
+            return fn()
+        except Exception as e:
+            raise StepFailed(self.name, t, f"{what} failed ({e})", self.log()) from None
+
+    def _set_named(self, values):
+        for n, val in values.items():
+            v = self._mv[n]
+            t = self.variables[n].type
+            vr = [v.valueReference]
+            if t == "Real":
+                (self.fmu.setReal if self.fmi == 2 else self.fmu.setFloat64)(vr, [float(val)])
+            elif t == "Integer":
+                if self.fmi == 2:
+                    self.fmu.setInteger(vr, [int(val)])
+                else:
+                    self.fmu.setInt32(vr, [int(val)])
+            elif t == "Boolean":
+                b = val if isinstance(val, bool) else str(val).lower() in ("1", "true", "1.0")
+                self.fmu.setBoolean(vr, [b])
+            else:
+                self.fmu.setString(vr, [str(val)])
+
+    # -- stepping ---------------------------------------------------------------------------
+    def set_inputs(self, values: np.ndarray) -> None:
+        for fn, t, pos, vr, buf, p_vr, p_buf, n in self._fast_in:
+            if self._real_only_in:
+                buf[:] = values
+            else:
+                buf[:] = values[pos]
+            st = fn(self._comp, p_vr, n, p_buf) if self.fmi == 2 else fn(self._comp, p_vr, n, p_buf, n)
+            if st > 1:
+                raise StepFailed(self.name, float("nan"), f"setting inputs returned status {st}", self.log())
+
+    def do_step(self, t: float, h: float) -> None:
+        self.step_calls += 1
+        if self.fmi == 2:
+            st = self._c_step(self._comp, t, h, 1)
+        else:
+            st = self._c_step(self._comp, t, h, True, *self._flag_refs)
+            if st <= 1 and self._flags[1].value:
+                raise StepFailed(self.name, t, "the FMU asked to terminate the simulation", self.log())
+        if st > 1:
+            raise StepFailed(self.name, t, f"doStep({t:.9g}, {h:.9g}) returned {_LABEL[st] if st < 6 else st}",
+                             self.log())
+
+    def get_outputs(self) -> np.ndarray:
+        for fn, t, pos, vr, buf, p_vr, p_buf, n in self._fast_out:
+            st = fn(self._comp, p_vr, n, p_buf) if self.fmi == 2 else fn(self._comp, p_vr, n, p_buf, n)
+            if st > 1:
+                raise StepFailed(self.name, float("nan"), f"getting outputs returned status {st}", self.log())
+            if self._real_only_out:
+                self._y[:] = buf
+            else:
+                self._y[pos] = buf
+        return self._y
+
+    def get_state(self):
+        return self.fmu.getFMUstate() if self.fmi == 2 else self.fmu.getFMUState()
+
+    def set_state(self, state) -> None:
+        (self.fmu.setFMUstate if self.fmi == 2 else self.fmu.setFMUState)(state)
+
+    def free_state(self, state) -> None:
+        (self.fmu.freeFMUstate if self.fmi == 2 else self.fmu.freeFMUState)(state)
+
+    def terminate(self) -> None:
+        if self.fmu is not None:
+            try:
+                self.fmu.terminate()
+            except Exception:
+                pass
+            try:
+                self.fmu.freeInstance()
+            except Exception:
+                pass
+            self.fmu = None
+        if self._own_dir:
+            shutil.rmtree(self.unzipdir, ignore_errors=True)
+            self._own_dir = False
+
+    def log(self) -> str:
+        return "\n".join(self._log)

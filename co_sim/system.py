@@ -1,0 +1,463 @@
+"""Systems of components: definition, checks, fixed-step Jacobi and Gauss–Seidel stepping.
+
+>>> s = System("demo")
+>>> s.add_fmu("plant", "Plant.fmu", parameters={"m": 2.0})
+>>> s.add_fmu("ctrl", "PI.fmu", rate=2)                 # steps every 2 base steps
+>>> s.connect("ctrl.tau", "plant.tau"); s.connect("plant.v", "ctrl.v")
+>>> res = s.run(stop=10.0, step=1e-3, algorithm="gauss-seidel")
+>>> res.data["plant.v"], res.to_csv("out.csv")
+
+Connections are checked when the system is built: unknown instances/variables (with the
+closest names), causality (output -> input, each input fed once), type (Boolean -> Integer
+-> Real widen; narrowing is refused) and units (declared units must match).
+
+Stepping with base step h, instance i stepping every ``rate_i`` base steps:
+
+- Jacobi: every due instance gets inputs from the values at t, then all step [t, t + h_i].
+- Gauss–Seidel: due instances step one after another in dependency order, each taking its
+  inputs from the newest values. The order is the topological order of the connection
+  graph; a feedback loop is broken at an output with no direct feedthrough
+  (ModelStructure dependencies). A cycle through direct-feedthrough outputs is an algebraic
+  loop: reported by variable names, and solved by fixed-point iteration of the step
+  (states saved and restored) when every instance in it can get/set its FMU state.
+
+The loop moves values through one float64 vector ``z`` of all read variables; each step of
+an instance is one gather of its inputs, one batched set, one doStep, one batched get.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from .component import Component, StepFailed, Variable
+from .results import Result
+
+ALGORITHMS = ("jacobi", "gauss-seidel")
+_WIDENS = {("Boolean", "Integer"), ("Boolean", "Real"), ("Integer", "Real")}
+
+
+class SystemDefinitionError(ValueError):
+    """A system cannot be built as defined (unknown name, causality, type, unit, file)."""
+
+
+class AlgebraicLoopError(SystemDefinitionError):
+    def __init__(self, loops: list[list[str]], reason: str):
+        self.loops = loops
+        text = "; ".join(" -> ".join(c + [c[0]]) for c in loops)
+        super().__init__(f"algebraic loop (cycle of direct feedthrough): {text}. {reason}")
+
+
+class LoopNotConverged(RuntimeError):
+    pass
+
+
+@dataclass
+class Instance:
+    component: Component
+    rate: int = 1
+    source: str | None = None  # FMU path, for SSP export
+    parameters: dict = field(default_factory=dict)
+
+
+def _closest(name: str, options) -> str:
+    m = difflib.get_close_matches(name, list(options), n=3, cutoff=0.5)
+    return f" (closest: {', '.join(m)})" if m else ""
+
+
+def _split(ref: str, what: str) -> tuple[str, str]:
+    if not isinstance(ref, str) or "." not in ref:
+        raise SystemDefinitionError(f"{what} {ref!r} must be 'instance.variable'")
+    inst, var = ref.split(".", 1)
+    return inst, var
+
+
+class System:
+    """A set of named components, their connections and the signals to record."""
+
+    def __init__(self, name: str = "system"):
+        self.name = name
+        self.instances: dict[str, Instance] = {}
+        self.connections: list[tuple[str, str]] = []
+        self.recorded: list[str] | None = None
+        self._unzip_cache: dict[Path, tuple[Path, Any]] = {}
+
+    # -- definition ------------------------------------------------------------------------
+    def add_fmu(self, name: str, path: str | Path, parameters: Mapping[str, Any] | None = None,
+                rate: int = 1) -> Component:
+        """Add an instance of the FMU at path, with start values for parameters/inputs."""
+        from .fmu import FmuComponent, load_model_description
+        from .archive import safe_extract
+        path = Path(path)
+        if not path.is_file():
+            raise SystemDefinitionError(f"instance {name!r}: FMU file {path} does not exist")
+        key = path.resolve()
+        if key not in self._unzip_cache:
+            d = safe_extract(path)
+            self._unzip_cache[key] = (d, load_model_description(path, d, name))
+        d, md = self._unzip_cache[key]
+        comp = FmuComponent(name, path, unzipdir=d, model_description=md)
+        return self.add_component(comp, parameters, rate, source=str(path))
+
+    def add_component(self, component: Component, parameters: Mapping[str, Any] | None = None,
+                      rate: int = 1, source: str | None = None) -> Component:
+        name = component.name
+        if not name or not isinstance(name, str) or "." in name:
+            raise SystemDefinitionError(f"instance name must be a non-empty string without '.', got {name!r}")
+        if name in self.instances:
+            raise SystemDefinitionError(f"instance {name!r} already exists")
+        if int(rate) != rate or rate < 1:
+            raise SystemDefinitionError(f"instance {name!r}: rate must be an integer >= 1, got {rate!r}")
+        params = dict(parameters or {})
+        for p in params:
+            if p not in component.variables:
+                raise SystemDefinitionError(f"instance {name!r} has no parameter {p!r}"
+                                            f"{_closest(p, component.variables)}")
+        component.set_parameters(params)
+        self.instances[name] = Instance(component, int(rate), source, params)
+        return component
+
+    def connect(self, src: str, dst: str) -> None:
+        """Connect output 'instance.variable' to input 'instance.variable' (checked at build)."""
+        _split(src, "connection source")
+        _split(dst, "connection destination")
+        self.connections.append((src, dst))
+
+    def record(self, *refs: str) -> None:
+        """Signals to record ('instance.variable'); by default every output."""
+        self.recorded = (self.recorded or []) + list(refs)
+
+    def variable(self, ref: str, role: str = "variable") -> Variable:
+        inst, var = _split(ref, role)
+        if inst not in self.instances:
+            raise SystemDefinitionError(f"{role} {ref!r}: unknown instance {inst!r}"
+                                        f"{_closest(inst, self.instances)}")
+        vs = self.instances[inst].component.variables
+        if var not in vs:
+            raise SystemDefinitionError(f"{role} {ref!r}: instance {inst!r} has no variable {var!r}"
+                                        f"{_closest(var, vs)}")
+        return vs[var]
+
+    # -- checks and build ----------------------------------------------------------------------
+    def check(self) -> None:
+        fed: dict[str, str] = {}
+        for src, dst in self.connections:
+            vs, vd = self.variable(src, "connection source"), self.variable(dst, "connection destination")
+            if vs.causality != "output":
+                raise SystemDefinitionError(f"connection {src} -> {dst}: {src} is a {vs.causality}, "
+                                            f"not an output")
+            if vd.causality != "input":
+                raise SystemDefinitionError(f"connection {src} -> {dst}: {dst} is a {vd.causality}, "
+                                            f"not an input")
+            if dst in fed:
+                raise SystemDefinitionError(f"input {dst} is connected twice (from {fed[dst]} and {src})")
+            fed[dst] = src
+            if vs.type != vd.type and (vs.type, vd.type) not in _WIDENS:
+                raise SystemDefinitionError(f"connection {src} -> {dst}: type {vs.type} cannot feed "
+                                            f"{vd.type} (only Boolean -> Integer -> Real widen)")
+            if vs.unit and vd.unit and vs.unit != vd.unit:
+                raise SystemDefinitionError(f"connection {src} -> {dst}: unit {vs.unit!r} does not "
+                                            f"match {vd.unit!r}")
+        for r in self.recorded or []:
+            self.variable(r, "recorded signal")
+
+    def build(self, algorithm: str = "jacobi", loop_tol: float = 1e-10,
+              loop_max_iter: int = 100) -> "Simulation":
+        self.check()
+        if algorithm not in ALGORITHMS:
+            raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
+        return Simulation(self, algorithm, loop_tol, loop_max_iter)
+
+    def run(self, stop: float, step: float, algorithm: str = "jacobi", start: float = 0.0,
+            **kw) -> Result:
+        sim_kw = {k: kw.pop(k) for k in ("loop_tol", "loop_max_iter") if k in kw}
+        return self.build(algorithm, **sim_kw).run(stop, step, start=start, **kw)
+
+    # -- structure -------------------------------------------------------------------------------
+    def feedthrough(self, ref: str) -> list[str]:
+        """Inputs of the same instance that output ref depends on directly."""
+        inst, var = ref.split(".", 1)
+        vs = self.instances[inst].component.variables
+        d = vs[var].depends_on
+        ins = [n for n, v in vs.items() if v.causality == "input"]
+        return [f"{inst}.{n}" for n in (ins if d is None else d)]
+
+    def algebraic_loops(self) -> list[list[str]]:
+        """Elementary cycles through direct feedthrough, as variable names (one per SCC)."""
+        graph: dict[str, list[str]] = {}
+        for src, dst in self.connections:
+            graph.setdefault(src, []).append(dst)
+        outs = {src for src, _ in self.connections}
+        for o in outs:
+            for u in self.feedthrough(o):
+                graph.setdefault(u, []).append(o)
+        loops = []
+        for scc in _sccs(graph):
+            if len(scc) > 1:
+                loops.append(_cycle_in(scc, graph))
+        return loops
+
+
+def _sccs(graph: dict[str, list[str]]) -> list[list[str]]:
+    """Tarjan's strongly connected components, iterative, in reverse topological order."""
+    index, low, on, stack, out, counter = {}, {}, set(), [], [], [0]
+    nodes = list(graph) + [w for vs in graph.values() for w in vs if w not in graph]
+    for root in dict.fromkeys(nodes):
+        if root in index:
+            continue
+        work = [(root, iter(graph.get(root, ())))]
+        index[root] = low[root] = counter[0]; counter[0] += 1
+        stack.append(root); on.add(root)
+        while work:
+            v, it = work[-1]
+            for w in it:
+                if w not in index:
+                    index[w] = low[w] = counter[0]; counter[0] += 1
+                    stack.append(w); on.add(w)
+                    work.append((w, iter(graph.get(w, ()))))
+                    break
+                if w in on:
+                    low[v] = min(low[v], index[w])
+            else:
+                work.pop()
+                if work:
+                    low[work[-1][0]] = min(low[work[-1][0]], low[v])
+                if low[v] == index[v]:
+                    comp = []
+                    while True:
+                        w = stack.pop(); on.discard(w); comp.append(w)
+                        if w == v:
+                            break
+                    out.append(comp[::-1])
+    return out
+
+
+def _cycle_in(scc: list[str], graph) -> list[str]:
+    members = set(scc)
+    start = min(scc)
+    prev, frontier = {start: None}, [start]
+    while frontier:
+        nxt = []
+        for v in frontier:
+            for w in graph.get(v, ()):
+                if w == start:
+                    path = [v]
+                    while prev[path[-1]] is not None:
+                        path.append(prev[path[-1]])
+                    return path[::-1]
+                if w in members and w not in prev:
+                    prev[w] = v
+                    nxt.append(w)
+        frontier = nxt
+    return sorted(scc)
+
+
+class Simulation:
+    """A built system, ready to run (holds the order, index arrays and buffers)."""
+
+    def __init__(self, system: System, algorithm: str, loop_tol: float, loop_max_iter: int):
+        self.system, self.algorithm = system, algorithm
+        self.loop_tol, self.loop_max_iter = float(loop_tol), int(loop_max_iter)
+        inst = system.instances
+        self.names = list(inst)
+        self.loops = system.algebraic_loops()
+        self.order, self.groups = self._order()
+
+    def _order(self):
+        """Instance groups in stepping order; a group of more than one is an iterated loop."""
+        sysm, names = self.system, self.names
+        edges: dict[str, set[str]] = {n: set() for n in names}
+        for src, dst in sysm.connections:
+            a, b = src.split(".", 1)[0], dst.split(".", 1)[0]
+            if a != b:
+                edges[a].add(b)
+        if self.algorithm == "jacobi":
+            return names, [[n] for n in names]
+        order = []
+        loop_members = [{r.split(".", 1)[0] for r in c} for c in self.loops]
+        groups = []
+        for scc in reversed(_sccs({n: sorted(edges[n]) for n in names})):
+            if len(scc) == 1:
+                groups.append(scc)
+                continue
+            # inside a feedback loop keep only edges leaving a direct-feedthrough output
+            ft: dict[str, set[str]] = {n: set() for n in scc}
+            for src, dst in sysm.connections:
+                a, b = src.split(".", 1)[0], dst.split(".", 1)[0]
+                if a in ft and b in ft and a != b and sysm.feedthrough(src):
+                    ft[a].add(b)
+            for sub in reversed(_sccs({n: sorted(ft[n]) for n in scc})):
+                if len(sub) > 1:
+                    members = set(sub)
+                    names_in = [c for c, m in zip(self.loops, loop_members) if m & members]
+                    bad = [n for n in sub if not sysm.instances[n].component.can_get_set_state]
+                    if bad:
+                        raise AlgebraicLoopError(names_in, f"It cannot be iterated: "
+                                                 f"{', '.join(bad)} cannot get/set its state.")
+                    groups.append(sorted(sub, key=names.index))
+                else:
+                    groups.append(sub)
+        order = [n for g in groups for n in g]
+        return order, groups
+
+    # -- run -----------------------------------------------------------------------------------
+    def run(self, stop: float, step: float, start: float = 0.0, realtime: bool = False,
+            rt_factor: float = 1.0, out: str | Path | None = None) -> Result:
+        """Run from start to stop [s] with base step [s]; stop - start must be a whole number of steps."""
+        sysm = self.system
+        if not (step > 0 and math.isfinite(step)):
+            raise ValueError(f"step must be a finite number > 0, got {step!r}")
+        if not stop > start:
+            raise ValueError(f"stop ({stop!r}) must be after start ({start!r})")
+        n_steps = int(round((stop - start) / step))
+        if abs(n_steps * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
+            raise ValueError(f"stop - start = {stop - start!r} s is not a whole number of steps of {step!r} s")
+        inst = sysm.instances
+        comps = {n: inst[n].component for n in self.names}
+        rates = {n: inst[n].rate for n in self.names}
+
+        # the read vector z: every connected output and every recorded variable
+        fed = {dst: src for src, dst in sysm.connections}
+        recorded = sysm.recorded if sysm.recorded is not None else [
+            f"{n}.{v}" for n in self.names for v, var in comps[n].variables.items()
+            if var.causality == "output" and var.type in ("Real", "Integer", "Boolean")]
+        reads: dict[str, list[str]] = {n: [] for n in self.names}
+        for ref in list(dict.fromkeys([src for src, _ in sysm.connections] + recorded)):
+            i, v = ref.split(".", 1)
+            if v not in reads[i]:
+                reads[i].append(v)
+        z_index, z_names = {}, []
+        for n in self.names:
+            for v in reads[n]:
+                z_index[f"{n}.{v}"] = len(z_names)
+                z_names.append(f"{n}.{v}")
+        inputs = {n: [v for v in comps[n].variables if f"{n}.{v}" in fed] for n in self.names}
+        gather = {n: np.array([z_index[fed[f"{n}.{v}"]] for v in inputs[n]], dtype=np.intp)
+                  for n in self.names}
+        out_slice = {}
+        for n in self.names:
+            idx = [z_index[f"{n}.{v}"] for v in reads[n]]
+            out_slice[n] = slice(idx[0], idx[-1] + 1) if idx else slice(0, 0)
+        rec_idx = np.array([z_index[r] for r in recorded], dtype=np.intp)
+        units = [sysm.variable(r).unit or "" for r in recorded]
+        types = [sysm.variable(r).type for r in recorded]
+
+        z = np.zeros(len(z_names))
+        rec = np.full((n_steps + 1, len(recorded)), np.nan)
+        result = Result(np.zeros(n_steps + 1), recorded, units, types, rec)
+        started = []
+        try:
+            for n in self.names:
+                c = comps[n]
+                c.bind(inputs[n], reads[n])
+                started.append(c)
+                c.setup(start, stop)
+            for n in self.names:
+                z[out_slice[n]] = comps[n].get_outputs()
+            self._plan(comps, rates, gather, out_slice)
+            rec[0] = z[rec_idx]
+            result.time[0] = start
+            result.n_rows = 1
+            self._loop(comps, z, rec, rec_idx, result, start, step, n_steps, realtime, rt_factor)
+        except BaseException as e:
+            if out is not None:
+                result.to_csv(out)
+            result.error = e
+            if isinstance(e, StepFailed):
+                e.result = result
+            raise
+        finally:
+            for c in started:
+                try:
+                    c.terminate()
+                except Exception:
+                    pass
+            for d, _ in sysm._unzip_cache.values():
+                pass
+        if out is not None:
+            result.to_csv(out)
+        return result
+
+    def _plan(self, comps, rates, gather, out_slice):
+        self._steps = []
+        for g in self.groups:
+            self._steps.append([(comps[n], rates[n], gather[n], out_slice[n], n) for n in g])
+
+    def _loop(self, comps, z, rec, rec_idx, result, t0, h, n_steps, realtime, rt_factor):
+        jacobi = self.algorithm == "jacobi"
+        flat = [m for g in self._steps for m in g]
+        wall0 = _time.perf_counter()
+        misses, late_max = 0, 0.0
+        u_bufs = {m[4]: np.empty(len(m[2])) for m in flat}
+        for k in range(n_steps):
+            t = t0 + k * h
+            if jacobi:
+                due = [m for m in flat if k % m[1] == 0]
+                for c, r, gi, sl, n in due:
+                    if len(gi):
+                        c.set_inputs(np.take(z, gi, out=u_bufs[n]))
+                for c, r, gi, sl, n in due:
+                    c.do_step(t, r * h)
+                for c, r, gi, sl, n in due:
+                    z[sl] = c.get_outputs()
+            else:
+                for g in self._steps:
+                    if len(g) == 1:
+                        c, r, gi, sl, n = g[0]
+                        if k % r:
+                            continue
+                        if len(gi):
+                            c.set_inputs(np.take(z, gi, out=u_bufs[n]))
+                        c.do_step(t, r * h)
+                        z[sl] = c.get_outputs()
+                    else:
+                        self._iterate(g, z, k, t, h, u_bufs)
+            rec[k + 1] = z[rec_idx]
+            result.time[k + 1] = t0 + (k + 1) * h
+            result.n_rows = k + 2
+            if realtime:
+                target = wall0 + (k + 1) * h / rt_factor
+                now = _time.perf_counter()
+                if now > target:
+                    misses += 1
+                    late_max = max(late_max, now - target)
+                else:
+                    while (now := _time.perf_counter()) < target:
+                        _time.sleep(min(target - now, 1e-3) if target - now > 2e-4 else 0)
+        result.wall_time = _time.perf_counter() - wall0
+        if realtime:
+            result.realtime = {"steps": n_steps, "deadline_misses": misses, "max_lateness_s": late_max}
+
+    def _iterate(self, group, z, k, t, h, u_bufs):
+        members = [m for m in group if k % m[1] == 0]
+        if not members:
+            return
+        states = [m[0].get_state() for m in members]
+        prev = None
+        try:
+            for it in range(self.loop_max_iter):
+                for c, r, gi, sl, n in members:
+                    if len(gi):
+                        c.set_inputs(np.take(z, gi, out=u_bufs[n]))
+                    c.do_step(t, r * h)
+                    z[sl] = c.get_outputs()
+                cur = np.concatenate([z[m[3]] for m in members])
+                if prev is not None and np.all(np.abs(cur - prev) <= self.loop_tol * (1.0 + np.abs(cur))):
+                    self.loop_iterations = getattr(self, "loop_iterations", 0) + it + 1
+                    return
+                prev = cur
+                for c, s in zip(members, states):
+                    c[0].set_state(s)
+            raise LoopNotConverged(
+                f"algebraic loop {' -> '.join(m[4] for m in members)} did not converge at t = {t:.9g} s "
+                f"within {self.loop_max_iter} iterations (tolerance {self.loop_tol:g})")
+        finally:
+            for (c, *_), s in zip(members, states):
+                if hasattr(c, "free_state"):
+                    c.free_state(s)
