@@ -236,3 +236,136 @@ def test_bad_signals_name_the_signal():
         odo.update([1, 2], dt=np.nan)
     with pytest.raises(ValueError, match="unexpected.*alpha"):
         odo.update([1, 2], alpha=0.1)
+
+
+# ---------------------------------------------------------------- the other drives
+from wmr_fmu.models.ackermann import Ackermann  # noqa: E402
+from wmr_fmu.models.bicycle import BicycleFront, BicycleRear, Tricycle  # noqa: E402
+from wmr_fmu.models.odometry import (AckermannOdometry, BicycleOdometry, MecanumOdometry,  # noqa: E402
+                                     OmniOdometry, TrackedOdometry, TricycleOdometry)
+from wmr_fmu.models.omni import Mecanum, Omni  # noqa: E402
+from wmr_fmu.models.tracked import Tracked  # noqa: E402
+
+
+def se2_exp(Dx, Dy, Dphi):
+    """Closed-form pose after a constant body twist with total displacement (Dx, Dy, Dphi) from 0."""
+    if Dphi == 0:
+        return np.array([Dx, Dy, 0.0])
+    s, c = math.sin(Dphi), math.cos(Dphi)
+    return np.array([(Dx * s + Dy * (c - 1)) / Dphi, (Dx * (1 - c) + Dy * s) / Dphi, Dphi])
+
+
+CPR = 1000
+RAD = 2 * math.pi / CPR  # wheel angle per count
+
+
+def _omni3_twist(inc, r=0.04, R_b=0.2, th0=0.3):
+    th = th0 + 2 * math.pi * np.arange(3) / 3
+    J = np.stack([-np.sin(th), np.cos(th), np.full(3, R_b)], -1) / r  # ω_i = J_i · (v_x, v_y, ω)
+    return np.linalg.solve(J, np.asarray(inc) * RAD)
+
+
+# (name, estimator, per-step increments, aux, hand-derived body displacement per step)
+CASES = [
+    ("tracked", lambda: TrackedOdometry(0.1, 0.5, CPR, 12, chi=1.5, x_v=0.05), [30, 70], {},
+     lambda: (0.1 * RAD * 50, 0.05 * -(0.1 * RAD * 40 / 0.75), 0.1 * RAD * 40 / 0.75)),
+    ("bicycle-front", lambda: BicycleOdometry(1.2, 0.3, CPR, 10, drive="front"), [45], dict(alpha=0.4),
+     lambda: (0.3 * RAD * 45 * math.cos(0.4), 0.0, 0.3 * RAD * 45 * math.sin(0.4) / 1.2)),
+    ("bicycle-rear", lambda: BicycleOdometry(1.2, 0.3, CPR, 10, drive="rear"), [-45], dict(alpha=-0.4),
+     lambda: (-0.3 * RAD * 45, 0.0, -0.3 * RAD * 45 * math.tan(-0.4) / 1.2)),
+    ("bicycle-rear-saturated", lambda: BicycleOdometry(1.2, 0.3, CPR, 10, drive="rear", alpha_max=0.5),
+     [45], dict(alpha=1.0), lambda: (0.3 * RAD * 45, 0.0, 0.3 * RAD * 45 * math.tan(0.5) / 1.2)),
+    ("tricycle-steered", lambda: TricycleOdometry(1.0, 0.6, 0.2, CPR, 12, r_s=0.25), [80], dict(alpha=0.7),
+     lambda: (0.25 * RAD * 80 * math.cos(0.7), 0.0, 0.25 * RAD * 80 * math.sin(0.7))),
+    ("tricycle-rear", lambda: TricycleOdometry(1.0, 0.6, 0.2, CPR, 12, encoders="rear"), [50, 90], {},
+     lambda: (0.2 * RAD * 70, 0.0, 0.2 * RAD * 40 / 0.6)),
+    ("ackermann", lambda: AckermannOdometry(2.5, 1.5, 0.3, CPR, 12), [60, 64], dict(alpha=0.2),
+     lambda: (0.3 * RAD * 62, 0.0, 0.3 * RAD * 62 * math.tan(0.2) / 2.5)),
+    ("ackermann-encoders", lambda: AckermannOdometry(2.5, 1.5, 0.3, CPR, 12, heading="encoders"), [60, 64], {},
+     lambda: (0.3 * RAD * 62, 0.0, 0.3 * RAD * 4 / 1.5)),
+    ("mecanum", lambda: MecanumOdometry(0.05, 0.2, 0.15, CPR, 8), [10, 50, 30, 20], {},
+     lambda: (0.05 / 4 * RAD * 110, 0.05 / 4 * RAD * (-10 + 50 + 30 - 20), 0.05 / (4 * 0.35) * RAD * (-10 + 50 - 30 + 20))),
+    ("omni3", lambda: OmniOdometry(0.04, 0.2, CPR, 12, theta_0=0.3), [20, -35, 7], {},
+     lambda: tuple(_omni3_twist([20, -35, 7]))),
+    ("omni4", lambda: OmniOdometry(0.04, 0.2, CPR, 12, n=4), [3 + 5, -7 + 5, -3 + 5, 7 + 5], {},
+     lambda: (0.04 * RAD * 7, 0.04 * RAD * 3, 0.04 * RAD * 5 / 0.2)),
+]
+
+
+@pytest.mark.parametrize("name,make,inc,aux,body", CASES, ids=[c[0] for c in CASES])
+def test_constant_twist_counts_reproduce_the_se2_exponential(name, make, inc, aux, body):
+    odo = make()
+    bits = odo.bits
+    inc = np.asarray(inc)
+    start = np.arange(len(inc)) * 97 + 5
+    n = 400
+    odo.update(start % 2 ** bits, **aux)
+    for i in range(1, n + 1):
+        q = odo.update((start + i * inc) % 2 ** bits, dt=0.02, **aux)
+    assert int(np.abs(inc).max()) * n > 2 ** bits  # counters wrapped
+    Dx, Dy, Dphi = body()
+    np.testing.assert_allclose(q, se2_exp(n * Dx, n * Dy, n * Dphi), rtol=0, atol=1e-9)
+    np.testing.assert_allclose([odo.v, odo.v_y, odo.omega], np.array([Dx, Dy, Dphi]) / 0.02, rtol=1e-9, atol=1e-12)
+    assert odo.total_counts.tolist() == (n * inc).tolist()
+
+
+# truth for the Monte Carlo: drive the drive class with the noisy wheel travel (T = 1 s)
+MC_CASES = [
+    ("tracked", lambda: TrackedOdometry(0.1, 0.5, CPR, 12, chi=1.5, x_v=0.05), [30, 70], {},
+     lambda q, ds, a: Tracked(0.1, 0.5, chi=1.5, x_v=0.05).step(q, ds[:, 0] / 0.1, ds[:, 1] / 0.1, T=1.0)),
+    ("bicycle-front", lambda: BicycleOdometry(1.2, 0.3, CPR, 10), [45], dict(alpha=0.4),
+     lambda q, ds, a: BicycleFront(1.2).step(q, ds[:, 0], a, T=1.0)),
+    ("bicycle-rear", lambda: BicycleOdometry(1.2, 0.3, CPR, 10, drive="rear"), [45], dict(alpha=-0.4),
+     lambda q, ds, a: BicycleRear(1.2).step(q, ds[:, 0], a, T=1.0)),
+    ("tricycle-rear", lambda: TricycleOdometry(1.0, 0.6, 0.2, CPR, 12, encoders="rear"), [50, 90], {},
+     lambda q, ds, a: DiffDrive(0.2, 0.6).step(q, ds[:, 0] / 0.2, ds[:, 1] / 0.2, T=1.0)),
+    ("ackermann", lambda: AckermannOdometry(2.5, 1.5, 0.3, CPR, 12), [60, 64], dict(alpha=0.2),
+     lambda q, ds, a: Ackermann(2.5, 1.5, 0.3).step(q, ds.mean(1), a, T=1.0)),
+    ("mecanum", lambda: MecanumOdometry(0.05, 0.2, 0.15, CPR, 8), [10, 50, 30, 20], {},
+     lambda q, ds, a: Mecanum(0.05, 0.2, 0.15).step(q, *(ds / 0.05).T, T=1.0)),
+    ("omni4", lambda: OmniOdometry(0.04, 0.2, CPR, 12, n=4), [8, -2, 2, 12], {},
+     lambda q, ds, a: Omni(0.04, 0.2, n=4).step(q, ds / 0.04, T=1.0)),
+]
+
+
+@pytest.mark.parametrize("name,make,inc,aux,truth", MC_CASES, ids=[c[0] for c in MC_CASES])
+def test_covariance_of_each_drive_matches_monte_carlo(name, make, inc, aux, truth):
+    odo = make()
+    m = len(inc)
+    steps = 40
+    # varying increments (with a reversal) and a varying steering angle
+    mod = np.round(np.asarray(inc) * (1 + 0.5 * np.sin(np.arange(steps)[:, None] * (1 + np.arange(m)) / 7))).astype(int)
+    mod[20:23] *= -1
+    alphas = [{k: v * (1 + 0.3 * math.cos(i / 5)) for k, v in aux.items()} for i in range(steps)]
+    odo.update(np.zeros(m, dtype=int), **aux)
+    c = np.zeros(m, dtype=np.int64)
+    for inc_i, a in zip(mod, alphas):
+        c += inc_i
+        odo.update(c % 2 ** odo.bits, **a)
+    P = odo.P
+    assert np.allclose(P, P.T, rtol=0, atol=1e-15) and np.linalg.eigvalsh(P).min() > -1e-15
+    rng = np.random.default_rng(99)
+    N = 20000
+    q = np.zeros((N, 3))
+    for inc_i, a in zip(mod, alphas):
+        ds = odo.r * RAD * inc_i
+        true = ds + rng.standard_normal((N, m)) * np.sqrt(odo.k * np.abs(ds))
+        q = truth(q, true, a.get("alpha"))
+    C = np.cov((q - odo.pose).T)
+    sd = np.sqrt(np.diag(P))
+    np.testing.assert_allclose(C / np.outer(sd, sd), P / np.outer(sd, sd), atol=0.05)
+
+
+def test_bicycle_needs_the_steering_angle_by_name():
+    odo = BicycleOdometry(1.0, 0.3, CPR, 12)
+    with pytest.raises(ValueError, match=r"needs signals \(alpha\); missing \['alpha'\]"):
+        odo.update([0])
+    odo.update([0], alpha=0.0)
+    with pytest.raises(ValueError, match="^alpha must be finite"):
+        odo.update([5], alpha=np.nan)
+    with pytest.raises(ValueError, match=r"^alpha must broadcast to the batch shape \(\)"):
+        odo.update([5], alpha=[0.1, 0.2])
+    with pytest.raises(ValueError, match="^drive must be one of"):
+        BicycleOdometry(1.0, 0.3, CPR, 12, drive="middle")
+    with pytest.raises(ValueError, match=r"^counts must have shape \(\.\.\., 3\)"):
+        OmniOdometry(0.04, 0.2, CPR, 12).update([1, 2])

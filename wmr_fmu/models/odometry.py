@@ -227,6 +227,14 @@ class EncoderOdometry:
         if self._last is None:
             return self.reset(counts)
         u = self._counts(counts)
+        for name, val in aux.items():
+            try:
+                fits = np.broadcast_shapes(np.shape(val), u.shape[:-1]) == u.shape[:-1]
+            except ValueError:
+                fits = False
+            if not fits:
+                raise ValueError(f"{name} must broadcast to the batch shape {u.shape[:-1]}, "
+                                 f"got shape {np.shape(val)}")
         dn = wrap_delta(u, self._last, self.bits)
         self._last = u
         self.total_counts = self.total_counts + dn
@@ -272,3 +280,132 @@ class DiffDriveOdometry(EncoderOdometry):
 
     def _body(self, ds):
         return self.drive.twist(ds[..., 0] / self.r, ds[..., 1] / self.r)
+
+
+class TrackedOdometry(EncoderOdometry):
+    """Skid-steer odometry from the two sprocket encoders through ``tracked.Tracked`` (MODELS.md §8).
+
+    r: sprocket radius [m] (track travel r·Δθ); B, chi, x_v, y_l, y_r as ``Tracked``:
+    odometry is only as good as the slip parameters. counts = [count_L, count_R].
+    """
+
+    wheels = ("count_L", "count_R")
+
+    def __init__(self, r, B, cpr, bits, chi=1.0, x_v=0.0, y_l=None, y_r=None, method="exact", k=1e-4):
+        from .tracked import Tracked
+        self.drive = Tracked(r, B, chi=chi, x_v=x_v, y_l=y_l, y_r=y_r)
+        super().__init__(r, cpr, bits, method, k)
+
+    def _body(self, ds):
+        return self.drive.twist(ds[..., 0] / self.r, ds[..., 1] / self.r)
+
+
+class BicycleOdometry(EncoderOdometry):
+    """Bicycle odometry from the driven wheel's encoder and the measured steering angle (MODELS.md §6).
+
+    drive="front": the encoder is on the steered wheel (``BicycleFront``); drive="rear": on
+    the rear wheel (``BicycleRear``, alpha saturated at ±alpha_max). d: wheelbase [m];
+    r: radius of the encoder wheel [m]. counts = [count] (shape (..., 1));
+    ``update(counts, alpha=..., dt=None)`` with alpha [rad] over the step.
+    """
+
+    wheels = ("count",)
+    aux = ("alpha",)
+
+    def __init__(self, d, r, cpr, bits, drive="front", alpha_max=1.4, method="exact", k=1e-4):
+        from .bicycle import BicycleFront, BicycleRear
+        _checks.choice("drive", drive, ("front", "rear"))
+        self.drive = BicycleFront(d) if drive == "front" else BicycleRear(d, alpha_max)
+        super().__init__(r, cpr, bits, method, k)
+
+    def _body(self, ds, alpha):
+        return self.drive.twist(ds[..., 0], alpha)
+
+
+class TricycleOdometry(EncoderOdometry):
+    """Tricycle odometry (MODELS.md §6), from one of two encoder sets.
+
+    encoders="steered": one encoder on the steered wheel (radius r_s, default r) plus the
+    steering angle: counts (..., 1) = [count_S], ``update(counts, alpha=...)``; the steered
+    wheel's travel fixes the motion whichever wheel is driven (``Tricycle(drive="front")``).
+    encoders="rear": the two rear-wheel encoders (radius r, track l), counts (..., 2) =
+    [count_RL, count_RR]; the rear axle is a differential drive, no steering angle needed.
+    """
+
+    def __init__(self, d, l, r, cpr, bits, encoders="steered", r_s=None, method="exact", k=1e-4):
+        from .bicycle import Tricycle
+        self.encoders = _checks.choice("encoders", encoders, ("steered", "rear"))
+        self.drive = Tricycle(d, l, r, drive="front")
+        if encoders == "steered":
+            self.wheels, self.aux = ("count_S",), ("alpha",)
+            r_enc = r if r_s is None else r_s
+        else:
+            self.wheels, self.aux = ("count_RL", "count_RR"), ()
+            self._axle = DiffDrive(r, l)
+            r_enc = r
+        super().__init__(r_enc, cpr, bits, method, k)
+
+    def _body(self, ds, alpha=None):
+        if self.encoders == "steered":
+            return self.drive.twist(ds[..., 0], alpha)
+        return self._axle.twist(ds[..., 0] / self.r, ds[..., 1] / self.r)
+
+
+class AckermannOdometry(EncoderOdometry):
+    """Car odometry from the rear-wheel encoders and the mean steering angle (MODELS.md §7).
+
+    Travel of the rear-axle midpoint is the mean of the rear wheels' travel; the heading
+    change follows from the steering angle through ``Ackermann.forward`` (heading="steering",
+    alpha saturated at ±alpha_max) or from the rear wheels' difference over the track l
+    (heading="encoders", alpha unused). counts = [count_RL, count_RR];
+    ``update(counts, alpha=..., dt=None)``.
+    """
+
+    wheels = ("count_RL", "count_RR")
+    aux = ("alpha",)
+
+    def __init__(self, d, l, r, cpr, bits, alpha_max=0.6, heading="steering", method="exact", k=1e-4):
+        from .ackermann import Ackermann
+        self.heading = _checks.choice("heading", heading, ("steering", "encoders"))
+        self.aux = ("alpha",) if heading == "steering" else ()
+        self.drive = Ackermann(d, l, r, alpha_max)
+        self._axle = DiffDrive(r, l)
+        super().__init__(r, cpr, bits, method, k)
+
+    def _body(self, ds, alpha=None):
+        if self.heading == "encoders":
+            return self._axle.twist(ds[..., 0] / self.r, ds[..., 1] / self.r)
+        return self.drive.twist(0.5 * (ds[..., 0] + ds[..., 1]), alpha)
+
+
+class MecanumOdometry(EncoderOdometry):
+    """Mecanum odometry from four wheel encoders through ``omni.Mecanum`` (MODELS.md §8).
+
+    r, l_x, l_y as ``Mecanum``; counts = [count_FL, count_FR, count_RL, count_RR].
+    """
+
+    wheels = ("count_FL", "count_FR", "count_RL", "count_RR")
+
+    def __init__(self, r, l_x, l_y, cpr, bits, method="exact", k=1e-4):
+        from .omni import Mecanum
+        self.drive = Mecanum(r, l_x, l_y)
+        super().__init__(r, cpr, bits, method, k)
+
+    def _body(self, ds):
+        return self.drive.twist(*(ds[..., i] / self.r for i in range(4)))
+
+
+class OmniOdometry(EncoderOdometry):
+    """Omni-wheel odometry from n encoders through ``omni.Omni`` (least squares for n > 3).
+
+    r, R_b, theta_0, n as ``Omni``; counts = [count_0, ..., count_{n-1}], shape (..., n).
+    """
+
+    def __init__(self, r, R_b, cpr, bits, theta_0=0.0, n=3, method="exact", k=1e-4):
+        from .omni import Omni
+        self.drive = Omni(r, R_b, theta_0, n)
+        self.wheels = tuple(f"count_{i}" for i in range(self.drive.n))
+        super().__init__(r, cpr, bits, method, k)
+
+    def _body(self, ds):
+        return self.drive.twist(ds / self.r)
