@@ -105,6 +105,7 @@ class OdometryBridge(can.Listener):
         self.map = bmap
         self.estimator = bmap.estimator() if estimator is None else estimator
         self.bus, self.recorder, self.clock = bus, recorder, clock
+        _check_inputs(bmap, self.estimator)
         self.counters = Counters()
         self.coalesce = coalesce
         self._rules: dict[tuple[int, bool], _Rule] = {}
@@ -128,7 +129,7 @@ class OdometryBridge(can.Listener):
         self._next_pose_t = -math.inf
         self.latencies: list[float] = []
         self.poses: list[tuple] = [] if keep_poses else None
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
         self._csv_file = self._csv = None
         if csv_path is not None:
             self._csv_file = open(csv_path, "w", newline="")
@@ -378,6 +379,17 @@ class OdometryBridge(can.Listener):
         if self._csv_file is not None:
             self._csv_file.close()
             self._csv_file = self._csv = None
+
+
+def _check_inputs(bmap, est):
+    want_w = tuple(getattr(est, "wheels", ()))
+    want_a = set(getattr(est, "aux", ()))
+    got_a = {a.name for a in bmap.aux}
+    if len(bmap.wheels) != len(want_w) or got_a != want_a:
+        raise ValueError(f"{bmap._where()}: {type(est).__name__} takes counts "
+                         f"[{', '.join(want_w)}] and aux ({', '.join(sorted(want_a)) or 'none'}); "
+                         f"the mapping gives {len(bmap.wheels)} [[wheel]] "
+                         f"({', '.join(w.name for w in bmap.wheels)}) and aux ({', '.join(sorted(got_a)) or 'none'})")
 
 
 def raw_phys(message, signal: str, raw) -> float:

@@ -1,0 +1,154 @@
+"""Live session: a python-can bus, a Notifier, the bridge, a recorder and a heartbeat.
+
+``BridgeRunner`` opens the bus with ``can.Bus(**config)`` (so python-can's own
+configuration files and environment apply to whatever is not given), feeds
+every frame to the bridge and to the recorder (``can.Logger``: .blf, .asc,
+.log candump, ...), sends the status heartbeat at its DBC cycle time, and when
+the bus raises or reports bus-off it closes the bus and opens it again after an
+exponential back-off (``backoff`` = (first, max) [s]).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import can
+
+from .bridge import CAN_ERR_BUSOFF, OdometryBridge
+from .mapping import BridgeMap
+
+
+class _Tap:
+    """Notifier callback: records, then feeds the bridge; no ``stop`` so reconnects keep both."""
+
+    def __init__(self, runner):
+        self.runner = runner
+
+    def __call__(self, msg):
+        r = self.runner
+        if r.recorder is not None:
+            with r.bridge._lock:
+                r.recorder.on_message_received(msg)
+        r.bridge.on_message_received(msg)
+        if msg.is_error_frame and msg.arbitration_id & CAN_ERR_BUSOFF:
+            r._broken.set()
+
+    def on_error(self, exc):
+        self.runner.bridge.on_error(exc)
+        self.runner.last_error = exc
+        self.runner._broken.set()
+
+
+class BridgeRunner:
+    """Run ``bmap``'s estimator on the bus described by ``config`` (python-can keyword arguments).
+
+    record: log path for every frame received and sent (None: no log);
+    csv_path: pose CSV; bus_factory: how a bus is made (default ``can.Bus``).
+    """
+
+    def __init__(self, bmap: BridgeMap, config: dict, *, record=None, csv_path=None,
+                 coalesce: bool = True, bus_factory=can.Bus, backoff=(0.1, 5.0),
+                 heartbeat: bool = True, poll: float = 0.05):
+        self.map, self.config = bmap, dict(config)
+        self.bus_factory = bus_factory
+        self.backoff = backoff
+        self.recorder = can.Logger(str(record)) if record is not None else None
+        self.bridge = OdometryBridge(bmap, csv_path=csv_path, recorder=self.recorder, coalesce=coalesce)
+        self.heartbeat = heartbeat and "status" in bmap.output
+        self.poll = poll
+        self.bus = self.notifier = None
+        self.last_error = None
+        self._broken = threading.Event()
+        self._stop = threading.Event()
+        self._thread = None
+
+    def _open(self) -> bool:
+        try:
+            self.bus = self.bus_factory(**self.config)
+        except (can.CanError, OSError) as e:
+            self.last_error = e
+            self.bridge.counters.bus_errors += 1
+            self.bus = None
+            return False
+        self.bridge.bus = self.bus
+        self.notifier = can.Notifier(self.bus, [_Tap(self)], timeout=self.poll)
+        return True
+
+    def _close(self):
+        if self.notifier is not None:
+            self.notifier.stop(timeout=1.0)
+            self.notifier = None
+        if self.bus is not None:
+            self.bridge.bus = None
+            try:
+                self.bus.shutdown()
+            except (can.CanError, OSError):
+                pass
+            self.bus = None
+
+    def start(self) -> "BridgeRunner":
+        """Open the bus and supervise it in a background thread until ``stop``."""
+        if not self._open():
+            self._broken.set()
+        self._thread = threading.Thread(target=self._supervise, name="can-bridge", daemon=True)
+        self._thread.start()
+        return self
+
+    def _supervise(self):
+        period = self.bridge._period("status") or 0.1
+        next_beat = time.monotonic()
+        delay = self.backoff[0]
+        while not self._stop.is_set():
+            if self._broken.is_set():
+                self._close()
+                if self._stop.wait(delay):
+                    break
+                self._broken.clear()
+                if self._open():
+                    self.bridge.counters.reconnects += 1
+                    delay = self.backoff[0]
+                else:
+                    self._broken.set()
+                    delay = min(2 * delay, self.backoff[1])
+                continue
+            now = time.monotonic()
+            if now >= next_beat:
+                next_beat = now + period
+                self.bridge.check_stale()
+                if self.heartbeat:
+                    f = self.bridge.status_frame()
+                    if f is not None:
+                        self.bridge.send(f)
+            self._stop.wait(min(self.poll, max(0.0, next_beat - time.monotonic())))
+
+    def run(self, duration: float | None = None) -> None:
+        """Start, block for ``duration`` seconds (None: until KeyboardInterrupt), stop."""
+        self.start()
+        try:
+            if duration is None:
+                while True:
+                    time.sleep(0.5)
+            else:
+                time.sleep(duration)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            self.stop()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(5.0)
+            self._thread = None
+        self._close()
+        self.bridge.stop()
+        if self.recorder is not None:
+            self.recorder.stop()
+            self.recorder = None
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.stop()
