@@ -86,6 +86,7 @@ class System:
         self.instances: dict[str, Instance] = {}
         self.connections: list[tuple[str, str]] = []
         self.recorded: list[str] | None = None
+        self.transforms: dict[str, tuple[float, float]] = {}
         self._unzip_cache: dict[Path, tuple[Path, Any]] = {}
 
     # -- definition ------------------------------------------------------------------------
@@ -123,11 +124,16 @@ class System:
         self.instances[name] = Instance(component, int(rate), source, params)
         return component
 
-    def connect(self, src: str, dst: str) -> None:
-        """Connect output 'instance.variable' to input 'instance.variable' (checked at build)."""
+    def connect(self, src: str, dst: str, factor: float = 1.0, offset: float = 0.0) -> None:
+        """Connect output 'instance.variable' to input 'instance.variable' (checked at build).
+
+        factor/offset: an SSP LinearTransformation, dst = factor * src + offset.
+        """
         _split(src, "connection source")
         _split(dst, "connection destination")
         self.connections.append((src, dst))
+        if factor != 1.0 or offset != 0.0:
+            self.transforms[dst] = (float(factor), float(offset))
 
     def record(self, *refs: str) -> None:
         """Signals to record ('instance.variable'); by default every output."""
@@ -258,6 +264,22 @@ def _cycle_in(scc: list[str], graph) -> list[str]:
     return sorted(scc)
 
 
+class _Affine:
+    """A component seen through SSP LinearTransformations on its inputs."""
+
+    def __init__(self, comp, factor, offset):
+        self.comp, self.factor, self.offset = comp, factor, offset
+        self._buf = np.empty_like(factor)
+
+    def set_inputs(self, values):
+        np.multiply(values, self.factor, out=self._buf)
+        self._buf += self.offset
+        self.comp.set_inputs(self._buf)
+
+    def __getattr__(self, name):
+        return getattr(self.comp, name)
+
+
 class Simulation:
     """A built system, ready to run (holds the order, index arrays and buffers)."""
 
@@ -340,6 +362,11 @@ class Simulation:
         inputs = {n: [v for v in comps[n].variables if f"{n}.{v}" in fed] for n in self.names}
         gather = {n: np.array([z_index[fed[f"{n}.{v}"]] for v in inputs[n]], dtype=np.intp)
                   for n in self.names}
+        self._affine = {}
+        for n in self.names:
+            tr = [sysm.transforms.get(f"{n}.{v}", (1.0, 0.0)) for v in inputs[n]]
+            if any(t != (1.0, 0.0) for t in tr):
+                self._affine[n] = (np.array([t[0] for t in tr]), np.array([t[1] for t in tr]))
         out_slice = {}
         for n in self.names:
             idx = [z_index[f"{n}.{v}"] for v in reads[n]]
@@ -387,7 +414,8 @@ class Simulation:
     def _plan(self, comps, rates, gather, out_slice):
         self._steps = []
         for g in self.groups:
-            self._steps.append([(comps[n], rates[n], gather[n], out_slice[n], n) for n in g])
+            self._steps.append([(_Affine(comps[n], *self._affine[n]) if n in self._affine else comps[n],
+                                 rates[n], gather[n], out_slice[n], n) for n in g])
 
     def _loop(self, comps, z, rec, rec_idx, result, t0, h, n_steps, realtime, rt_factor):
         jacobi = self.algorithm == "jacobi"

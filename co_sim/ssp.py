@@ -1,0 +1,284 @@
+"""SSP 1.0 import and export (``.ssp``: ``SystemStructure.ssd``, FMUs, ``.ssv`` parameter sets).
+
+Export writes what libcosim and fmpy read: typed connectors with units, one ``.ssv``
+parameter set per instance (``resources/<instance>.ssv``, variable names unprefixed), the
+default experiment with the OSP fixed-step annotation (base step) and, per instance, an
+OSP step-size hint (its rate times the base step). Import reads inline or external
+parameter sets, connections (with LinearTransformation), the default experiment and
+the hints. The archive is extracted with :func:`co_sim.archive.safe_extract`.
+"""
+
+from __future__ import annotations
+
+import shutil
+import zipfile
+from pathlib import Path, PurePosixPath
+
+from lxml import etree
+
+from .archive import UnsafeArchive, parse_xml, safe_extract
+from .system import System, SystemDefinitionError
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+    "cosim": "https://github.com/wmr-fmu/co_sim",
+}
+OSP = "com.opensimulationplatform"
+CO_SIM = "org.wmr-fmu.co_sim"
+
+
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{NS[prefix]}}}{tag}"
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def _param_set(name: str, values: dict, variables) -> etree._Element:
+    ps = etree.Element(_q("ssv", "ParameterSet"), nsmap={"ssv": NS["ssv"], "ssc": NS["ssc"]},
+                       version="1.0", name=name)
+    params = etree.SubElement(ps, _q("ssv", "Parameters"))
+    for n, val in values.items():
+        v = variables[n]
+        p = etree.SubElement(params, _q("ssv", "Parameter"), name=n)
+        if v.type == "Real":
+            attrs = {"value": repr(float(val))}
+            if v.unit:
+                attrs["unit"] = v.unit
+            etree.SubElement(p, _q("ssv", "Real"), **attrs)
+        elif v.type == "Integer":
+            etree.SubElement(p, _q("ssv", "Integer"), value=str(int(val)))
+        elif v.type == "Boolean":
+            b = val if isinstance(val, bool) else str(val).lower() in ("1", "true", "1.0")
+            etree.SubElement(p, _q("ssv", "Boolean"), value=_fmt(bool(b)))
+        else:
+            etree.SubElement(p, _q("ssv", "String"), value=str(val))
+    return ps
+
+
+def export_ssp(system: System, path: str | Path, step: float, stop: float | None = None,
+               start: float = 0.0, algorithm: str = "jacobi") -> Path:
+    """Write system as an SSP archive with its FMUs; returns the path."""
+    system.check()
+    path = Path(path)
+    root = etree.Element(_q("ssd", "SystemStructureDescription"),
+                         nsmap={k: NS[k] for k in ("ssd", "ssc", "ssv", "osp")},
+                         version="1.0", name=system.name, generationTool="co_sim (wmr-fmu)")
+    sysel = etree.SubElement(root, _q("ssd", "System"), name=system.name)
+    elements = etree.SubElement(sysel, _q("ssd", "Elements"))
+    used_units = []
+    files: dict[str, Path] = {}
+    ssv_files: dict[str, bytes] = {}
+    connected = {ref for c in system.connections for ref in c}
+    for name, inst in system.instances.items():
+        if inst.source is None:
+            raise SystemDefinitionError(f"instance {name!r} is a Python component; only FMU "
+                                        f"instances can be exported to SSP")
+        src = Path(inst.source)
+        arc = f"resources/{src.name}"
+        if arc in files and files[arc].resolve() != src.resolve():
+            arc = f"resources/{name}_{src.name}"
+        files[arc] = src
+        comp = etree.SubElement(elements, _q("ssd", "Component"), name=name, source=arc,
+                                type="application/x-fmu-sharedlibrary")
+        conns = etree.SubElement(comp, _q("ssd", "Connectors"))
+        variables = inst.component.variables
+        for vn, v in variables.items():
+            if v.causality not in ("input", "output") or v.type not in ("Real", "Integer", "Boolean"):
+                continue
+            if f"{name}.{vn}" not in connected and v.causality == "input":
+                continue  # fmpy.ssp requires every input connector to be connected
+            c = etree.SubElement(conns, _q("ssd", "Connector"), name=vn, kind=v.causality)
+            t = etree.SubElement(c, _q("ssc", v.type))
+            if v.type == "Real" and v.unit:
+                t.set("unit", v.unit)
+                if v.unit not in used_units:
+                    used_units.append(v.unit)
+        if inst.parameters:
+            ssv = f"resources/{name}.ssv"
+            ssv_files[ssv] = etree.tostring(_param_set(f"{name}_parameters", inst.parameters, variables),
+                                            xml_declaration=True, encoding="UTF-8", pretty_print=True)
+            pbs = etree.SubElement(comp, _q("ssd", "ParameterBindings"))
+            etree.SubElement(pbs, _q("ssd", "ParameterBinding"), source=ssv,
+                             type="application/x-ssp-parameter-set")
+        if inst.rate != 1:
+            ann = etree.SubElement(etree.SubElement(comp, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
+                                   type=OSP)
+            etree.SubElement(ann, _q("osp", "StepSizeHint"), value=repr(inst.rate * float(step)))
+    if system.connections:
+        cs = etree.SubElement(sysel, _q("ssd", "Connections"))
+        for src, dst in system.connections:
+            a, av = src.split(".", 1)
+            b, bv = dst.split(".", 1)
+            etree.SubElement(cs, _q("ssd", "Connection"), startElement=a, startConnector=av,
+                             endElement=b, endConnector=bv)
+    if used_units:
+        units = etree.SubElement(root, _q("ssd", "Units"))
+        for u in used_units:
+            ue = etree.SubElement(units, _q("ssc", "Unit"), name=u)
+            etree.SubElement(ue, _q("ssc", "BaseUnit"), **_base_unit(u))
+    de = etree.SubElement(root, _q("ssd", "DefaultExperiment"), startTime=repr(float(start)))
+    if stop is not None:
+        de.set("stopTime", repr(float(stop)))
+    anns = etree.SubElement(de, _q("ssd", "Annotations"))
+    a = etree.SubElement(anns, _q("ssc", "Annotation"), type=OSP)
+    etree.SubElement(etree.SubElement(a, _q("osp", "Algorithm")), _q("osp", "FixedStepAlgorithm"),
+                     baseStepSize=repr(float(step)))
+    a2 = etree.SubElement(anns, _q("ssc", "Annotation"), type=CO_SIM)
+    etree.SubElement(a2, f"{{{NS['cosim']}}}Master", nsmap={"cosim": NS["cosim"]}, algorithm=algorithm)
+    ssd = etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".part")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("SystemStructure.ssd", ssd)
+        for arc, data in ssv_files.items():
+            zf.writestr(arc, data)
+        for arc, src in files.items():
+            zf.write(src, arc, compress_type=zipfile.ZIP_STORED)
+    tmp.replace(path)
+    return path
+
+
+_SI = {"m": {"m": 1}, "s": {"s": 1}, "rad": {"rad": 1}, "m/s": {"m": 1, "s": -1},
+       "rad/s": {"rad": 1, "s": -1}, "m/s2": {"m": 1, "s": -2}, "rad/s2": {"rad": 1, "s": -2},
+       "N": {"kg": 1, "m": 1, "s": -2}, "N.m": {"kg": 1, "m": 2, "s": -2}, "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+       "A": {"A": 1}, "kg": {"kg": 1}, "kg.m2": {"kg": 1, "m": 2}, "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2},
+       "H": {"kg": 1, "m": 2, "s": -2, "A": -2}, "V.s/rad": {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1},
+       "N.m/A": {"kg": 1, "m": 2, "s": -2, "A": -1}, "1": {}, "1/s": {"s": -1}, "Hz": {"s": -1}}
+
+
+def _base_unit(u: str) -> dict:
+    return {k: str(v) for k, v in _SI.get(u, {}).items()}
+
+
+class SspSystem:
+    """A system read from an SSP archive, with the experiment it asks for."""
+
+    def __init__(self, system: System, start: float, stop: float | None, step: float | None,
+                 algorithm: str | None, folder: Path):
+        self.system, self.start, self.stop, self.step = system, start, stop, step
+        self.algorithm, self.folder = algorithm, folder
+
+    def close(self):
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+
+def _inside(folder: Path, rel: str, what: str) -> Path:
+    if not rel or "://" in rel or rel.startswith(("/", "\\")) or ":" in rel or ".." in PurePosixPath(rel).parts:
+        raise UnsafeArchive(f"{what}: source {rel!r} must be a relative path inside the archive")
+    p = (folder / rel).resolve()
+    if folder not in p.parents:
+        raise UnsafeArchive(f"{what}: source {rel!r} escapes the archive")
+    return p
+
+
+def _read_params(ps, what: str) -> dict:
+    if ps is None or ps.tag != _q("ssv", "ParameterSet"):
+        raise SystemDefinitionError(f"{what}: expected an ssv:ParameterSet")
+    out = {}
+    for p in ps.findall("ssv:Parameters/ssv:Parameter", NS):
+        name = p.get("name")
+        for t in ("Real", "Integer", "Boolean", "String"):
+            e = p.find(f"ssv:{t}", NS)
+            if e is not None:
+                val = e.get("value")
+                out[name] = (float(val) if t == "Real" else int(val) if t == "Integer"
+                             else val.lower() == "true" if t == "Boolean" else val)
+                break
+    return out
+
+
+def import_ssp(path: str | Path, max_total: int | None = None) -> SspSystem:
+    """Read an SSP archive into a System (FMUs extracted to a temporary folder)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"SSP file {path} does not exist")
+    folder = safe_extract(path, **({"max_total": max_total} if max_total else {}))
+    try:
+        return _import(path, folder)
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+
+
+def _import(path: Path, folder: Path) -> SspSystem:
+    ssd_file = folder / "SystemStructure.ssd"
+    if not ssd_file.is_file():
+        raise SystemDefinitionError(f"{path}: no SystemStructure.ssd in the archive")
+    root = parse_xml(ssd_file.read_bytes(), f"{path}:SystemStructure.ssd")
+    if root.tag != _q("ssd", "SystemStructureDescription"):
+        raise SystemDefinitionError(f"{path}: SystemStructure.ssd is not an SSP 1.0 "
+                                    f"SystemStructureDescription (root {root.tag})")
+    sysel = root.find("ssd:System", NS)
+    if sysel is None:
+        raise SystemDefinitionError(f"{path}: SystemStructure.ssd has no ssd:System")
+    if sysel.find("ssd:Elements/ssd:System", NS) is not None:
+        raise SystemDefinitionError(f"{path}: nested systems are not supported")
+    system = System(sysel.get("name") or root.get("name") or path.stem)
+    step = start = stop = algorithm = None
+    de = root.find("ssd:DefaultExperiment", NS)
+    start = float(de.get("startTime", 0.0)) if de is not None else 0.0
+    if de is not None and de.get("stopTime") is not None:
+        stop = float(de.get("stopTime"))
+    if de is not None:
+        for fs in de.iterfind(".//osp:FixedStepAlgorithm", NS):
+            step = float(fs.get("baseStepSize"))
+        for m in de.iterfind(".//cosim:Master", NS):
+            algorithm = m.get("algorithm")
+    hints = {}
+    for comp in sysel.findall("ssd:Elements/ssd:Component", NS):
+        name = comp.get("name")
+        what = f"{path}: component {name!r}"
+        fmu = _inside(folder, comp.get("source") or "", what)
+        if not fmu.is_file():
+            raise SystemDefinitionError(f"{what}: FMU {comp.get('source')!r} is missing from the archive")
+        params = {}
+        for pb in comp.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+            prefix = pb.get("prefix") or ""
+            if pb.get("source"):
+                ssv = _inside(folder, pb.get("source"), what)
+                if not ssv.is_file():
+                    raise SystemDefinitionError(f"{what}: parameter set {pb.get('source')!r} is missing")
+                vals = _read_params(parse_xml(ssv.read_bytes(), str(ssv.relative_to(folder))), what)
+            else:
+                vals = _read_params(pb.find("ssd:ParameterValues/ssv:ParameterSet", NS), what)
+            for k, v in vals.items():
+                if prefix and k.startswith(prefix):
+                    k = k[len(prefix):]
+                elif k.startswith(name + "."):
+                    k = k[len(name) + 1:]
+                params[k] = v
+        hint = comp.find(".//osp:StepSizeHint", NS)
+        if hint is not None:
+            hints[name] = float(hint.get("value"))
+        system.add_fmu(name, fmu, parameters=params)
+    for c in sysel.findall("ssd:Connections/ssd:Connection", NS):
+        src = f"{c.get('startElement')}.{c.get('startConnector')}"
+        dst = f"{c.get('endElement')}.{c.get('endConnector')}"
+        if c.get("startElement") is None or c.get("endElement") is None:
+            raise SystemDefinitionError(f"{path}: connection {src} -> {dst} uses a system-level "
+                                        f"connector, which is not supported")
+        lt = c.find("ssc:LinearTransformation", NS)
+        if lt is None:
+            lt = c.find("ssd:LinearTransformation", NS)
+        if lt is not None:
+            system.connect(src, dst, factor=float(lt.get("factor", 1.0)), offset=float(lt.get("offset", 0.0)))
+        else:
+            system.connect(src, dst)
+    if step is not None:
+        for name, h in hints.items():
+            r = h / step
+            if abs(r - round(r)) > 1e-9 * r or round(r) < 1:
+                raise SystemDefinitionError(f"{path}: step-size hint {h} of {name!r} is not a whole "
+                                            f"multiple of the base step {step}")
+            system.instances[name].rate = int(round(r))
+    system.check()
+    return SspSystem(system, start, stop, step, algorithm, folder)
