@@ -1,0 +1,406 @@
+"""Native C FMUs (FMI 2.0 and 3.0) from the catalog definitions and ``fmus/native/``.
+
+The modelDescription is written by the same code as the Python FMUs'
+(``wmr_fmu.fmi.xml.model_description``) from the same ``fmus/<Name>/definition.py``,
+with the value references pythonfmu/pythonfmu3 assign (registration order; FMI 3
+has ``time`` first), so names, value references, units and start values cannot
+diverge. The native layer adds only what the Python FMUs do not have: the Model
+Exchange interface for ODE models (derivative variables after the last value
+reference), the source-code description and ``needsExecutionTool="false"``.
+
+The C code reads its variables by name through ``model_vars.h``, generated here
+from the same list, so a renamed or missing variable is a compile error.
+
+    build_native(names=None, fmi=(2, 3), out=None) -> [Path of each .fmu]
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from lxml import etree
+
+from wmr_fmu.fmi.definition import UNITS
+from wmr_fmu.fmi.xml import _BASE_UNITS
+
+ROOT = Path(__file__).resolve().parents[2]
+FMUS = ROOT / "fmus"
+NATIVE_DIR = FMUS / "native"
+COMMON = NATIVE_DIR / "common"
+INCLUDE = NATIVE_DIR / "include"
+DIST = FMUS / "dist" / "native"
+
+FMI_HEADERS = {
+    2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+    3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"),
+}
+BINARY_DIR = {2: "linux64", 3: "x86_64-linux"}
+CFLAGS = ("-O2", "-std=c99", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra")
+
+DER_UNIT = {"m": "m/s", "rad": "rad/s", "m/s": "m/s2", "rad/s": "rad/s2"}
+
+LOG_CATEGORIES = ("logStatusError", "logStatusWarning", "logEvents")
+
+
+@dataclass(frozen=True)
+class NativeModel:
+    """What the native build needs beyond the catalog definition.
+
+    ``states``: the catalog variables that are the continuous states of the
+    Model Exchange interface (empty: Co-Simulation only); their derivatives
+    are added as ``der(<state>)`` locals.
+    ``cases``: parameter sets (overrides of the defaults) for the test vectors,
+    in addition to the defaults and one case per integrator.
+    """
+
+    states: tuple[str, ...] = ()
+    cases: tuple[dict, ...] = ()
+
+
+POSE = ("x", "y", "phi")
+
+NATIVE = {
+    "DiffDrive": NativeModel(states=POSE, cases=(dict(r=0.11, L=0.47, x0=1.5, y0=-2.0, phi0=2.9),)),
+}
+
+
+def native_names():
+    """Catalog names with a native implementation, in build order."""
+    return [n for n in NATIVE if (NATIVE_DIR / n / "model.c").is_file()]
+
+
+def load(name):
+    """The catalog definition of ``name`` (``fmus/<name>/definition.py``)."""
+    from wmr_fmu.fmi.loader import load_definition
+
+    path = FMUS / name / "definition.py"
+    if not path.is_file():
+        raise FileNotFoundError(f"FMU {name!r}: no catalog definition {path}")
+    return load_definition(path, name)
+
+
+def value_references(defn, fmi: int) -> dict:
+    """{name: vr} as pythonfmu (FMI 2: 0, 1, ...) / pythonfmu3 (FMI 3: time=0, then 1, ...) assign them."""
+    if fmi == 2:
+        return {v.name: k for k, v in enumerate(defn.variables)}
+    return {"time": 0, **{v.name: k + 1 for k, v in enumerate(defn.variables)}}
+
+
+def _c_name(name: str) -> str:
+    m = re.fullmatch(r"der\((\w+)\)", name)
+    c = f"der_{m.group(1)}" if m else name
+    if not re.fullmatch(r"[A-Za-z_]\w*", c):
+        raise ValueError(f"variable name {name!r} is not usable from C")
+    return c
+
+
+def _kind(v) -> str:
+    if v.causality == "parameter":
+        return "t" if v.variability == "tunable" else "p"
+    return {"input": "i", "output": "o", "local": "l"}[v.causality]
+
+
+def _cnum(x) -> str:
+    return repr(float(x)) if not isinstance(x, (int, bool)) else str(int(x))
+
+
+def source_files(name, fmi: int):
+    """(file name, source path) of everything in the FMU's sources/ folder."""
+    files = [(f"fmi{fmi}_layer.c", COMMON / f"fmi{fmi}_layer.c")]
+    files += [(p.name, p) for p in sorted(COMMON.iterdir())
+              if p.suffix in (".c", ".h") and not p.name.startswith("fmi")]
+    files += [(h, INCLUDE / h) for h in FMI_HEADERS[fmi]]
+    files += [("LICENSE_FMI_HEADERS.txt", INCLUDE / "LICENSE.txt")]
+    model_dir = NATIVE_DIR / name
+    files += [(p.name, p) for p in sorted(model_dir.iterdir()) if p.suffix in (".c", ".h")]
+    return files
+
+
+def c_sources(name, fmi):
+    return [f for f, _ in source_files(name, fmi) if f.endswith(".c")]
+
+
+def _token(name, fmi, defn, files) -> str:
+    h = hashlib.sha256(f"{name} fmi{fmi}".encode())
+    for v in defn.variables:
+        h.update(repr((v.name, v.causality, v.variability, v.type, v.unit, v.start, v.items)).encode())
+    for _, p in files:
+        h.update(p.read_bytes())
+    d = h.hexdigest()
+    return "{%s-%s-%s-%s-%s}" % (d[:8], d[8:12], d[12:16], d[16:20], d[20:32])
+
+
+def model_vars_h(name, defn, fmi, token, states) -> str:
+    """The generated header: variable tables in value-reference order of each type."""
+    vr = value_references(defn, fmi)
+    reals, ints, bools = [], [], []
+    if fmi == 3:
+        reals.append(("time", vr["time"], 0.0, "l", False))
+    for v in defn.variables:
+        start = v.to_raw(v.start) if v.start is not None else 0
+        row = (v.name, vr[v.name], start, _kind(v), v.type == "Enumeration")
+        {"Real": reals, "Integer": ints, "Enumeration": ints, "Boolean": bools}[v.type].append(row)
+    next_vr = max(vr.values()) + 1
+    ders = []
+    for k, s in enumerate(states):
+        ders.append((f"der({s})", next_vr + k, 0.0, "l", False))
+    reals += ders
+    out = [f"/* Generated by wmr_fmu.native.build from fmus/{name}/definition.py (FMI {fmi}); do not edit. */",
+           "#ifndef MODEL_VARS_H", "#define MODEL_VARS_H", "",
+           f'#define MODEL_NAME "{name}"', f'#define INSTANTIATION_TOKEN "{token}"',
+           f"#define N_REAL {len(reals)}", f"#define N_INT {len(ints)}", f"#define N_BOOL {len(bools)}",
+           f"#define N_X {len(states)}", ""]
+    for prefix, rows in (("RI", reals), ("II", ints), ("BI", bools)):
+        out += [f"#define {prefix}_{_c_name(r[0])} {k}" for k, r in enumerate(rows)]
+    out += ["", "#ifdef WMR_LAYER"]
+
+    def table(ctype, tname, rows, fmt):
+        body = ", ".join(fmt(r) for r in rows) if rows else "0"
+        return f"static const {ctype} {tname}[{max(len(rows), 1)}] = {{{body}}};"
+
+    for suffix, rows, ctype in (("REAL", reals, "double"), ("INT", ints, "int32_t"), ("BOOL", bools, "int32_t")):
+        out.append(table("unsigned int", f"VR_{suffix}", rows, lambda r: str(r[1])))
+        out.append(table(ctype, f"START_{suffix}", rows, lambda r: _cnum(r[2])))
+        out.append(table("char", f"KIND_{suffix}", rows, lambda r: f"'{r[3]}'"))
+        out.append(table("char *const", f"NAME_{suffix}", rows, lambda r: f'"{r[0]}"'))
+    out.append(table("int", "ENUM_INT", ints, lambda r: str(int(r[4]))))
+    if states:
+        ri = {r[0]: k for k, r in enumerate(reals)}
+        out.append(f"static const int X_RI[{len(states)}] = {{{', '.join(str(ri[s]) for s in states)}}};")
+        out.append(f"static const int DX_RI[{len(states)}] = {{{', '.join(str(ri[f'der({s})']) for s in states)}}};")
+    out += ["#endif", "", "#endif", ""]
+    return "\n".join(out)
+
+
+def _skeleton(name, defn, fmi, token) -> bytes:
+    """The part of a modelDescription pythonfmu would generate: root attributes, identifiers, value references."""
+    vr = value_references(defn, fmi)
+    root = etree.Element("fmiModelDescription", {
+        "fmiVersion": f"{fmi}.0", "modelName": name, ("guid" if fmi == 2 else "instantiationToken"): token,
+        "generationTool": "native C layer (fmus/native)"})
+    if fmi == 2:
+        root.set("variableNamingConvention", "flat")
+        root.set("numberOfEventIndicators", "0")
+    etree.SubElement(root, "CoSimulation", modelIdentifier=name)
+    lc = etree.SubElement(root, "LogCategories")
+    for c in LOG_CATEGORIES:
+        etree.SubElement(lc, "Category", name=c)
+    mv = etree.SubElement(root, "ModelVariables")
+    for n, r in vr.items():
+        etree.SubElement(mv, "ScalarVariable" if fmi == 2 else "Float64", name=n, valueReference=str(r))
+    return etree.tostring(root)
+
+
+def model_description(name, defn, fmi, token, states, sources) -> bytes:
+    """The native modelDescription.xml: the catalog's, plus Model Exchange and sources."""
+    from wmr_fmu.fmi.xml import model_description as catalog_md
+
+    root = etree.fromstring(catalog_md(defn, _skeleton(name, defn, fmi, token), fmi))
+    cs = root.find("CoSimulation")
+    cs.set("needsExecutionTool", "false")
+    if fmi == 2:
+        cs.set("canRunAsynchronuously", "false")
+        sf = etree.SubElement(cs, "SourceFiles")
+        for f in sources:
+            etree.SubElement(sf, "File", name=f)
+    if states:
+        vr = value_references(defn, fmi)
+        next_vr = max(vr.values()) + 1
+        me = etree.Element("ModelExchange", modelIdentifier=name)
+        if fmi == 2:
+            me.attrib.update({"completedIntegratorStepNotNeeded": "true", "canNotUseMemoryManagementFunctions": "true",
+                              "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true"})
+            sf = etree.SubElement(me, "SourceFiles")
+            for f in sources:
+                etree.SubElement(sf, "File", name=f)
+        else:
+            me.attrib.update({"needsCompletedIntegratorStep": "false",
+                              "canGetAndSetFMUState": "true", "canSerializeFMUState": "true"})
+        cs.addprevious(me)
+        mv = root.find("ModelVariables")
+        by = defn.by_name
+        if fmi == 2:
+            index = {sv.get("name"): k + 1 for k, sv in enumerate(mv)}
+        ms = root.find("ModelStructure")
+        der_entries = []
+        for k, s in enumerate(states):
+            unit = by[s].unit
+            dunit = DER_UNIT[unit]
+            attrs = {"name": f"der({s})", "valueReference": str(next_vr + k),
+                     "description": f"time derivative of {s} (Model Exchange)",
+                     "causality": "local", "variability": "continuous", "initial": "calculated"}
+            if fmi == 2:
+                sv = etree.SubElement(mv, "ScalarVariable", attrs)
+                etree.SubElement(sv, "Real", unit=dunit, derivative=str(index[s]))
+                der_entries.append(str(len(mv)))
+            else:
+                etree.SubElement(mv, "Float64", {**attrs, "unit": dunit, "derivative": str(vr[s])})
+                der_entries.append(str(next_vr + k))
+        unit_names = {u.get("name") for u in root.find("UnitDefinitions")}
+        for s in states:
+            du = DER_UNIT[by[s].unit]
+            if du not in unit_names:
+                u = etree.SubElement(root.find("UnitDefinitions"), "Unit", name=du)
+                b = etree.SubElement(u, "BaseUnit")
+                for bu in _BASE_UNITS:
+                    if UNITS[du].get(bu):
+                        b.set(bu, str(int(UNITS[du][bu])))
+                unit_names.add(du)
+        # every state and input may influence a derivative
+        if fmi == 2:
+            deps = sorted({index[s] for s in states} | {index[v.name] for v in defn.inputs})
+            dep_str = " ".join(map(str, deps))
+            der = etree.Element("Derivatives")
+            for e in der_entries:
+                etree.SubElement(der, "Unknown", index=e, dependencies=dep_str,
+                                 dependenciesKind=" ".join("dependent" for _ in deps))
+            outs = ms.find("Outputs")
+            if outs is not None:
+                outs.addnext(der)
+            else:
+                ms.insert(0, der)
+            iu = ms.find("InitialUnknowns")
+            if iu is None:
+                iu = etree.SubElement(ms, "InitialUnknowns")
+            params = [index[p.name] for p in defn.parameters]
+            for e in der_entries:
+                d = sorted(set(params) | {index[v.name] for v in defn.inputs})
+                etree.SubElement(iu, "Unknown", index=e, dependencies=" ".join(map(str, d)),
+                                 dependenciesKind=" ".join("dependent" for _ in d))
+            items = sorted(iu, key=lambda el: int(el.get("index")))
+            for el in items:
+                iu.remove(el)
+                iu.append(el)
+        else:
+            deps = sorted({vr[s] for s in states} | {vr[v.name] for v in defn.inputs})
+            outs = ms.findall("Output")
+            anchor = outs[-1] if outs else None
+            for e in der_entries:
+                el = etree.Element("ContinuousStateDerivative", valueReference=e,
+                                   dependencies=" ".join(map(str, deps)),
+                                   dependenciesKind=" ".join("dependent" for _ in deps))
+                if anchor is None:
+                    ms.insert(0, el)
+                else:
+                    anchor.addnext(el)
+                anchor = el
+            params = [vr[p.name] for p in defn.parameters]
+            for e in der_entries:
+                d = sorted(set(params) | {vr[v.name] for v in defn.inputs})
+                etree.SubElement(ms, "InitialUnknown", valueReference=e, dependencies=" ".join(map(str, d)),
+                                 dependenciesKind=" ".join("dependent" for _ in d))
+    etree.indent(root, space="  ")
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def build_description(name, sources) -> bytes:
+    """sources/buildDescription.xml (FMI 3)."""
+    root = etree.Element("fmiBuildDescription", fmiVersion="3.0")
+    bc = etree.SubElement(root, "BuildConfiguration", modelIdentifier=name)
+    sfs = etree.SubElement(bc, "SourceFileSet", language="C99")
+    for f in sources:
+        etree.SubElement(sfs, "SourceFile", name=f)
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def stage(name, fmi: int, root: Path, defn=None) -> Path:
+    """Write the unzipped FMU (without binary) into ``root``; returns root."""
+    defn = defn or load(name)
+    spec = NATIVE[name]
+    files = source_files(name, fmi)
+    token = _token(name, fmi, defn, files)
+    src = root / "sources"
+    src.mkdir(parents=True, exist_ok=True)
+    for fname, path in files:
+        shutil.copyfile(path, src / fname)
+    (src / "model_vars.h").write_text(model_vars_h(name, defn, fmi, token, spec.states))
+    csrc = c_sources(name, fmi)
+    if fmi == 3:
+        (src / "buildDescription.xml").write_bytes(build_description(name, csrc))
+    (root / "modelDescription.xml").write_bytes(model_description(name, defn, fmi, token, spec.states, csrc))
+    return root
+
+
+def compile_binary(root: Path, name: str, fmi: int, cc: str | None = None, extra_flags=(), out: Path | None = None):
+    """Compile sources/ into binaries/<platform>/<name>.so with the system C compiler."""
+    cc = cc or os.environ.get("CC", "cc")
+    out = out or root / "binaries" / BINARY_DIR[fmi] / f"{name}.so"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    src = root / "sources"
+    cmd = [cc, *CFLAGS, *extra_flags, "-shared", f"-I{src}", "-o", str(out),
+           *[str(src / f) for f in c_sources(name, fmi)], "-lm"]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0 or r.stderr.strip():
+        msg = f"compiling native FMU {name} (FMI {fmi}) failed" if r.returncode else \
+            f"compiling native FMU {name} (FMI {fmi}) gave warnings"
+        raise RuntimeError(f"{msg}:\n{' '.join(cmd)}\n{r.stderr}")
+    return out
+
+
+def _zip(root: Path, fmu: Path):
+    fmu.parent.mkdir(parents=True, exist_ok=True)
+    tmp = fmu.with_suffix(".fmu.tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+        for p in sorted(root.rglob("*")):
+            if p.is_file():
+                zf.write(p, p.relative_to(root).as_posix())
+    os.replace(tmp, fmu)
+
+
+def build_one(name, fmi: int, out: Path | None = None, cc=None) -> Path:
+    out = Path(out) if out else DIST / f"fmi{fmi}"
+    with tempfile.TemporaryDirectory(prefix=f"wmr_native_{name}_") as d:
+        root = stage(name, fmi, Path(d))
+        compile_binary(root, name, fmi, cc=cc)
+        fmu = out / f"{name}.fmu"
+        _zip(root, fmu)
+    return fmu
+
+
+def build_native(names=None, fmi=(2, 3), out=None, cc=None):
+    """Build the native FMUs ``names`` (default: all) for the FMI versions ``fmi``.
+
+    ``out`` is the folder that receives ``fmi2/`` and ``fmi3/`` (default
+    ``fmus/dist/native``). Returns the paths of the .fmu files.
+    """
+    avail = native_names()
+    names = list(names) if names else avail
+    unknown = [n for n in names if n not in avail]
+    if unknown:
+        raise ValueError(f"no native implementation for {', '.join(unknown)}; native FMUs: {', '.join(avail)}")
+    versions = (fmi,) if isinstance(fmi, int) else tuple(fmi)
+    for v in versions:
+        if v not in (2, 3):
+            raise ValueError(f"fmi must be 2 or 3, got {v!r}")
+    base = Path(out) if out else DIST
+    return [build_one(n, v, base / f"fmi{v}", cc=cc) for n in names for v in versions]
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="wmr-fmu build --backend native", description=__doc__.split("\n\n")[0])
+    p.add_argument("names", nargs="*", help="FMUs to build (default: every native one)")
+    p.add_argument("--fmi", choices=("2", "3"), help="FMI version (default: both)")
+    p.add_argument("--out", help="output folder for fmi2/ and fmi3/ (default fmus/dist/native)")
+    a = p.parse_args(argv)
+    try:
+        paths = build_native(a.names, (int(a.fmi),) if a.fmi else (2, 3), a.out)
+    except (ValueError, RuntimeError, FileNotFoundError) as e:
+        print(f"wmr-fmu build --backend native: {e}", file=sys.stderr)
+        return 1
+    for path in paths:
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
