@@ -125,7 +125,11 @@ class Component(ABC):
 
     # helpers for Python components
     def input(self, name: str) -> float:
-        return float(self._u[self._in_index[name]])
+        """A bound input's value; an unconnected one keeps its parameter value or start."""
+        i = self._in_index.get(name)
+        if i is not None:
+            return float(self._u[i])
+        return float(getattr(self, "parameters", {}).get(name, _start(self.variables[name])))
 
     def set_output(self, name: str, value: float) -> None:
         i = self._out_index.get(name)

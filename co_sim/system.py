@@ -425,6 +425,8 @@ class Simulation:
         u_bufs = {m[4]: np.empty(len(m[2])) for m in flat}
         for k in range(n_steps):
             t = t0 + k * h
+            # an instance of rate r steps [t, t + r h] at k % r == 0; its outputs become
+            # visible at the end of that macro step, (k + 1) % r == 0
             if jacobi:
                 due = [m for m in flat if k % m[1] == 0]
                 for c, r, gi, sl, n in due:
@@ -432,18 +434,19 @@ class Simulation:
                         c.set_inputs(np.take(z, gi, out=u_bufs[n]))
                 for c, r, gi, sl, n in due:
                     c.do_step(t, r * h)
-                for c, r, gi, sl, n in due:
-                    z[sl] = c.get_outputs()
+                for c, r, gi, sl, n in flat:
+                    if (k + 1) % r == 0:
+                        z[sl] = c.get_outputs()
             else:
                 for g in self._steps:
                     if len(g) == 1:
                         c, r, gi, sl, n = g[0]
-                        if k % r:
-                            continue
-                        if len(gi):
-                            c.set_inputs(np.take(z, gi, out=u_bufs[n]))
-                        c.do_step(t, r * h)
-                        z[sl] = c.get_outputs()
+                        if k % r == 0:
+                            if len(gi):
+                                c.set_inputs(np.take(z, gi, out=u_bufs[n]))
+                            c.do_step(t, r * h)
+                        if (k + 1) % r == 0:
+                            z[sl] = c.get_outputs()
                     else:
                         self._iterate(g, z, k, t, h, u_bufs)
             rec[k + 1] = z[rec_idx]
@@ -463,7 +466,10 @@ class Simulation:
             result.realtime = {"steps": n_steps, "deadline_misses": misses, "max_lateness_s": late_max}
 
     def _iterate(self, group, z, k, t, h, u_bufs):
-        members = [m for m in group if k % m[1] == 0]
+        if any(m[1] != group[0][1] for m in group):
+            raise SystemDefinitionError(f"algebraic loop {', '.join(m[4] for m in group)}: "
+                                        f"all its instances must step at the same rate")
+        members = group if k % group[0][1] == 0 else []
         if not members:
             return
         states = [m[0].get_state() for m in members]

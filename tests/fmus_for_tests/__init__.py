@@ -1,0 +1,25 @@
+"""Tiny pythonfmu FMUs with known behaviour for the co-simulation tests, built at test time.
+
+- Gain: y = k*u + b (direct feedthrough), with and without get/set state.
+- Integrator: x' = u, y = x (no feedthrough), units m/s -> m.
+- Failing: counts its steps (Integer n, Real y in rad/s) and fails at t >= t_fail.
+"""
+
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+NAMES = ("Gain", "Integrator", "Failing")
+
+
+def build_all(dest) -> dict:
+    """Build every test FMU into dest; returns {name: path}, plus 'GainNoState'."""
+    from pythonfmu.builder import FmuBuilder
+    dest = Path(dest)
+    out = {}
+    for name in NAMES:
+        out[name] = Path(FmuBuilder.build_FMU(HERE / f"{name}.py", dest=dest / "state",
+                                              project_files=[HERE / "_structure.py"],
+                                              canGetAndSetFMUstate=True))
+    out["GainNoState"] = Path(FmuBuilder.build_FMU(HERE / "Gain.py", dest=dest / "nostate",
+                                                   project_files=[HERE / "_structure.py"]))
+    return out
