@@ -201,6 +201,7 @@ def test_inverse_of_forward_is_identity_for_every_drive():
         # 4 wheels, 3 DOF: only wheel speeds a rigid body can have round-trip
         (Mecanum(0.05, 0.2, 0.15), Mecanum(0.05, 0.2, 0.15).inverse(_u(), _u(), _u())),
         (Tracked(0.1, 0.5, chi=1.4), (_u(), _u())),
+        (TricycleTrailer(d, 1.1, 0.2), (_u(), RNG.uniform(-1.5, 1.5, 200))),
         (Tracked(0.1, 0.5, x_v=-0.1, y_l=0.31, y_r=-0.27), (_u(), _u())),
     ]
     for model, u in cases:
