@@ -1,0 +1,41 @@
+"""AddressSanitizer + UndefinedBehaviorSanitizer build of a native FMU with its test driver.
+
+``build_driver(name, fmi, workdir)`` stages the FMU sources and links them
+statically with ``fmus/native/test/sanitize_driver.c`` under
+``-fsanitize=address,undefined -fno-sanitize-recover=all``; ``run_driver``
+runs it on the model's vectors.csv plus a fuzzed sequence and returns the
+CompletedProcess (exit 0 and an empty sanitizer report mean clean).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+from .build import NATIVE_DIR, c_sources, stage
+
+DRIVER = NATIVE_DIR / "test" / "sanitize_driver.c"
+
+SAN_FLAGS = ("-g", "-O1", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
+             "-fno-sanitize-recover=all", "-fsanitize=float-cast-overflow")
+
+
+def build_driver(name, fmi: int, workdir: Path, cc: str | None = None) -> Path:
+    root = stage(name, fmi, Path(workdir) / f"{name}_fmi{fmi}")
+    src = root / "sources"
+    exe = root / f"driver_{name}_fmi{fmi}"
+    cc = cc or os.environ.get("CC", "cc")
+    cmd = [cc, "-std=c99", "-Wall", "-Wextra", *SAN_FLAGS, f"-DWMR_FMI={fmi}", f"-I{src}", "-o", str(exe),
+           str(DRIVER), *[str(src / f) for f in c_sources(name, fmi)], "-lm"]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0 or r.stderr.strip():
+        raise RuntimeError(f"sanitizer build of {name} (FMI {fmi}) failed:\n{' '.join(cmd)}\n{r.stderr}")
+    return exe
+
+
+def run_driver(exe: Path, name: str, n_fuzz: int = 20000, timeout: float = 120.0):
+    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0:halt_on_error=1",
+               UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
+    return subprocess.run([str(exe), str(NATIVE_DIR / name / "vectors.csv"), str(n_fuzz)],
+                          capture_output=True, text=True, timeout=timeout, env=env)
