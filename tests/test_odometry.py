@@ -101,6 +101,18 @@ def test_constant_curvature_counts_reproduce_the_exact_arc_for_any_sampling():
         np.testing.assert_allclose(odo.distance, [s_L, s_R], rtol=1e-15)
 
 
+def test_reset_to_a_pose_replays_the_arc_from_there():
+    r, L, cpr = 0.04, 0.3, 2048
+    odo = DiffDriveOdometry(r, L, cpr, 16)
+    P0 = np.diag([1e-4, 2e-4, 1e-3])
+    odo.reset([100, 200], pose=[1.0, 2.0, 0.5], P=P0)
+    odo.update([100 + 3000, 200 + 5000])
+    s_L, s_R = r * 2 * math.pi * 3000 / cpr, r * 2 * math.pi * 5000 / cpr
+    want = arc_pose((s_L + s_R) / 2, (s_R - s_L) / L, phi0=0.5) + [1.0, 2.0, 0.0]
+    np.testing.assert_allclose(odo.pose, want, atol=1e-12)
+    assert odo.P[2, 2] == pytest.approx(1e-3 + 1e-4 * (s_L + s_R) / L ** 2, rel=1e-12)  # heading: additive
+
+
 def test_16_bit_counter_equals_64_bit_counter_after_many_wraps():
     rng = np.random.default_rng(11)
     steps = rng.integers(-2000, 9000, size=(5000, 2))

@@ -12,6 +12,7 @@ from wmr_fmu.models.omni import Mecanum, Omni
 from wmr_fmu.models.paths import (Circle, Lemniscate, Line, SampledPath, Trajectory, drive_inputs,
                                   turn_drive_turn)
 from wmr_fmu.models.tracked import Tracked
+from wmr_fmu.models.trailer import TricycleTrailer
 from wmr_fmu.models.unicycle import Unicycle
 
 
@@ -115,7 +116,7 @@ def _track(drive, lem, n_steps, q0):
 @pytest.mark.parametrize("drive", [DiffDrive(0.05, 0.3), Unicycle(), BicycleFront(0.4), BicycleRear(0.4),
                                    Ackermann(0.2, 0.3, 0.1), Tricycle(0.4, 0.3, 0.1, drive="rear"),
                                    Mecanum(0.05, 0.2, 0.15), Omni(0.04, 0.2, n=3), Tracked(0.1, 0.5, chi=1.3),
-                                   BicycleSteerRate(0.4, n_sub=4)],
+                                   BicycleSteerRate(0.4, n_sub=4), TricycleTrailer(0.4, 0.8, 0.1)],
                          ids=lambda d: type(d).__name__)
 def test_exact_model_driven_by_ik_inputs_follows_the_lemniscate(drive):
     lem = Lemniscate(2.0, period=20.0, pose0=(1.0, 0.5, -0.4))
@@ -123,6 +124,8 @@ def test_exact_model_driven_by_ik_inputs_follows_the_lemniscate(drive):
     q0 = np.array([ik0["x"], ik0["y"], ik0["phi"]], dtype=float)
     if isinstance(drive, BicycleSteerRate):
         q0 = np.append(q0, Trajectory(lem, drive=drive).reference(0.0)["alpha_ref"])
+    elif isinstance(drive, TricycleTrailer):
+        q0 = np.append(q0, q0[2])  # trailer in line; the tractor's reference point follows the path
     errs = [_track(drive, lem, n, q0)[0] for n in (50, 100, 200)]
     assert errs[1] < errs[0] / 3 and errs[2] < errs[1] / 3  # second order in the step
     assert errs[2] < 2e-3

@@ -73,7 +73,9 @@ def wrap_delta(n, n_prev, bits):
 
     Δn = ((n − n_prev + 2^(bits−1)) mod 2^bits) − 2^(bits−1), in [−2^(bits−1), 2^(bits−1)),
     computed in integer arithmetic for any width 2..64. Readings may be unsigned
-    (0..2^bits−1) or signed; they are taken modulo 2^bits. Returns int64, broadcast.
+    (0..2^bits−1) or signed; they are taken modulo 2^bits. Give integer types (numpy
+    integers or Python ints) for counters wider than 53 bits: floats are accepted only
+    when whole. Returns int64, broadcast.
     """
     bits = _checks.integer("bits", bits, 2, 64)
     u = _counter("n", n, bits)
@@ -119,13 +121,18 @@ def step_jacobians(q, dx, dy, dphi, method: str = "exact"):
     c, sn = np.cos(ang), np.sin(ang)
     gx = c * dx - sn * dy  # global displacement before scaling
     gy = sn * dx + c * dy
-    z, o = np.zeros_like(phi), np.ones_like(phi)
-    F_q = np.stack([np.stack([o, z, -s * gy], -1),
-                    np.stack([z, o, s * gx], -1),
-                    np.stack([z, z, o], -1)], -2)
-    F_d = np.stack([np.stack([s * c, -s * sn, -h * s * gy + ds * gx], -1),
-                    np.stack([s * sn, s * c, h * s * gx + ds * gy], -1),
-                    np.stack([z, z, o], -1)], -2)
+    F_q = np.zeros(phi.shape + (3, 3))
+    F_d = np.zeros(phi.shape + (3, 3))
+    for F in (F_q, F_d):
+        F[..., 2, 2] = 1.0
+    F_q[..., 0, 0] = F_q[..., 1, 1] = 1.0
+    F_q[..., 0, 2] = -s * gy
+    F_q[..., 1, 2] = s * gx
+    F_d[..., 0, 0] = F_d[..., 1, 1] = s * c
+    F_d[..., 0, 1] = -s * sn
+    F_d[..., 1, 0] = s * sn
+    F_d[..., 0, 2] = -h * s * gy + ds * gx
+    F_d[..., 1, 2] = h * s * gx + ds * gy
     return F_q, F_d
 
 
@@ -240,8 +247,7 @@ class EncoderOdometry:
         self.total_counts = self.total_counts + dn
         ds = self.r * (2.0 * math.pi) * np.asarray(dn, dtype=float) / self.cpr
         self.path_length = self.path_length + np.abs(ds)
-        dx, dy, dphi = (np.broadcast_to(np.asarray(a, dtype=float), ds.shape[:-1])
-                        for a in self._body(ds, **aux))
+        dx, dy, dphi = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in self._body(ds, **aux)))
         F_q, F_d = step_jacobians(self.pose, dx, dy, dphi, self.method)
         B = self._wheel_jacobian(ds.shape, aux)
         G = F_d @ B
@@ -253,14 +259,11 @@ class EncoderOdometry:
         return self.pose
 
     def _wheel_jacobian(self, shape, aux) -> np.ndarray:
-        """∂(dx, dy, dphi)/∂ds, shape (..., 3, n_wheels), from the linearity of ``_body``."""
-        cols = []
-        for i in range(self.n_wheels):
-            e = np.zeros(shape)
-            e[..., i] = 1.0
-            cols.append(np.stack([np.broadcast_to(np.asarray(a, dtype=float), shape[:-1])
-                                  for a in self._body(e, **aux)], -1))
-        return np.stack(cols, -1)
+        """∂(dx, dy, dphi)/∂ds, shape (..., 3, n_wheels): ``_body`` of the unit displacements."""
+        m = self.n_wheels
+        e = np.broadcast_to(np.eye(m), shape[:-1] + (m, m))  # e[..., i, :] = unit travel of wheel i
+        cols = self._body(e, **{k: np.asarray(a)[..., None] for k, a in aux.items()})
+        return np.stack(np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in cols)), -2)
 
 
 class DiffDriveOdometry(EncoderOdometry):
