@@ -31,7 +31,7 @@ class Tracked(TwistDrive):
             self.y_l = self.chi * self.B / 2.0
             self.y_r = -self.y_l
         else:
-            if chi != 1.0:
+            if np.any(np.asarray(chi) != 1.0):
                 raise ValueError(f"give either chi or y_l and y_r, got chi={chi!r} with y_l, y_r")
             self.y_l = _checks.positive("y_l", y_l)
             self.y_r = _checks.finite("y_r", y_r)
