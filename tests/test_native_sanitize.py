@@ -30,7 +30,7 @@ def test_sanitizers_are_live_in_this_toolchain(tmp_path):
     r = subprocess.run([str(exe)], capture_output=True, text=True)
     assert r.returncode != 0
     assert "runtime error" in r.stderr or "heap-buffer-overflow" in r.stderr
-    src.write_text("#include <stdlib.h>\n#include <stdio.h>\nvoid *g;\n"
+    src.write_text("#include <stdlib.h>\n#include <stdio.h>\nvoid *volatile g;\n"
                    "int main(void) { g = malloc(64); g = 0; printf(\"%p\\n\", g); return 0; }\n")
     subprocess.run(["cc", *SAN_FLAGS, "-o", str(exe), str(src)], check=True)
     r = subprocess.run([str(exe)], capture_output=True, text=True)
