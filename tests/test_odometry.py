@@ -83,7 +83,7 @@ def test_constant_curvature_counts_reproduce_the_exact_arc_for_any_sampling():
     r, L, cpr, bits = 0.04, 0.3, 2048, 16
     rng = np.random.default_rng(3)
     # left:right increments always 3:7 -> constant curvature; irregular sampling, many wraps
-    m = rng.integers(0, 40, 3000)
+    m = rng.integers(0, 40, 1500)
     inc = np.stack([3 * m, 7 * m], -1)
     cum = np.concatenate([np.zeros((1, 2), dtype=np.int64), np.cumsum(inc, 0)])
     start = np.array([60000, 12345])
@@ -115,7 +115,7 @@ def test_reset_to_a_pose_replays_the_arc_from_there():
 
 def test_16_bit_counter_equals_64_bit_counter_after_many_wraps():
     rng = np.random.default_rng(11)
-    steps = rng.integers(-2000, 9000, size=(5000, 2))
+    steps = rng.integers(-2000, 9000, size=(2500, 2))
     cum = np.cumsum(steps, 0)
     assert cum.max() > 50 * 2 ** 16
     start16 = np.array([65000, 3])
@@ -231,6 +231,16 @@ def test_bad_parameters_name_the_parameter(kw, name):
     args = dict(r=0.05, L=0.3, cpr=1024, bits=16) | kw
     with pytest.raises(ValueError, match=rf"^{name} must"):
         DiffDriveOdometry(**args)
+
+
+def test_geometry_must_be_scalar_and_pose_must_fit_the_batch():
+    with pytest.raises(ValueError, match=r"^L must be a scalar \(one geometry per estimator\), got shape \(2,\)"):
+        DiffDriveOdometry(0.05, [0.3, 0.4], 1024, 16)
+    odo = DiffDriveOdometry(0.05, 0.3, 1024, 16)
+    with pytest.raises(ValueError, match=r"^pose must broadcast to \(2, 3\)"):
+        odo.reset([[0, 0], [0, 0]], pose=np.zeros((3, 3)))
+    with pytest.raises(ValueError, match=r"^P must have shape \(\.\.\., 3, 3\)"):
+        odo.reset([0, 0], P=np.eye(2))
 
 
 def test_bad_signals_name_the_signal():

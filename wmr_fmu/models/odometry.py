@@ -136,6 +136,13 @@ def step_jacobians(q, dx, dy, dphi, method: str = "exact"):
     return F_q, F_d
 
 
+def _scalars(**params):
+    """Estimator geometry is one robot's: a batch of robots shares it (batch the counts)."""
+    for name, value in params.items():
+        if value is not None and np.ndim(value) != 0:
+            raise ValueError(f"{name} must be a scalar (one geometry per estimator), got shape {np.shape(value)}")
+
+
 class EncoderOdometry:
     """Dead reckoning from ``len(wheels)`` wrapping wheel encoders through a drive's kinematics.
 
@@ -157,6 +164,7 @@ class EncoderOdometry:
     aux: tuple[str, ...] = ()
 
     def __init__(self, r, cpr, bits, method="exact", k=1e-4):
+        _scalars(r=r, cpr=cpr, k=k)
         self.r = _checks.positive("r", r)
         self.cpr = _checks.positive("cpr", cpr)
         self.bits = _checks.integer("bits", bits, 2, 64)
@@ -194,8 +202,14 @@ class EncoderOdometry:
         P = np.zeros((3, 3)) if P is None else _checks.finite("P", P)
         if np.shape(P)[-2:] != (3, 3):
             raise ValueError(f"P must have shape (..., 3, 3), got {np.shape(P)}")
-        self.pose = np.array(np.broadcast_to(pose, batch + (3,)), dtype=float)
-        self.P = np.array(np.broadcast_to(P, batch + (3, 3)), dtype=float)
+        try:
+            self.pose = np.array(np.broadcast_to(pose, batch + (3,)), dtype=float)
+        except ValueError:
+            raise ValueError(f"pose must broadcast to {batch + (3,)}, got shape {np.shape(pose)}") from None
+        try:
+            self.P = np.array(np.broadcast_to(P, batch + (3, 3)), dtype=float)
+        except ValueError:
+            raise ValueError(f"P must broadcast to {batch + (3, 3)}, got shape {np.shape(P)}") from None
         self.total_counts = np.zeros(u.shape, dtype=np.int64)
         self.path_length = np.zeros(u.shape)
         self.v = self.v_y = self.omega = None
@@ -277,6 +291,7 @@ class DiffDriveOdometry(EncoderOdometry):
     wheels = ("count_L", "count_R")
 
     def __init__(self, r, L, cpr, bits, method="exact", k=1e-4):
+        _scalars(L=L)
         self.drive = DiffDrive(r, L)
         super().__init__(r, cpr, bits, method, k)
         self.L = self.drive.L
@@ -296,6 +311,7 @@ class TrackedOdometry(EncoderOdometry):
 
     def __init__(self, r, B, cpr, bits, chi=1.0, x_v=0.0, y_l=None, y_r=None, method="exact", k=1e-4):
         from .tracked import Tracked
+        _scalars(B=B, chi=chi, x_v=x_v, y_l=y_l, y_r=y_r)
         self.drive = Tracked(r, B, chi=chi, x_v=x_v, y_l=y_l, y_r=y_r)
         super().__init__(r, cpr, bits, method, k)
 
@@ -318,6 +334,7 @@ class BicycleOdometry(EncoderOdometry):
     def __init__(self, d, r, cpr, bits, drive="front", alpha_max=1.4, method="exact", k=1e-4):
         from .bicycle import BicycleFront, BicycleRear
         _checks.choice("drive", drive, ("front", "rear"))
+        _scalars(d=d, alpha_max=alpha_max)
         self.drive = BicycleFront(d) if drive == "front" else BicycleRear(d, alpha_max)
         super().__init__(r, cpr, bits, method, k)
 
@@ -338,6 +355,7 @@ class TricycleOdometry(EncoderOdometry):
     def __init__(self, d, l, r, cpr, bits, encoders="steered", r_s=None, method="exact", k=1e-4):
         from .bicycle import Tricycle
         self.encoders = _checks.choice("encoders", encoders, ("steered", "rear"))
+        _scalars(d=d, l=l, r_s=r_s)
         self.drive = Tricycle(d, l, r, drive="front")
         if encoders == "steered":
             self.wheels, self.aux = ("count_S",), ("alpha",)
@@ -371,6 +389,7 @@ class AckermannOdometry(EncoderOdometry):
         from .ackermann import Ackermann
         self.heading = _checks.choice("heading", heading, ("steering", "encoders"))
         self.aux = ("alpha",) if heading == "steering" else ()
+        _scalars(d=d, l=l, alpha_max=alpha_max)
         self.drive = Ackermann(d, l, r, alpha_max)
         self._axle = DiffDrive(r, l)
         super().__init__(r, cpr, bits, method, k)
@@ -391,6 +410,7 @@ class MecanumOdometry(EncoderOdometry):
 
     def __init__(self, r, l_x, l_y, cpr, bits, method="exact", k=1e-4):
         from .omni import Mecanum
+        _scalars(l_x=l_x, l_y=l_y)
         self.drive = Mecanum(r, l_x, l_y)
         super().__init__(r, cpr, bits, method, k)
 
@@ -406,6 +426,7 @@ class OmniOdometry(EncoderOdometry):
 
     def __init__(self, r, R_b, cpr, bits, theta_0=0.0, n=3, method="exact", k=1e-4):
         from .omni import Omni
+        _scalars(R_b=R_b, theta_0=theta_0)
         self.drive = Omni(r, R_b, theta_0, n)
         self.wheels = tuple(f"count_{i}" for i in range(self.drive.n))
         super().__init__(r, cpr, bits, method, k)
