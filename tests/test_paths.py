@@ -161,6 +161,18 @@ def test_sampled_path_ik_agrees_with_the_analytic_ik(warp):
     np.testing.assert_allclose(mid["kappa"], lem.ik(np.array([3.3, 17.1]))["kappa"], atol=3e-4)
 
 
+def test_trajectory_from_a_sampled_path_matches_the_analytic_trajectory():
+    lem = Lemniscate(2.0, period=20.0)
+    t = np.linspace(0, 20, 2001)
+    p = lem.derivatives(t)[0]
+    dd = DiffDrive(0.05, 0.3)
+    tq = np.array([0.0, 1.234, 7.5, 19.99])
+    got = Trajectory(SampledPath(t, p[:, 0], p[:, 1]), drive=dd).reference(tq)
+    want = Trajectory("lemniscate", size=2.0, period=20.0, drive=dd).reference(tq)
+    for k in ("x_ref", "y_ref", "phi_ref", "v_ref", "omega_ref", "omega_L", "omega_R"):
+        np.testing.assert_allclose(got[k], want[k], rtol=1e-4, atol=1e-4)
+
+
 def test_sampled_path_heading_is_unwrapped():
     t = np.linspace(0, 30, 3000)
     c = Circle(1.0, speed=1.0)
