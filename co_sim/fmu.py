@@ -185,6 +185,31 @@ class FmuComponent(Component):
         self._comp = self.fmu.component
         self._fast_in = [(self._c_set[g[0]],) + g for g in self._in]
         self._fast_out = [(self._c_get[g[0]],) + g for g in self._out]
+        self._specialise()
+
+    def _specialise(self):
+        """Per-instance closures for the common all-Real case: one copy and one C call."""
+        comp, fmi2, name, log = self._comp, self.fmi == 2, self.name, self.log
+        if self._real_only_in and self._fast_in:
+            fn, _, _, _, buf, p_vr, p_buf, n = self._fast_in[0]
+            args = (comp, p_vr, n, p_buf) if fmi2 else (comp, p_vr, n, p_buf, n)
+
+            def set_inputs(values, buf=buf, fn=fn, args=args):
+                buf[:] = values
+                st = fn(*args)
+                if st > 1:
+                    raise StepFailed(name, float("nan"), f"setting inputs returned status {st}", log())
+            self.set_inputs = set_inputs
+        if self._real_only_out and self._fast_out:
+            fn, _, _, _, buf, p_vr, p_buf, n = self._fast_out[0]
+            args = (comp, p_vr, n, p_buf) if fmi2 else (comp, p_vr, n, p_buf, n)
+
+            def get_outputs(buf=buf, fn=fn, args=args):
+                st = fn(*args)
+                if st > 1:
+                    raise StepFailed(name, float("nan"), f"getting outputs returned status {st}", log())
+                return buf
+            self.get_outputs = get_outputs
 
     def _call(self, fn, what, t):
         try:
@@ -254,6 +279,8 @@ class FmuComponent(Component):
         (self.fmu.freeFMUstate if self.fmi == 2 else self.fmu.freeFMUState)(state)
 
     def terminate(self) -> None:
+        self.__dict__.pop("set_inputs", None)
+        self.__dict__.pop("get_outputs", None)
         if self.fmu is not None:
             try:
                 self.fmu.terminate()

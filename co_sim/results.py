@@ -20,6 +20,7 @@ class Result:
         self.error: BaseException | None = None
         self.wall_time = float("nan")
         self.realtime: dict | None = None
+        self.profile: dict | None = None
 
     @property
     def data(self) -> np.ndarray:

@@ -280,6 +280,22 @@ class _Affine:
         return getattr(self.comp, name)
 
 
+class _Timed:
+    """A component whose do_step time is accumulated (profiling runs only)."""
+
+    def __init__(self, comp):
+        self.comp, self.step_time, self.steps = comp, 0.0, 0
+
+    def do_step(self, t, h):
+        t0 = _time.perf_counter()
+        self.comp.do_step(t, h)
+        self.step_time += _time.perf_counter() - t0
+        self.steps += 1
+
+    def __getattr__(self, name):
+        return getattr(self.comp, name)
+
+
 class Simulation:
     """A built system, ready to run (holds the order, index arrays and buffers)."""
 
@@ -330,8 +346,13 @@ class Simulation:
 
     # -- run -----------------------------------------------------------------------------------
     def run(self, stop: float, step: float, start: float = 0.0, realtime: bool = False,
-            rt_factor: float = 1.0, out: str | Path | None = None) -> Result:
-        """Run from start to stop [s] with base step [s]; stop - start must be a whole number of steps."""
+            rt_factor: float = 1.0, out: str | Path | None = None, profile: bool = False) -> Result:
+        """Run from start to stop [s] with base step [s]; stop - start must be a whole number of steps.
+
+        realtime: pace each step to the wall clock (rt_factor times faster); the result's
+        ``realtime`` reports deadline misses. profile: the result's ``profile`` gives each
+        instance's own doStep time [s] and step count.
+        """
         sysm = self.system
         if not (step > 0 and math.isfinite(step)):
             raise ValueError(f"step must be a finite number > 0, got {step!r}")
@@ -387,7 +408,7 @@ class Simulation:
                 c.setup(start, stop)
             for n in self.names:
                 z[out_slice[n]] = comps[n].get_outputs()
-            self._plan(comps, rates, gather, out_slice)
+            self._plan(comps, rates, gather, out_slice, profile)
             rec[0] = z[rec_idx]
             result.time[0] = start
             result.n_rows = 1
@@ -407,15 +428,25 @@ class Simulation:
                     pass
             for d, _ in sysm._unzip_cache.values():
                 pass
+        if profile:
+            result.profile = {n: {"do_step_s": c.step_time, "steps": c.steps} for n, c in self._timed.items()}
         if out is not None:
             result.to_csv(out)
         return result
 
-    def _plan(self, comps, rates, gather, out_slice):
+    def _plan(self, comps, rates, gather, out_slice, profile=False):
         self._steps = []
+        self._timed = {}
         for g in self.groups:
-            self._steps.append([(_Affine(comps[n], *self._affine[n]) if n in self._affine else comps[n],
-                                 rates[n], gather[n], out_slice[n], n) for n in g])
+            row = []
+            for n in g:
+                c = comps[n]
+                if profile:
+                    c = self._timed[n] = _Timed(c)
+                if n in self._affine:
+                    c = _Affine(c, *self._affine[n])
+                row.append((c, rates[n], gather[n], out_slice[n], n))
+            self._steps.append(row)
 
     def _loop(self, comps, z, rec, rec_idx, result, t0, h, n_steps, realtime, rt_factor):
         jacobi = self.algorithm == "jacobi"
