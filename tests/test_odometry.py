@@ -94,7 +94,7 @@ def test_constant_curvature_counts_reproduce_the_exact_arc_for_any_sampling():
     for stride in (1, 7, 100):
         odo = DiffDriveOdometry(r, L, cpr, bits)
         for c in cum[::stride]:
-            q = odo.update((start + c) % 2 ** bits)
+            odo.update((start + c) % 2 ** bits)
         odo.update((start + cum[-1]) % 2 ** bits)
         np.testing.assert_allclose(odo.pose, want, rtol=0, atol=1e-10)
         assert odo.total_counts.tolist() == cum[-1].tolist()
@@ -262,7 +262,7 @@ def test_bad_signals_name_the_signal():
 
 # ---------------------------------------------------------------- the other drives
 from wmr_fmu.models.ackermann import Ackermann  # noqa: E402
-from wmr_fmu.models.bicycle import BicycleFront, BicycleRear, Tricycle  # noqa: E402
+from wmr_fmu.models.bicycle import BicycleFront, BicycleRear  # noqa: E402
 from wmr_fmu.models.odometry import (AckermannOdometry, BicycleOdometry, MecanumOdometry,  # noqa: E402
                                      OmniOdometry, TrackedOdometry, TricycleOdometry)
 from wmr_fmu.models.omni import Mecanum, Omni  # noqa: E402
