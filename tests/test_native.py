@@ -294,3 +294,26 @@ def test_reset_returns_to_the_start_values(native_fmus, fmi):
     assert f.get(["x", "y", "phi"]) == [0.0, 0.0, 0.0]
     assert _run(f, 5) == first
     f.stop()
+
+
+@pytest.fixture(scope="session")
+def c_host(tmp_path_factory):
+    from wmr_fmu.native.host import build_host
+
+    return build_host(tmp_path_factory.mktemp("host"))
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_steps_in_the_c_host_with_no_python_in_the_process(native_fmus, c_host, fmi):
+    """10^5 exact steps of a constant twist end on the closed-form circle; libpython never mapped."""
+    from wmr_fmu.native.host import run_host
+
+    r, L, wl, wr, n, h = 0.05, 0.3, 4.0, 6.0, 100000, 1e-3
+    out = run_host(c_host, native_fmus["DiffDrive", fmi], n, h, {"omega_L": wl, "omega_R": wr}, ["x", "y", "phi"])
+    assert out["python_in_process"] == 0.0
+    v, w = r * (wl + wr) / 2, r * (wr - wl) / L
+    phi = w * n * h
+    assert out["phi"] == pytest.approx(phi, rel=1e-12)
+    assert out["x"] == pytest.approx(v / w * math.sin(out["phi"]), abs=1e-9)
+    assert out["y"] == pytest.approx(v / w * (1 - math.cos(out["phi"])), abs=1e-9)
+    assert out["ns_per_step"] > 0

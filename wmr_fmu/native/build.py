@@ -81,12 +81,9 @@ def native_names():
 
 def load(name):
     """The catalog definition of ``name`` (``fmus/<name>/definition.py``)."""
-    from wmr_fmu.fmi.loader import load_definition
+    from wmr_fmu import catalog
 
-    path = FMUS / name / "definition.py"
-    if not path.is_file():
-        raise FileNotFoundError(f"FMU {name!r}: no catalog definition {path}")
-    return load_definition(path, name)
+    return catalog.get(name)
 
 
 def value_references(defn, fmi: int) -> dict:
