@@ -38,8 +38,13 @@ def libpython() -> str:
     return str(Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY"))
 
 
-def run_host(exe, fmu, n_steps: int, h: float, values=None, get=(), timeout=600.0, preload=None):
-    """Run ``fmu`` in the C host; ``preload`` a library to load first (``libpython()`` for pythonfmu FMUs)."""
+def run_host(exe, fmu, n_steps: int, h: float, values=None, get=(), timeout=600.0, preload=None, strict=True):
+    """Run ``fmu`` in the C host; ``preload`` a library to load first (``libpython()`` for pythonfmu FMUs).
+
+    ``strict=False`` accepts a complete result line followed by a crash at process
+    exit (seen with pythonfmu3 FMUs tearing down the embedded interpreter); the
+    exit status is returned as ``exit_status``.
+    """
     md = read_model_description(str(fmu))
     fmi = int(md.fmiVersion[0])
     token = md.guid if fmi == 2 else md.instantiationToken
@@ -62,9 +67,10 @@ def run_host(exe, fmu, n_steps: int, h: float, values=None, get=(), timeout=600.
                            capture_output=True, text=True, timeout=timeout, env=env)
     finally:
         shutil.rmtree(d, ignore_errors=True)
-    if r.returncode != 0:
+    complete = r.stdout.startswith("steps=") and r.stdout.endswith("\n")
+    if r.returncode != 0 and (strict or not complete):
         raise RuntimeError(f"C host failed on {fmu}: {r.stderr.strip()}")
-    out = {}
+    out = {"exit_status": float(r.returncode)}
     vr_name = {f"v{by[n].valueReference}": n for n in get}
     for kv in r.stdout.split():
         k, v = kv.split("=")
