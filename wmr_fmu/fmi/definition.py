@@ -1,0 +1,333 @@
+"""Backend-neutral FMU definitions: the variables of an FMU and an adapter that runs it.
+
+A definition (one module per FMU in ``fmus/<Name>/definition.py``) declares its
+variables and an adapter class. The adapter knows nothing about FMI libraries:
+the pythonfmu/pythonfmu3 slaves, a native backend and a pure-Python
+co-simulation component all drive it the same way::
+
+    a = Adapter(); a.setup(params)           # ValueError names the parameter
+    y = a.outputs(inputs)                    # outputs at the current time
+    y = a.do_step(t, h, inputs)              # advance by h with inputs held
+    s = a.get_state(); a.set_state(s); a.reset()
+
+Values are plain Python floats/ints; enumerations are passed as their item
+names (str). This module imports only the standard library and numpy: it is
+copied into every FMU.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+
+# SI base-unit exponents (FMI BaseUnit attributes) of every unit the catalog uses
+UNITS = {
+    "1": {},
+    "s": {"s": 1},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "m2": {"m": 2},
+    "rad2": {"rad": 2},
+    "m.rad": {"m": 1, "rad": 1},
+    "1/m": {"m": -1},
+    "kg": {"kg": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N.m.s": {"kg": 1, "m": 2, "s": -1},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "N.s/m": {"kg": 1, "s": -1},
+    "A": {"A": 1},
+    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+    "V/rad": {"kg": 1, "m": 2, "s": -3, "A": -1, "rad": -1},
+    "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2},
+    "H": {"kg": 1, "m": 2, "s": -2, "A": -2},
+    "N.m/A": {"kg": 1, "m": 2, "s": -2, "A": -1},
+    "V.s/rad": {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1},
+    "V/(rad/s)": {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1},
+    "V.s/rad2": {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -2},
+    "rad/s/sqrt(Hz)": {"rad": 1, "s": -0.5},
+}
+
+CAUSALITIES = ("parameter", "input", "output", "local")
+TYPES = ("Real", "Integer", "Boolean", "Enumeration")
+
+INTEGRATOR = ("euler", "rk2", "exact")
+
+
+@dataclass
+class Variable:
+    """One FMU variable. ``start`` is required for parameters and inputs.
+
+    For an Enumeration, ``items`` are the item names (values 1, 2, ...),
+    ``enum_type`` names the declared type and ``start`` is an item name.
+    ``depends`` lists the inputs an output depends on directly (feedthrough);
+    ``init_depends`` the parameters/inputs it depends on at initialisation
+    (default: every parameter plus ``depends``).
+    """
+
+    name: str
+    causality: str
+    type: str = "Real"
+    unit: str | None = None
+    description: str = ""
+    start: object = None
+    min: float | None = None
+    max: float | None = None
+    variability: str | None = None
+    initial: str | None = None
+    items: tuple[str, ...] = ()
+    enum_type: str | None = None
+    depends: tuple[str, ...] = ()
+    init_depends: tuple[str, ...] | None = None
+
+    def __post_init__(self):
+        if self.causality not in CAUSALITIES:
+            raise ValueError(f"variable {self.name}: causality must be one of {CAUSALITIES}, got {self.causality!r}")
+        if self.type not in TYPES:
+            raise ValueError(f"variable {self.name}: type must be one of {TYPES}, got {self.type!r}")
+        if self.type == "Real" and self.unit is None:
+            raise ValueError(f"variable {self.name}: a Real needs a unit")
+        if self.unit is not None and self.unit not in UNITS:
+            raise ValueError(f"variable {self.name}: unit {self.unit!r} is not in wmr_fmu.fmi.definition.UNITS")
+        if not self.description:
+            raise ValueError(f"variable {self.name}: a description is required")
+        if self.type == "Enumeration" and (not self.items or not self.enum_type):
+            raise ValueError(f"variable {self.name}: an Enumeration needs items and enum_type")
+        if self.causality in ("parameter", "input") and self.start is None:
+            raise ValueError(f"variable {self.name}: a {self.causality} needs a start value")
+        if self.variability is None:
+            if self.causality == "parameter":
+                self.variability = "fixed"
+            elif self.type == "Real":
+                self.variability = "continuous"
+            else:
+                self.variability = "discrete"
+        if self.initial is None:
+            self.initial = {"parameter": "exact", "input": None, "output": "calculated", "local": "calculated"}[self.causality]
+
+    def to_value(self, raw):
+        """FMI value (float, int, bool, enum index) -> adapter value (enum item name)."""
+        if self.type == "Enumeration":
+            i = int(raw)
+            if not 1 <= i <= len(self.items):
+                raise ValueError(f"{self.name} must be one of "
+                                 f"{', '.join(f'{k + 1}={n}' for k, n in enumerate(self.items))}, got {raw!r}")
+            return self.items[i - 1]
+        if self.type == "Real":
+            return float(raw)
+        if self.type == "Integer":
+            return int(raw)
+        return bool(raw)
+
+    def to_raw(self, value):
+        """Adapter value -> FMI value."""
+        if self.type == "Enumeration":
+            return self.items.index(value) + 1
+        if self.type == "Real":
+            return float(value)
+        if self.type == "Integer":
+            return int(value)
+        return bool(value)
+
+
+def parameter(name, start, unit, description, **kw):
+    return Variable(name, "parameter", unit=unit, description=description, start=start, **kw)
+
+
+def int_parameter(name, start, description, **kw):
+    return Variable(name, "parameter", type="Integer", description=description, start=start, **kw)
+
+
+def enum_parameter(name, items, start, enum_type, description):
+    return Variable(name, "parameter", type="Enumeration", description=description, start=start,
+                    items=tuple(items), enum_type=enum_type)
+
+
+def integrator_parameter(start="exact"):
+    return enum_parameter("integrator", INTEGRATOR, start, "Integrator",
+                          "pose integrator over a step (MODELS.md §3): euler, rk2 (midpoint heading) "
+                          "or exact (SE(2) exponential)")
+
+
+def input_(name, start, unit, description, **kw):
+    return Variable(name, "input", unit=unit, description=description, start=start, **kw)
+
+
+def int_input(name, start, description, **kw):
+    return Variable(name, "input", type="Integer", description=description, start=start, **kw)
+
+
+def output(name, unit, description, depends=(), **kw):
+    return Variable(name, "output", unit=unit, description=description, depends=tuple(depends), **kw)
+
+
+def int_output(name, description, depends=(), **kw):
+    return Variable(name, "output", type="Integer", description=description, depends=tuple(depends), **kw)
+
+
+def pose_parameters():
+    return [
+        parameter("x0", 0.0, "m", "start position x of the reference point, global frame"),
+        parameter("y0", 0.0, "m", "start position y of the reference point, global frame"),
+        parameter("phi0", 0.0, "rad", "start heading, counter-clockwise from global x"),
+    ]
+
+
+def pose_outputs():
+    return [
+        output("x", "m", "position x of the reference point, global frame", init_depends=("x0",)),
+        output("y", "m", "position y of the reference point, global frame", init_depends=("y0",)),
+        output("phi", "rad", "heading, counter-clockwise from global x, never wrapped", init_depends=("phi0",)),
+    ]
+
+
+class Adapter:
+    """Runs one model behind an FMU interface; subclasses implement the four hooks.
+
+    ``setup(params)`` builds the model (ValueError names the parameter) and the
+    initial state; ``outputs(inputs)`` is side-effect free; ``advance(t, h,
+    inputs)`` moves the state by h. The state is ``self.state``: a dict of
+    floats, ints and lists of floats (JSON-serialisable, copied by get/set).
+    """
+
+    definition: "Definition"
+
+    def __init__(self):
+        self.params = None
+        self.state = {}
+        self._initial_state = None
+
+    # --- hooks -----------------------------------------------------------
+    def build(self, params):
+        """Make the model from the parameters; return the initial state dict."""
+        raise NotImplementedError
+
+    def compute_outputs(self, inputs):
+        raise NotImplementedError
+
+    def advance(self, t, h, inputs):
+        raise NotImplementedError
+
+    # --- the interface ---------------------------------------------------
+    def setup(self, params):
+        """Check the parameters through the model and set the initial state."""
+        self.params = dict(params)
+        self.state = self.build(self.params)
+        self._initial_state = copy.deepcopy(self.state)
+
+    def outputs(self, inputs):
+        return self.compute_outputs(inputs)
+
+    def do_step(self, t, h, inputs):
+        """Advance from t by h [s] with the inputs held; outputs at t + h."""
+        h = float(h)
+        if not (math.isfinite(h) and h > 0.0):
+            raise ValueError(f"step size must be finite and > 0, got {h!r}")
+        for name, value in inputs.items():
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ValueError(f"input {name} is not finite ({value!r}) at t={t!r}")
+        self.advance(float(t), h, inputs)
+        return self.compute_outputs(inputs)
+
+    def get_state(self):
+        return copy.deepcopy(self.state)
+
+    def set_state(self, state):
+        self.state = copy.deepcopy(dict(state))
+
+    def reset(self):
+        """Back to the state right after setup (same parameters)."""
+        if self._initial_state is not None:
+            self.state = copy.deepcopy(self._initial_state)
+
+
+@dataclass
+class Definition:
+    """An FMU: its name, variables, adapter class and default experiment.
+
+    ``script(t) -> {input: value}`` is the scripted input sequence used for the
+    reference result (piecewise constant, sampled at communication points);
+    ``steps`` the communication step sizes of that run (variable on purpose).
+    """
+
+    name: str
+    description: str
+    variables: list
+    adapter: type
+    start_time: float = 0.0
+    stop_time: float = 10.0
+    step_size: float = 0.01
+    script: object = None
+    steps: tuple = (0.1, 0.05, 0.2, 0.013, 0.137)
+    n_steps: int = 60
+    path: str | None = field(default=None, repr=False)
+
+    def __post_init__(self):
+        names = [v.name for v in self.variables]
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise ValueError(f"{self.name}: duplicate variable names {sorted(dup)}")
+        for v in self.variables:
+            for d in v.depends:
+                if d not in self.by_name or self.by_name[d].causality != "input":
+                    raise ValueError(f"{self.name}.{v.name}: depends on {d!r}, which is not an input")
+        self.adapter.definition = self
+
+    @property
+    def by_name(self):
+        return {v.name: v for v in self.variables}
+
+    def of(self, causality):
+        return [v for v in self.variables if v.causality == causality]
+
+    @property
+    def parameters(self):
+        return self.of("parameter")
+
+    @property
+    def inputs(self):
+        return self.of("input")
+
+    @property
+    def outputs(self):
+        return self.of("output")
+
+    def defaults(self):
+        """{parameter or input: start value} (enumerations by item name)."""
+        return {v.name: v.start for v in self.variables if v.causality in ("parameter", "input")}
+
+    def schedule(self):
+        """(t_k, h_k, inputs_k) of the scripted run."""
+        t, out = self.start_time, []
+        for k in range(self.n_steps):
+            h = self.steps[k % len(self.steps)]
+            out.append((t, h, self.script(t)))
+            t += h
+        return out
+
+    def run(self, params=None):
+        """The pure-Python run of the scripted sequence: rows of [t, inputs..., outputs...]."""
+        p = self.defaults()
+        p.update(params or {})
+        a = self.adapter()
+        a.setup({v.name: p[v.name] for v in self.parameters})
+        sched = self.schedule()
+        u0 = {**{v.name: p[v.name] for v in self.inputs}, **sched[0][2]}
+        rows = [[self.start_time, *[u0[v.name] for v in self.inputs],
+                 *self._out_row(a.outputs(u0))]]
+        for t, h, u in sched:
+            y = a.do_step(t, h, u)
+            rows.append([t + h, *[u[v.name] for v in self.inputs], *self._out_row(y)])
+        return rows
+
+    def _out_row(self, y):
+        return [self.by_name[v.name].to_raw(y[v.name]) for v in self.outputs]
+
+    def columns(self):
+        return ["time", *[v.name for v in self.inputs], *[v.name for v in self.outputs]]
