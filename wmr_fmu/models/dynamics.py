@@ -82,7 +82,10 @@ def _shape(q, *params):
 
 
 def _vec(*comps):
-    return np.stack(np.broadcast_arrays(*comps), -1)
+    try:
+        return np.stack(comps, -1)
+    except ValueError:
+        return np.stack(np.broadcast_arrays(*comps), -1)
 
 
 def _mat(rows):
@@ -138,9 +141,7 @@ class LagrangeModel:
 
     def input_vector(self, *u):
         """The inputs stacked as u (..., p) in the order of ``inputs``."""
-        if len(u) != len(self.inputs):
-            raise ValueError(f"{type(self).__name__} takes inputs {', '.join(self.inputs)}, "
-                             f"got {len(u)} values")
+        self._count(u)
         return _vec(*(np.asarray(a, dtype=float) for a in u))
 
     def split(self, state):
@@ -155,6 +156,8 @@ class LagrangeModel:
     def join(self, q, nu):
         """The state array from q = [x, y, phi, extra...] and nu."""
         q, nu = np.asarray(q, dtype=float), np.asarray(nu, dtype=float)
+        if q.shape[:-1] == nu.shape[:-1]:
+            return np.concatenate([q[..., :3], nu, q[..., 3:]], -1)
         shape = np.broadcast_shapes(q.shape[:-1], nu.shape[:-1])
         q = np.broadcast_to(q, shape + q.shape[-1:])
         nu = np.broadcast_to(nu, shape + nu.shape[-1:])
@@ -184,15 +187,27 @@ class LagrangeModel:
         q, nu = self.split(state)
         return inverse_dynamics(*self.reduced(q, nu), nu_dot)
 
+    def _count(self, u):
+        if len(u) != len(self.inputs):
+            raise ValueError(f"{type(self).__name__} takes inputs {', '.join(self.inputs)}, "
+                             f"got {len(u)} values")
+
     def rhs(self, state, *u):
         """x' = [S nu; nu'] laid out as the state, shape (..., n_state)."""
+        self._count(u)
         q, nu = self.split(state)
         return self.join(self.coordinate_rates(q, nu), self.accel(state, *u))
 
+    def substeps(self, T):
+        """Number of RK4 sub-steps ``step`` takes over T [s]."""
+        return self.n_sub
+
     def step(self, state, *u, T):
-        """State after T [s] with the inputs held: n_sub fixed RK4 sub-steps."""
+        """State after T [s] with the inputs held: ``substeps(T)`` fixed RK4 sub-steps."""
         T = _checks.positive("T", T)
-        return rk4(lambda x: self.rhs(x, *u), state, T, self.n_sub)
+        self._count(u)
+        self.split(state)
+        return rk4(lambda x: self.rhs(x, *u), state, T, self.substeps(T))
 
     def kinetic_energy(self, state):
         """½ nuᵀ M̃ nu [J]."""
@@ -519,6 +534,10 @@ class TrackedDynamics(LagrangeModel):
       the Coulomb moment of a uniformly loaded track pair turning about its
       centre (mean lateral sliding speed |omega| l_t/4);
     - no bulldozing, no track sag, the three resistances are independent.
+
+    The slip law is stiff (slope mu N/v_eps): explicit RK4 is stable only for
+    sub-steps of a few 1/lambda; ``max_substep()`` is 1/lambda. With n_sub=None (default) ``step`` takes
+    ceil(T/max_substep()) sub-steps; an integer n_sub is used as given.
     q = [x, y, phi, theta_L, theta_R] (sprocket angles), nu = [v_x, v_y, omega,
     omega_L, omega_R] with no constraint (S square), dissipation
     F_L s_L + F_R s_R + F_y v_y + M_r omega >= 0. State [x, y, phi, v_x, v_y,
@@ -530,8 +549,9 @@ class TrackedDynamics(LagrangeModel):
     extra_names = ("theta_L", "theta_R")
 
     def __init__(self, m, J, r, B, l_t, mu=0.8, mu_lat=0.5, I_s=0.05, v_eps=0.05,
-                 g=G_EARTH, n_sub=4):
-        super().__init__(n_sub)
+                 g=G_EARTH, n_sub=None):
+        super().__init__(1 if n_sub is None else n_sub)
+        self.auto_sub = n_sub is None
         self.m = _checks.positive("m", m)
         self.J = _checks.positive("J", J)
         self.r = _checks.positive("r", r)
@@ -545,6 +565,22 @@ class TrackedDynamics(LagrangeModel):
 
     def M(self, q):
         return _diag(_shape(q, self.m, self.J, self.I_s), self.m, self.m, self.J, self.I_s, self.I_s)
+
+    def max_substep(self):
+        """Largest RK4 sub-step [s] used: 1/lambda with lambda the largest decay rate of
+        the linearised slip dynamics (track slip, lateral and yaw sliding); h lambda = 1
+        is well inside the RK4 stability limit 2.785 and resolves the slip transient."""
+        k = self.mu * self.m * self.g / (2.0 * self.v_eps)
+        lam_track = k * (self.r ** 2 / self.I_s + 1.0 / self.m + (self.B / 2.0) ** 2 / self.J)
+        lam_lat = self.mu_lat * self.g / self.v_eps
+        lam_yaw = self.mu_lat * self.m * self.g * (self.l_t / 4.0) ** 2 / (self.v_eps * self.J)
+        lam = np.maximum(np.maximum(lam_track, lam_lat), lam_yaw)
+        return float(np.min(1.0 / lam))
+
+    def substeps(self, T):
+        if not self.auto_sub:
+            return self.n_sub
+        return max(1, int(math.ceil(float(np.max(T)) / self.max_substep())))
 
     def S(self, q):
         phi = np.asarray(q, dtype=float)[..., 2]
