@@ -317,3 +317,44 @@ def test_steps_in_the_c_host_with_no_python_in_the_process(native_fmus, c_host, 
     assert out["x"] == pytest.approx(v / w * math.sin(out["phi"]), abs=1e-9)
     assert out["y"] == pytest.approx(v / w * (1 - math.cos(out["phi"])), abs=1e-9)
     assert out["ns_per_step"] > 0
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_matches_python_reference_in_libcosim(native_fmus, name):
+    """libcosim (FMI 2) steps the native FMU at a fixed 10 ms with the scripted inputs overridden
+    before each step; the pure-Python adapter with the same inputs is the reference (1e-12 relative)."""
+    lc = pytest.importorskip("libcosimpy")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimManipulator import CosimManipulator
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    del lc
+    log_output_level(CosimLogLevel.ERROR)
+    defn = build.load(name)
+    h, n = 0.01, 300
+    ex = CosimExecution.from_step_size(int(round(h * 1e9)))
+    idx = ex.add_local_slave(CosimLocalSlave(str(native_fmus[name, 2]), "dut"))
+    man = CosimManipulator.create_override()
+    ex.add_manipulator(man)
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    vr = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}
+    ins = [v.name for v in defn.inputs if v.type == "Real"]
+    outs = [v.name for v in defn.outputs if v.type == "Real"]
+    a = defn.adapter()
+    a.setup({v.name: v.start for v in defn.parameters})
+    u0 = {v.name: v.start for v in defn.inputs}
+    ref, got, t = [], [], 0.0
+    for _ in range(n):
+        u = {**u0, **defn.script(t)}
+        man.slave_real_values(idx, [vr[k] for k in ins], [float(u[k]) for k in ins])
+        assert ex.step(1)
+        y = a.do_step(t, h, u)
+        ref.append([y[k] for k in outs])
+        got.append(obs.last_real_values(idx, [vr[k] for k in outs]))
+        t += h
+    ref, got = np.array(ref), np.array(got)
+    assert np.ptp(ref, axis=0).max() > 0.1  # the run goes somewhere
+    assert rel_error(ref, got) <= RTOL
