@@ -188,7 +188,6 @@ class OdometryBridge(can.Listener):
             if rule.last_counter is not None:
                 c.counter_gap += (k - rule.last_counter - 1) % (1 << p.counter_bits)
             rule.last_counter = k
-        c.accepted += 1
         rule.last_t = t
         rule.last_rx = msg.timestamp
         if rule.stale:
@@ -199,6 +198,7 @@ class OdometryBridge(can.Listener):
             self._hold[name] = raw_phys(rule.codec.message, sig, raw[sig]) * scale
         if rule.is_wheel:
             self._wheel_frame(rule, raw, t, msg.timestamp)
+        c.accepted += 1
 
     def _sensor_time(self, clock, raw_t):
         ref = self._clocks.get(clock)
@@ -255,9 +255,12 @@ class OdometryBridge(can.Listener):
                     return
                 batch = list(self._queue)
                 self._queue.clear()
-            last = batch[-1]
+            if self._t_update is None:  # the first sample latches the counts: never fold it
+                self._update(batch.pop(0))
+                if not batch:
+                    continue
             self.counters.coalesced += len(batch) - 1
-            self._update(last, [s.rx_time for s in batch])
+            self._update(batch[-1], [s.rx_time for s in batch])
 
     def _update(self, s: Sample, rx_times=None):
         dt = None if self._t_update is None else s.t - self._t_update
@@ -273,9 +276,10 @@ class OdometryBridge(can.Listener):
             self.poses.append((s.t, *np.asarray(pose, dtype=float).ravel()[:3]))
         if self._csv is not None:
             d = np.asarray(self.estimator.distance, dtype=float).ravel()
-            self._csv.writerow([repr(s.t), *map(repr, np.asarray(pose, dtype=float).ravel()[:3]),
+            pq = np.asarray(pose, dtype=float).ravel()[:3]
+            self._csv.writerow([repr(float(s.t)), *(repr(float(a)) for a in pq),
                                 "" if v is None else repr(float(v)), "" if w is None else repr(float(w)),
-                                *map(repr, d)])
+                                *(repr(float(a)) for a in d)])
         if self.bus is not None and s.t >= self._next_pose_t:
             self._next_pose_t = s.t + self._pose_period
             self._publish(s.t, pose, v, w)
@@ -346,6 +350,11 @@ class OdometryBridge(can.Listener):
 
     def on_error(self, exc: Exception) -> None:
         self.counters.bus_errors += 1
+
+    @property
+    def last_sample_time(self) -> float:
+        """Sensor time [s] of the newest complete sample (-inf before the first)."""
+        return self._t_sample
 
     @property
     def pose(self):

@@ -59,10 +59,10 @@ def _add_map_args(p):
     p.add_argument("--out", help="pose CSV to write")
 
 
-def _print_counters(bridge, file=sys.stdout):
+def _print_counters(bridge, file=None):
     print(json.dumps({"pose": [float(v) for v in bridge.pose] if bridge.pose is not None else None,
                       "distance": [float(v) for v in bridge.distance] if bridge.distance is not None else None,
-                      "counters": bridge.counters.as_dict()}, indent=1), file=file)
+                      "counters": bridge.counters.as_dict()}, indent=1), file=file or sys.stdout)
 
 
 def odometry_main(argv) -> int:
