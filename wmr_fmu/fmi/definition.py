@@ -187,6 +187,19 @@ def pose_outputs():
     ]
 
 
+def piecewise(*segments):
+    """A scripted input sequence: (t_start, {input: value}) segments, each held until the next."""
+    segs = sorted(segments, key=lambda s: s[0])
+
+    def script(t):
+        u = segs[0][1]
+        for t0, values in segs:
+            if t >= t0 - 1e-12:
+                u = values
+        return dict(u)
+    return script
+
+
 class Adapter:
     """Runs one model behind an FMU interface; subclasses implement the four hooks.
 
