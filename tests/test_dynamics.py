@@ -381,6 +381,12 @@ def test_work_of_inputs_minus_losses_equals_kinetic_energy_change(name):
     res2, _, _ = _energy_residual(model, x0, u, T / 2, 2 * steps, ke, power, loss)
     scale = abs(W_in) + abs(W_loss) + ke(x0)
     assert abs(W_in) > 1e-3 * scale  # the inputs did work
+    if isinstance(model, BicycleDynamics):
+        assert model.kinetic_energy(x0, u[1]) == pytest.approx(ke(x0), rel=1e-13)
+    else:  # the model's own bookkeeping agrees with the hand-written one
+        assert model.kinetic_energy(x0) == pytest.approx(ke(x0), rel=1e-13)
+        assert model.input_power(x0, *u) == pytest.approx(power(x0, *u), rel=1e-13)
+        assert model.dissipation(x0) == pytest.approx(loss(x0, *u), rel=1e-13, abs=1e-15)
     assert res1 < 1e-6 * scale
     assert res2 < res1 / 10 or res2 < 1e-12 * scale  # the residual shrinks at 4th order
 
@@ -477,6 +483,8 @@ def test_batch_step_equals_one_by_one():
     (lambda: UnicycleDynamics(m, 0.0), "J"),
     (lambda: MecanumDynamics(m, J, 0.05, 0.2, 0.15, n_sub=-1), "n_sub"),
     (lambda: OmniDynamics(m, 0.0, 0.04, 0.2), "J"),
+    (lambda: OmniDynamics(m, J, 0.04, 0.2, n=2), "n"),
+    (lambda: MecanumDynamics(m, J, np.array([0.05, 0.06]), 0.2, 0.15), "r"),
     (lambda: TrackedDynamics(m, J, 0.1, 0.5, 0.8, I_s=0.0), "I_s"),
     (lambda: TrackedDynamics(m, J, 0.1, 0.5, 0.8, mu=-0.1), "mu"),
     (lambda: BicycleDynamics(0.0, J, 1.0, 0.3), "m"),

@@ -381,8 +381,12 @@ class _PlanarWheeled(LagrangeModel):
 
     nu_names = ("v_x", "v_y", "omega")
 
-    def _init_body(self, m, J, I_w, c_w, n_sub):
+    def _init_body(self, m, J, I_w, c_w, n_sub, **geometry):
         LagrangeModel.__init__(self, n_sub)
+        for name, value in geometry.items():
+            if np.ndim(value) != 0:
+                raise ValueError(f"{name} must be a scalar (one wheel geometry per {type(self).__name__}), "
+                                 f"got {value!r}")
         self.m = _checks.positive("m", m)
         self.J = _checks.positive("J", J)
         self.I_w = _checks.nonnegative("I_w", I_w)
@@ -469,7 +473,7 @@ class MecanumDynamics(_PlanarWheeled):
     extra_names = ("theta_FL", "theta_FR", "theta_RL", "theta_RR")
 
     def __init__(self, m, J, r, l_x, l_y, I_w=0.0, c_w=0.0, n_sub=4):
-        self._init_body(m, J, I_w, c_w, n_sub)
+        self._init_body(m, J, I_w, c_w, n_sub, r=r, l_x=l_x, l_y=l_y)
         self.r = _checks.positive("r", r)
         self.l_x = _checks.positive("l_x", l_x)
         self.l_y = _checks.positive("l_y", l_y)
@@ -491,7 +495,7 @@ class OmniDynamics(_PlanarWheeled):
     inputs = ("tau",)
 
     def __init__(self, m, J, r, R_b, theta_0=0.0, n=3, I_w=0.0, c_w=0.0, n_sub=4):
-        self._init_body(m, J, I_w, c_w, n_sub)
+        self._init_body(m, J, I_w, c_w, n_sub, r=r, R_b=R_b, theta_0=theta_0)
         self.r = _checks.positive("r", r)
         self.R_b = _checks.positive("R_b", R_b)
         self.theta_0 = _checks.finite("theta_0", theta_0)
