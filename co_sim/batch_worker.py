@@ -1,0 +1,403 @@
+"""Worker side of batch runs: a per-process cache of loaded systems/FMUs, one run, its metrics.
+
+Every worker process (local or Dask) keeps, per thread, one runner per target (keyed by the
+SHA-256 of the archive): the archive is extracted and each FMU instantiated on the first run,
+then reset (``fmi2Reset``/``fmi3Reset``) and given the run's parameters for every later run.
+An instance whose run failed is reset too; if the reset itself fails it is freed and a new
+one is instantiated. ``STATS`` counts extractions, instantiations and resets of the process.
+"""
+
+from __future__ import annotations
+
+import atexit
+import math
+import os
+import shutil
+import socket
+import tempfile
+import threading
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .fmu import FmuComponent
+
+STATS = {"extractions": 0, "instantiations": 0, "resets": 0}
+_local = threading.local()
+_all_runners: list = []
+_lock = threading.Lock()
+
+
+# -- what a run is -----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Job:
+    """Everything a worker needs besides the run's parameters (sent once per task, small)."""
+
+    kind: str                      # "ssp" (a system) or "fmu" (a single FMU, fmpy semantics)
+    sha256: str                    # of the archive: the cache key
+    path: str                      # the archive on this machine (used when data is None)
+    name: str                      # file name, for the temporary copy made from data
+    start: float
+    stop: float
+    step: float
+    algorithm: str = "jacobi"
+    record: tuple | None = None    # signals to record; None: every output
+    metrics: tuple = ()
+    keep_signals: bool = True
+
+
+@dataclass
+class Task:
+    index: int
+    run_id: str
+    params: dict
+    sample: int | None = None
+    fmu_seed: dict = field(default_factory=dict)
+
+
+class RunData:
+    """Recorded signals of one run: ``data["robot.x"]``, ``data.time``; also what metrics see."""
+
+    def __init__(self, time, names, units, types, values):
+        self.time = np.asarray(time, dtype=float)
+        self.names, self.units, self.types = list(names), list(units), list(types)
+        self.values = np.asarray(values, dtype=float).reshape(len(self.time), len(self.names))
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name == "time":
+            return self.time
+        try:
+            return self.values[:, self.names.index(name)]
+        except ValueError:
+            import difflib
+            m = difflib.get_close_matches(name, self.names, n=3)
+            raise KeyError(f"no recorded signal {name!r}" + (f" (closest: {', '.join(m)})" if m else "")) from None
+
+    def to_result(self):
+        from .results import Result
+        r = Result(self.time.copy(), self.names, self.units, self.types, self.values.copy())
+        r.n_rows = len(self.time)
+        return r
+
+
+# -- metrics -----------------------------------------------------------------------------------
+def _wrap(a):
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def _trapz(y, t):
+    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t))) if len(t) > 1 else 0.0
+
+
+# name -> (number of signal arguments, number of numeric arguments, function)
+METRIC_FUNCS: dict[str, tuple[int, int, Callable]] = {
+    "final": (1, 0, lambda d, s: float(d[s[0]][-1])),
+    "initial": (1, 0, lambda d, s: float(d[s[0]][0])),
+    "min": (1, 0, lambda d, s: float(np.min(d[s[0]]))),
+    "max": (1, 0, lambda d, s: float(np.max(d[s[0]]))),
+    "absmax": (1, 0, lambda d, s: float(np.max(np.abs(d[s[0]])))),
+    "mean": (1, 0, lambda d, s: float(np.mean(d[s[0]]))),
+    "rms": (1, 0, lambda d, s: float(np.sqrt(np.mean(d[s[0]] ** 2)))),
+    "integral": (1, 0, lambda d, s: _trapz(d[s[0]], d.time)),
+    "path_length": (2, 0, lambda d, s: float(np.sum(np.hypot(np.diff(d[s[0]]), np.diff(d[s[1]]))))),
+    "distance": (2, 2, lambda d, s, x, y: float(math.hypot(d[s[0]][-1] - x, d[s[1]][-1] - y))),
+    "angle_error": (1, 1, lambda d, s, a: float(abs(_wrap(d[s[0]][-1] - a)))),
+}
+METRIC_HELP = {
+    "final": "final(SIG): value at the stop time",
+    "initial": "initial(SIG): value at the start time",
+    "min": "min(SIG)", "max": "max(SIG)", "absmax": "absmax(SIG): peak |value| (e.g. peak current)",
+    "mean": "mean(SIG): mean over the samples", "rms": "rms(SIG)",
+    "integral": "integral(SIG): trapezoidal integral over time",
+    "path_length": "path_length(X,Y): length of the sampled x-y path [m]",
+    "distance": "distance(X,Y,x_goal,y_goal): final distance to a point [m] (final position error)",
+    "angle_error": "angle_error(PHI,phi_goal): |final heading - goal| wrapped to [0, pi] [rad]",
+}
+
+
+class Metric:
+    """A number per run: a built-in ``func(signal, ..., number, ...)`` or a callable(data, params).
+
+    A callable must be importable by the workers (a module-level function).
+    """
+
+    def __init__(self, name: str, func: str | Callable, signals=(), numbers=()):
+        if not name or not isinstance(name, str):
+            raise ValueError(f"metric name must be a non-empty string, got {name!r}")
+        self.name, self.signals, self.numbers = name, tuple(signals), tuple(float(x) for x in numbers)
+        if callable(func):
+            self.func, self.spec = func, f"{getattr(func, '__module__', '?')}.{getattr(func, '__qualname__', func)}"
+            return
+        if func not in METRIC_FUNCS:
+            raise ValueError(f"metric {name!r}: unknown function {func!r}; choose from {', '.join(METRIC_FUNCS)}")
+        n_sig, n_num, _ = METRIC_FUNCS[func]
+        if len(self.signals) != n_sig or len(self.numbers) != n_num:
+            raise ValueError(f"metric {name!r}: {METRIC_HELP[func]} takes {n_sig} signal(s) and {n_num} "
+                             f"number(s), got {len(self.signals)} and {len(self.numbers)}")
+        self.func = func
+        self.spec = f"{func}({','.join(list(self.signals) + [repr(x) for x in self.numbers])})"
+
+    @classmethod
+    def parse(cls, text: str) -> "Metric":
+        """``NAME=func(arg, ...)`` or ``func(arg, ...)`` (the name is then the text itself)."""
+        s = text.strip()
+        name, _, expr = s.partition("=") if "=" in s.split("(", 1)[0] else ("", "", s)
+        expr = expr.strip()
+        if "(" not in expr or not expr.endswith(")"):
+            raise ValueError(f"metric {text!r}: expected NAME=FUNC(ARG,...), e.g. "
+                             f"err=distance(robot.x,robot.y,1.0,0.5); functions: {', '.join(METRIC_FUNCS)}")
+        func, args = expr[:-1].split("(", 1)
+        func = func.strip()
+        sig, num = [], []
+        for a in (x.strip() for x in args.split(",")):
+            if not a:
+                raise ValueError(f"metric {text!r}: empty argument")
+            try:
+                num.append(float(a))
+            except ValueError:
+                if num:
+                    raise ValueError(f"metric {text!r}: signal {a!r} after a number; signals come first") from None
+                sig.append(a)
+        return cls(name.strip() or expr.replace(" ", ""), func, sig, num)
+
+    def __call__(self, data: RunData, params: dict) -> float:
+        if callable(self.func):
+            return float(self.func(data, params))
+        return METRIC_FUNCS[self.func][2](data, self.signals, *self.numbers)
+
+    def __repr__(self):
+        return f"Metric({self.name!r}, {self.spec})"
+
+
+# -- FMU instances that survive between runs -----------------------------------------------------
+class ReusedFmu(FmuComponent):
+    """An FmuComponent that is reset, not freed, between runs (``close()`` frees it)."""
+
+    def setup(self, start_time: float, stop_time: float | None = None) -> None:
+        self._log.clear()
+        if self.fmu is not None:
+            try:
+                st = self.fmu.reset()
+                ok = st is None or st <= 1
+            except Exception:
+                ok = False
+            if ok:
+                STATS["resets"] += 1
+                self._initialise(start_time, stop_time)
+                return
+            self.close()
+        super().setup(start_time, stop_time)
+        STATS["instantiations"] += 1
+
+    def _initialise(self, start_time, stop_time):
+        if self.fmi == 2:
+            self._call(lambda: self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time),
+                       "setupExperiment", start_time)
+            self._set_named(self._params)
+            self._call(self.fmu.enterInitializationMode, "enterInitializationMode", start_time)
+        else:
+            self._set_named(self._params)
+            self._call(lambda: self.fmu.enterInitializationMode(startTime=start_time, stopTime=stop_time),
+                       "enterInitializationMode", start_time)
+        self._call(self.fmu.exitInitializationMode, "exitInitializationMode", start_time)
+        self._fast_in = [(self._c_set[g[0]],) + g for g in self._in]
+        self._fast_out = [(self._c_get[g[0]],) + g for g in self._out]
+
+    def terminate(self) -> None:
+        if self.fmu is not None:
+            try:
+                self.fmu.terminate()
+            except Exception:
+                pass
+
+    def close(self) -> None:
+        FmuComponent.terminate(self)
+
+
+class SystemRunner:
+    """An SSP system loaded once; runs it with per-run parameter overrides."""
+
+    def __init__(self, archive: Path):
+        from .ssp import import_ssp
+        self.ssp = import_ssp(archive)
+        STATS["extractions"] += 1
+        self.base = {}
+        for name, inst in self.ssp.system.instances.items():
+            c = inst.component
+            if isinstance(c, FmuComponent):
+                rc = ReusedFmu(name, c.path, unzipdir=c.unzipdir, model_description=c.md)
+                inst.component = rc
+            self.base[name] = dict(inst.parameters)
+
+    def run(self, job: Job, params: dict) -> RunData:
+        sysm = self.ssp.system
+        if job.record is not None:
+            sysm.recorded = list(job.record)
+        per = {n: dict(b) for n, b in self.base.items()}
+        for ref, val in params.items():
+            inst, var = ref.split(".", 1)
+            per[inst][var] = val
+        for n, inst in sysm.instances.items():
+            c = inst.component
+            if isinstance(c, FmuComponent):
+                c._params = {}
+            c.set_parameters(per[n])
+        res = sysm.run(stop=job.stop, step=job.step, start=job.start, algorithm=job.algorithm)
+        n = res.n_rows
+        return RunData(res.time[:n], res.names, res.units, res.types, res.values[:n])
+
+    def close(self):
+        for inst in self.ssp.system.instances.values():
+            if isinstance(inst.component, ReusedFmu):
+                inst.component.close()
+        self.ssp.close()
+
+
+class FmuRunner:
+    """A single FMU run with ``fmpy.simulate_fmu`` on one extracted copy and one reused instance."""
+
+    def __init__(self, archive: Path):
+        from fmpy import read_model_description
+        from .archive import safe_extract
+        self.unzipdir = safe_extract(archive)
+        STATS["extractions"] += 1
+        self.md = read_model_description(str(self.unzipdir), validate=False)
+        self.fmu = None
+        self._vars = {v.name: v for v in self.md.modelVariables}
+
+    def run(self, job: Job, params: dict) -> RunData:
+        from fmpy import simulate_fmu
+        from fmpy.simulation import instantiate_fmu
+        if self.fmu is None:
+            self.fmu = instantiate_fmu(str(self.unzipdir), self.md, "CoSimulation")
+            STATS["instantiations"] += 1
+        else:
+            self.fmu.reset()
+            STATS["resets"] += 1
+        try:
+            res = simulate_fmu(str(self.unzipdir), model_description=self.md, fmu_instance=self.fmu,
+                               start_time=job.start, stop_time=job.stop, output_interval=job.step,
+                               start_values=dict(params), output=list(job.record) if job.record else None,
+                               fmi_type="CoSimulation")
+        except BaseException:
+            self._free()
+            raise
+        names = [n for n in res.dtype.names if n != "time"]
+        units = [self._vars[n].unit or "" if n in self._vars else "" for n in names]
+        types = ["Real" if self._vars[n].type in ("Real", "Float64", "Float32") else "Integer"
+                 for n in names]
+        values = np.column_stack([np.asarray(res[n], dtype=float) for n in names]) if names else \
+            np.zeros((len(res), 0))
+        return RunData(res["time"], names, units, types, values)
+
+    def _free(self):
+        if self.fmu is not None:
+            try:
+                self.fmu.freeInstance()
+            except Exception:
+                pass
+            self.fmu = None
+
+    def close(self):
+        self._free()
+        shutil.rmtree(self.unzipdir, ignore_errors=True)
+
+
+# -- the cache and one run -------------------------------------------------------------------------
+def _archive(job: Job, data: bytes | None) -> Path:
+    if data is None:
+        return Path(job.path)
+    d = Path(tempfile.gettempdir()) / f"co_sim_batch_{os.getpid()}_{job.sha256[:16]}"
+    d.mkdir(parents=True, exist_ok=True)
+    p = d / job.name
+    if not p.is_file():
+        p.write_bytes(data)
+    return p
+
+
+def runner_for(job: Job, data: bytes | None = None):
+    cache = getattr(_local, "runners", None)
+    if cache is None:
+        cache = _local.runners = {}
+    key = (job.kind, job.sha256)
+    r = cache.get(key)
+    if r is None:
+        archive = _archive(job, data)
+        r = SystemRunner(archive) if job.kind == "ssp" else FmuRunner(archive)
+        cache[key] = r
+        with _lock:
+            _all_runners.append(r)
+    return r
+
+
+def init_worker(job: Job, data: bytes | None = None) -> None:
+    """Process-pool initializer: extract and load the target once in this worker.
+
+    A load error is not raised here (it would break the pool): the first run reports it.
+    """
+    try:
+        runner_for(job, data)
+    except Exception:
+        pass
+
+
+def isolated_main(job: Job, task: Task, conn) -> None:
+    """Entry of a one-run process (used to find which run kills its worker)."""
+    init_worker(job)
+    conn.send(run_task(job, task))
+    conn.close()
+
+
+def close_all() -> None:
+    with _lock:
+        runners = list(_all_runners)
+        _all_runners.clear()
+    for r in runners:
+        try:
+            r.close()
+        except Exception:
+            pass
+
+
+atexit.register(close_all)
+try:  # multiprocessing children skip atexit; their Finalize hooks run on a normal exit
+    from multiprocessing import util as _mp_util
+    _mp_util.Finalize(None, close_all, exitpriority=10)
+except Exception:  # pragma: no cover
+    pass
+
+
+def worker_id() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def run_task(job: Job, task: Task, data: bytes | None = None) -> dict:
+    """Run one task; never raises for a failing run (the record says status 'failed' and why)."""
+    t0 = time.perf_counter()
+    rec = {"run": task.index, "run_id": task.run_id, "status": "ok", "error": "",
+           "params": dict(task.params), "sample": task.sample, "metrics": {}, "signals": None}
+    params = {**task.params, **task.fmu_seed}
+    try:
+        data_ = runner_for(job, data).run(job, params)
+        for m in job.metrics:
+            try:
+                rec["metrics"][m.name] = m(data_, params)
+            except Exception as e:
+                raise RuntimeError(f"metric {m.name!r} ({m.spec}): {type(e).__name__}: {e}") from e
+        if job.keep_signals:
+            rec["signals"] = {"time": data_.time, "names": data_.names, "units": data_.units,
+                              "types": data_.types, "values": data_.values}
+    except Exception as e:
+        rec["status"] = "failed"
+        msg = str(e) or type(e).__name__
+        rec["error"] = msg if isinstance(e, (RuntimeError, ValueError, KeyError)) else \
+            f"{type(e).__name__}: {msg}"
+        rec["traceback"] = traceback.format_exc(limit=8)
+    rec["wall_time_s"] = time.perf_counter() - t0
+    rec["worker"] = worker_id()
+    rec.update({k: int(v) for k, v in STATS.items()})
+    return rec
