@@ -251,6 +251,10 @@ def test_gyro_is_reproducible_per_seed_and_resettable():
     np.testing.assert_array_equal(seq_a, seq_b)
     a.reset()
     np.testing.assert_array_equal([a.measure(0.2, 0.01) for _ in range(50)], seq_a)
+    saved = a.state
+    ahead = [a.measure(0.2, 0.01) for _ in range(5)]
+    a.state = saved
+    np.testing.assert_array_equal([a.measure(0.2, 0.01) for _ in range(5)], ahead)
     c = Gyro(0.0, 0.01, seed=8)
     assert not np.array_equal([c.measure(0.2, 0.01) for _ in range(50)], seq_a)
 

@@ -466,6 +466,11 @@ def test_batch_step_equals_one_by_one():
     batch = dd.step(X, tL, tR, T=0.1)
     for i in range(4):
         np.testing.assert_allclose(batch[i], dd.step(X[i], tL[i], tR[i], T=0.1), rtol=1e-15, atol=1e-15)
+    fleet = DiffDriveDynamics(np.array([8.0, 12.0, 20.0, 30.0]), J, r, np.array([0.3, 0.4, 0.5, 0.6]), I_w=0.003)
+    batch = fleet.step(X, tL, tR, T=0.1)
+    for i, (mi, bi) in enumerate([(8.0, 0.3), (12.0, 0.4), (20.0, 0.5), (30.0, 0.6)]):
+        one = DiffDriveDynamics(mi, J, r, bi, I_w=0.003).step(X[i], tL[i], tR[i], T=0.1)
+        np.testing.assert_allclose(batch[i], one, rtol=1e-15, atol=1e-15)
     bd = BicycleDynamics(40.0, 3.0, 1.1, 0.3, steering="angle")
     Xb = np.zeros((3, 5))
     Xb[:, 4] = 1.0

@@ -13,7 +13,7 @@ w white with the given density [rad/s/√Hz] sampled at the step T, i.e.
 N(0, sigma²) with sigma = noise_density/√T, then rounded to a multiple of
 quantum [rad/s] (0: no quantisation). The noise comes from a numpy
 Generator seeded with ``seed``: one seed gives one sequence; ``reset``
-restarts it.
+restarts it and ``state`` saves/restores the generator.
 """
 
 from __future__ import annotations
@@ -92,6 +92,15 @@ class Gyro:
         if seed is not None:
             self.seed = _checks.integer("seed", seed, lo=0)
         self.rng = np.random.default_rng(self.seed)
+
+    @property
+    def state(self):
+        """The noise generator's state (a dict, for saving and restoring, e.g. FMI get/set state)."""
+        return self.rng.bit_generator.state
+
+    @state.setter
+    def state(self, value):
+        self.rng.bit_generator.state = value
 
     def sigma(self, T):
         """Standard deviation of one sample, noise_density/√T [rad/s]."""
