@@ -3,8 +3,9 @@
 Every worker process (local or Dask) keeps, per thread, one runner per target (keyed by the
 SHA-256 of the archive): the archive is extracted and each FMU instantiated on the first run,
 then reset (``fmi2Reset``/``fmi3Reset``) and given the run's parameters for every later run.
-An instance whose run failed is reset too; if the reset itself fails it is freed and a new
-one is instantiated. ``STATS`` counts extractions, instantiations and resets of the process.
+The instances of a run that failed are freed and instantiated again for the next run (after
+an error FMI allows only reset or free, after a fatal error only free); a failing reset does
+the same. ``STATS`` counts extractions, instantiations and resets of the process.
 """
 
 from __future__ import annotations
@@ -246,7 +247,14 @@ class SystemRunner:
             if isinstance(c, FmuComponent):
                 c._params = {}
             c.set_parameters(per[n])
-        res = sysm.run(stop=job.stop, step=job.step, start=job.start, algorithm=job.algorithm)
+        try:
+            res = sysm.run(stop=job.stop, step=job.step, start=job.start, algorithm=job.algorithm)
+        except BaseException:
+            # after an error FMI allows only reset or free (after a fatal one only free): start afresh
+            for inst in sysm.instances.values():
+                if isinstance(inst.component, ReusedFmu):
+                    inst.component.close()
+            raise
         n = res.n_rows
         return RunData(res.time[:n], res.names, res.units, res.types, res.values[:n])
 

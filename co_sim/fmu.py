@@ -217,10 +217,24 @@ class FmuComponent(Component):
         except Exception as e:
             raise StepFailed(self.name, t, f"{what} failed ({e})", self.log()) from None
 
+    def _enum_value(self, n, val):
+        v = self._mv[n]
+        items = getattr(v.declaredType, "items", None) or []
+        names = [it.name for it in items]
+        if val in names:
+            return int(items[names.index(val)].value)
+        try:
+            return int(val)
+        except (TypeError, ValueError):
+            raise ValueError(f"{self.name}.{n} must be one of {', '.join(names) or 'an integer'}, "
+                             f"got {val!r}") from None
+
     def _set_named(self, values):
         for n, val in values.items():
             v = self._mv[n]
             t = self.variables[n].type
+            if t == "Integer" and isinstance(val, str):
+                val = self._enum_value(n, val)
             vr = [v.valueReference]
             if t == "Real":
                 (self.fmu.setReal if self.fmi == 2 else self.fmu.setFloat64)(vr, [float(val)])

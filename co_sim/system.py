@@ -346,12 +346,15 @@ class Simulation:
 
     # -- run -----------------------------------------------------------------------------------
     def run(self, stop: float, step: float, start: float = 0.0, realtime: bool = False,
-            rt_factor: float = 1.0, out: str | Path | None = None, profile: bool = False) -> Result:
+            rt_factor: float = 1.0, out: str | Path | None = None, profile: bool = False,
+            init_exchange: bool = True) -> Result:
         """Run from start to stop [s] with base step [s]; stop - start must be a whole number of steps.
 
         realtime: pace each step to the wall clock (rt_factor times faster); the result's
         ``realtime`` reports deadline misses. profile: the result's ``profile`` gives each
-        instance's own doStep time [s] and step count.
+        instance's own doStep time [s] and step count. init_exchange: the first step's inputs
+        are the outputs after initialisation (as libcosim); False starts every connection at 0
+        (as fmpy.ssp.simulate_ssp).
         """
         sysm = self.system
         if not (step > 0 and math.isfinite(step)):
@@ -410,6 +413,9 @@ class Simulation:
                 z[out_slice[n]] = comps[n].get_outputs()
             self._plan(comps, rates, gather, out_slice, profile)
             rec[0] = z[rec_idx]
+            if not init_exchange:
+                for src, _ in sysm.connections:
+                    z[z_index[src]] = 0.0
             result.time[0] = start
             result.n_rows = 1
             self._loop(comps, z, rec, rec_idx, result, start, step, n_steps, realtime, rt_factor)

@@ -102,6 +102,8 @@ def test_exported_ssp_runs_the_same_in_libcosim_and_fmpy(fmus, tmp_path):
     # fmpy's connectors start at 0 instead of the outputs after initialisation: first step differs
     np.testing.assert_allclose(fp["g.y"][1:], ours1["g.y"][2:], atol=1e-12)
     assert fp["g.y"][0] == -1.0 and ours1["g.y"][1] == 2.0
+    zero = chain(fmus).run(stop=1.0, step=0.1, init_exchange=False)
+    np.testing.assert_allclose(fp["g.y"], zero["g.y"][1:], atol=1e-12)
 
 
 def test_ssp_round_trip_keeps_parameters_rates_and_results(fmus, tmp_path):
