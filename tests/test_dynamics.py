@@ -266,12 +266,16 @@ def test_S_nu_equals_the_kinematic_qdot_of_each_drive():
     rates = md.rhs(np.concatenate([q, nu, np.zeros(4)]), 0, 0, 0, 0)
     np.testing.assert_allclose(rates[:3], kin.qdot(q, *wheels), rtol=1e-13)
     np.testing.assert_allclose(rates[6:], wheels, rtol=1e-13)
+    out = md.outputs(np.concatenate([q, nu, np.zeros(4)]))
+    np.testing.assert_allclose([out[f"omega_{w}"] for w in ("FL", "FR", "RL", "RR")], wheels, rtol=1e-13)
     od = OmniDynamics(m, J, 0.04, 0.2, theta_0=0.1, n=4)
     okin = Omni(0.04, 0.2, theta_0=0.1, n=4)
     wheels = okin.inverse(*nu)
     rates = od.rhs(np.concatenate([q, nu, np.zeros(4)]), np.zeros(4))
     np.testing.assert_allclose(rates[:3], okin.qdot(q, wheels), rtol=1e-13)
     np.testing.assert_allclose(rates[6:], wheels, rtol=1e-13)
+    out = od.outputs(np.concatenate([q, nu, np.zeros(4)]))
+    np.testing.assert_allclose([out[f"omega_{i}"] for i in range(4)], wheels, rtol=1e-13)
     # steered drives: rear-axle speed v, steering rate gamma
     d, alpha, gamma = 1.3, 0.35, 0.2
     bd = BicycleDynamics(m, J, d, 0.3, steering="rate")
