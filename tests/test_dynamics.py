@@ -340,21 +340,23 @@ def _tracked_energy():
     return TrackedDynamics(**p, n_sub=120), np.array([0, 0, 0, 0.5, 0.05, 0.3, 4.0, 5.0, 0, 0]), (30.0, 60.0), ke, power, loss
 
 
-def _bicycle_energy(drive, J_s):
+def _bicycle_energy(drive, J_s, steering="rate"):
     p = dict(m=40.0, J=3.0, d=1.1, r=0.3, a=0.4, J_s=J_s, drive=drive)
-    bd = BicycleDynamics(**p, steering="rate")
+    bd = BicycleDynamics(**p, steering=steering)
+    g_held = 0.25 if steering == "rate" else 0.0
 
-    def ke(x, gamma=0.25):
+    def ke(x, gamma=g_held):
         phi, alpha, v = x[2], x[3], x[4]
         w = v * math.tan(alpha) / p["d"]
         vc = [v * math.cos(phi) - p["a"] * w * math.sin(phi), v * math.sin(phi) + p["a"] * w * math.cos(phi)]
         return 0.5 * p["m"] * (vc[0] ** 2 + vc[1] ** 2) + 0.5 * p["J"] * w * w + 0.5 * J_s * (w + gamma) ** 2
 
-    def power(x, tau, gamma):
+    def power(x, tau, u2):
         e = 1 / p["r"] if drive == "rear" else 1 / (p["r"] * math.cos(x[3]))
-        return tau * e * x[4] + _bicycle_hand(p, x[3], x[4], tau, gamma)[1] * gamma
+        return tau * e * x[4] + _bicycle_hand(p, x[3], x[4], tau, g_held)[1] * g_held
 
-    return bd, np.array([0, 0, 0, -0.3, 1.5]), (4.0, 0.25), ke, power, lambda x, *u: 0.0
+    u = (4.0, 0.25) if steering == "rate" else (4.0, -0.3)  # angle input = the initial alpha
+    return bd, np.array([0, 0, 0, -0.3, 1.5]), u, ke, power, lambda x, *u: 0.0
 
 
 def _energy_cases():
@@ -374,6 +376,7 @@ def _energy_cases():
     for drive in ("rear", "front"):
         for J_s in (0.0, 0.3):
             cases[f"bicycle_{drive}_Js{J_s}"] = _bicycle_energy(drive, J_s)
+        cases[f"bicycle_{drive}_angle"] = _bicycle_energy(drive, 0.3, steering="angle")
     return cases
 
 
@@ -386,7 +389,8 @@ def test_work_of_inputs_minus_losses_equals_kinetic_energy_change(name):
     scale = abs(W_in) + abs(W_loss) + ke(x0)
     assert abs(W_in) > 1e-3 * scale  # the inputs did work
     if isinstance(model, BicycleDynamics):
-        assert model.kinetic_energy(x0, u[1]) == pytest.approx(ke(x0), rel=1e-13)
+        gamma = u[1] if model.steering == "rate" else 0.0
+        assert model.kinetic_energy(x0, gamma) == pytest.approx(ke(x0), rel=1e-13)
     else:  # the model's own bookkeeping agrees with the hand-written one
         assert model.kinetic_energy(x0) == pytest.approx(ke(x0), rel=1e-13)
         assert model.input_power(x0, *u) == pytest.approx(power(x0, *u), rel=1e-13)
