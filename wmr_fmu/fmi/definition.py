@@ -315,22 +315,24 @@ class Definition:
         """{parameter or input: start value} (enumerations by item name)."""
         return {v.name: v.start for v in self.variables if v.causality in ("parameter", "input")}
 
-    def schedule(self):
-        """(t_k, h_k, inputs_k) of the scripted run."""
+    def schedule(self, steps=None, n_steps=None):
+        """(t_k, h_k, inputs_k) of the scripted run (step sizes cycled from ``steps``)."""
+        steps = self.steps if steps is None else tuple(steps)
         t, out = self.start_time, []
-        for k in range(self.n_steps):
-            h = self.steps[k % len(self.steps)]
+        for k in range(self.n_steps if n_steps is None else n_steps):
+            h = steps[k % len(steps)]
             out.append((t, h, self.script(t)))
             t += h
         return out
 
-    def run(self, params=None):
-        """The pure-Python run of the scripted sequence: rows of [t, inputs..., outputs...]."""
+    def run(self, params=None, schedule=None):
+        """The pure-Python run of the scripted sequence (or of ``schedule``, a list of
+        (t, h, inputs)): rows of [t, inputs..., outputs...]."""
         p = self.defaults()
         p.update(params or {})
         a = self.adapter()
         a.setup({v.name: p[v.name] for v in self.parameters})
-        sched = self.schedule()
+        sched = self.schedule() if schedule is None else schedule
         u0 = {**{v.name: p[v.name] for v in self.inputs}, **sched[0][2]}
         rows = [[self.start_time, *[u0[v.name] for v in self.inputs],
                  *self._out_row(a.outputs(u0))]]

@@ -1,0 +1,66 @@
+"""Every FMI 2 FMU in libcosim (libcosimpy: a C++ master on the FMI Library) gives the
+same result as the Python model on the scripted inputs (fixed step, as libcosim steps)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wmr_fmu import catalog
+
+libcosim = pytest.importorskip("libcosimpy.CosimExecution")
+from libcosimpy.CosimEnums import CosimVariableType  # noqa: E402
+from libcosimpy.CosimLogging import CosimLogLevel, log_output_level  # noqa: E402
+from libcosimpy.CosimExecution import CosimExecution  # noqa: E402
+from libcosimpy.CosimManipulator import CosimManipulator  # noqa: E402
+from libcosimpy.CosimObserver import CosimObserver  # noqa: E402
+from libcosimpy.CosimSlave import CosimLocalSlave  # noqa: E402
+
+NAMES = list(catalog.definition_files())
+H = 0.05  # exactly 50 000 000 ns
+log_output_level(CosimLogLevel.WARNING)
+N = 80
+
+
+def run_in_libcosim(path, defn, params):
+    ex = CosimExecution.from_step_size(int(round(H * 1e9)))
+    idx = ex.add_local_slave(CosimLocalSlave(fmu_path=str(path), instance_name="robot"))
+    vrs = {v.name.decode(): (v.reference, CosimVariableType(v.type)) for v in ex.slave_variables(idx)}
+    over = CosimManipulator.create_override()
+    ex.add_manipulator(over)
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    for name, value in params.items():
+        vr, vt = vrs[name]
+        (ex.real_initial_value if vt == CosimVariableType.REAL else ex.integer_initial_value)(idx, vr, value)
+    sched = defn.schedule(steps=(H,), n_steps=N)
+    for name, value in sched[0][2].items():
+        ex.real_initial_value(idx, vrs[name][0], value)
+    outs = [v for v in defn.outputs]
+    rows = []
+    for t, h, u in sched:
+        names = list(u)
+        over.slave_real_values(idx, [vrs[n][0] for n in names], [u[n] for n in names])
+        assert ex.step(1)
+        row = []
+        for v in outs:
+            vr, vt = vrs[v.name]
+            get = obs.last_real_values if vt == CosimVariableType.REAL else obs.last_integer_values
+            row.append(get(idx, [vr])[0])
+        rows.append(row)
+    return np.array(rows, dtype=float), sched
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fmi2_fmu_in_libcosim_matches_python_model(built_fmus, name):
+    d = catalog.get(name)
+    # non-default parameters, so the values libcosim sets are seen by the FMU
+    # (libcosim does not expose Enumeration variables: those keep their start value)
+    params = {p.name: (min(p.start * 1.1, 0.95 * p.max if p.max is not None else float("inf"))
+                       if p.type == "Real" and p.start else p.to_raw(p.start))
+              for p in d.parameters if p.type != "Enumeration"}
+    params.update({n: 0.3 for n in ("x0", "y0") if n in params})
+    got, sched = run_in_libcosim(built_fmus[name, 2], d, params)
+    raw_to_value = {p.name: p.to_value(params[p.name]) for p in d.parameters if p.name in params}
+    ref = np.array(d.run(raw_to_value, schedule=sched), dtype=float)[1:, 1 + len(d.inputs):]
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
