@@ -75,6 +75,9 @@ def odometry_main(argv) -> int:
                    help="extra python-can bus argument (repeatable)")
     p.add_argument("--record", help="log every frame received and sent (.blf, .asc, .log, ...)")
     p.add_argument("--duration", type=float, help="stop after this many seconds (default: Ctrl-C)")
+    p.add_argument("--every-sample", action="store_true",
+                   help="one estimator update per sample, in the receive thread (default: fold samples "
+                        "that arrive while the estimator is busy into one update)")
     _add_map_args(p)
     a = p.parse_args(argv)
     try:
@@ -83,7 +86,7 @@ def odometry_main(argv) -> int:
     except ValueError as e:
         p.error(str(e))
     from .runner import BridgeRunner
-    runner = BridgeRunner(bmap, cfg, record=a.record, csv_path=a.out)
+    runner = BridgeRunner(bmap, cfg, record=a.record, csv_path=a.out, coalesce=not a.every_sample)
     runner.run(a.duration)
     if runner.last_error is not None:
         print(f"last bus error: {runner.last_error}", file=sys.stderr)
