@@ -13,7 +13,8 @@ w white with the given density [rad/s/√Hz] sampled at the step T, i.e.
 N(0, sigma²) with sigma = noise_density/√T, then rounded to a multiple of
 quantum [rad/s] (0: no quantisation). The noise comes from a numpy
 Generator seeded with ``seed``: one seed gives one sequence; ``reset``
-restarts it and ``state`` saves/restores the generator.
+restarts it and ``state`` saves/restores the generator (seed=None draws
+fresh OS entropy: not reproducible).
 """
 
 from __future__ import annotations
