@@ -475,65 +475,72 @@ def _serial(job, tasks, on_record, **_):
         on_record(run_task(job, t))
 
 
-def _isolated(job, task, ctx) -> dict:
-    """One run in its own fresh process: its record, or 'failed' with the exit code if it dies."""
-    from .batch_worker import isolated_main
-    recv, send = ctx.Pipe(duplex=False)
-    p = ctx.Process(target=isolated_main, args=(job, task, send), daemon=True)
-    p.start()
-    send.close()
-    rec = None
-    try:
-        rec = recv.recv()
-    except (EOFError, OSError):
-        pass
-    p.join()
-    if rec is None:
-        code = p.exitcode
-        how = f"killed by signal {-code}" if code is not None and code < 0 else f"exit code {code}"
-        rec = _failed(task, f"worker process died while running this run ({how})")
-    return rec
+def _died(procs) -> str:
+    codes = [p.exitcode for p in procs if p.exitcode not in (None, 0)]
+    if not codes:
+        return "worker process died while running this run"
+    c = codes[0]
+    return f"worker process died while running this run ({f'killed by signal {-c}' if c < 0 else f'exit code {c}'})"
 
 
-def _processes(job, tasks, on_record, workers=None, mp_context="spawn", **_):
-    import multiprocessing as mp
+def _pool(job, queue, n, ctx, on_record, suspects) -> None:
+    """Run tasks from queue on an n-process pool until it is empty or the pool breaks.
+
+    When a worker dies every run in flight fails with BrokenProcessPool; they go to suspects.
+    With n == 1 and one run in flight (isolation) the run in flight is the one that killed it.
+    """
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
     from .batch_worker import init_worker
+    isolate = n == 1 and queue is suspects
+    limit = 1 if isolate else n + 1
+    ex = ProcessPoolExecutor(n, mp_context=ctx, initializer=init_worker, initargs=(job,))
+    procs = []
+    try:
+        inflight = {}
+        while queue or inflight:
+            while queue and len(inflight) < limit:
+                t = queue.popleft()
+                inflight[ex.submit(run_task, job, t)] = t
+                procs = list(getattr(ex, "_processes", {}).values()) or procs
+            done, _ = wait(inflight, return_when=FIRST_COMPLETED)
+            broken = []
+            for f in done:
+                t = inflight.pop(f)
+                try:
+                    rec = f.result()
+                except BrokenProcessPool:
+                    broken.append(t)
+                    continue
+                except Exception as e:
+                    rec = _failed(t, f"{type(e).__name__}: {e}")
+                on_record(rec)
+            if broken:
+                broken += list(inflight.values())
+                if isolate and len(broken) == 1:
+                    on_record(_failed(broken[0], _died(procs)))
+                else:
+                    suspects.extend(broken)
+                return
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _processes(job, tasks, on_record, workers=None, mp_context=None, **_):
+    import multiprocessing as mp
+    if mp_context is None:
+        mp_context = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
     ctx = mp.get_context(mp_context)
+    if mp_context == "forkserver":
+        ctx.set_forkserver_preload(["co_sim.batch_worker", "co_sim.ssp", "fmpy"])
     workers = int(workers or os.cpu_count() or 1)
     pending, suspects = deque(tasks), deque()
     while pending or suspects:
-        while suspects:
-            on_record(_isolated(job, suspects.popleft(), ctx))
-        if not pending:
-            break
-        ex = ProcessPoolExecutor(min(workers, len(pending)), mp_context=ctx, initializer=init_worker,
-                                 initargs=(job,))
-        try:
-            inflight = {}
-            broken = False
-            while (pending or inflight) and not broken:
-                while pending and len(inflight) < workers + 1:
-                    t = pending.popleft()
-                    inflight[ex.submit(run_task, job, t)] = t
-                done, _ = wait(inflight, return_when=FIRST_COMPLETED)
-                for f in done:
-                    t = inflight.pop(f)
-                    try:
-                        rec = f.result()
-                    except BrokenProcessPool:
-                        suspects.append(t)
-                        broken = True
-                        continue
-                    except Exception as e:
-                        rec = _failed(t, f"{type(e).__name__}: {e}")
-                    on_record(rec)
-            suspects.extend(inflight.values())
-        finally:
-            ex.shutdown(wait=True, cancel_futures=True)
-    return None
+        if suspects:  # one at a time in a fresh process, to find the run that kills its worker
+            _pool(job, suspects, 1, ctx, on_record, suspects)
+        else:
+            _pool(job, pending, min(workers, len(pending)), ctx, on_record, suspects)
 
 
 def _dask(job, tasks, on_record, workers=None, scheduler=None, **_):
@@ -602,13 +609,14 @@ def sweep(target: str | Path, grid: Mapping[str, Sequence] | None = None,
           scheduler: str | None = None, stop: float | None = None, step: float | None = None,
           start: float | None = None, algorithm: str | None = None, record: Sequence[str] | None = None,
           seed_param: str | None = None, signals: bool = True, plots: bool = True,
-          retry_failed: bool = False, progress: bool = True, mp_context: str = "spawn") -> SweepResult:
+          retry_failed: bool = False, progress: bool = True, mp_context: str | None = None) -> SweepResult:
     """Run a grid sweep and/or seeded Monte Carlo of an SSP system or a single FMU (module docstring).
 
     grid: {ref: values}; samples: {ref: Normal|Uniform|LogNormal}; constants: {ref: value} for
     every run; refs are 'instance.variable' for a system, the variable name for an FMU.
     metrics: 'NAME=func(signals..., numbers...)' strings (functions: ``METRIC_FUNCS``) or
     :class:`Metric`; by default the final value of every recorded signal.
+    mp_context: start method of the worker processes (default forkserver where available).
     """
     t0 = time.perf_counter()
     if executor not in EXECUTORS:

@@ -353,13 +353,6 @@ def init_worker(job: Job, data: bytes | None = None) -> None:
         pass
 
 
-def isolated_main(job: Job, task: Task, conn) -> None:
-    """Entry of a one-run process (used to find which run kills its worker)."""
-    init_worker(job)
-    conn.send(run_task(job, task))
-    conn.close()
-
-
 def close_all() -> None:
     with _lock:
         runners = list(_all_runners)
