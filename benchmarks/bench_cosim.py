@@ -31,60 +31,91 @@ def main(argv=None) -> int:
     p.add_argument("--step", type=float, default=1e-3, help="base step [s] (default: %(default)s)")
     p.add_argument("--quick", action="store_true", help="1 s of simulated time")
     p.add_argument("--native", action="store_true", help="use the native FMUs instead of pythonfmu")
+    p.add_argument("--fmu-dir", help="take <Name>.fmu from this folder instead of the catalog build")
     p.add_argument("--skip", nargs="*", default=[], choices=["fmpy", "libcosim"], help="masters to skip")
     a = p.parse_args(argv)
     stop = 1.0 if a.quick else a.stop
 
+    from wmr_fmu.demo import FMU_NAMES, reference_fmus, reference_system
+
+    if a.fmu_dir:
+        fmus = {n: Path(a.fmu_dir) / f"{n}.fmu" for n in FMU_NAMES + ("DiffDrive",)}
+    else:
+        fmus = reference_fmus(fmi=2, native=a.native)
+        fmus.update(reference_fmus(fmi=2, native=a.native, names=("DiffDrive",)))
+    ok = True
+    for title, factory, signals in [
+        ("two-FMU system (Trajectory -> DiffDrive)", lambda: two_fmu_system(fmus),
+         ["robot.x", "robot.y", "robot.phi"]),
+        ("reference system", lambda: reference_system(fmus),
+         ["robot.x", "robot.y", "robot.phi", "odo_exact.x", "odo_exact.y"]),
+    ]:
+        ok &= bench(title, factory, signals, stop, a)
+    return 0 if ok else 1
+
+
+def two_fmu_system(fmus):
+    from co_sim.system import System
+    from wmr_fmu.demo import PATH, ROBOT, _known
+    s = System("two_fmus")
+    s.add_fmu("traj", fmus["Trajectory"], parameters=_known(fmus["Trajectory"], dict(
+        r=ROBOT["r"], L=ROBOT["b"], **PATH)))
+    s.add_fmu("robot", fmus["DiffDrive"], parameters=_known(fmus["DiffDrive"], dict(r=ROBOT["r"], L=ROBOT["b"])))
+    for side in "LR":
+        s.connect(f"traj.omega_{side}", f"robot.omega_{side}")
+    return s
+
+
+def bench(title, factory, signals, stop, a) -> bool:
     from co_sim.reference import run_fmpy_ssp, run_libcosim
     from co_sim.ssp import export_ssp
-    from wmr_fmu.demo import reference_fmus, reference_system
 
-    fmus = reference_fmus(fmi=2, native=a.native)
-    system = reference_system(fmus)
+    system = factory()
     n_inst, n_steps = len(system.instances), int(round(stop / a.step))
-    signals = ["robot.x", "robot.y", "robot.phi", "odo_exact.x", "odo_exact.y"]
     rows = {}
     with tempfile.TemporaryDirectory(prefix="bench_cosim_") as tmp:
-        ssp = export_ssp(system, Path(tmp) / "reference.ssp", step=a.step, stop=stop)
-
-        res = system.run(stop=stop, step=a.step, algorithm="jacobi")
+        ssp = export_ssp(system, Path(tmp) / "system.ssp", step=a.step, stop=stop)
+        # one run: wall time and, per instance, its own doStep time (two perf_counter calls each)
+        res = system.run(stop=stop, step=a.step, algorithm="jacobi", profile=True)
         rows["co_sim"] = res.wall_time
-        ours = {s: res[s][1:] for s in signals}
-        prof = reference_system(fmus).run(stop=stop, step=a.step, algorithm="jacobi", profile=True)
-        do_step = sum(v["do_step_s"] for v in prof.profile.values())
+        do_step = sum(v["do_step_s"] for v in res.profile.values())
         calls = {n: (len(c.component._in), len(c.component._out)) for n, c in system.instances.items()}
-
+        dev = None
         if "libcosim" not in a.skip:
-            _, lc, wall = run_libcosim(ssp, stop, a.step, signals)
+            lt, lc, wall = run_libcosim(ssp, stop, a.step, signals)
             rows["libcosim"] = wall
-            dev = max(float(np.max(np.abs(lc[s] - ours[s]))) for s in signals)
-            print(f"libcosim vs co_sim: max |difference| over {', '.join(signals)} = {dev:.3g}")
+            idx = {s: np.rint(lt[s] / a.step).astype(int) for s in signals}
+            dev = max(float(np.max(np.abs(lc[s] - res[s][idx[s]]))) for s in signals)
         if "fmpy" not in a.skip:
             _, fp, wall = run_fmpy_ssp(ssp, stop, a.step, signals)
             rows["fmpy.ssp"] = wall
 
-    print(f"\nreference system: {n_inst} FMU instances ({'native' if a.native else 'pythonfmu'}, FMI 2), "
+    print(f"\n== {title}: {n_inst} FMU instances ({'native' if a.native else 'pythonfmu'}, FMI 2), "
           f"{stop:g} s at {a.step:g} s = {n_steps} steps")
-    print(f"FMUs' own doStep time (co_sim profile run): {do_step:.3f} s "
+    if dev is not None:
+        print(f"libcosim vs co_sim (Jacobi, same step): max |difference| over {', '.join(signals)} = {dev:.3g}")
+    print(f"FMUs' own doStep time (co_sim run): {do_step:.3f} s "
           f"= {do_step / (n_inst * n_steps) * 1e6:.2f} us per instance and step")
-    print("batched FMI calls per instance and step in co_sim (set groups, get groups): "
+    print("batched FMI calls per instance and step in co_sim (set, get): "
           + ", ".join(f"{n} {i}+{o}" for n, (i, o) in calls.items()))
-    print(f"\n{'master':<10} {'wall [s]':>9} {'RTF':>7} {'us/step':>9} {'overhead us/(inst*step)':>24} "
+    print(f"{'master':<10} {'wall [s]':>9} {'RTF':>7} {'us/step':>9} {'overhead us/(inst*step)':>24} "
           f"{'time / co_sim':>14}")
+    over = {}
     for name, wall in rows.items():
-        over = (wall - do_step) / (n_inst * n_steps) * 1e6
-        print(f"{name:<10} {wall:>9.3f} {stop / wall:>7.2f} {wall / n_steps * 1e6:>9.1f} {over:>24.2f} "
+        over[name] = (wall - do_step) / (n_inst * n_steps) * 1e6
+        print(f"{name:<10} {wall:>9.3f} {stop / wall:>7.2f} {wall / n_steps * 1e6:>9.1f} {over[name]:>24.2f} "
               f"{wall / rows['co_sim']:>14.2f}")
+    ok = True
     if "fmpy.ssp" in rows:
-        r = rows["fmpy.ssp"] / rows["co_sim"]
+        r = over["fmpy.ssp"] / over["co_sim"]
         target = 5.0 if a.native else 1.5
-        print(f"\nco_sim is {r:.2f}x faster than fmpy.ssp.simulate_ssp (target >= {target}x): "
-              f"{'met' if r >= target else 'NOT met'}")
+        print(f"master overhead: fmpy.ssp / co_sim = {r:.2f} (target >= {target}), "
+              f"wall time ratio {rows['fmpy.ssp'] / rows['co_sim']:.2f}: {'met' if r >= target else 'NOT met'}")
+        ok &= r >= target
     if "libcosim" in rows:
         r = rows["libcosim"] / rows["co_sim"]
-        print(f"co_sim vs libcosim: libcosim takes {r:.2f}x co_sim's time (target >= 1): "
-              f"{'met' if r >= 1 else 'NOT met'}")
-    return 0
+        print(f"libcosim / co_sim wall time = {r:.2f} (target >= 1): {'met' if r >= 1 else 'NOT met'}")
+    return ok
 
 
 if __name__ == "__main__":

@@ -1,7 +1,9 @@
 """Other masters run on the same SSP, for comparison: libcosim (libcosimpy) and fmpy.ssp.
 
-Both return ``(time, {"instance.variable": array})`` with one row per communication point
-after the start (libcosim's observer samples, fmpy's rows shifted to the step end).
+Both return ``(time, {"instance.variable": array}, wall_time)`` with one row per
+communication point after the start (libcosim's observer samples, fmpy's rows shifted to
+the step end). libcosim samples an instance only when it steps, so its ``time`` is a dict
+of per-signal sample times.
 """
 
 from __future__ import annotations
@@ -40,12 +42,15 @@ def run_libcosim(ssp: str | Path, stop: float, step: float, signals, start: floa
     wall = _time.perf_counter() - t0
     if not ok:
         raise RuntimeError(f"libcosim failed to run {ssp}")
-    out, time = {}, None
+    out, time = {}, {}
     for sig, si, vr, vt in wanted:
         get = obs.time_series_real_samples if vt == CosimVariableType.REAL else obs.time_series_integer_samples
         tp, steps, vals = get(si, vr, from_step=1, sample_count=n)
         out[sig] = np.array(vals, dtype=float)
-        time = np.array(tp, dtype=float) * 1e-9
+        time[sig] = np.array(tp, dtype=float) * 1e-9
+    del obs, ex
+    import gc
+    gc.collect()
     return time, out, wall
 
 

@@ -88,6 +88,7 @@ def test_exported_ssp_runs_the_same_in_libcosim_and_fmpy(fmus, tmp_path):
     ours = s.run(stop=1.0, step=0.1)
     ssp = export_ssp(s, tmp_path / "chain.ssp", step=0.1, stop=1.0)
     t, lc, _ = run_libcosim(ssp, 1.0, 0.1, ["src.y", "g.y", "c.y"])
+    np.testing.assert_allclose(t["c.y"], 0.2 * np.arange(1, 6), atol=1e-12)
     np.testing.assert_allclose(lc["src.y"], ours["src.y"][1:], rtol=0, atol=1e-9)
     np.testing.assert_allclose(lc["g.y"], ours["g.y"][1:], rtol=0, atol=1e-9)
     np.testing.assert_allclose(lc["c.y"], ours["c.y"][2::2], rtol=0, atol=1e-9)  # c samples at its rate
