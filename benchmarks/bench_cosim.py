@@ -38,20 +38,42 @@ def main(argv=None) -> int:
 
     from wmr_fmu.demo import FMU_NAMES, reference_fmus, reference_system
 
-    if a.fmu_dir:
-        fmus = {n: Path(a.fmu_dir) / f"{n}.fmu" for n in FMU_NAMES + ("DiffDrive",)}
+    if a.native:
+        # the native catalog so far has the kinematic drives: DiffDrive's (v, omega) drive a Unicycle
+        fmus = reference_fmus(fmi=2, native=True, names=("DiffDrive", "Unicycle"))
+        cases = [("two native FMUs (DiffDrive -> Unicycle)", lambda: native_pair(fmus),
+                  ["dd.x", "dd.y", "uni.x", "uni.y"])]
+        try:
+            ref = reference_fmus(fmi=2, native=True)
+            cases.append(("reference system", lambda: reference_system(ref), REF_SIGNALS))
+        except FileNotFoundError as e:
+            print(f"reference system skipped: {e}")
     else:
-        fmus = reference_fmus(fmi=2, native=a.native)
-        fmus.update(reference_fmus(fmi=2, native=a.native, names=("DiffDrive",)))
+        if a.fmu_dir:
+            fmus = {n: Path(a.fmu_dir) / f"{n}.fmu" for n in FMU_NAMES + ("DiffDrive",)}
+        else:
+            fmus = reference_fmus(fmi=2)
+            fmus.update(reference_fmus(fmi=2, names=("DiffDrive",)))
+        cases = [("two-FMU system (Trajectory -> DiffDrive)", lambda: two_fmu_system(fmus),
+                  ["robot.x", "robot.y", "robot.phi"]),
+                 ("reference system", lambda: reference_system(fmus), REF_SIGNALS)]
     ok = True
-    for title, factory, signals in [
-        ("two-FMU system (Trajectory -> DiffDrive)", lambda: two_fmu_system(fmus),
-         ["robot.x", "robot.y", "robot.phi"]),
-        ("reference system", lambda: reference_system(fmus),
-         ["robot.x", "robot.y", "robot.phi", "odo_exact.x", "odo_exact.y"]),
-    ]:
+    for title, factory, signals in cases:
         ok &= bench(title, factory, signals, stop, a)
     return 0 if ok else 1
+
+
+REF_SIGNALS = ["robot.x", "robot.y", "robot.phi", "odo_exact.x", "odo_exact.y"]
+
+
+def native_pair(fmus):
+    from co_sim.system import System
+    s = System("native_pair")
+    s.add_fmu("dd", fmus["DiffDrive"], parameters={"omega_L": 8.0, "omega_R": 12.0})
+    s.add_fmu("uni", fmus["Unicycle"])
+    s.connect("dd.v", "uni.v")
+    s.connect("dd.omega", "uni.omega")
+    return s
 
 
 def two_fmu_system(fmus):

@@ -211,6 +211,63 @@ class FmuComponent(Component):
                 return buf
             self.get_outputs = get_outputs
 
+    def direct(self, z: np.ndarray, gather: np.ndarray, out_slice: slice):
+        """(pull, step, push) closures that exchange with the master's vector z in place.
+
+        pull: set the inputs z[gather] (a pointer into z when gather is a contiguous run,
+        otherwise one gather into the input buffer); push: the FMU writes its outputs
+        straight into z[out_slice]. None when a value type other than Real is involved.
+        """
+        if (self._fast_in and not self._real_only_in) or (self._fast_out and not self._real_only_out):
+            return None
+        if z.dtype != np.float64 or not z.flags.c_contiguous:
+            return None
+        comp, fmi2, name, log = self._comp, self.fmi == 2, self.name, self.log
+        base = z.ctypes.data
+        dptr = POINTER(c_double)
+
+        def at(i):
+            return ctypes.cast(base + 8 * int(i), dptr)
+
+        pull = push = None
+        if self._fast_in:
+            fn, _, _, _, buf, p_vr, p_buf, n = self._fast_in[0]
+            if len(gather) and np.all(np.diff(gather) == 1):
+                args = (comp, p_vr, n, at(gather[0])) + (() if fmi2 else (n,))
+
+                def pull(fn=fn, args=args):
+                    st = fn(*args)
+                    if st > 1:
+                        raise StepFailed(name, float("nan"), f"setting inputs returned status {st}", log())
+            else:
+                args = (comp, p_vr, n, p_buf) + (() if fmi2 else (n,))
+
+                def pull(fn=fn, args=args, buf=buf, gather=gather, z=z):
+                    z.take(gather, out=buf)
+                    st = fn(*args)
+                    if st > 1:
+                        raise StepFailed(name, float("nan"), f"setting inputs returned status {st}", log())
+        if self._fast_out:
+            fn, _, _, _, buf, p_vr, p_buf, n = self._fast_out[0]
+            if out_slice.stop - out_slice.start != n:
+                return None
+            args = (comp, p_vr, n, at(out_slice.start)) + (() if fmi2 else (n,))
+
+            def push(fn=fn, args=args):
+                st = fn(*args)
+                if st > 1:
+                    raise StepFailed(name, float("nan"), f"getting outputs returned status {st}", log())
+        step_fn = self._c_step
+        if fmi2:
+            def step(t, h, fn=step_fn, comp=comp):
+                st = fn(comp, t, h, 1)
+                if st > 1:
+                    raise StepFailed(name, t, f"doStep({t:.9g}, {h:.9g}) returned "
+                                     f"{_LABEL[st] if st < 6 else st}", log())
+        else:
+            step = self.do_step
+        return pull, step, push
+
     def _call(self, fn, what, t):
         try:
             return fn()

@@ -104,7 +104,10 @@ def export_ssp(system: System, path: str | Path, step: float, stop: float | None
                     used_units.append(v.unit)
         if inst.parameters:
             ssv = f"resources/{name}.ssv"
-            ssv_files[ssv] = etree.tostring(_param_set(f"{name}_parameters", inst.parameters, variables),
+            values = {k: (inst.component._enum_value(k, v) if isinstance(v, str) and variables[k].type == "Integer"
+                          and hasattr(inst.component, "_enum_value") else v)
+                      for k, v in inst.parameters.items()}
+            ssv_files[ssv] = etree.tostring(_param_set(f"{name}_parameters", values, variables),
                                             xml_declaration=True, encoding="UTF-8", pretty_print=True)
             pbs = etree.SubElement(comp, _q("ssd", "ParameterBindings"))
             etree.SubElement(pbs, _q("ssd", "ParameterBinding"), source=ssv,

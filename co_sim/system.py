@@ -454,39 +454,77 @@ class Simulation:
                 row.append((c, rates[n], gather[n], out_slice[n], n))
             self._steps.append(row)
 
+    def _exchange(self, m, z, u_bufs):
+        """(pull, step, push) of one planned instance: in-place on z when the component can."""
+        c, r, gi, sl, n = m
+        timed = c if isinstance(c, _Timed) else None
+        inner = c.comp if timed else c
+        fast = inner.direct(z, gi, sl) if hasattr(inner, "direct") and not isinstance(inner, _Affine) else None
+        if fast is not None:
+            pull, step, push = fast
+            if timed is not None:
+                def step(t, h, f=step, timed=timed, clock=_time.perf_counter):
+                    t0 = clock()
+                    f(t, h)
+                    timed.step_time += clock() - t0
+                    timed.steps += 1
+            return (pull or (lambda: None)), step, (push or (lambda: None))
+        buf = u_bufs[n]
+
+        def pull(c=c, gi=gi, buf=buf):
+            if len(gi):
+                c.set_inputs(z.take(gi, out=buf))
+
+        def push(c=c, sl=sl):
+            z[sl] = c.get_outputs()
+        return pull, c.do_step, push
+
     def _loop(self, comps, z, rec, rec_idx, result, t0, h, n_steps, realtime, rt_factor):
         jacobi = self.algorithm == "jacobi"
         flat = [m for g in self._steps for m in g]
         wall0 = _time.perf_counter()
         misses, late_max = 0, 0.0
         u_bufs = {m[4]: np.empty(len(m[2])) for m in flat}
+        # an instance of rate r steps [t, t + r h] at k % r == 0; its outputs become visible
+        # at the end of that macro step, (k + 1) % r == 0
+        plan = [(m[1], m[1] * h) + self._exchange(m, z, u_bufs) for m in flat]
+        groups = [[plan[flat.index(m)] for m in g] if len(g) == 1 else g for g in self._steps]
+        all_rate1 = all(p[0] == 1 for p in plan)
+        rec_all = len(rec_idx) == len(z) and np.array_equal(rec_idx, np.arange(len(z)))
         for k in range(n_steps):
             t = t0 + k * h
-            # an instance of rate r steps [t, t + r h] at k % r == 0; its outputs become
-            # visible at the end of that macro step, (k + 1) % r == 0
-            if jacobi:
-                due = [m for m in flat if k % m[1] == 0]
-                for c, r, gi, sl, n in due:
-                    if len(gi):
-                        c.set_inputs(np.take(z, gi, out=u_bufs[n]))
-                for c, r, gi, sl, n in due:
-                    c.do_step(t, r * h)
-                for c, r, gi, sl, n in flat:
+            if jacobi and all_rate1:
+                for r, rh, pull, step, push in plan:
+                    pull()
+                for r, rh, pull, step, push in plan:
+                    step(t, rh)
+                for r, rh, pull, step, push in plan:
+                    push()
+            elif jacobi:
+                for r, rh, pull, step, push in plan:
+                    if k % r == 0:
+                        pull()
+                for r, rh, pull, step, push in plan:
+                    if k % r == 0:
+                        step(t, rh)
+                for r, rh, pull, step, push in plan:
                     if (k + 1) % r == 0:
-                        z[sl] = c.get_outputs()
+                        push()
             else:
-                for g in self._steps:
+                for g in groups:
                     if len(g) == 1:
-                        c, r, gi, sl, n = g[0]
+                        r, rh, pull, step, push = g[0]
                         if k % r == 0:
-                            if len(gi):
-                                c.set_inputs(np.take(z, gi, out=u_bufs[n]))
-                            c.do_step(t, r * h)
+                            pull()
+                            step(t, rh)
                         if (k + 1) % r == 0:
-                            z[sl] = c.get_outputs()
+                            push()
                     else:
                         self._iterate(g, z, k, t, h, u_bufs)
-            rec[k + 1] = z[rec_idx]
+            if rec_all:
+                rec[k + 1] = z
+            else:
+                rec[k + 1] = z[rec_idx]
             result.time[k + 1] = t0 + (k + 1) * h
             result.n_rows = k + 2
             if realtime:
