@@ -3,9 +3,10 @@
 Every worker process (local or Dask) keeps, per thread, one runner per target (keyed by the
 SHA-256 of the archive): the archive is extracted and each FMU instantiated on the first run,
 then reset (``fmi2Reset``/``fmi3Reset``) and given the run's parameters for every later run.
+Each runner counts its extractions, instantiations and resets (``stats``, reported per run).
 The instances of a run that failed are freed and instantiated again for the next run (after
 an error FMI allows only reset or free, after a fatal error only free); a failing reset does
-the same. ``STATS`` counts extractions, instantiations and resets of the process.
+the same.
 """
 
 from __future__ import annotations
@@ -27,7 +28,6 @@ import numpy as np
 
 from .fmu import FmuComponent
 
-STATS = {"extractions": 0, "instantiations": 0, "resets": 0}
 _local = threading.local()
 _all_runners: list = []
 _lock = threading.Lock()
@@ -178,6 +178,8 @@ class Metric:
 class ReusedFmu(FmuComponent):
     """An FmuComponent that is reset, not freed, between runs (``close()`` frees it)."""
 
+    stats: dict = {}
+
     def setup(self, start_time: float, stop_time: float | None = None) -> None:
         self._log.clear()
         if self.fmu is not None:
@@ -187,12 +189,12 @@ class ReusedFmu(FmuComponent):
             except Exception:
                 ok = False
             if ok:
-                STATS["resets"] += 1
+                self.stats["resets"] += 1
                 self._initialise(start_time, stop_time)
                 return
             self.close()
         super().setup(start_time, stop_time)
-        STATS["instantiations"] += 1
+        self.stats["instantiations"] += 1
 
     def _initialise(self, start_time, stop_time):
         if self.fmi == 2:
@@ -225,12 +227,13 @@ class SystemRunner:
     def __init__(self, archive: Path):
         from .ssp import import_ssp
         self.ssp = import_ssp(archive)
-        STATS["extractions"] += 1
+        self.stats = {"extractions": 1, "instantiations": 0, "resets": 0}
         self.base = {}
         for name, inst in self.ssp.system.instances.items():
             c = inst.component
             if isinstance(c, FmuComponent):
                 rc = ReusedFmu(name, c.path, unzipdir=c.unzipdir, model_description=c.md)
+                rc.stats = self.stats
                 inst.component = rc
             self.base[name] = dict(inst.parameters)
 
@@ -272,7 +275,7 @@ class FmuRunner:
         from fmpy import read_model_description
         from .archive import safe_extract
         self.unzipdir = safe_extract(archive)
-        STATS["extractions"] += 1
+        self.stats = {"extractions": 1, "instantiations": 0, "resets": 0}
         self.md = read_model_description(str(self.unzipdir), validate=False)
         self.fmu = None
         self._vars = {v.name: v for v in self.md.modelVariables}
@@ -282,10 +285,10 @@ class FmuRunner:
         from fmpy.simulation import instantiate_fmu
         if self.fmu is None:
             self.fmu = instantiate_fmu(str(self.unzipdir), self.md, "CoSimulation")
-            STATS["instantiations"] += 1
+            self.stats["instantiations"] += 1
         else:
             self.fmu.reset()
-            STATS["resets"] += 1
+            self.stats["resets"] += 1
         try:
             res = simulate_fmu(str(self.unzipdir), model_description=self.md, fmu_instance=self.fmu,
                                start_time=job.start, stop_time=job.stop, output_interval=job.step,
@@ -382,8 +385,10 @@ def run_task(job: Job, task: Task, data: bytes | None = None) -> dict:
     rec = {"run": task.index, "run_id": task.run_id, "status": "ok", "error": "",
            "params": dict(task.params), "sample": task.sample, "metrics": {}, "signals": None}
     params = {**task.params, **task.fmu_seed}
+    runner = None
     try:
-        data_ = runner_for(job, data).run(job, params)
+        runner = runner_for(job, data)
+        data_ = runner.run(job, params)
         for m in job.metrics:
             try:
                 rec["metrics"][m.name] = m(data_, params)
@@ -400,5 +405,5 @@ def run_task(job: Job, task: Task, data: bytes | None = None) -> dict:
         rec["traceback"] = traceback.format_exc(limit=8)
     rec["wall_time_s"] = time.perf_counter() - t0
     rec["worker"] = worker_id()
-    rec.update({k: int(v) for k, v in STATS.items()})
+    rec.update({k: int(v) for k, v in getattr(runner, "stats", {}).items()})
     return rec
