@@ -12,8 +12,13 @@ from .system import ALGORITHMS, SystemDefinitionError
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["sweep"]:  # owns its arguments: co_sim.batch
+        from .batch import main as sweep_main
+        return sweep_main(argv[1:])
     p = argparse.ArgumentParser(prog="co-sim", description="Co-simulation master for FMUs (SSP systems)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub.add_parser("sweep", help="parameter sweep / Monte Carlo of a system or FMU (co-sim sweep -h)")
     r = sub.add_parser("run", help="run an SSP system and write the recorded signals")
     r.add_argument("ssp", help="SSP archive (.ssp)")
     r.add_argument("--stop", type=float, help="stop time [s] (default: the SSP's default experiment)")
