@@ -35,7 +35,6 @@ import can
 import numpy as np
 
 from wmr_fmu.models.integrate import wrap_angle
-from wmr_fmu.models.odometry import wrap_delta
 
 from .codec import Codec, own_protection
 from .mapping import BridgeMap
@@ -206,7 +205,8 @@ class OdometryBridge(can.Listener):
         if ref is None:
             return raw_t * scale
         raw_ref, t_ref = ref
-        return t_ref + int(wrap_delta(raw_t, raw_ref, bits)) * scale
+        half = 1 << (bits - 1)
+        return t_ref + (((raw_t - raw_ref + half) % (1 << bits)) - half) * scale
 
     def _wheel_frame(self, rule, raw, t, rx):
         if self._n_wheel_msgs == 1:

@@ -36,6 +36,15 @@ def test_crc_check_values_are_the_published_ones():
         assert crc.crc8_autosar(d) == crc8_bitwise(d, 0x2F)
 
 
+def test_table_driven_crc_equals_crccheck():
+    from crccheck.crc import Crc8Autosar, Crc8SaeJ1850
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        d = bytes(rng.integers(0, 256, rng.integers(0, 16)).tolist())
+        assert crc.crc8_sae_j1850(d) == Crc8SaeJ1850.calc(d)
+        assert crc.crc8_autosar(d) == Crc8Autosar.calc(d)
+
+
 def test_unknown_algorithm_is_named():
     with pytest.raises(ValueError, match="checksum algorithm.*'crc16'"):
         crc.algorithm("crc16")
