@@ -348,8 +348,6 @@ class Store:
             rec["signals_file"] = str(self.signal_path(rec["run_id"]).relative_to(self.out))
         with open(self.journal, "a") as f:
             f.write(json.dumps(rec, default=_json_default) + "\n")
-            f.flush()
-            os.fsync(f.fileno())
         return rec
 
     def write_table(self, rows: list[dict], param_cols: list[str], metric_cols: list[str]) -> list[Path]:

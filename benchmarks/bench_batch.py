@@ -1,0 +1,98 @@
+"""Batch co-simulation throughput: the same Monte Carlo serially, on local processes and on Dask.
+
+N runs (--runs, default 200) of the reference system, seeded Monte Carlo over two robot
+parameters, each run --stop seconds at --step. The reference system is the `wmr-fmu demo`
+closed loop (``wmr_fmu.demo.reference_system``: trajectory, PI, motors, dynamics, encoders,
+odometry) when its FMUs are in the catalog, else a DiffDrive FMU on constant wheel speeds
+(said in the output). Each executor runs the whole sweep end to end (loading, worker start-up,
+per-run signal files, table) into its own folder; printed: wall time, runs per second, the
+speed-up over serial and the target 0.8 x cores for processes. The three tables must agree
+run by run (same seed), which is checked.
+
+    python benchmarks/bench_batch.py                 # 200 runs
+    python benchmarks/bench_batch.py --runs 40       # quicker
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def reference(tmp: Path, stop: float | None, step: float | None):
+    """(SSP path, samples, metrics, stop, step, description) of the reference system."""
+    from co_sim.batch import Normal
+    from co_sim.ssp import export_ssp
+    try:
+        from wmr_fmu.demo import reference_fmus, reference_system
+        system = reference_system(reference_fmus(fmi=2))
+        stop, step = stop or 0.2, step or 1e-3
+        samples = {"robot.m": Normal(8.0, 0.4), "robot.J": Normal(0.4, 0.02)}
+        metrics = ["x=final(robot.x)", "y=final(robot.y)", "path=path_length(robot.x,robot.y)",
+                   "err=distance(odo_exact.x,odo_exact.y,0,0)", "tau_peak=absmax(motor_L.tau)"]
+        what = f"wmr-fmu demo reference system ({len(system.instances)} FMU instances)"
+    except Exception as e:  # the closed loop's FMUs are not in the catalog yet
+        from co_sim.system import System
+        from wmr_fmu.build import build
+        fmu = build(["DiffDrive"], fmi=(2,))[0]
+        system = System("diffdrive")
+        system.add_fmu("robot", fmu, parameters={"omega_L": 8.0, "omega_R": 12.0})
+        stop, step = stop or 5.0, step or 1e-2
+        samples = {"robot.r": Normal(0.05, 0.002), "robot.L": Normal(0.3, 0.01)}
+        metrics = ["x=final(robot.x)", "y=final(robot.y)", "path=path_length(robot.x,robot.y)"]
+        what = f"DiffDrive FMU on constant wheel speeds (reference system unavailable: {str(e)[:120]})"
+    ssp = export_ssp(system, tmp / "reference.ssp", step=step, stop=stop)
+    return ssp, samples, metrics, stop, step, what
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--runs", type=int, default=200, help="runs per executor (default: %(default)s)")
+    p.add_argument("--stop", type=float, help="simulated time per run [s]")
+    p.add_argument("--step", type=float, help="communication step [s]")
+    p.add_argument("--workers", type=int, default=os.cpu_count(), help="processes (default: all cores)")
+    p.add_argument("--skip", nargs="*", default=[], choices=["processes", "dask"])
+    a = p.parse_args(argv)
+    if a.runs < 1:
+        p.error("--runs must be >= 1")
+
+    from co_sim.batch import sweep
+    cores = os.cpu_count() or 1
+    with tempfile.TemporaryDirectory(prefix="bench_batch_") as tmp:
+        tmp = Path(tmp)
+        ssp, samples, metrics, stop, step, what = reference(tmp, a.stop, a.step)
+        print(f"{what}\n{a.runs} runs of {stop} s at {step} s, Monte Carlo over {', '.join(samples)}; "
+              f"{cores} cores, {a.workers} workers")
+        results = {}
+        for ex in ["serial"] + [e for e in ("processes", "dask") if e not in a.skip]:
+            t0 = time.perf_counter()
+            res = sweep(ssp, samples=samples, runs=a.runs, seed=2024, metrics=metrics, out=tmp / ex,
+                        executor=ex, workers=None if ex == "serial" else a.workers, plots=False,
+                        progress=sys.stderr.isatty())
+            wall = time.perf_counter() - t0
+            busy = sum(r["wall_time_s"] or 0.0 for r in res.rows)
+            results[ex] = (wall, res)
+            print(f"{ex:<10} {wall:8.2f} s wall  {a.runs / wall:8.2f} runs/s  "
+                  f"({busy / a.runs * 1e3:.1f} ms per run inside the workers, {res.n_failed} failed)")
+        base = results["serial"][0]
+        ref = [(r["run_id"], r["metrics"]) for r in results["serial"][1].rows]
+        for ex, (wall, res) in results.items():
+            if ex == "serial":
+                continue
+            same = [(r["run_id"], r["metrics"]) for r in res.rows] == ref
+            line = f"speed-up {ex}/serial: {base / wall:.2f}x"
+            if ex == "processes":
+                target = 0.8 * min(cores, a.workers)
+                line += f" (target {target:.2f}x: {'met' if base / wall >= target else 'NOT met'})"
+            print(line + f"; metrics identical to serial: {same}")
+            if not same:
+                return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
