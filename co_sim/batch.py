@@ -278,11 +278,15 @@ def _check_signal(target: Target, sig: str, recorded: Sequence[str], what: str) 
 def plan(grid: Mapping[str, Sequence] | None = None, samples: Mapping[str, Any] | None = None,
          runs: int | None = None, seed: int = 0, constants: Mapping[str, Any] | None = None,
          seed_param: str | None = None) -> list[Task]:
-    """The runs of a sweep, in order: grid points (last parameter fastest) x samples 0..runs-1."""
+    """The runs of a sweep, in order: grid points (last parameter fastest) x samples 0..runs-1.
+
+    With ``runs`` every grid point is run for samples k = 0..runs-1 (seeded, even without
+    sampled parameters: replicates differ by their FMU seed, ``seed_param``).
+    """
     grid, samples, constants = dict(grid or {}), dict(samples or {}), dict(constants or {})
     if runs is not None and (int(runs) != runs or runs < 1):
         raise SweepError(f"--runs must be an integer >= 1, got {runs!r}")
-    mc = bool(samples) or seed_param is not None
+    mc = bool(samples) or seed_param is not None or runs is not None
     n = int(runs) if runs is not None else (1 if not mc else None)
     if n is None:
         raise SweepError("--runs N is needed with --sample/--seed-param (the number of Monte Carlo samples)")

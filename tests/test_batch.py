@@ -236,3 +236,25 @@ def test_specs_and_run_ids():
                                              {"a.x": 1.0, "b.y": 2}, {"a.x": 2.0, "b.y": 0}]
     with pytest.raises(ValueError, match="normal"):
         Normal(0.0, float("nan"))
+
+
+def test_grid_sweep_over_the_demo_reference_system(built_fmus, tmp_path):
+    demo = pytest.importorskip("wmr_fmu.demo")
+    if not hasattr(demo, "reference_system"):
+        pytest.skip("wmr_fmu.demo has no reference_system")
+    names = getattr(demo, "FMU_NAMES", ())
+    missing = [n for n in names if (n, 2) not in built_fmus]
+    if not names or missing:
+        pytest.skip(f"reference system FMUs not in the catalog: {', '.join(missing)}")
+    system = demo.reference_system({n: built_fmus[(n, 2)] for n in names})
+    stop, step = 0.05, 1e-3
+    ssp = export_ssp(system, tmp_path / "reference.ssp", step=step, stop=stop)
+    metrics = ["x=final(robot.x)", "path=path_length(robot.x,robot.y)", "tau=absmax(motor_L.tau)"]
+    res = sweep(ssp, grid={"robot.m": [7.0, 9.0], "robot.J": [0.3, 0.5]}, metrics=metrics, out=tmp_path / "out",
+                workers=2, progress=False, plots=False)
+    assert res.n_failed == 0 and len(res.rows) == 4
+    for row in res.rows:
+        ref = alone(ssp, row["params"], stop=stop, step=step)
+        x, y = ref["robot.x"], ref["robot.y"]
+        assert row["metrics"] == {"x": x[-1], "path": np.sum(np.hypot(np.diff(x), np.diff(y))),
+                                  "tau": np.max(np.abs(ref["motor_L.tau"]))}
