@@ -322,7 +322,9 @@ def test_steps_in_the_c_host_with_no_python_in_the_process(native_fmus, c_host, 
 @pytest.mark.parametrize("name", NAMES)
 def test_matches_python_reference_in_libcosim(native_fmus, name):
     """libcosim (FMI 2) steps the native FMU at a fixed 10 ms with the scripted inputs overridden
-    before each step; the pure-Python adapter with the same inputs is the reference (1e-12 relative)."""
+    before each step; the pure-Python adapter with the same inputs is the reference (1e-12 relative).
+    libcosim keeps time in integer ns and passes h = t_(k+1) - t_k in double seconds, so the
+    reference takes the same h."""
     lc = pytest.importorskip("libcosimpy")
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -346,15 +348,16 @@ def test_matches_python_reference_in_libcosim(native_fmus, name):
     a = defn.adapter()
     a.setup({v.name: v.start for v in defn.parameters})
     u0 = {v.name: v.start for v in defn.inputs}
-    ref, got, t = [], [], 0.0
-    for _ in range(n):
+    ns = int(round(h * 1e9))
+    ref, got = [], []
+    for j in range(n):
+        t, t1 = j * ns / 1e9, (j + 1) * ns / 1e9
         u = {**u0, **defn.script(t)}
         man.slave_real_values(idx, [vr[k] for k in ins], [float(u[k]) for k in ins])
         assert ex.step(1)
-        y = a.do_step(t, h, u)
+        y = a.do_step(t, t1 - t, u)
         ref.append([y[k] for k in outs])
         got.append(obs.last_real_values(idx, [vr[k] for k in outs]))
-        t += h
     ref, got = np.array(ref), np.array(got)
     assert np.ptp(ref, axis=0).max() > 0.1  # the run goes somewhere
     assert rel_error(ref, got) <= RTOL

@@ -71,12 +71,25 @@ POSE = ("x", "y", "phi")
 
 NATIVE = {
     "DiffDrive": NativeModel(states=POSE, cases=(dict(r=0.11, L=0.47, x0=1.5, y0=-2.0, phi0=2.9),)),
+    "Unicycle": NativeModel(states=POSE, cases=(dict(x0=-1.0, y0=3.0, phi0=-0.7),)),
+    "BicycleFront": NativeModel(states=POSE, cases=(dict(d=0.35, phi0=1.0),)),
+    "BicycleRear": NativeModel(states=POSE, cases=(dict(d=2.2, alpha_max=0.45, y0=1.0),)),
+    "BicycleSteerRate": NativeModel(states=POSE + ("alpha",), cases=(
+        dict(integrator="euler", n_sub=7), dict(d=0.6, alpha_max=0.3, alpha0=-0.25, n_sub=1))),
+    "Tricycle": NativeModel(states=POSE, cases=(dict(drive="rear", alpha_max=0.5, l=0.8, r=0.2),
+                                                dict(drive="rear"))),
+    "TricycleTrailer": NativeModel(states=POSE + ("theta_t",), cases=(
+        dict(e=0.4, L_t=2.0, theta_t0=0.3, n_sub=2), dict(integrator="euler", e=0.0, n_sub=9))),
+    "Ackermann": NativeModel(states=POSE, cases=(dict(d=1.2, l=0.9, r=0.15, alpha_max=0.25),)),
+    "Mecanum": NativeModel(states=POSE, cases=(dict(r=0.03, l_x=0.35, l_y=0.1, phi0=0.5),)),
+    "Omni3": NativeModel(states=POSE, cases=(dict(theta_0=0.4, R_b=0.33, r=0.07),)),
+    "Tracked": NativeModel(states=POSE, cases=(dict(chi=1.6, x_v=0.12, B=0.8),)),
 }
 
 
 def native_names():
     """Catalog names with a native implementation, in build order."""
-    return [n for n in NATIVE if (NATIVE_DIR / n / "model.c").is_file()]
+    return [n for n in NATIVE if (NATIVE_DIR / n / "model.c").is_file() and (FMUS / n / "definition.py").is_file()]
 
 
 def load(name):

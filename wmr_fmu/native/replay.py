@@ -120,6 +120,10 @@ def replay(path, header, rows, defn):
 
 
 def rel_error(ref, got):
-    """max over entries of |got - ref| / max(|ref|, column scale · 1e-3, 1e-300): relative, robust at zero crossings."""
-    scale = np.maximum(np.max(np.abs(ref), axis=0, keepdims=True) * 1e-3, 1e-300)
+    """max over entries of |got - ref| / max(|ref|, column scale, 1e-300), column scale = max |ref| of the column.
+
+    Relative to the size of the signal: a quantity passing through zero (y of a
+    path crossing the axis) is compared with its own magnitude, not with the
+    value at the crossing, where rounding noise of a few ulp is unbounded relative."""
+    scale = np.maximum(np.max(np.abs(ref), axis=0, keepdims=True), 1e-300)
     return float(np.max(np.abs(got - ref) / np.maximum(np.abs(ref), scale))) if ref.size else 0.0

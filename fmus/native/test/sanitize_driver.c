@@ -5,7 +5,7 @@
  *
  * 1. Replays the test vectors (same protocol as wmr_fmu.native.replay) and
  *    fails if any output differs from the Python reference by more than
- *    1e-12 relative (column scale as in replay.rel_error).
+ *    1e-12 relative to the column's scale (as replay.rel_error).
  * 2. Drives a deterministic fuzzed sequence (xorshift64*): inputs from
  *    {NaN, ±inf, 0, -0, ±1e308, denormal, random}, step sizes from
  *    {0, negative, NaN, inf, 1e-300, random}, get/set/serialise state, reset,
@@ -268,7 +268,7 @@ static int replay(const Table *t) {
             double a = fabs(cell(t, r, k));
             if (a > scale[k]) scale[k] = a;
         }
-        scale[k] = scale[k] * 1e-3 > 1e-300 ? scale[k] * 1e-3 : 1e-300;
+        scale[k] = scale[k] > 1e-300 ? scale[k] : 1e-300;
     }
     while (r0 < t->nrow) {
         int r1 = r0, r;

@@ -1,0 +1,38 @@
+/* Ackermann-steered car (MODELS.md §7), written with tan(alpha) so alpha = 0 is exact:
+ * omega = v tan(alpha)/d; front angles atan2(d t, d ∓ l t/2); rear wheel speeds
+ * (v ∓ omega l/2)/r; front sign(v) hypot(v ∓ omega l/2, omega d)/r (front radius = r). */
+#include "steer.h"
+#include "twist_drive.h"
+
+static void forward(const Instance *inst, double *v, double *omega) {
+    *v = V(v);
+    *omega = V(v) * tan(saturate(V(alpha), V(alpha_max))) / V(d);
+}
+
+static void twist(const Instance *inst, double *v_x, double *v_y, double *omega) {
+    forward(inst, v_x, omega);
+    *v_y = 0.0;
+}
+
+static double sign(double x) { return x > 0.0 ? 1.0 : x < 0.0 ? -1.0 : 0.0; }
+
+static void extra_outputs(Instance *inst) {
+    double v, w, half, wd, t = tan(saturate(V(alpha), V(alpha_max))), dt = V(d) * t;
+    forward(inst, &v, &w);
+    V(alpha_L) = atan2(dt, V(d) - V(l) * t / 2.0);
+    V(alpha_R) = atan2(dt, V(d) + V(l) * t / 2.0);
+    half = w * V(l) / 2.0;
+    wd = w * V(d);
+    V(omega_RL) = (v - half) / V(r);
+    V(omega_RR) = (v + half) / V(r);
+    V(omega_FL) = sign(v) * hypot(v - half, wd) / V(r);
+    V(omega_FR) = sign(v) * hypot(v + half, wd) / V(r);
+}
+
+WmrStatus model_check(Instance *inst) {
+    if (!(V(d) > 0.0)) return wmr_fail(inst, "d must be > 0, got %.17g", V(d));
+    if (!(V(l) > 0.0)) return wmr_fail(inst, "l must be > 0, got %.17g", V(l));
+    if (!(V(r) > 0.0)) return wmr_fail(inst, "r must be > 0, got %.17g", V(r));
+    if (check_alpha_max(inst, V(alpha_max)) != WMR_OK) return WMR_ERROR;
+    return check_integrator(inst);
+}
