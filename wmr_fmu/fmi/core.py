@@ -68,8 +68,11 @@ class SlaveCore:
         self.log(f"{self._def.name}: {err}", status)
         # pythonfmu's handle_py_exception Py_DECREFs the class, this instance and its log
         # queue, and the instance destructor does it again: keep them alive for good
-        _pins().extend([self, type(self), self.log_queue, err, type(err)])
+        self._pin(err)
         raise err
+
+    def _pin(self, err):
+        _pins().extend([self, type(self), self.log_queue, err, type(err)])
 
     def _core_exit_init(self, status_error):
         try:

@@ -29,8 +29,13 @@ class WmrSlave2(SlaveCore):
 
     def _set_checked(self, var, value):
         if var.causality == "output":
-            raise TypeError(f"{var.name} is an output and cannot be set")
+            err = TypeError(f"{var.name} is an output and cannot be set")
+            self.log(f"{self._def.name}: {err}", self._status_error)
+            self._pin(err)
+            raise err
         self._set(var, value)
+
+    _status_error = Fmi2Status.error
 
     def exit_initialization_mode(self):
         self._core_exit_init(Fmi2Status.error)
