@@ -258,3 +258,24 @@ def test_grid_sweep_over_the_demo_reference_system(built_fmus, tmp_path):
         x, y = ref["robot.x"], ref["robot.y"]
         assert row["metrics"] == {"x": x[-1], "path": np.sum(np.hypot(np.diff(x), np.diff(y))),
                                   "tau": np.max(np.abs(ref["motor_L.tau"]))}
+
+
+def test_dask_scheduler_address_records_a_dead_worker_and_an_fmu_error(ref_ssp, tmp_path):
+    dask = pytest.importorskip("dask")
+    from distributed import LocalCluster
+    # a scheduler that does not retry a task whose worker died, one task per worker at a time
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0,
+                          "distributed.scheduler.worker-saturation": 1.0}):
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+    try:
+        res = sweep(ref_ssp, grid={"robot.r": [-0.05, 0.05], "robot.L": [0.3, 0.4]},
+                    metrics=[Metric("x", crash_if)], out=tmp_path, executor="dask",
+                    scheduler=cluster.scheduler_address, progress=False, plots=False)
+    finally:
+        cluster.close()
+    st = {(r["params"]["robot.r"], r["params"]["robot.L"]): r for r in res.rows}
+    assert "r must be > 0" in st[(-0.05, 0.3)]["error"] and "r must be > 0" in st[(-0.05, 0.4)]["error"]
+    assert st[(0.05, 0.4)]["status"] == "failed" and "worker process died" in st[(0.05, 0.4)]["error"]
+    assert "KilledWorker" in st[(0.05, 0.4)]["error"]
+    assert st[(0.05, 0.3)]["status"] == "ok"
+    assert st[(0.05, 0.3)]["metrics"]["x"] == pytest.approx(circle(0.05, 0.3, STOP)[0], abs=1e-12)
