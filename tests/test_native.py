@@ -27,9 +27,9 @@ RTOL = 1e-12
 
 
 @pytest.fixture(scope="session")
-def native_fmus(tmp_path_factory):
-    out = tmp_path_factory.mktemp("native")
-    paths = build.build_native(NAMES, (2, 3), out)
+def native_fmus():
+    """The shipped build (fmus/dist/native, -O2), rebuilt only where a source or definition changed."""
+    paths = build.build_native(NAMES, (2, 3))
     return {(p.stem, int(p.parent.name[-1])): p for p in paths}
 
 

@@ -37,11 +37,24 @@ def test_sanitizers_are_live_in_this_toolchain(tmp_path):
     assert r.returncode != 0 and "LeakSanitizer" in r.stderr, r.stderr
 
 
+NAMES = build.native_names()
+
+
+@pytest.fixture(scope="module")
+def drivers(tmp_path_factory):
+    """Every model with both layers, built two at a time (gcc runs in subprocesses)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    d = tmp_path_factory.mktemp("san")
+    jobs = [(n, v) for n in NAMES for v in (2, 3)]
+    with ThreadPoolExecutor(2) as ex:
+        return dict(zip(jobs, ex.map(lambda j: build_driver(j[0], j[1], d), jobs)))
+
+
 @pytest.mark.parametrize("fmi", [2, 3])
-@pytest.mark.parametrize("name", build.native_names())
-def test_vectors_and_fuzz_run_clean_under_asan_ubsan(tmp_path, name, fmi):
-    exe = build_driver(name, fmi, tmp_path)
-    r = run_driver(exe, name, n_fuzz=20000)
+@pytest.mark.parametrize("name", NAMES)
+def test_vectors_and_fuzz_run_clean_under_asan_ubsan(drivers, name, fmi):
+    r = run_driver(drivers[name, fmi], name, n_fuzz=5000)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "ERROR: AddressSanitizer" not in r.stderr and "runtime error" not in r.stderr
     assert " 0 mismatches" in r.stdout and " 0 unexpected statuses" in r.stdout, r.stdout

@@ -25,6 +25,7 @@ import subprocess
 import sys
 import tempfile
 import zipfile
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -367,21 +368,41 @@ def _zip(root: Path, fmu: Path):
     os.replace(tmp, fmu)
 
 
-def build_one(name, fmi: int, out: Path | None = None, cc=None) -> Path:
+def _stamp_of(name, fmi, cc) -> str:
+    """Hash of everything an FMU is made from: definition and sources (the token), the
+    generators (this module, wmr_fmu/fmi/xml.py), compiler and flags."""
+    from wmr_fmu.fmi import xml as _xml
+
+    defn = load(name)
+    h = hashlib.sha256(_token(name, fmi, defn, source_files(name, fmi)).encode())
+    for p in (Path(__file__), Path(_xml.__file__)):
+        h.update(p.read_bytes())
+    h.update(repr((cc or os.environ.get("CC", "cc"), CFLAGS)).encode())
+    return h.hexdigest()
+
+
+def build_one(name, fmi: int, out: Path | None = None, cc=None, force=False) -> Path:
+    """Build one FMU unless ``out/.<name>.sha256`` says the same inputs already made it."""
     out = Path(out) if out else DIST / f"fmi{fmi}"
+    fmu = out / f"{name}.fmu"
+    stamp = out / f".{name}.sha256"
+    key = _stamp_of(name, fmi, cc)
+    if not force and fmu.is_file() and stamp.is_file() and stamp.read_text().strip() == key:
+        return fmu
     with tempfile.TemporaryDirectory(prefix=f"wmr_native_{name}_") as d:
         root = stage(name, fmi, Path(d))
         compile_binary(root, name, fmi, cc=cc)
-        fmu = out / f"{name}.fmu"
         _zip(root, fmu)
+    stamp.write_text(key + "\n")
     return fmu
 
 
-def build_native(names=None, fmi=(2, 3), out=None, cc=None):
+def build_native(names=None, fmi=(2, 3), out=None, cc=None, force=False):
     """Build the native FMUs ``names`` (default: all) for the FMI versions ``fmi``.
 
     ``out`` is the folder that receives ``fmi2/`` and ``fmi3/`` (default
-    ``fmus/dist/native``). Returns the paths of the .fmu files.
+    ``fmus/dist/native``); an FMU whose inputs did not change is kept (``force``
+    rebuilds). Returns the paths of the .fmu files.
     """
     avail = native_names()
     names = list(names) if names else avail
@@ -393,7 +414,10 @@ def build_native(names=None, fmi=(2, 3), out=None, cc=None):
         if v not in (2, 3):
             raise ValueError(f"fmi must be 2 or 3, got {v!r}")
     base = Path(out) if out else DIST
-    return [build_one(n, v, base / f"fmi{v}", cc=cc) for n in names for v in versions]
+    jobs = [(n, v) for n in names for v in versions]
+    with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as ex:  # gcc runs in subprocesses
+        return list(ex.map(lambda job: build_one(job[0], job[1], base / f"fmi{job[1]}", cc=cc,
+                                                    force=force), jobs))
 
 
 def main(argv=None) -> int:
@@ -401,9 +425,10 @@ def main(argv=None) -> int:
     p.add_argument("names", nargs="*", help="FMUs to build (default: every native one)")
     p.add_argument("--fmi", choices=("2", "3"), help="FMI version (default: both)")
     p.add_argument("--out", help="output folder for fmi2/ and fmi3/ (default fmus/dist/native)")
+    p.add_argument("--force", action="store_true", help="rebuild even if nothing changed")
     a = p.parse_args(argv)
     try:
-        paths = build_native(a.names, (int(a.fmi),) if a.fmi else (2, 3), a.out)
+        paths = build_native(a.names, (int(a.fmi),) if a.fmi else (2, 3), a.out, force=a.force)
     except (ValueError, RuntimeError, FileNotFoundError) as e:
         print(f"wmr-fmu build --backend native: {e}", file=sys.stderr)
         return 1

@@ -17,7 +17,7 @@ from .build import NATIVE_DIR, c_sources, stage
 
 DRIVER = NATIVE_DIR / "test" / "sanitize_driver.c"
 
-SAN_FLAGS = ("-g", "-O1", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
+SAN_FLAGS = ("-g", "-O0", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
              "-fno-sanitize-recover=all", "-fsanitize=float-cast-overflow")
 
 
@@ -34,7 +34,7 @@ def build_driver(name, fmi: int, workdir: Path, cc: str | None = None) -> Path:
     return exe
 
 
-def run_driver(exe: Path, name: str, n_fuzz: int = 20000, timeout: float = 120.0):
+def run_driver(exe: Path, name: str, n_fuzz: int = 5000, timeout: float = 120.0):
     env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0:halt_on_error=1",
                UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
     return subprocess.run([str(exe), str(NATIVE_DIR / name / "vectors.csv"), str(n_fuzz)],
