@@ -122,6 +122,8 @@ class OdometryBridge(can.Listener):
         self._counts = [0] * len(bmap.wheels)
         self._hold: dict[str, float] = {}
         self._t_sample = -math.inf
+        timed = [r.p.timestamp_scale for r in self._wheel_rules if r.p.timestamp]
+        self._tick = timed[0] if timed else None  # seconds per sensor-clock tick of the wheel frames
         self._t_update = None
         self._out = {k: Codec(bmap.message(v)) for k, v in bmap.output.items()}
         self._pose_period = self._period("pose")
@@ -200,13 +202,14 @@ class OdometryBridge(can.Listener):
         c.accepted += 1
 
     def _sensor_time(self, clock, raw_t):
+        """Unwrapped sensor clock in raw ticks (an int, so equal readings give equal keys)."""
         ref = self._clocks.get(clock)
-        bits, scale = clock
         if ref is None:
-            return raw_t * scale
+            return raw_t
+        bits = clock[0]
         raw_ref, t_ref = ref
         half = 1 << (bits - 1)
-        return t_ref + (((raw_t - raw_ref + half) % (1 << bits)) - half) * scale
+        return t_ref + (((raw_t - raw_ref + half) % (1 << bits)) - half)
 
     def _wheel_frame(self, rule, raw, t, rx):
         if self._n_wheel_msgs == 1:
@@ -233,6 +236,8 @@ class OdometryBridge(can.Listener):
 
     def _sample(self, t, rx):
         self._t_sample = t
+        if self._tick is not None:
+            t = t * self._tick
         if len(self._hold) < len(self.map.aux):
             self.counters.waiting_aux += 1
             return
@@ -354,7 +359,9 @@ class OdometryBridge(can.Listener):
     @property
     def last_sample_time(self) -> float:
         """Sensor time [s] of the newest complete sample (-inf before the first)."""
-        return self._t_sample
+        if self._tick is None or self._t_sample == -math.inf:
+            return self._t_sample
+        return self._t_sample * self._tick
 
     @property
     def pose(self):
