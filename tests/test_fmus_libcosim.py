@@ -40,7 +40,8 @@ def run_in_libcosim(path, defn, params):
     rows = []
     for t, h, u in sched:
         names = list(u)
-        over.slave_real_values(idx, [vrs[n][0] for n in names], [u[n] for n in names])
+        if names:
+            over.slave_real_values(idx, [vrs[n][0] for n in names], [u[n] for n in names])
         assert ex.step(1)
         row = []
         for v in outs:
