@@ -345,6 +345,7 @@ def test_matches_python_reference_in_libcosim(native_fmus, name):
     vr = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}
     ins = [v.name for v in defn.inputs if v.type == "Real"]
     outs = [v.name for v in defn.outputs if v.type == "Real"]
+    iouts = [v.name for v in defn.outputs if v.type == "Integer"]
     a = defn.adapter()
     a.setup({v.name: v.start for v in defn.parameters})
     u0 = {v.name: v.start for v in defn.inputs}
@@ -356,8 +357,10 @@ def test_matches_python_reference_in_libcosim(native_fmus, name):
         man.slave_real_values(idx, [vr[k] for k in ins], [float(u[k]) for k in ins])
         assert ex.step(1)
         y = a.do_step(t, t1 - t, u)
-        ref.append([y[k] for k in outs])
-        got.append(obs.last_real_values(idx, [vr[k] for k in outs]))
+        ref.append([y[k] for k in outs + iouts])
+        got.append(obs.last_real_values(idx, [vr[k] for k in outs]) if outs else [])
+        if iouts:
+            got[-1] = list(got[-1]) + list(obs.last_integer_values(idx, [vr[k] for k in iouts]))
     ref, got = np.array(ref), np.array(got)
     assert np.ptp(ref, axis=0).max() > 0.1  # the run goes somewhere
     assert rel_error(ref, got) <= RTOL

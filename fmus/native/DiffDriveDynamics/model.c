@@ -1,0 +1,68 @@
+/* Differential drive Lagrange dynamics (MODELS.md §10, wmr_fmu.models.dynamics.DiffDriveDynamics):
+ * state [x, y, phi, v, omega, theta_L, theta_R], effective mass m + 2 I_w/r², inertia
+ * J + I_w b²/(2 r²), viscous rolling resistance c_roll per wheel:
+ * v' = ((tau_L + tau_R)/r - 2 c_roll v)/m_eff, omega' = (b (tau_R - tau_L)/(2 r) - c_roll b² omega/2)/J_eff;
+ * n_sub fixed RK4 sub-steps per communication step. */
+#include <math.h>
+
+#include "wmr_fmu.h"
+#include "wmr_math.h"
+
+static void rhs(const double *s, double *ds, const void *ctx) {
+    const Instance *inst = (const Instance *)ctx;
+    double r = V(r), b = V(b), v = s[3], w = s[4], h = w * b / 2.0;
+    double mass_eff = V(m) + 2.0 * V(I_w) / (r * r);
+    double inertia_eff = V(J) + V(I_w) * (b * b) / (2.0 * (r * r));
+    ds[0] = v * cos(s[2]);
+    ds[1] = v * sin(s[2]);
+    ds[2] = w;
+    ds[3] = ((V(tau_L) + V(tau_R)) / r - 2.0 * V(c_roll) * v) / mass_eff;
+    ds[4] = (b * (V(tau_R) - V(tau_L)) / (2.0 * r) - 0.5 * V(c_roll) * (b * b) * w) / inertia_eff;
+    ds[5] = (v - h) / r;
+    ds[6] = (v + h) / r;
+}
+
+WmrStatus model_check(Instance *inst) {
+    if (!(V(m) > 0.0)) return wmr_fail(inst, "m must be > 0, got %.17g", V(m));
+    if (!(V(J) > 0.0)) return wmr_fail(inst, "J must be > 0, got %.17g", V(J));
+    if (!(V(r) > 0.0)) return wmr_fail(inst, "r must be > 0, got %.17g", V(r));
+    if (!(V(b) > 0.0)) return wmr_fail(inst, "b must be > 0, got %.17g", V(b));
+    if (!(V(I_w) >= 0.0)) return wmr_fail(inst, "I_w must be >= 0, got %.17g", V(I_w));
+    if (!(V(c_roll) >= 0.0)) return wmr_fail(inst, "c_roll must be >= 0, got %.17g", V(c_roll));
+    if (I(n_sub) < 1) return wmr_fail(inst, "n_sub must be in 1..inf, got %d", (int)I(n_sub));
+    return WMR_OK;
+}
+
+void model_init(Instance *inst) {
+    V(x) = V(x0);
+    V(y) = V(y0);
+    V(phi) = V(phi0);
+    V(v) = V(v0);
+    V(omega) = V(omega0);
+    V(theta_L) = 0.0;
+    V(theta_R) = 0.0;
+}
+
+void model_outputs(Instance *inst) {
+    double h = V(omega) * V(b) / 2.0;
+    V(omega_L) = (V(v) - h) / V(r);
+    V(omega_R) = (V(v) + h) / V(r);
+}
+
+WmrStatus model_step(Instance *inst, double h) {
+    double s[7] = {V(x), V(y), V(phi), V(v), V(omega), V(theta_L), V(theta_R)};
+    wmr_rk4(rhs, s, 7, h, I(n_sub), inst);
+    V(x) = s[0];
+    V(y) = s[1];
+    V(phi) = s[2];
+    V(v) = s[3];
+    V(omega) = s[4];
+    V(theta_L) = s[5];
+    V(theta_R) = s[6];
+    return WMR_OK;
+}
+
+void model_derivatives(Instance *inst, double dx[]) {
+    double s[7] = {V(x), V(y), V(phi), V(v), V(omega), V(theta_L), V(theta_R)};
+    rhs(s, dx, inst);
+}

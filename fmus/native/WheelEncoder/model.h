@@ -1,0 +1,2 @@
+/* WheelEncoder: no state; the count follows the input angle. */
+#define N_Z 0
