@@ -344,6 +344,7 @@ def test_matches_python_reference_in_libcosim(native_fmus, name):
     ex.add_observer(obs)
     vr = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}
     ins = [v.name for v in defn.inputs if v.type == "Real"]
+    iins = [v.name for v in defn.inputs if v.type == "Integer"]
     outs = [v.name for v in defn.outputs if v.type == "Real"]
     iouts = [v.name for v in defn.outputs if v.type == "Integer"]
     a = defn.adapter()
@@ -354,7 +355,10 @@ def test_matches_python_reference_in_libcosim(native_fmus, name):
     for j in range(n):
         t, t1 = j * ns / 1e9, (j + 1) * ns / 1e9
         u = {**u0, **defn.script(t)}
-        man.slave_real_values(idx, [vr[k] for k in ins], [float(u[k]) for k in ins])
+        if ins:
+            man.slave_real_values(idx, [vr[k] for k in ins], [float(u[k]) for k in ins])
+        if iins:
+            man.slave_integer_values(idx, [vr[k] for k in iins], [int(u[k]) for k in iins])
         assert ex.step(1)
         y = a.do_step(t, t1 - t, u)
         ref.append([y[k] for k in outs + iouts])

@@ -89,6 +89,8 @@ NATIVE = {
         dict(c_roll=0.8, I_w=0.0, n_sub=1, v0=0.3, omega0=-0.2), dict(m=3.0, J=0.08, b=0.45, n_sub=9))),
     "DCMotor": NativeModel(cases=(dict(L_a=0.0), dict(L_a=0.02, eta=0.6, u_max=8.0, i0=1.5))),
     "WheelSpeedPI": NativeModel(cases=(dict(K_p=0.0, K_i=40.0, z0=3.0), dict(K_p=2.5, K_i=0.0, u_min=-2.0, u_max=5.0))),
+    "DiffDriveOdometry": NativeModel(cases=(dict(integrator="euler", bits=12, k=0.0), dict(integrator="rk2", r=0.08, L=0.5,
+                                                                                       cpr=333, x0=1.0, phi0=-2.0))),
     "WheelEncoder": NativeModel(cases=(dict(bits=8, cpr=4096), dict(bits=32, cpr=1), dict(bits=2, cpr=7))),
 }
 

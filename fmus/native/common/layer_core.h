@@ -201,6 +201,7 @@ static WmrStatus core_do_step(Instance *inst, double t, double h) {
         core_log(inst, WMR_ERROR, "logStatusError", "%s", inst->message);
         return WMR_ERROR;
     }
+    core_set_time(inst, t); /* model_step sees the communication point it starts from */
     st = model_step(inst, h);
     if (st != WMR_OK) {
         core_log(inst, WMR_ERROR, "logStatusError", "%s", inst->message);

@@ -71,7 +71,7 @@ WmrStatus model_check(Instance *inst);
  * checked), then compute the outputs. */
 void model_init(Instance *inst);
 
-/* Advance by h > 0 [s] with inputs held (Co-Simulation). Inputs are finite. */
+/* Advance by h > 0 [s] from inst->s.time with inputs held (Co-Simulation). Inputs are finite. */
 WmrStatus model_step(Instance *inst, double h);
 
 /* Recompute the outputs from the current state and inputs. */
