@@ -1,13 +1,11 @@
 """Shared fixtures: ``built_fmus`` builds every FMU of the catalog once per session.
 
 The build reuses up-to-date FMUs in fmus/dist/python (hash check), so it is
-fast when nothing changed; a file lock keeps parallel workers from building
-the same FMU at once.
+fast when nothing changed; its file lock keeps parallel workers (and other
+sessions) from building the same FMU at once.
 """
 
 from __future__ import annotations
-
-import fcntl
 
 import pytest
 
@@ -15,13 +13,7 @@ import pytest
 @pytest.fixture(scope="session")
 def built_fmus():
     """{(name, fmi_version): Path} of every catalog FMU, FMI 2 and 3, in fmus/dist/python."""
-    from wmr_fmu.build import DIST, build
+    from wmr_fmu.build import build
 
-    DIST.mkdir(parents=True, exist_ok=True)
-    with open(DIST / ".build.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        try:
-            paths = build()
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
+    paths = build()  # locks fmus/dist/python/.build.lock while it checks and builds
     return {(p.stem, int(p.parent.name.removeprefix("fmi"))): p for p in paths}

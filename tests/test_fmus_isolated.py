@@ -48,19 +48,19 @@ for job in jobs:
         f.instantiate()
         f.setupExperiment(startTime=0.0)
         f.enterInitializationMode()
-        setr = f.setReal
+        setr, seti = f.setReal, f.setInteger
         getr, geti = f.getReal, f.getInteger
         step = lambda t, h: f.doStep(t, h)
     else:
         f = FMU3Slave(guid=md.instantiationToken, unzipDirectory=d, modelIdentifier=ident, instanceName="iso")
         f.instantiate()
         f.enterInitializationMode(startTime=0.0)
-        setr = f.setFloat64
+        setr, seti = f.setFloat64, f.setInt32
         getr, geti = f.getFloat64, f.getInt32
         step = lambda t, h: f.doStep(t, h)
     def setu(u):
         for k, v in u.items():
-            setr([vr[k][0]], [v])
+            (setr if vr[k][1] in ("Real", "Float64") else seti)([vr[k][0]], [v])
     def outs():
         return [(getr if vr[n][1] in ("Real", "Float64") else geti)([vr[n][0]])[0] for n in job["outputs"]]
     setu(job["schedule"][0][2])

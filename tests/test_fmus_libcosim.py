@@ -34,14 +34,21 @@ def run_in_libcosim(path, defn, params):
         vr, vt = vrs[name]
         (ex.real_initial_value if vt == CosimVariableType.REAL else ex.integer_initial_value)(idx, vr, value)
     sched = defn.schedule(steps=(H,), n_steps=N)
+
+    def is_real(name):
+        return vrs[name][1] == CosimVariableType.REAL
+
     for name, value in sched[0][2].items():
-        ex.real_initial_value(idx, vrs[name][0], value)
+        (ex.real_initial_value if is_real(name) else ex.integer_initial_value)(idx, vrs[name][0], value)
     outs = [v for v in defn.outputs]
     rows = []
     for t, h, u in sched:
-        names = list(u)
-        if names:
-            over.slave_real_values(idx, [vrs[n][0] for n in names], [u[n] for n in names])
+        reals = [n for n in u if is_real(n)]
+        ints = [n for n in u if not is_real(n)]
+        if reals:
+            over.slave_real_values(idx, [vrs[n][0] for n in reals], [u[n] for n in reals])
+        if ints:
+            over.slave_integer_values(idx, [vrs[n][0] for n in ints], [u[n] for n in ints])
         assert ex.step(1)
         row = []
         for v in outs:

@@ -9,6 +9,7 @@ it as ``.<Name>.sha256``).
 from __future__ import annotations
 
 import argparse
+import fcntl
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -39,7 +40,6 @@ def _build_one(job):
 
 def build(names=None, fmi=(2, 3), out=None, jobs=None, force=False, log=None) -> list[Path]:
     """Build (or reuse) the FMUs ``names`` (default: all) for the FMI versions ``fmi``."""
-    from .fmi.package import source_hash
     cat = _catalog.catalog()
     names = list(cat) if names is None else list(names)
     unknown = [n for n in names if n not in cat]
@@ -50,6 +50,17 @@ def build(names=None, fmi=(2, 3), out=None, jobs=None, force=False, log=None) ->
         if v not in (2, 3):
             raise ValueError(f"fmi must be 2 or 3, got {v!r}")
     out = Path(out) if out is not None else DIST
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / ".build.lock", "w") as lock:  # one build per output folder at a time
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            return _build_locked(cat, names, versions, out, jobs, force, log)
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def _build_locked(cat, names, versions, out, jobs, force, log):
+    from .fmi.package import source_hash
     paths, todo = [], []
     for name in names:
         for v in versions:

@@ -10,7 +10,7 @@
  * Environment:
  *   FMI2_HOST_LIBPYTHON=path  dlopen this libpython with RTLD_GLOBAL and start the interpreter
  *                             before loading the FMU (instead of LD_PRELOAD=libpython...).
- *   FMI2_HOST_QUICK_EXIT=1    leave with _exit() after fmi2FreeInstance: pythonfmu 0.7's
+ *   FMI2_HOST_QUICK_EXIT=1    leave with _exit() (after fmi2FreeInstance, or on a failed call): pythonfmu 0.7's
  *                             library destructor writes to its static PyState pointer after
  *                             the C++ exit handlers freed it (valgrind: invalid access in
  *                             finalizePythonInterpreter), which can abort the process at exit.
@@ -66,8 +66,13 @@ static void *sym(void *lib, const char *name) {
     return f;
 }
 
+static int finish(int code) {
+    if (getenv("FMI2_HOST_QUICK_EXIT")) { fflush(NULL); _exit(code); }
+    return code;
+}
+
 #define CHECK(call, what) do { fmi2Status s_ = (call); \
-    if (s_ > fmi2Warning) { fprintf(stderr, "%s failed with status %d\n", what, (int)s_); return 3; } } while (0)
+    if (s_ > fmi2Warning) { fprintf(stderr, "%s failed with status %d\n", what, (int)s_); return finish(3); } } while (0)
 
 int main(int argc, char **argv) {
     if (argc < 6) {
@@ -121,6 +126,5 @@ int main(int argc, char **argv) {
     }
     CHECK(((Simple)sym(lib, "fmi2Terminate"))(c), "fmi2Terminate");
     ((FreeInstance)sym(lib, "fmi2FreeInstance"))(c);
-    if (getenv("FMI2_HOST_QUICK_EXIT")) { fflush(NULL); _exit(0); }
-    return 0;
+    return finish(0);
 }

@@ -51,7 +51,7 @@ UNITS = {
     "V.s/rad": {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1},
     "V/(rad/s)": {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1},
     "V.s/rad2": {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -2},
-    "rad/s/sqrt(Hz)": {"rad": 1, "s": -0.5},
+    "rad2/s": {"rad": 2, "s": -1},
 }
 
 CAUSALITIES = ("parameter", "input", "output", "local")

@@ -8,6 +8,7 @@ then modelDescription.xml is replaced by the complete one from ``xml``.
 from __future__ import annotations
 
 import hashlib
+import os
 import shutil
 import sys
 import tempfile
@@ -125,7 +126,7 @@ def build_fmu(defn: Definition, fmi: int, dest: Path) -> Path:
         with zipfile.ZipFile(raw) as zin:
             generated = zin.read("modelDescription.xml")
             xml = model_description(defn, generated, fmi)
-            part = dest.with_suffix(".fmu.part")
+            part = dest.with_name(f".{dest.name}.{os.getpid()}.part")
             with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zout:
                 for info in zin.infolist():
                     if info.filename == "modelDescription.xml":
