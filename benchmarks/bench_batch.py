@@ -29,11 +29,12 @@ def reference(tmp: Path, stop: float | None, step: float | None):
     from co_sim.ssp import export_ssp
     try:
         from wmr_fmu.demo import reference_fmus, reference_system
+        import wmr_fmu.demo as demo
         system = reference_system(reference_fmus(fmi=2))
-        stop, step = stop or 0.2, step or 1e-3
+        stop, step = stop or 1.0, step or getattr(demo, "STEP", 1e-2)
         samples = {"robot.m": Normal(8.0, 0.4), "robot.J": Normal(0.4, 0.02)}
         metrics = ["x=final(robot.x)", "y=final(robot.y)", "path=path_length(robot.x,robot.y)",
-                   "err=distance(odo_exact.x,odo_exact.y,0,0)", "tau_peak=absmax(motor_L.tau)"]
+                   "odo_err=pose_error(odo_exact.x,odo_exact.y,robot.x,robot.y)", "tau_peak=absmax(motor_L.tau)"]
         what = f"wmr-fmu demo reference system ({len(system.instances)} FMU instances)"
     except Exception as e:  # the closed loop's FMUs are not in the catalog yet
         from co_sim.system import System

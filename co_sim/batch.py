@@ -52,7 +52,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .batch_worker import METRIC_FUNCS, METRIC_HELP, Job, Metric, RunData, Task, run_task
+from .batch_worker import METRIC_FUNCS, METRIC_HELP, Job, Metric, RunData, Task, close_ssp, run_task
 
 EXECUTORS = ("processes", "serial", "dask")
 
@@ -223,7 +223,7 @@ def load_target(path: str | Path) -> Target:
             return Target("ssp", path, _sha256(path), variables, list(outputs), ssp.start or 0.0,
                           ssp.stop, ssp.step, ssp.algorithm)
         finally:
-            ssp.close()
+            close_ssp(ssp)
     if suffix == ".fmu":
         from fmpy import read_model_description
         from .archive import UnsafeArchive, check_entries

@@ -30,6 +30,7 @@ from .fmu import FmuComponent
 
 _local = threading.local()
 _all_runners: list = []
+_copies: list = []
 _lock = threading.Lock()
 
 
@@ -107,6 +108,7 @@ METRIC_FUNCS: dict[str, tuple[int, int, Callable]] = {
     "path_length": (2, 0, lambda d, s: float(np.sum(np.hypot(np.diff(d[s[0]]), np.diff(d[s[1]]))))),
     "distance": (2, 2, lambda d, s, x, y: float(math.hypot(d[s[0]][-1] - x, d[s[1]][-1] - y))),
     "angle_error": (1, 1, lambda d, s, a: float(abs(_wrap(d[s[0]][-1] - a)))),
+    "pose_error": (4, 0, lambda d, s: float(math.hypot(d[s[0]][-1] - d[s[2]][-1], d[s[1]][-1] - d[s[3]][-1]))),
 }
 METRIC_HELP = {
     "final": "final(SIG): value at the stop time",
@@ -117,6 +119,8 @@ METRIC_HELP = {
     "path_length": "path_length(X,Y): length of the sampled x-y path [m]",
     "distance": "distance(X,Y,x_goal,y_goal): final distance to a point [m] (final position error)",
     "angle_error": "angle_error(PHI,phi_goal): |final heading - goal| wrapped to [0, pi] [rad]",
+    "pose_error": "pose_error(X,Y,X_REF,Y_REF): final distance between two positions, e.g. odometry "
+                  "and truth [m]",
 }
 
 
@@ -265,7 +269,14 @@ class SystemRunner:
         for inst in self.ssp.system.instances.values():
             if isinstance(inst.component, ReusedFmu):
                 inst.component.close()
-        self.ssp.close()
+        close_ssp(self.ssp)
+
+
+def close_ssp(ssp) -> None:
+    """Remove an imported SSP's folder and the FMU folders its System extracted."""
+    for d, _ in getattr(ssp.system, "_unzip_cache", {}).values():
+        shutil.rmtree(d, ignore_errors=True)
+    ssp.close()
 
 
 class FmuRunner:
@@ -324,6 +335,7 @@ def _archive(job: Job, data: bytes | None) -> Path:
         return Path(job.path)
     d = Path(tempfile.gettempdir()) / f"co_sim_batch_{os.getpid()}_{job.sha256[:16]}"
     d.mkdir(parents=True, exist_ok=True)
+    _copies.append(d)
     p = d / job.name
     if not p.is_file():
         p.write_bytes(data)
@@ -337,6 +349,7 @@ def runner_for(job: Job, data: bytes | None = None):
     key = (job.kind, job.sha256)
     r = cache.get(key)
     if r is None:
+        _register_cleanup()
         archive = _archive(job, data)
         r = SystemRunner(archive) if job.kind == "ssp" else FmuRunner(archive)
         cache[key] = r
@@ -365,14 +378,20 @@ def close_all() -> None:
             r.close()
         except Exception:
             pass
+    while _copies:
+        shutil.rmtree(_copies.pop(), ignore_errors=True)
 
 
 atexit.register(close_all)
-try:  # multiprocessing children skip atexit; their Finalize hooks run on a normal exit
-    from multiprocessing import util as _mp_util
-    _mp_util.Finalize(None, close_all, exitpriority=10)
-except Exception:  # pragma: no cover
-    pass
+_finalize_pid = [None]
+
+
+def _register_cleanup() -> None:
+    """Multiprocessing children skip atexit and drop finalizers inherited by fork: register here."""
+    if _finalize_pid[0] != os.getpid():
+        from multiprocessing import util
+        util.Finalize(None, close_all, exitpriority=10)
+        _finalize_pid[0] = os.getpid()
 
 
 def worker_id() -> str:

@@ -213,6 +213,7 @@ def test_cli_sweep_and_its_errors(ref_ssp, tmp_path, capsys):
         (["--param", "robot.r=0.04,0.05", "--metric", "e=final(robot.z)"], "signal 'robot.z' is not recorded"),
         (["--param", "robot.r=0.04,0.05", "--metric", "e=median(robot.x)"], "unknown function 'median'"),
         (["--param", "robot.r=0.04,0.05", "--metric", "e=distance(robot.x,robot.y)"], "takes 2 signal(s) and 2"),
+        (["--param", "robot.r=0.04,0.05", "--metric", "e=pose_error(robot.x,robot.y,1,2)"], "takes 4 signal(s) and 0"),
         (["--param", "robot.r=0.04,0.05", "--stop", "1.0"], "holds a different sweep (experiment"),
     ]
     for args, msg in bad:
@@ -247,17 +248,21 @@ def test_grid_sweep_over_the_demo_reference_system(built_fmus, tmp_path):
     if not names or missing:
         pytest.skip(f"reference system FMUs not in the catalog: {', '.join(missing)}")
     system = demo.reference_system({n: built_fmus[(n, 2)] for n in names})
-    stop, step = 0.05, 1e-3
+    step = getattr(demo, "STEP", 1e-2)
+    stop = 20 * step
     ssp = export_ssp(system, tmp_path / "reference.ssp", step=step, stop=stop)
-    metrics = ["x=final(robot.x)", "path=path_length(robot.x,robot.y)", "tau=absmax(motor_L.tau)"]
-    res = sweep(ssp, grid={"robot.m": [7.0, 9.0], "robot.J": [0.3, 0.5]}, metrics=metrics, out=tmp_path / "out",
+    metrics = ["x=final(robot.x)", "path=path_length(robot.x,robot.y)", "tau=absmax(motor_L.tau)",
+               "odo=pose_error(odo_exact.x,odo_exact.y,robot.x,robot.y)"]
+    res = sweep(ssp, grid={"robot.m": [7.0, 8.0, 9.0], "robot.J": [0.45]}, metrics=metrics, out=tmp_path / "out",
                 workers=2, progress=False, plots=False)
-    assert res.n_failed == 0 and len(res.rows) == 4
+    assert res.n_failed == 0 and len(res.rows) == 3
+    assert max(r["resets"] for r in res.rows) >= len(system.instances)  # a worker reused its instances
     for row in res.rows:
         ref = alone(ssp, row["params"], stop=stop, step=step)
         x, y = ref["robot.x"], ref["robot.y"]
         assert row["metrics"] == {"x": x[-1], "path": np.sum(np.hypot(np.diff(x), np.diff(y))),
-                                  "tau": np.max(np.abs(ref["motor_L.tau"]))}
+                                  "tau": np.max(np.abs(ref["motor_L.tau"])),
+                                  "odo": math.hypot(ref["odo_exact.x"][-1] - x[-1], ref["odo_exact.y"][-1] - y[-1])}
 
 
 def test_dask_scheduler_address_records_a_dead_worker_and_an_fmu_error(ref_ssp, tmp_path):
