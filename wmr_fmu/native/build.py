@@ -91,6 +91,9 @@ NATIVE = {
     "WheelSpeedPI": NativeModel(cases=(dict(K_p=0.0, K_i=40.0, z0=3.0), dict(K_p=2.5, K_i=0.0, u_min=-2.0, u_max=5.0))),
     "DiffDriveOdometry": NativeModel(cases=(dict(integrator="euler", bits=12, k=0.0), dict(integrator="rk2", r=0.08, L=0.5,
                                                                                        cpr=333, x0=1.0, phi0=-2.0))),
+    "Trajectory": NativeModel(cases=(dict(shape="line", speed=1.3, phi0=0.6, x0=2.0), dict(shape="lemniscate", size=2.0),
+                                     dict(shape="circle", size=-1.5, speed=0.8, y0=1.0, phi0=-1.0),
+                                     dict(shape="lemniscate", size=0.7, speed=1.1, phi0=2.0, r=0.1, L=0.6))),
     "WheelEncoder": NativeModel(cases=(dict(bits=8, cpr=4096), dict(bits=32, cpr=1), dict(bits=2, cpr=7))),
 }
 
