@@ -78,13 +78,12 @@ def native_pair(fmus):
 
 def two_fmu_system(fmus):
     from co_sim.system import System
-    from wmr_fmu.demo import PATH, ROBOT, _known
+    from wmr_fmu.demo import PATH, ROBOT
     s = System("two_fmus")
-    s.add_fmu("traj", fmus["Trajectory"], parameters=_known(fmus["Trajectory"], dict(
-        r=ROBOT["r"], L=ROBOT["b"], **PATH)))
-    s.add_fmu("robot", fmus["DiffDrive"], parameters=_known(fmus["DiffDrive"], dict(r=ROBOT["r"], L=ROBOT["b"])))
+    s.add_fmu("traj", fmus["Trajectory"], parameters=dict(r=ROBOT["r"], L=ROBOT["b"], **PATH))
+    s.add_fmu("robot", fmus["DiffDrive"], parameters=dict(r=ROBOT["r"], L=ROBOT["b"]))
     for side in "LR":
-        s.connect(f"traj.omega_{side}", f"robot.omega_{side}")
+        s.connect(f"traj.omega_{side}_ref", f"robot.omega_{side}")
     return s
 
 
