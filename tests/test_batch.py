@@ -237,6 +237,11 @@ def test_specs_and_run_ids():
                                              {"a.x": 1.0, "b.y": 2}, {"a.x": 2.0, "b.y": 0}]
     with pytest.raises(ValueError, match="normal"):
         Normal(0.0, float("nan"))
+    # replicates without sampled parameters: an FMU seed per sample from (seed, k) alone
+    reps = plan(runs=3, seed=5, seed_param="noise.seed", constants={"a.x": 1.0})
+    want = [int(np.random.SeedSequence(5, spawn_key=(k, 0)).generate_state(1)[0] & 0x7FFFFFFF) for k in range(3)]
+    assert [t.fmu_seed for t in reps] == [{"noise.seed": w} for w in want] and len(set(want)) == 3
+    assert len({t.run_id for t in reps}) == 3 and all(t.params == {"a.x": 1.0} for t in reps)
 
 
 def test_grid_sweep_over_the_demo_reference_system(built_fmus, tmp_path):
