@@ -53,3 +53,36 @@ class PoseAdapter(Adapter):
         y = dict(zip(self.q_names, self.state["q"]))
         y.update({k: float(v) for k, v in self.extra_outputs(inputs).items()})
         return y
+
+
+class DynamicsAdapter(Adapter):
+    """A dynamics model of ``wmr_fmu.models.dynamics``: state vector ``model.state_names``,
+    ``model.step(state, *u, T=h)``, outputs from ``model.outputs(state)``.
+
+    Subclasses set ``make_model(params)``; the start state has x0, y0, phi0 (and any
+    ``<state>0`` parameter present, e.g. v0, alpha0) and zeros elsewhere.
+    """
+
+    def make_model(self, params):
+        raise NotImplementedError
+
+    def input_values(self, inputs):
+        return [inputs[n] for n in self.model.inputs]
+
+    def build(self, params):
+        self.model = self.make_model(params)
+        s = np.zeros(len(self.model.state_names))
+        for k, name in enumerate(self.model.state_names):
+            if f"{name}0" in params:
+                s[k] = params[f"{name}0"]
+        return {"s": [float(v) for v in s]}
+
+    def advance(self, t, h, inputs):
+        s = self.model.step(np.asarray(self.state["s"], dtype=float), *self.input_values(inputs), T=h)
+        self.state["s"] = [float(v) for v in s]
+
+    def compute_outputs(self, inputs):
+        s = np.asarray(self.state["s"], dtype=float)
+        y = dict(zip(self.model.state_names, s))
+        y.update(self.model.outputs(s))
+        return {v.name: float(y[v.name]) for v in self.definition.outputs}
