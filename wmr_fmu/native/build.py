@@ -94,6 +94,8 @@ NATIVE = {
     "Trajectory": NativeModel(cases=(dict(shape="line", speed=1.3, phi0=0.6, x0=2.0), dict(shape="lemniscate", size=2.0),
                                      dict(shape="circle", size=-1.5, speed=0.8, y0=1.0, phi0=-1.0),
                                      dict(shape="lemniscate", size=0.7, speed=1.1, phi0=2.0, r=0.1, L=0.6))),
+    # noise-free cases only: the noise generator is not numpy's (statistics: test_native_models.py)
+    "Gyro": NativeModel(cases=(dict(bias=0.013), dict(bias=-0.2, quantum=0.0125), dict(quantum=0.3, seed=7))),
     "WheelEncoder": NativeModel(cases=(dict(bits=8, cpr=4096), dict(bits=32, cpr=1), dict(bits=2, cpr=7))),
 }
 
