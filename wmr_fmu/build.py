@@ -92,7 +92,13 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=None, help=f"output folder (default: {DIST})")
     p.add_argument("--force", action="store_true", help="rebuild even when nothing changed")
     p.add_argument("-j", "--jobs", type=int, default=None, help="parallel build processes")
+    p.add_argument("--backend", choices=("python", "native"), default="python",
+                   help="python: pythonfmu/pythonfmu3 (default); native: C (wmr_fmu.native, fmus/dist/native)")
     a = p.parse_args(argv)
+    if a.backend == "native":
+        from .native.build import main as native_main
+        return native_main([*a.names, *(["--fmi", str(a.fmi[0])] if a.fmi and len(a.fmi) == 1 else []),
+                            *(["--out", str(a.out)] if a.out else []), *(["--force"] if a.force else [])])
     try:
         paths = build(a.names or None, tuple(a.fmi or (2, 3)), a.out, a.jobs, a.force, log=print)
     except ValueError as e:

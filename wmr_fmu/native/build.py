@@ -380,12 +380,12 @@ def _zip(root: Path, fmu: Path):
     os.replace(tmp, fmu)
 
 
-def _stamp_of(name, fmi, cc) -> str:
+def _stamp_of(name, fmi, cc, defn=None) -> str:
     """Hash of everything an FMU is made from: definition and sources (the token), the
     generators (this module, wmr_fmu/fmi/xml.py), compiler and flags."""
     from wmr_fmu.fmi import xml as _xml
 
-    defn = load(name)
+    defn = defn or load(name)
     h = hashlib.sha256(_token(name, fmi, defn, source_files(name, fmi)).encode())
     for p in (Path(__file__), Path(_xml.__file__)):
         h.update(p.read_bytes())
@@ -393,16 +393,18 @@ def _stamp_of(name, fmi, cc) -> str:
     return h.hexdigest()
 
 
-def build_one(name, fmi: int, out: Path | None = None, cc=None, force=False) -> Path:
+def build_one(name, fmi: int, out: Path | None = None, cc=None, force=False, defn=None) -> Path:
     """Build one FMU unless ``out/.<name>.sha256`` says the same inputs already made it."""
     out = Path(out) if out else DIST / f"fmi{fmi}"
+    out.mkdir(parents=True, exist_ok=True)
     fmu = out / f"{name}.fmu"
     stamp = out / f".{name}.sha256"
-    key = _stamp_of(name, fmi, cc)
+    defn = defn or load(name)
+    key = _stamp_of(name, fmi, cc, defn)
     if not force and fmu.is_file() and stamp.is_file() and stamp.read_text().strip() == key:
         return fmu
     with tempfile.TemporaryDirectory(prefix=f"wmr_native_{name}_") as d:
-        root = stage(name, fmi, Path(d))
+        root = stage(name, fmi, Path(d), defn)
         compile_binary(root, name, fmi, cc=cc)
         _zip(root, fmu)
     stamp.write_text(key + "\n")
@@ -426,10 +428,11 @@ def build_native(names=None, fmi=(2, 3), out=None, cc=None, force=False):
         if v not in (2, 3):
             raise ValueError(f"fmi must be 2 or 3, got {v!r}")
     base = Path(out) if out else DIST
+    defs = {n: load(n) for n in names}  # imports stay in this thread
     jobs = [(n, v) for n in names for v in versions]
     with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as ex:  # gcc runs in subprocesses
         return list(ex.map(lambda job: build_one(job[0], job[1], base / f"fmi{job[1]}", cc=cc,
-                                                    force=force), jobs))
+                                                    force=force, defn=defs[job[0]]), jobs))
 
 
 def main(argv=None) -> int:
