@@ -1,9 +1,10 @@
 """Offline: run the estimator over a recorded log (BLF, ASC, candump, ... via ``can.LogReader``).
 
 As fast as possible by default; ``realtime=True`` paces frames at their recorded
-times through ``can.MessageSync``. Frames the bridge itself sent (``is_rx`` False,
-or an id of the mapping's [output] messages) are skipped. Stale inputs are checked
-against the log's own clock.
+times through ``can.MessageSync``. Frames with an id of the mapping's [output]
+messages (what the bridge itself sends) are skipped. ``is_rx`` is not used to tell
+them apart: SocketCAN marks every frame made on the local host (e.g. by another
+process on vcan0) as not received. Stale inputs are checked against the log's clock.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ def replay(log, bmap: BridgeMap, *, realtime: bool = False, csv_path=None, keep_
         with can.LogReader(str(log)) as reader:
             frames = can.MessageSync(reader, gap=0.0) if realtime else reader
             for msg in frames:
-                if not msg.is_rx or (msg.arbitration_id, msg.is_extended_id) in own:
+                if (msg.arbitration_id, msg.is_extended_id) in own:
                     continue
                 now[0] = msg.timestamp
                 bridge.on_message_received(msg)

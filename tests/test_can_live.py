@@ -195,8 +195,11 @@ def test_cli_replay_writes_csv_and_prints_counters(tmp_path, capsys):
     log = tmp_path / "c.log"
     with can.Logger(str(log)) as w:
         for k in range(30):
-            w.on_message_received(enc.frames(counts[k], k * T, timestamp=5.0 + k * T)[0])
-        w.on_message_received(can.Message(arbitration_id=0x300, data=bytes(8), is_rx=False, timestamp=6.0))
+            f = enc.frames(counts[k], k * T, timestamp=5.0 + k * T)[0]
+            f.is_rx = k % 2 == 0  # SocketCAN marks frames made on the local host as not received
+            w.on_message_received(f)
+        w.on_message_received(can.Message(arbitration_id=0x300, is_extended_id=False, data=bytes(8),
+                                          is_rx=False, timestamp=6.0))  # the bridge's own pose frame
     assert cli.main(["replay", str(log), "--out", str(tmp_path / "p.csv")]) == 0
     rep = json.loads(capsys.readouterr().out)
     np.testing.assert_allclose(rep["pose"], arc_pose(counts[0], counts[-1]), atol=1e-9)
