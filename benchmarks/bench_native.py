@@ -88,23 +88,32 @@ def bench(names, fmi, n_native, n_python, h=1e-3, log=print):
 
 def bench_cosim(stop, step, log=print):
     """The co_sim reference system with pythonfmu vs native FMUs; None if not available natively."""
+    import numpy as np
+
     try:
-        from wmr_fmu.demo import reference_fmus, reference_system
+        from wmr_fmu.demo import FMU_NAMES, reference_fmus, reference_system
     except ImportError:
         log("co_sim reference system: wmr_fmu.demo has no reference_fmus/reference_system yet, skipped")
         return None
-    out = {}
+    from wmr_fmu.native.build import build_native, native_names
+
+    missing = [n for n in FMU_NAMES if n not in native_names()]
+    if missing:
+        log(f"co_sim reference system: no native {', '.join(missing)} yet, skipped")
+        return None
+    build_native(list(FMU_NAMES), (2,))  # into fmus/dist/native, where reference_fmus looks
+    out, res = {}, {}
     for native in (False, True):
-        try:
-            fmus = reference_fmus(fmi=2, native=native)
-        except Exception as e:  # a native twin is missing
-            log(f"co_sim reference system ({'native' if native else 'python'} FMUs) unavailable: {e}")
-            return None
-        res = reference_system(fmus).run(stop=stop, step=step, algorithm="jacobi")
-        out["native" if native else "python"] = res.wall_time
+        key = "native" if native else "python"
+        res[key] = reference_system(reference_fmus(fmi=2, native=native)).run(stop=stop, step=step,
+                                                                              algorithm="jacobi")
+        out[key] = res[key].wall_time
     out["ratio"] = out["python"] / out["native"]
+    sig = ["robot.x", "robot.y", "robot.phi"]
+    out["max_pose_difference"] = max(float(np.max(np.abs(res["native"][s] - res["python"][s]))) for s in sig)
     log(f"co_sim reference system, {stop} s at {step} s: python FMUs {out['python']:.3f} s, "
-        f"native FMUs {out['native']:.3f} s, x{out['ratio']:.1f}")
+        f"native FMUs {out['native']:.3f} s, x{out['ratio']:.1f}; max pose difference "
+        f"{out['max_pose_difference']:.2e}")
     return out
 
 
