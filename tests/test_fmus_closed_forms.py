@@ -122,3 +122,47 @@ def test_front_bicycle_turns_in_place_at_right_angle(built_fmus, fmi):
     x, y, phi = i.get("x", "y", "phi")
     np.testing.assert_allclose([x, y, phi], [0, 0, vs / d * T], atol=1e-15)
     i.close()
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_diff_drive_odometry_straight_line_across_a_counter_wrap(built_fmus, fmi):
+    """MODELS.md §4: equal increments n give x = r 2 pi n / cpr; a 16-bit wrap is not motion."""
+    r, L, cpr = 0.05, 0.3, 1024
+    wrap = lambda n: ((n + 2 ** 15) % 2 ** 16) - 2 ** 15
+    start = 32000
+    i = Instance(built_fmus["DiffDriveOdometry", fmi])
+    try:
+        i.initialize(dict(r=r, L=L, cpr=cpr, bits=16, k=0.0), dict(count_L=wrap(start), count_R=wrap(start)))
+        t = 0.0
+        for k in range(1, 5):
+            n = start + 700 * (k - 1)
+            i.set(count_L=wrap(n), count_R=wrap(n))
+            i.step(t, 0.25)
+            t += 0.25
+        x, y, phi, v = i.get("x", "y", "phi", "v")
+        n_total = 700 * 3
+        np.testing.assert_allclose([x, y, phi, v], [r * 2 * math.pi * n_total / cpr, 0, 0,
+                                                    r * 2 * math.pi * 700 / cpr / 0.25], atol=1e-12)
+    finally:
+        i.close()
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_gyro_noise_is_the_seeded_numpy_sequence(built_fmus, fmi):
+    """omega_meas = omega + bias + sqrt(psd/h) N(0, 1) with numpy's default_rng(seed), per step."""
+    bias, psd, seed, omega = 0.02, 4e-4, 7, 0.3
+    steps = [0.1, 0.05, 0.2, 0.1]
+    rng = np.random.default_rng(seed)
+    expected = [omega + bias + math.sqrt(psd / h) * rng.standard_normal() for h in steps]
+    i = Instance(built_fmus["Gyro", fmi])
+    try:
+        i.initialize(dict(bias=bias, noise_psd=psd, seed=seed), dict(omega=omega))
+        assert i.get("omega_meas") == [omega + bias]
+        got, t = [], 0.0
+        for h in steps:
+            i.step(t, h)
+            t += h
+            got += i.get("omega_meas")
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-15)
+    finally:
+        i.close()

@@ -86,3 +86,71 @@ class DynamicsAdapter(Adapter):
         y = dict(zip(self.model.state_names, s))
         y.update(self.model.outputs(s))
         return {v.name: float(y[v.name]) for v in self.definition.outputs}
+
+
+_ODO_ARRAYS = {"_last": np.int64, "pose": float, "P": float, "total_counts": np.int64, "path_length": float,
+               "v": float, "v_y": float, "omega": float}
+
+
+class OdometryAdapter(Adapter):
+    """An encoder odometry estimator of ``wmr_fmu.models.odometry`` behind Integer count inputs.
+
+    The counts set at t_k are the readings at t_k: doStep(t_0) latches them, doStep(t_k)
+    updates with the increments since t_(k-1) (and the aux signals, e.g. alpha, set at
+    t_(k-1), i.e. held over that interval), so the outputs after doStep(t_k) are the
+    estimate at t_k. ``count_inputs``: FMU input names in ``model.wheels`` order.
+    """
+
+    count_inputs: tuple[str, ...] | None = None
+
+    def make_model(self, params):
+        raise NotImplementedError
+
+    def build(self, params):
+        self.model = self.make_model(params)
+        self.pose0 = [params["x0"], params["y0"], params["phi0"]]
+        return {"est": None, "t_last": None, "aux": None}
+
+    def _load(self):
+        for k, dt in _ODO_ARRAYS.items():
+            v = self.state["est"][k]
+            setattr(self.model, k, None if v is None else np.array(v, dtype=dt))
+
+    def _save(self):
+        self.state["est"] = {k: None if getattr(self.model, k) is None else np.asarray(getattr(self.model, k)).tolist()
+                             for k in _ODO_ARRAYS}
+
+    def advance(self, t, h, inputs):
+        names = self.count_inputs or self.model.wheels
+        counts = np.array([inputs[n] for n in names])
+        if self.state["est"] is None:
+            self.model.reset(counts, pose=np.array(self.pose0))
+        else:
+            self._load()
+            self.model.update(counts, dt=t - self.state["t_last"], **self.state["aux"])
+        self.state["t_last"] = t
+        self.state["aux"] = {a: inputs[a] for a in self.model.aux}
+        self._save()
+
+    def compute_outputs(self, inputs):
+        est = self.state["est"]
+        if est is None:
+            pose, P, speeds = self.pose0, np.zeros((3, 3)), {}
+        else:
+            pose, P = est["pose"], np.array(est["P"])
+            speeds = {k: est[k] for k in ("v", "v_y", "omega") if est[k] is not None}
+        y = {"x": pose[0], "y": pose[1], "phi": pose[2], "var_x": P[0][0], "var_y": P[1][1], "var_phi": P[2][2],
+             "v": speeds.get("v", 0.0), "v_y": speeds.get("v_y", 0.0), "omega": speeds.get("omega", 0.0)}
+        return {v.name: float(y[v.name]) for v in self.definition.outputs}
+
+
+def odometry_outputs(lateral=False):
+    """The outputs of an odometry FMU (with v_y for the holonomic drives)."""
+    from .definition import output, pose_outputs
+    return [*pose_outputs(),
+            output("v", "m/s", "forward speed over the last update"),
+            *([output("v_y", "m/s", "lateral speed (left) over the last update")] if lateral else []),
+            output("omega", "rad/s", "yaw rate over the last update"),
+            output("var_x", "m2", "variance of x"),
+            output("var_y", "m2", "variance of y"),
+            output("var_phi", "rad2", "variance of phi")]

@@ -1,0 +1,48 @@
+"""Omni3Odometry: odometry from three omni-wheel encoders (MODELS.md §4, §8)."""
+
+import math
+
+from wmr_fmu.fmi.adapters import OdometryAdapter, odometry_outputs
+from wmr_fmu.fmi.definition import (Definition, enum_parameter, input_, int_input, int_parameter,  # noqa: F401
+                                    integrator_parameter, parameter, pose_parameters)
+from wmr_fmu.models.odometry import OmniOdometry
+
+COUNTS = ('count_1', 'count_2', 'count_3')
+RATES = (1000.0, 4000.0, -3000.0,)  # counts per second of each encoder in the scripted run
+
+
+class Adapter(OdometryAdapter):
+    count_inputs = ("count_1", "count_2", "count_3")
+
+    def make_model(self, p):
+        return OmniOdometry(r=p["r"], R_b=p["R_b"], cpr=p["cpr"], bits=p["bits"], theta_0=p["theta_0"], n=3, method=p["integrator"], k=p["k"])
+
+
+def wrap16(n):
+    return ((n + 2 ** 15) % 2 ** 16) - 2 ** 15
+
+
+def script(t):
+    return {**{c: wrap16(math.floor(k * t)) for c, k in zip(COUNTS, RATES)}}
+
+
+DEFINITION = Definition(
+    name="Omni3Odometry",
+    description="Three-wheel omni odometry from wheel encoders (MODELS.md §4, §8)",
+    variables=[
+        parameter("r", 0.05, "m", "wheel radius", min=0.0),
+        parameter("R_b", 0.2, "m", "distance from the centre to each wheel", min=0.0),
+        parameter("theta_0", 0.0, "rad", "angular position of wheel 1 from body x"),
+        int_parameter("cpr", 1024, "encoder counts per wheel revolution", min=1),
+        int_parameter("bits", 16, "encoder counter width (2..32)", min=2, max=32),
+        parameter("k", 1e-4, "m", "odometry error growth: variance per metre travelled", min=0.0),
+        *pose_parameters(),
+        integrator_parameter(),
+        int_input("count_1", 0, "wheel 1 encoder counter reading"),
+        int_input("count_2", 0, "wheel 2 encoder counter reading"),
+        int_input("count_3", 0, "wheel 3 encoder counter reading"),
+        *odometry_outputs(lateral=True),
+    ],
+    adapter=Adapter,
+    script=script,
+)
