@@ -182,7 +182,9 @@ class Metric:
 class ReusedFmu(FmuComponent):
     """An FmuComponent that is reset, not freed, between runs (``close()`` frees it)."""
 
-    stats: dict = {}
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        self.stats = {"instantiations": 0, "resets": 0}
 
     def setup(self, start_time: float, stop_time: float | None = None) -> None:
         self._log.clear()

@@ -172,6 +172,18 @@ def test_failing_runs_are_recorded_and_a_restart_runs_only_the_missing_ones(ref_
         sweep(ref_ssp, grid=grid, metrics=metrics, out=tmp_path, stop=1.0, progress=False)
 
 
+def test_fmi3_system_instances_are_reset_between_runs(built_fmus, tmp_path):
+    s = System("ref3")
+    s.add_fmu("robot", built_fmus[("DiffDrive", 3)], parameters={"omega_L": WL, "omega_R": WR})
+    ssp = export_ssp(s, tmp_path / "ref3.ssp", step=STEP, stop=1.0)
+    res = sweep(ssp, grid={"robot.L": [0.25, 0.3, 0.35]}, metrics=METRICS, out=tmp_path / "out",
+                executor="serial", progress=False, plots=False)
+    assert [r["resets"] for r in res.rows] == [0, 1, 2] and res.rows[-1]["instantiations"] == 1
+    for row in res.rows:
+        assert row["metrics"] == by_hand(alone(ssp, row["params"], stop=1.0))
+        assert row["metrics"]["x"] == pytest.approx(circle(0.05, row["params"]["robot.L"], 1.0)[0], abs=1e-12)
+
+
 @pytest.mark.parametrize("fmi", [2, 3])
 def test_single_fmu_sweep_matches_fmpy_simulate_fmu(built_fmus, tmp_path, fmi):
     from fmpy import simulate_fmu
