@@ -6,8 +6,8 @@ DiffDriveOdometry) for --stop seconds at --step, Jacobi in all three masters.
 
 Printed per master: wall time, real-time factor (simulated / wall), time per step, and the
 master's own overhead per instance and step = (wall - the FMUs' own doStep time) /
-(instances x steps). The doStep time is measured once by co_sim's profiling run (same FMUs,
-same calls), so it is the same figure for every master. Ratios are fmpy/co_sim and
+(instances x steps). The doStep time is measured by a second co_sim run that times every
+doStep call (same FMUs, same calls), so it is the same figure for every master. Ratios are fmpy/co_sim and
 libcosim/co_sim.
 
     python benchmarks/bench_cosim.py            # 60 s at 1 ms (about two minutes)
@@ -96,10 +96,11 @@ def bench(title, factory, signals, stop, a) -> bool:
     rows = {}
     with tempfile.TemporaryDirectory(prefix="bench_cosim_") as tmp:
         ssp = export_ssp(system, Path(tmp) / "system.ssp", step=a.step, stop=stop)
-        # one run: wall time and, per instance, its own doStep time (two perf_counter calls each)
-        res = system.run(stop=stop, step=a.step, algorithm="jacobi", profile=True)
+        res = system.run(stop=stop, step=a.step, algorithm="jacobi")
         rows["co_sim"] = res.wall_time
-        do_step = sum(v["do_step_s"] for v in res.profile.values())
+        # the FMUs' own doStep time, from a second run that times every doStep call
+        prof = factory().run(stop=stop, step=a.step, algorithm="jacobi", profile=True)
+        do_step = sum(v["do_step_s"] for v in prof.profile.values())
         calls = {n: (len(c.component._in), len(c.component._out)) for n, c in system.instances.items()}
         dev = None
         if "libcosim" not in a.skip:
@@ -115,7 +116,7 @@ def bench(title, factory, signals, stop, a) -> bool:
           f"{stop:g} s at {a.step:g} s = {n_steps} steps")
     if dev is not None:
         print(f"libcosim vs co_sim (Jacobi, same step): max |difference| over {', '.join(signals)} = {dev:.3g}")
-    print(f"FMUs' own doStep time (co_sim run): {do_step:.3f} s "
+    print(f"FMUs' own doStep time (co_sim profiling run): {do_step:.3f} s "
           f"= {do_step / (n_inst * n_steps) * 1e6:.2f} us per instance and step")
     print("batched FMI calls per instance and step in co_sim (set, get): "
           + ", ".join(f"{n} {i}+{o}" for n, (i, o) in calls.items()))

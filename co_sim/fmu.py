@@ -214,50 +214,85 @@ class FmuComponent(Component):
     def direct(self, z: np.ndarray, gather: np.ndarray, out_slice: slice):
         """(pull, step, push) closures that exchange with the master's vector z in place.
 
-        pull: set the inputs z[gather] (a pointer into z when gather is a contiguous run,
-        otherwise one gather into the input buffer); push: the FMU writes its outputs
-        straight into z[out_slice]. None when a value type other than Real is involved.
+        pull sets the inputs z[gather], push writes the outputs to z[out_slice]: one C call
+        per value type. A Real group whose slots in z are a contiguous run is passed as a
+        pointer into z (no copy); other groups go through their preallocated buffer with
+        one numpy gather/scatter (Integer/Boolean values are exact in float64).
         """
-        if (self._fast_in and not self._real_only_in) or (self._fast_out and not self._real_only_out):
+        if z.dtype != np.float64 or not z.flags.c_contiguous or out_slice.stop - out_slice.start != len(self._y):
             return None
-        if z.dtype != np.float64 or not z.flags.c_contiguous:
-            return None
-        comp, fmi2, name, log = self._comp, self.fmi == 2, self.name, self.log
+        fmi2, name, log = self.fmi == 2, self.name, self.log
+        comp = ctypes.c_void_p(self._comp)
         base = z.ctypes.data
         dptr = POINTER(c_double)
+        raw = {}
 
-        def at(i):
-            return ctypes.cast(base + 8 * int(i), dptr)
+        def unchecked(fn):
+            """The same C function without argtypes: every argument is passed as a prepared
+            ctypes object, which halves the cost of the call."""
+            if fn.__name__ not in raw:
+                f = self.fmu.dll._FuncPtr((fn.__name__, self.fmu.dll))
+                f.restype = ctypes.c_int
+                raw[fn.__name__] = f
+            return raw[fn.__name__]
+
+        def contiguous(idx):
+            return len(idx) > 0 and bool(np.all(np.diff(idx) == 1))
+
+        def call_args(p_vr, n, p):
+            size = ctypes.c_size_t(n)
+            return (comp, p_vr, size, p) + (() if fmi2 else (size,))
+
+        pulls, pushes = [], []
+        for fn, t, pos, vr, buf, p_vr, p_buf, n in self._fast_in:
+            fn = unchecked(fn)
+            idx = gather[pos]
+            if t == "Real" and contiguous(idx):
+                pulls.append((fn, call_args(p_vr, n, ctypes.cast(base + 8 * int(idx[0]), dptr)), None, None))
+            else:
+                pulls.append((fn, call_args(p_vr, n, p_buf), buf, idx))
+        for fn, t, pos, vr, buf, p_vr, p_buf, n in self._fast_out:
+            fn = unchecked(fn)
+            idx = out_slice.start + pos
+            if t == "Real" and contiguous(idx):
+                pushes.append((fn, call_args(p_vr, n, ctypes.cast(base + 8 * int(idx[0]), dptr)), None, None))
+            else:
+                pushes.append((fn, call_args(p_vr, n, p_buf), buf, idx))
+
+        def fail(what, st):
+            raise StepFailed(name, float("nan"), f"{what} returned status {st}", log())
 
         pull = push = None
-        if self._fast_in:
-            fn, _, _, _, buf, p_vr, p_buf, n = self._fast_in[0]
-            if len(gather) and np.all(np.diff(gather) == 1):
-                args = (comp, p_vr, n, at(gather[0])) + (() if fmi2 else (n,))
-
-                def pull(fn=fn, args=args):
-                    st = fn(*args)
-                    if st > 1:
-                        raise StepFailed(name, float("nan"), f"setting inputs returned status {st}", log())
-            else:
-                args = (comp, p_vr, n, p_buf) + (() if fmi2 else (n,))
-
-                def pull(fn=fn, args=args, buf=buf, gather=gather, z=z):
-                    z.take(gather, out=buf)
-                    st = fn(*args)
-                    if st > 1:
-                        raise StepFailed(name, float("nan"), f"setting inputs returned status {st}", log())
-        if self._fast_out:
-            fn, _, _, _, buf, p_vr, p_buf, n = self._fast_out[0]
-            if out_slice.stop - out_slice.start != n:
-                return None
-            args = (comp, p_vr, n, at(out_slice.start)) + (() if fmi2 else (n,))
-
-            def push(fn=fn, args=args):
+        if len(pulls) == 1 and pulls[0][2] is None:
+            def pull(fn=pulls[0][0], args=pulls[0][1]):
                 st = fn(*args)
                 if st > 1:
-                    raise StepFailed(name, float("nan"), f"getting outputs returned status {st}", log())
-        step_fn = self._c_step
+                    fail("setting inputs", st)
+        elif pulls:
+            def pull(pulls=pulls, z=z):
+                for fn, args, buf, idx in pulls:
+                    if buf is not None:
+                        buf[:] = z[idx]
+                    st = fn(*args)
+                    if st > 1:
+                        fail("setting inputs", st)
+        if len(pushes) == 1 and pushes[0][2] is None:
+            def push(fn=pushes[0][0], args=pushes[0][1]):
+                st = fn(*args)
+                if st > 1:
+                    fail("getting outputs", st)
+        elif pushes:
+            def push(pushes=pushes, z=z):
+                for fn, args, buf, idx in pushes:
+                    st = fn(*args)
+                    if st > 1:
+                        fail("getting outputs", st)
+                    if buf is not None:
+                        z[idx] = buf
+        step_fn = unchecked(self._c_step)
+        step_fn.argtypes = [ctypes.c_void_p, c_double, c_double, c_int]
+        # the same calls as data, for the master's innermost loop (no Python frame per call)
+        self.direct_entries = (pulls, pushes, (step_fn, comp) if fmi2 else None)
         if fmi2:
             def step(t, h, fn=step_fn, comp=comp):
                 st = fn(comp, t, h, 1)

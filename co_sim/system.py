@@ -280,6 +280,13 @@ class _Affine:
         return getattr(self.comp, name)
 
 
+_STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+
+
+def _noop():
+    pass
+
+
 class _Timed:
     """A component whose do_step time is accumulated (profiling runs only)."""
 
@@ -462,13 +469,16 @@ class Simulation:
         fast = inner.direct(z, gi, sl) if hasattr(inner, "direct") and not isinstance(inner, _Affine) else None
         if fast is not None:
             pull, step, push = fast
+            ent = getattr(inner, "direct_entries", None)
+            if ent is not None and timed is None:
+                self._entries[n] = ent
             if timed is not None:
                 def step(t, h, f=step, timed=timed, clock=_time.perf_counter):
                     t0 = clock()
                     f(t, h)
                     timed.step_time += clock() - t0
                     timed.steps += 1
-            return (pull or (lambda: None)), step, (push or (lambda: None))
+            return (pull or _noop), step, (push or _noop)
         buf = u_bufs[n]
 
         def pull(c=c, gi=gi, buf=buf):
@@ -487,19 +497,53 @@ class Simulation:
         u_bufs = {m[4]: np.empty(len(m[2])) for m in flat}
         # an instance of rate r steps [t, t + r h] at k % r == 0; its outputs become visible
         # at the end of that macro step, (k + 1) % r == 0
+        self._entries = {}
         plan = [(m[1], m[1] * h) + self._exchange(m, z, u_bufs) for m in flat]
         groups = [[plan[flat.index(m)] for m in g] if len(g) == 1 else g for g in self._steps]
-        all_rate1 = all(p[0] == 1 for p in plan)
         rec_all = len(rec_idx) == len(z) and np.array_equal(rec_idx, np.arange(len(z)))
+        # Jacobi: per phase of the rate pattern, the pulls, steps and pushes that are due
+        period = math.lcm(*(p[0] for p in plan)) if plan else 1
+        phases = None
+        if jacobi and period <= 10_000:
+            # flat call lists: (C function or closure, its arguments, buffer, z indices, name)
+            pulls, pushes, steps = [], [], []
+            for (r, rh, pull, step, push), m in zip(plan, flat):
+                ent = self._entries.get(m[4])
+                if ent is not None:
+                    pulls.append((r, [e + (m[4],) for e in ent[0]]))
+                    pushes.append((r, [e + (m[4],) for e in ent[1]]))
+                    steps.append((r, (ent[2][0], ent[2][1], rh, m[4], 0) if ent[2] else (step, None, rh, m[4], 1)))
+                else:
+                    pulls.append((r, [] if pull is _noop else [(pull, (), None, None, m[4])]))
+                    pushes.append((r, [] if push is _noop else [(push, (), None, None, m[4])]))
+                    steps.append((r, (step, None, rh, m[4], 1)))
+            phases = [([e for r, es in pulls if k % r == 0 for e in es],
+                       [e for r, e in steps if k % r == 0],
+                       [e for r, es in pushes if (k + 1) % r == 0 for e in es]) for k in range(period)]
         for k in range(n_steps):
             t = t0 + k * h
-            if jacobi and all_rate1:
-                for r, rh, pull, step, push in plan:
-                    pull()
-                for r, rh, pull, step, push in plan:
-                    step(t, rh)
-                for r, rh, pull, step, push in plan:
-                    push()
+            if phases is not None:
+                p_in, p_step, p_out = phases[k % period]
+                for fn, args, buf, idx, name in p_in:
+                    if buf is not None:
+                        buf[:] = z[idx]
+                    st = fn(*args)
+                    if st and st > 1:
+                        raise StepFailed(name, t, f"setting inputs returned status {st}", comps[name].log())
+                for fn, comp, rh, name, generic in p_step:
+                    if generic:
+                        fn(t, rh)
+                    else:
+                        st = fn(comp, t, rh, 1)
+                        if st > 1:
+                            raise StepFailed(name, t, f"doStep({t:.9g}, {rh:.9g}) returned "
+                                             f"{_STATUS[st] if st < 6 else st}", comps[name].log())
+                for fn, args, buf, idx, name in p_out:
+                    st = fn(*args)
+                    if st and st > 1:
+                        raise StepFailed(name, t, f"getting outputs returned status {st}", comps[name].log())
+                    if buf is not None:
+                        z[idx] = buf
             elif jacobi:
                 for r, rh, pull, step, push in plan:
                     if k % r == 0:

@@ -284,7 +284,7 @@ def test_step_failure_names_instance_time_log_and_keeps_results(fmus, tmp_path):
     s.add_fmu("src", fmus["Integrator"], parameters={"x0": 1.0, "u": 0.5})
     s.add_fmu("motor", fmus["Failing"], parameters={"t_fail": 0.35})
     out = tmp_path / "partial.csv"
-    with pytest.raises(StepFailed, match=r"(?s)instance 'motor' failed its step at t = 0\.4 s.*motor stalled at t=0\.400") as e:
+    with pytest.raises(StepFailed, match=r"(?s)instance 'motor' failed its step at t = 0\.4 s: doStep\(0\.4, 0\.1\) returned DISCARD.*motor stalled at t=0\.400") as e:
         s.run(stop=1.0, step=0.1, out=out)
     r = e.value.result
     assert r.n_rows == 5 and e.value.instance == "motor" and abs(e.value.time - 0.4) < 1e-12
