@@ -2,9 +2,9 @@
 
 Live: a sender thread puts WMR_ENC_01 frames on a python-can virtual bus at
 9,009 frames/s (8-byte frames, 11-bit ids, 1 Mbit/s: 111 bits worst case with
-stuffing, so 1e6/111 frames/s); the bridge listens through a ``can.Notifier`` and
-runs DiffDriveOdometry, folding samples that arrive while it is busy into one
-update. Prints drops (frames not received, rejected or with a counter gap) and the
+stuffing, so 1e6/111 frames/s); ``BridgeRunner`` receives them and runs
+DiffDriveOdometry, one update each time the bus has no frame waiting (samples
+that arrived meanwhile are folded in). Prints drops (frames not received, rejected or with a counter gap) and the
 p50/p99 frame-to-pose latency (frame timestamp at send to estimator update done).
 
 Replay: a BLF log of the same frames is read by ``can.LogReader`` alone and by
@@ -31,6 +31,7 @@ from can_bridge import mapping
 from can_bridge.bridge import OdometryBridge, stats
 from can_bridge.codec import EncoderFrames
 from can_bridge.replay import replay
+from can_bridge.runner import BridgeRunner
 
 RATE = 1_000_000 / 111  # frames/s of a saturated 1 Mbit/s bus with 8-byte, 11-bit-id frames
 
@@ -46,10 +47,9 @@ def live(bm, seconds: float, rate: float = RATE) -> dict:
     n = int(seconds * rate)
     frames = frames_for(bm, n, 1 / rate)
     ch = f"bench-{uuid.uuid4().hex}"
-    rx = can.Bus(interface="virtual", channel=ch)
     tx = can.Bus(interface="virtual", channel=ch)
-    bridge = OdometryBridge(bm, coalesce=True)
-    notifier = can.Notifier(rx, [bridge], timeout=0.05)
+    runner = BridgeRunner(bm, {"interface": "virtual", "channel": ch}, coalesce=True).start()
+    bridge = runner.bridge
     late = []
 
     def send():
@@ -70,10 +70,8 @@ def live(bm, seconds: float, rate: float = RATE) -> dict:
     end = time.monotonic() + 30
     while bridge.counters.frames_rx < n and time.monotonic() < end:
         time.sleep(0.001)
-    bridge.flush()
-    notifier.stop()
-    bridge.stop()
-    tx.shutdown(), rx.shutdown()
+    runner.stop()
+    tx.shutdown()
     c = bridge.counters
     drops = (n - c.frames_rx) + (c.frames_rx - c.accepted) + c.counter_gap
     lat = stats(bridge.latencies)

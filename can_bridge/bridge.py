@@ -15,10 +15,11 @@
    (``wmr_fmu.models.odometry``), with aux signals (e.g. steering angle)
    sampled and held.
 
-With ``coalesce=True`` the estimator runs in its own thread and, when samples
-arrive faster than it updates, folds the waiting ones into one update with
-the newest counts (no distance is lost; on constant curvature the pose is the
-same). With ``coalesce=False`` every sample is one update, in the caller's thread.
+With ``coalesce=False`` every sample is one update, in the caller's thread.
+With ``coalesce=True`` samples wait until ``drain()``, which folds all waiting
+samples into one update with the newest counts (no distance is lost; on
+constant curvature the pose is the same). ``BridgeRunner`` calls ``drain`` each
+time the bus has no frame waiting, so the estimator never falls behind the bus.
 Poses go to the bus at the DBC cycle time of the pose message and to CSV.
 """
 
@@ -138,12 +139,7 @@ class OdometryBridge(can.Listener):
             self._csv.writerow(["sensor_time [s]", "x [m]", "y [m]", "phi [rad]", "v [m/s]", "omega [rad/s]"]
                                + [f"distance_{w.name} [m]" for w in bmap.wheels])
         self._queue: deque = deque()
-        self._wake = threading.Condition()
-        self._worker = None
-        self._stop = False
-        if coalesce:
-            self._worker = threading.Thread(target=self._work, name="odometry", daemon=True)
-            self._worker.start()
+        self._drain_lock = threading.Lock()
 
     def _period(self, key):
         m = self.map.output.get(key)
@@ -243,29 +239,26 @@ class OdometryBridge(can.Listener):
             return
         self.counters.samples += 1
         s = Sample(t, tuple(self._counts), dict(self._hold), rx)
-        if self._worker is None:
-            self._update(s)
+        if self.coalesce:
+            self._queue.append(s)
         else:
-            with self._wake:
-                self._queue.append(s)
-                self._wake.notify()
+            self._update(s)
 
-    # ------------------------------------------------------------------ estimator
-    def _work(self):
-        while True:
-            with self._wake:
-                while not self._queue and not self._stop:
-                    self._wake.wait()
-                if not self._queue and self._stop:
-                    return
-                batch = list(self._queue)
-                self._queue.clear()
+    def drain(self) -> int:
+        """Apply the waiting samples as one update (the first sample ever alone); returns how many."""
+        with self._drain_lock:
+            batch = []
+            while self._queue:
+                batch.append(self._queue.popleft())
+            if not batch:
+                return 0
             if self._t_update is None:  # the first sample latches the counts: never fold it
                 self._update(batch.pop(0))
                 if not batch:
-                    continue
+                    return 1
             self.counters.coalesced += len(batch) - 1
-            self._update(batch[-1], [s.rx_time for s in batch])
+            self._update(batch[-1], [x.rx_time for x in batch])
+            return len(batch)
 
     def _update(self, s: Sample, rx_times=None):
         dt = None if self._t_update is None else s.t - self._t_update
@@ -371,27 +364,12 @@ class OdometryBridge(can.Listener):
     def distance(self):
         return self.estimator.distance
 
-    def flush(self, timeout: float = 10.0) -> None:
-        """Wait until every queued sample has been applied (coalescing mode)."""
-        end = time.monotonic() + timeout
-        while self._worker is not None and time.monotonic() < end:
-            with self._wake:
-                if not self._queue:
-                    break
-            time.sleep(0.0005)
-        if self._worker is not None:
-            while self.counters.updates + self.counters.coalesced < self.counters.samples \
-                    and time.monotonic() < end:
-                time.sleep(0.0005)
+    def flush(self) -> None:
+        """Apply every waiting sample (coalescing mode)."""
+        self.drain()
 
     def stop(self) -> None:
-        if self._worker is not None:
-            self.flush()
-            with self._wake:
-                self._stop = True
-                self._wake.notify()
-            self._worker.join(5.0)
-            self._worker = None
+        self.drain()
         if self._csv_file is not None:
             self._csv_file.close()
             self._csv_file = self._csv = None

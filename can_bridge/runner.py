@@ -1,11 +1,16 @@
-"""Live session: a python-can bus, a Notifier, the bridge, a recorder and a heartbeat.
+"""Live session: a python-can bus, the bridge, a recorder and a heartbeat.
 
 ``BridgeRunner`` opens the bus with ``can.Bus(**config)`` (so python-can's own
 configuration files and environment apply to whatever is not given), feeds
-every frame to the bridge and to the recorder (``can.Logger``: .blf, .asc,
-.log candump, ...), sends the status heartbeat at its DBC cycle time, and when
-the bus raises or reports bus-off it closes the bus and opens it again after an
+every frame to the recorder (``can.Logger``: .blf, .asc, .log candump, ...) and
+the bridge, sends the status heartbeat at its DBC cycle time, and when the bus
+raises or reports bus-off it closes the bus and opens it again after an
 exponential back-off (``backoff`` = (first, max) [s]).
+
+Its receive thread works like ``can.Notifier`` (``bus.recv``, listener callbacks,
+``on_error``) and in addition, whenever the bus has no frame waiting, lets the
+bridge apply what it has (``OdometryBridge.drain``): one estimator update per
+burst, and within a long burst every ``max_wait`` seconds.
 """
 
 from __future__ import annotations
@@ -49,7 +54,7 @@ class BridgeRunner:
 
     def __init__(self, bmap: BridgeMap, config: dict, *, record=None, csv_path=None,
                  coalesce: bool = True, bus_factory=can.Bus, backoff=(0.1, 5.0),
-                 heartbeat: bool = True, poll: float = 0.05):
+                 heartbeat: bool = True, poll: float = 0.05, max_wait: float = 0.005):
         self.map, self.config = bmap, dict(config)
         self.bus_factory = bus_factory
         self.backoff = backoff
@@ -57,6 +62,7 @@ class BridgeRunner:
         self.bridge = OdometryBridge(bmap, csv_path=csv_path, recorder=self.recorder, coalesce=coalesce)
         self.heartbeat = heartbeat and "status" in bmap.output
         self.poll = poll
+        self.max_wait = max_wait  # [s] within a burst, apply waiting samples at least this often
         self.bus = self.notifier = None
         self.last_error = None
         self._broken = threading.Event()
@@ -72,12 +78,36 @@ class BridgeRunner:
             self.bus = None
             return False
         self.bridge.bus = self.bus
-        self.notifier = can.Notifier(self.bus, [_Tap(self)], timeout=self.poll)
+        self._rx_stop = threading.Event()
+        self.notifier = threading.Thread(target=self._rx, args=(self.bus, self._rx_stop, _Tap(self)),
+                                         name="can-bridge-rx", daemon=True)
+        self.notifier.start()
         return True
+
+    def _rx(self, bus, stop, tap):
+        last = time.perf_counter()
+        while not stop.is_set():
+            try:
+                msg = bus.recv(self.poll)
+                while msg is not None:
+                    tap(msg)
+                    if stop.is_set():
+                        return
+                    if self.bridge._queue and time.perf_counter() - last > self.max_wait:
+                        self.bridge.drain()
+                        last = time.perf_counter()
+                    msg = bus.recv(0.0)
+            except Exception as exc:  # as can.Notifier: hand it to on_error, then let the supervisor act
+                tap.on_error(exc)
+                stop.wait(self.poll)
+                continue
+            self.bridge.drain()
+            last = time.perf_counter()
 
     def _close(self):
         if self.notifier is not None:
-            self.notifier.stop(timeout=1.0)
+            self._rx_stop.set()
+            self.notifier.join(5.0)
             self.notifier = None
         if self.bus is not None:
             self.bridge.bus = None
