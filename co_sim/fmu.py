@@ -26,6 +26,15 @@ _TYPE = {"Real": "Real", "Float64": "Real", "Float32": "Real", "Integer": "Integ
          "UInt16": "Integer", "UInt32": "Integer", "UInt64": "Integer", "Boolean": "Boolean",
          "Enumeration": "Integer", "String": "String"}
 _LABEL = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+# FMI get/set function suffix -> (numpy dtype, ctypes type) of the value buffer
+_FMI2 = {"Real": (np.float64, c_double), "Integer": (np.int32, c_int), "Boolean": (np.int32, c_int)}
+_FMI3 = {"Float64": (np.float64, c_double), "Float32": (np.float32, ctypes.c_float),
+         "Int8": (np.int8, ctypes.c_int8), "UInt8": (np.uint8, ctypes.c_uint8),
+         "Int16": (np.int16, ctypes.c_int16), "UInt16": (np.uint16, ctypes.c_uint16),
+         "Int32": (np.int32, c_int32), "UInt32": (np.uint32, c_uint32),
+         "Int64": (np.int64, ctypes.c_int64), "UInt64": (np.uint64, ctypes.c_uint64),
+         "Boolean": (np.bool_, c_bool)}
+_REAL = ("Real", "Float64")
 
 
 class FmuError(RuntimeError):
@@ -100,35 +109,32 @@ class FmuComponent(Component):
         self._out = self._groups(self.bound_outputs)
         self._u = np.zeros(len(self.bound_inputs))
         self._y = np.zeros(len(self.bound_outputs))
-        self._real_only_in = len(self._in) <= 1 and all(g[0] == "Real" for g in self._in)
-        self._real_only_out = len(self._out) <= 1 and all(g[0] == "Real" for g in self._out)
+        self._real_only_in = len(self._in) <= 1 and all(g[0] in _REAL for g in self._in)
+        self._real_only_out = len(self._out) <= 1 and all(g[0] in _REAL for g in self._out)
+
+    def _suffix(self, n):
+        """The FMI get/set function suffix of variable n (fmi2GetReal, fmi3GetInt64, ...)."""
+        t = self._mv[n].type
+        if self.fmi == 2:
+            return {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}.get(t)
+        return "Int64" if t == "Enumeration" else t if t in _FMI3 else None
 
     def _groups(self, names):
-        """Per type: (type, positions in the float vector, vr array, value buffer, their pointers)."""
+        """Per FMI type: (suffix, positions in the float vector, vr array, value buffer, pointers, n)."""
+        for n in names:
+            if self.variables[n].type not in ("Real", "Integer", "Boolean") or self._suffix(n) is None:
+                raise FmuError(f"{self.name}.{n}: type {self._mv[n].type} cannot be exchanged")
         groups = []
-        for t in ("Real", "Integer", "Boolean"):
-            pos = [i for i, n in enumerate(names) if self.variables[n].type == t]
+        table = _FMI2 if self.fmi == 2 else _FMI3
+        for suffix, (dtype, ctype) in table.items():
+            pos = [i for i, n in enumerate(names) if self._suffix(n) == suffix]
             if not pos:
                 continue
             vr = np.array([self._mv[names[i]].valueReference for i in pos], dtype=np.uint32)
-            if t == "Real":
-                buf = np.zeros(len(pos), dtype=np.float64)
-                ctype = c_double
-            elif t == "Integer":
-                buf = np.zeros(len(pos), dtype=np.int32)
-                ctype = c_int32
-            elif self.fmi == 2:
-                buf = np.zeros(len(pos), dtype=np.int32)
-                ctype = c_int
-            else:
-                buf = np.zeros(len(pos), dtype=np.bool_)
-                ctype = c_bool
-            groups.append((t, np.array(pos, dtype=np.intp), vr, buf,
+            buf = np.zeros(len(pos), dtype=dtype)
+            groups.append((suffix, np.array(pos, dtype=np.intp), vr, buf,
                            vr.ctypes.data_as(POINTER(c_uint32)), buf.ctypes.data_as(POINTER(ctype)),
                            len(pos)))
-        for n in names:
-            if self.variables[n].type not in ("Real", "Integer", "Boolean"):
-                raise FmuError(f"{self.name}.{n}: type {self.variables[n].type} cannot be exchanged")
         return groups
 
     def _logger2(self, env, instance, status, category, message):
@@ -164,8 +170,8 @@ class FmuComponent(Component):
             self._call(self.fmu.enterInitializationMode, "enterInitializationMode", start_time)
             self._call(self.fmu.exitInitializationMode, "exitInitializationMode", start_time)
             f = self.fmu._functions
-            self._c_set = {"Real": f["fmi2SetReal"], "Integer": f["fmi2SetInteger"], "Boolean": f["fmi2SetBoolean"]}
-            self._c_get = {"Real": f["fmi2GetReal"], "Integer": f["fmi2GetInteger"], "Boolean": f["fmi2GetBoolean"]}
+            self._c_set = {k: f[f"fmi2Set{k}"] for k in _FMI2}
+            self._c_get = {k: f[f"fmi2Get{k}"] for k in _FMI2}
             self._c_step = f["fmi2DoStep"]
         else:
             from fmpy.fmi3 import FMU3Slave
@@ -177,8 +183,8 @@ class FmuComponent(Component):
                        "enterInitializationMode", start_time)
             self._call(self.fmu.exitInitializationMode, "exitInitializationMode", start_time)
             f = self.fmu._functions
-            self._c_set = {"Real": f["fmi3SetFloat64"], "Integer": f["fmi3SetInt32"], "Boolean": f["fmi3SetBoolean"]}
-            self._c_get = {"Real": f["fmi3GetFloat64"], "Integer": f["fmi3GetInt32"], "Boolean": f["fmi3GetBoolean"]}
+            self._c_set = {k: f[f"fmi3Set{k}"] for k in _FMI3}
+            self._c_get = {k: f[f"fmi3Get{k}"] for k in _FMI3}
             self._c_step = f["fmi3DoStep"]
             self._flags = [c_bool(), c_bool(), c_bool(), c_double()]
             self._flag_refs = [byref(x) for x in self._flags]
@@ -247,14 +253,14 @@ class FmuComponent(Component):
         for fn, t, pos, vr, buf, p_vr, p_buf, n in self._fast_in:
             fn = unchecked(fn)
             idx = gather[pos]
-            if t == "Real" and contiguous(idx):
+            if t in _REAL and contiguous(idx):
                 pulls.append((fn, call_args(p_vr, n, ctypes.cast(base + 8 * int(idx[0]), dptr)), None, None))
             else:
                 pulls.append((fn, call_args(p_vr, n, p_buf), buf, idx))
         for fn, t, pos, vr, buf, p_vr, p_buf, n in self._fast_out:
             fn = unchecked(fn)
             idx = out_slice.start + pos
-            if t == "Real" and contiguous(idx):
+            if t in _REAL and contiguous(idx):
                 pushes.append((fn, call_args(p_vr, n, ctypes.cast(base + 8 * int(idx[0]), dptr)), None, None))
             else:
                 pushes.append((fn, call_args(p_vr, n, p_buf), buf, idx))
@@ -323,23 +329,24 @@ class FmuComponent(Component):
 
     def _set_named(self, values):
         for n, val in values.items():
-            v = self._mv[n]
             t = self.variables[n].type
             if t == "Integer" and isinstance(val, str):
                 val = self._enum_value(n, val)
-            vr = [v.valueReference]
-            if t == "Real":
-                (self.fmu.setReal if self.fmi == 2 else self.fmu.setFloat64)(vr, [float(val)])
+            vr = [self._mv[n].valueReference]
+            if t == "Boolean":
+                val = val if isinstance(val, bool) else str(val).lower() in ("1", "true", "1.0")
             elif t == "Integer":
-                if self.fmi == 2:
-                    self.fmu.setInteger(vr, [int(val)])
-                else:
-                    self.fmu.setInt32(vr, [int(val)])
-            elif t == "Boolean":
-                b = val if isinstance(val, bool) else str(val).lower() in ("1", "true", "1.0")
-                self.fmu.setBoolean(vr, [b])
+                val = int(val)
+            elif t == "Real":
+                val = float(val)
             else:
-                self.fmu.setString(vr, [str(val)])
+                val = str(val)
+            if self.fmi == 2:
+                setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
+                          "Boolean": self.fmu.setBoolean}.get(t, self.fmu.setString)
+            else:
+                setter = getattr(self.fmu, f"set{self._suffix(n) or 'String'}")
+            setter(vr, [val])
 
     # -- stepping ---------------------------------------------------------------------------
     def set_inputs(self, values: np.ndarray) -> None:

@@ -18,13 +18,15 @@ def fmus(built_fmus):
     return {n: built_fmus[(n, 2)] for n in demo.FMU_NAMES + ("DiffDrive",)}
 
 
+@pytest.mark.parametrize("fmi", [2, 3])
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
-def test_trajectory_into_diffdrive_is_the_closed_form_circle(fmus, algorithm):
+def test_trajectory_into_diffdrive_is_the_closed_form_circle(built_fmus, algorithm, fmi):
     # constant wheel speeds of a circle: the exact integrator follows MODELS.md §3 for any step
     R, speed, r, L = 1.5, 0.4, 0.05, 0.3
     s = System("circle")
-    s.add_fmu("traj", fmus["Trajectory"], parameters=dict(shape="circle", size=R, speed=speed, r=r, L=L))
-    s.add_fmu("robot", fmus["DiffDrive"], parameters={"r": r, "L": L})
+    s.add_fmu("traj", built_fmus[("Trajectory", fmi)], parameters=dict(shape="circle", size=R, speed=speed,
+                                                                       r=r, L=L))
+    s.add_fmu("robot", built_fmus[("DiffDrive", fmi)], parameters={"r": r, "L": L, "integrator": "exact"})
     for side in "LR":
         s.connect(f"traj.omega_{side}_ref", f"robot.omega_{side}")
     res = s.run(stop=2.0, step=0.1, algorithm=algorithm)
