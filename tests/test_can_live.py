@@ -65,7 +65,7 @@ def test_live_run_is_recorded_and_replay_gives_the_same_estimate(tmp_path, suffi
         send_paced(tx, frames, 0.001)
         assert wait_for(lambda: runner.bridge.counters.accepted == n), (runner.bridge.counters, repr(runner.last_error))
         runner.bridge.flush()
-        time.sleep(0.15)  # one heartbeat period
+        time.sleep(0.25)  # > one heartbeat period (100 ms) after the input went stale (30 ms)
     live = runner.bridge
     seen = []
     while (m := spy.recv(0)) is not None:
@@ -79,6 +79,10 @@ def test_live_run_is_recorded_and_replay_gives_the_same_estimate(tmp_path, suffi
     pose_frames = [m for m in seen if m.arbitration_id == 0x300]
     assert pose_frames and any(m.arbitration_id == 0x700 for m in seen)
     last = db.decode_message(0x300, pose_frames[-1].data)
+    beats = [db.decode_message(0x700, m.data, decode_choices=False) for m in seen if m.arbitration_id == 0x700]
+    assert beats[-1]["Accepted"] == n and beats[-1]["Rejected"] == 0
+    assert (beats[-1]["State"], beats[-1]["StaleMask"]) == (1, 1)  # WMR_ENC_01 stopped: stale
+    assert live.counters.stale >= 1
     twist_t = [db.decode_message(0x301, m.data)["SensorTime"] for m in seen if m.arbitration_id == 0x301]
     assert len(twist_t) == len(pose_frames) - 1  # no twist before the second sample
     assert np.all(np.diff(twist_t) >= 0.020 - 1e-9)  # not faster than the DBC's 20 ms cycle (sensor time)
