@@ -345,6 +345,10 @@ class Simulation:
                     if bad:
                         raise AlgebraicLoopError(names_in, f"It cannot be iterated: "
                                                  f"{', '.join(bad)} cannot get/set its state.")
+                    rates = {sysm.instances[n].rate for n in sub}
+                    if len(rates) > 1:
+                        raise AlgebraicLoopError(names_in, "Its instances must step at one rate to be "
+                                                 f"iterated, got rates {sorted(rates)}.")
                     groups.append(sorted(sub, key=names.index))
                 else:
                     groups.append(sub)

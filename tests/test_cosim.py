@@ -361,3 +361,14 @@ def test_real_time_pacing_and_deadline_misses(fmus):
     slow.add_component(Counter("p", sleep=0.02))
     r = slow.run(stop=0.1, step=0.01, realtime=True)
     assert r.realtime["deadline_misses"] == 10 and r.realtime["max_lateness_s"] > 0.05
+
+
+def test_algebraic_loop_across_rates_is_refused(fmus):
+    s = System("loop")
+    s.add_fmu("a", fmus["Gain"])
+    s.add_fmu("b", fmus["Gain"], rate=2)
+    s.connect("a.y", "b.u")
+    s.connect("b.y", "a.u")
+    with pytest.raises(AlgebraicLoopError, match=r"one rate to be iterated, got rates \[1, 2\]"):
+        s.build("gauss-seidel")
+    assert s.build("jacobi").algorithm == "jacobi"  # Jacobi delays every connection: nothing to iterate

@@ -172,6 +172,8 @@ def main(argv=None) -> int:
     for m, e in errs.items():
         print(f"{m:<10} {e['pos_final']:>19.3e} {e['pos_max']:>17.3e} {e['phi_final']:>24.3e} "
               f"{e['phi_max']:>22.3e}")
+    print(f"quantisation bounds: heading < {b['eps_phi']:.3e} rad for every integrator, exact-arc position "
+          f"< {b['pos']:.3e} m (one count per wheel plus the heading bound over the path)")
     print(f"\nwrote {out / 'demo.csv'}")
     if not a.no_plot:
         import matplotlib
