@@ -491,7 +491,15 @@ class Simulation:
 
         def push(c=c, sl=sl):
             z[sl] = c.get_outputs()
-        return pull, c.do_step, push
+
+        def step(t, h, c=c, n=n):
+            try:
+                c.do_step(t, h)
+            except StepFailed:
+                raise
+            except Exception as e:
+                raise StepFailed(n, t, f"{type(e).__name__}: {e}", c.log()) from e
+        return pull, step, push
 
     def _loop(self, comps, z, rec, rec_idx, result, t0, h, n_steps, realtime, rt_factor):
         jacobi = self.algorithm == "jacobi"

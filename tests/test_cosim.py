@@ -372,3 +372,21 @@ def test_algebraic_loop_across_rates_is_refused(fmus):
     with pytest.raises(AlgebraicLoopError, match=r"one rate to be iterated, got rates \[1, 2\]"):
         s.build("gauss-seidel")
     assert s.build("jacobi").algorithm == "jacobi"  # Jacobi delays every connection: nothing to iterate
+
+
+class Boom(Counter):
+    def do_step(self, t, h):
+        if t >= 0.25:
+            raise ZeroDivisionError("wheel radius is zero")
+        super().do_step(t, h)
+
+
+def test_python_component_exception_becomes_a_named_step_failure(fmus):
+    s = System("py")
+    s.add_fmu("src", fmus["Integrator"], parameters={"x0": 1.0, "u": 0.5})
+    s.add_component(Boom("hil"))
+    s.connect("src.y", "hil.u")
+    with pytest.raises(StepFailed, match=r"instance 'hil' failed its step at t = 0\.3 s: "
+                                         r"ZeroDivisionError: wheel radius is zero") as e:
+        s.run(stop=1.0, step=0.1)
+    np.testing.assert_allclose(e.value.result["hil.y"], [0.0, 2.0, 2.1, 2.2], atol=1e-14)
