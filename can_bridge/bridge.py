@@ -112,7 +112,8 @@ class OdometryBridge(can.Listener):
         wheel_msgs = bmap.wheel_messages
         for m in bmap.input_messages:
             msg = bmap.message(m)
-            wheels = [(i, w.signal) for i, w in enumerate(bmap.wheels) if w.message == m]
+            wheels = [(i, w.signal, w.scale if w.kind == "speed" else None)
+                      for i, w in enumerate(bmap.wheels) if w.message == m]
             aux = [(a.name, a.signal, a.scale) for a in bmap.aux if a.message == m]
             codec = Codec(msg, bmap.protection[m])
             self._rules[(msg.frame_id, msg.is_extended_frame)] = _Rule(m, codec, wheels, aux, m in wheel_msgs)
@@ -121,6 +122,7 @@ class OdometryBridge(can.Listener):
         self._clocks: dict = {}
         self._pending: dict[float, dict] = {}
         self._counts = [0] * len(bmap.wheels)
+        self._speed: dict[int, tuple] = {}  # speed wheels: (t [s], omega [rad/s], angle [rad])
         self._hold: dict[str, float] = {}
         self._t_sample = -math.inf
         timed = [r.p.timestamp_scale for r in self._wheel_rules if r.p.timestamp]
@@ -207,10 +209,21 @@ class OdometryBridge(can.Listener):
         half = 1 << (bits - 1)
         return t_ref + (((raw_t - raw_ref + half) % (1 << bits)) - half)
 
+    def _set_counts(self, rule, vals, t):
+        for i, sig, speed in rule.wheels:
+            if speed is None:
+                self._counts[i] = vals[sig]
+                continue
+            w = raw_phys(rule.codec.message, sig, vals[sig]) * speed
+            ts = t * self._tick if self._tick is not None else t
+            prev = self._speed.get(i)
+            angle = 0.0 if prev is None else prev[2] + 0.5 * (prev[1] + w) * (ts - prev[0])
+            self._speed[i] = (ts, w, angle)
+            self._counts[i] = math.floor(angle * self.estimator.cpr / (2.0 * math.pi))
+
     def _wheel_frame(self, rule, raw, t, rx):
         if self._n_wheel_msgs == 1:
-            for i, sig in rule.wheels:
-                self._counts[i] = raw[sig]
+            self._set_counts(rule, raw, t)
             self._sample(t, rx)
             return
         got = self._pending.setdefault(t, {})
@@ -225,9 +238,7 @@ class OdometryBridge(can.Listener):
                 self.counters.incomplete += 1
             del self._pending[tp]
         for r in self._wheel_rules:
-            vals = got[r.name]
-            for i, sig in r.wheels:
-                self._counts[i] = vals[sig]
+            self._set_counts(r, got[r.name], t)
         self._sample(t, rx)
 
     def _sample(self, t, rx):

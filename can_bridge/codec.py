@@ -93,6 +93,8 @@ class EncoderFrames:
         self.codecs = {m: Codec(bmap.message(m), bmap.protection[m]) for m in bmap.input_messages}
         self._by_msg = {m: ([], []) for m in bmap.input_messages}
         for i, w in enumerate(bmap.wheels):
+            if w.kind != "ticks":
+                raise ValueError(f"EncoderFrames writes tick counts; wheel {w.name!r} is a {w.kind} signal")
             sig = bmap.message(w.message).get_signal_by_name(w.signal)
             self._by_msg[w.message][0].append((i, w.signal, (1 << sig.length) - 1, sig.is_signed, sig.length))
         for a in bmap.aux:

@@ -12,6 +12,9 @@ A mapping is a TOML file (paths inside it are relative to the file)::
     name = "L"
     message = "WMR_ENC_01"
     signal = "Ticks0"                        # raw integer counts, wrapping at `bits`
+    # kind = "speed"; scale = 0.868          # or a wheel-speed signal: scale to rad/s; the
+                                             # bridge integrates it (trapezoid over sensor
+                                             # time) into counts at the estimator's cpr
 
     [[aux]]                                  # keyword inputs of update(), sample-and-hold
     name = "alpha"
@@ -59,6 +62,7 @@ class Source:
     message: str
     signal: str
     scale: float = 1.0
+    kind: str = "ticks"       # wheels: "ticks" (wrapped counts) or "speed" (rad/s after scale)
 
 
 @dataclass
@@ -167,13 +171,18 @@ def from_dict(raw: dict, path: Path | None = None) -> BridgeMap:
             scale = s.get("scale", 1.0)
             if not isinstance(scale, (int, float)) or not math.isfinite(scale) or scale == 0:
                 _fail(where, f"[[{key}]] {s['name']!r}: scale must be a finite non-zero number, got {scale!r}")
-            out.append(Source(s["name"], s["message"], s["signal"], float(scale)))
+            kind = s.get("kind", "ticks")
+            if key == "wheel" and kind not in ("ticks", "speed"):
+                _fail(where, f"[[wheel]] {s['name']!r}: kind must be 'ticks' or 'speed', got {kind!r}")
+            out.append(Source(s["name"], s["message"], s["signal"], float(scale), kind))
         return out
 
     wheels = sources("wheel", True)
     aux = sources("aux", False)
     bits = params.get("bits")
     for w in wheels:
+        if w.kind == "speed":
+            continue
         sig = db.get_message_by_name(w.message).get_signal_by_name(w.signal)
         if bits is not None and bits > sig.length:
             _fail(where, f"[[wheel]] {w.name!r}: drive.params.bits = {bits} exceeds the "

@@ -119,3 +119,38 @@ def test_mapping_file_errors_name_the_file(tmp_path):
         mapping.load(p)
     with pytest.raises(ValueError, match="does not exist"):
         mapping.load(tmp_path / "nope.toml")
+
+
+def test_wheel_speed_signals_are_integrated_into_counts():
+    bm = mapping.load(mapping.MAPS / "example_car_speeds.toml")
+    db = bm.db
+    spd, sas = db.get_message_by_name("ESC_WHEEL_SPEED"), db.get_message_by_name("SAS_STEERING")
+    T, n = 0.02, 250
+    v_RL, v_RR, wheel_deg = 36.0, 36.5, 30.0  # km/h (multiples of 0.03125), deg
+    b = OdometryBridge(bm)
+    for i in range(n):
+        b.on_message_received(can.Message(arbitration_id=sas.frame_id, is_extended_id=False, timestamp=i * T,
+                                          data=sas.encode({"SAS_Angle": wheel_deg, "SAS_Speed": 0,
+                                                           "SAS_MsgCount": i % 16})))
+        b.on_message_received(can.Message(
+            arbitration_id=spd.frame_id, is_extended_id=False, timestamp=i * T + 0.001,
+            data=spd.encode({"WHL_SPD_FL": 0, "WHL_SPD_FR": 0, "WHL_SPD_RL": v_RL, "WHL_SPD_RR": v_RR,
+                             "WHL_SPD_ALIVE_LO": 0, "WHL_SPD_ALIVE_HI": 0})))
+    t = (n - 1) * T
+    travel = np.array([v_RL, v_RR]) / 3.6 * t  # m, constant speeds
+    one = 2 * math.pi * 0.32 / 65536  # one virtual count of wheel travel
+    np.testing.assert_allclose(b.distance, travel, rtol=0, atol=one)
+    # constant speeds and steering: AckermannOdometry fed with the closed-form angles' counts
+    ref = AckermannOdometry(d=2.7, l=1.6, r=0.32, cpr=65536, bits=32)
+    alpha = wheel_deg * math.pi / 180 / RATIO
+    for i in range(n):
+        ang = np.array([v_RL, v_RR]) / 3.6 / 0.32 * i * T
+        ref.update(np.floor(ang * 65536 / (2 * math.pi)).astype(np.int64), alpha=alpha)
+    np.testing.assert_allclose(b.pose, ref.pose, rtol=0, atol=5 * one)
+    assert abs(b.pose[2]) > 0.3  # it turned
+
+
+def test_speed_kind_is_checked():
+    raw = raw_car(wheel=[{"name": "RL", "message": "ESC_WHEEL_PULSE", "signal": "WHL_PUL_RL", "kind": "rpm"}])
+    with pytest.raises(ValueError, match="kind must be 'ticks' or 'speed', got 'rpm'"):
+        mapping.from_dict(raw)
