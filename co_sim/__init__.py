@@ -2,5 +2,9 @@
 SSP import/export, recording. See ``co_sim.component`` for the interface every component follows."""
 
 from .component import Component, StepFailed, Variable
+from .results import Result
+from .ssp import export_ssp, import_ssp
+from .system import AlgebraicLoopError, System, SystemDefinitionError
 
-__all__ = ["Component", "StepFailed", "Variable"]
+__all__ = ["AlgebraicLoopError", "Component", "Result", "StepFailed", "System", "SystemDefinitionError",
+           "Variable", "export_ssp", "import_ssp"]
