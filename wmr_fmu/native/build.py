@@ -87,6 +87,12 @@ NATIVE = {
     "Tracked": NativeModel(states=POSE, cases=(dict(chi=1.6, x_v=0.12, B=0.8),)),
     "DiffDriveDynamics": NativeModel(states=POSE + ("v", "omega", "theta_L", "theta_R"), cases=(
         dict(c_roll=0.8, I_w=0.0, n_sub=1, v0=0.3, omega0=-0.2), dict(m=3.0, J=0.08, b=0.45, n_sub=9))),
+    "UnicycleDynamics": NativeModel(states=POSE + ("v", "omega"), cases=(
+        dict(c_v=2.0, c_omega=0.3, v0=0.5, omega0=-0.4, n_sub=1), dict(m=2.0, J=0.05, n_sub=11, phi0=1.0))),
+    "MecanumDynamics": NativeModel(states=POSE + ("v_x", "v_y", "omega"), cases=(
+        dict(c_w=0.02, I_w=0.0, n_sub=1), dict(m=4.0, J=0.1, l_x=0.3, phi0=0.7, n_sub=6))),
+    "Omni3Dynamics": NativeModel(states=POSE + ("v_x", "v_y", "omega"), cases=(
+        dict(c_w=0.01, theta_0=0.5, n_sub=2), dict(m=3.0, J=0.2, R_b=0.35, I_w=0.0))),
     "DCMotor": NativeModel(cases=(dict(L_a=0.0), dict(L_a=0.02, eta=0.6, u_max=8.0, i0=1.5))),
     "WheelSpeedPI": NativeModel(cases=(dict(K_p=0.0, K_i=40.0, z0=3.0), dict(K_p=2.5, K_i=0.0, u_min=-2.0, u_max=5.0))),
     "DiffDriveOdometry": NativeModel(cases=(dict(integrator="euler", bits=12, k=0.0), dict(integrator="rk2", r=0.08, L=0.5,

@@ -18,7 +18,7 @@ double wmr_sinc(double a);
 void wmr_body_step(double q[3], double dx, double dy, double dphi, int method);
 
 /* One fixed RK4 step of size h for x' = f(x, ctx), n <= WMR_RK4_MAX states. */
-#define WMR_RK4_MAX 8
+#define WMR_RK4_MAX 16
 typedef void (*wmr_rhs)(const double *x, double *dx, const void *ctx);
 void wmr_rk4_step(wmr_rhs f, double *x, int n, double h, const void *ctx);
 

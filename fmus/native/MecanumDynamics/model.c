@@ -1,0 +1,34 @@
+/* Mecanum platform dynamics (MODELS.md §8, §10, wmr_fmu.models.dynamics.MecanumDynamics):
+ * roller Jacobian W = [[1, -1, -k], [1, 1, k], [1, 1, -k], [1, -1, k]]/r, k = l_x + l_y,
+ * wheels FL, FR, RL, RR. */
+#define N_WHEELS 4
+#include "planar_wheeled.h"
+
+static void jacobian(const Instance *inst, double W[N_WHEELS][3]) {
+    static const double sign[4][3] = {{1.0, -1.0, -1.0}, {1.0, 1.0, 1.0}, {1.0, 1.0, -1.0}, {1.0, -1.0, 1.0}};
+    double k = V(l_x) + V(l_y);
+    int i;
+    for (i = 0; i < 4; i++) {
+        W[i][0] = sign[i][0] / V(r);
+        W[i][1] = sign[i][1] / V(r);
+        W[i][2] = (sign[i][2] * k) / V(r);
+    }
+}
+
+static double wheel_torque(const Instance *inst, int i) {
+    return i == 0 ? V(tau_FL) : i == 1 ? V(tau_FR) : i == 2 ? V(tau_RL) : V(tau_RR);
+}
+
+static double *wheel_angle(Instance *inst, int i) { return &inst->s.z[i]; }
+
+static double *wheel_speed(Instance *inst, int i) {
+    return i == 0 ? &V(omega_FL) : i == 1 ? &V(omega_FR) : i == 2 ? &V(omega_RL) : &V(omega_RR);
+}
+
+WmrStatus model_check(Instance *inst) {
+    if (check_body(inst) != WMR_OK) return WMR_ERROR;
+    if (!(V(r) > 0.0)) return wmr_fail(inst, "r must be > 0, got %.17g", V(r));
+    if (!(V(l_x) > 0.0)) return wmr_fail(inst, "l_x must be > 0, got %.17g", V(l_x));
+    if (!(V(l_y) > 0.0)) return wmr_fail(inst, "l_y must be > 0, got %.17g", V(l_y));
+    return WMR_OK;
+}

@@ -1,0 +1,30 @@
+/* Three-wheeled omnidirectional platform dynamics (MODELS.md §8, §10,
+ * wmr_fmu.models.dynamics.OmniDynamics, n = 3): W rows (-sin th_i, cos th_i, R_b)/r,
+ * th_i = theta_0 + 2 pi i/3; wheels numbered 1..3 in the FMU. */
+#define N_WHEELS 3
+#include "planar_wheeled.h"
+
+#define WMR_PI 3.141592653589793
+
+static void jacobian(const Instance *inst, double W[N_WHEELS][3]) {
+    int i;
+    for (i = 0; i < 3; i++) {
+        double th = V(theta_0) + 2.0 * WMR_PI * i / 3;
+        W[i][0] = -sin(th) / V(r);
+        W[i][1] = cos(th) / V(r);
+        W[i][2] = V(R_b) / V(r);
+    }
+}
+
+static double wheel_torque(const Instance *inst, int i) { return i == 0 ? V(tau_1) : i == 1 ? V(tau_2) : V(tau_3); }
+
+static double *wheel_angle(Instance *inst, int i) { return &inst->s.z[i]; }
+
+static double *wheel_speed(Instance *inst, int i) { return i == 0 ? &V(omega_1) : i == 1 ? &V(omega_2) : &V(omega_3); }
+
+WmrStatus model_check(Instance *inst) {
+    if (check_body(inst) != WMR_OK) return WMR_ERROR;
+    if (!(V(r) > 0.0)) return wmr_fail(inst, "r must be > 0, got %.17g", V(r));
+    if (!(V(R_b) > 0.0)) return wmr_fail(inst, "R_b must be > 0, got %.17g", V(R_b));
+    return WMR_OK;
+}
