@@ -29,7 +29,9 @@ from __future__ import annotations
 
 import difflib
 import math
+import shutil
 import time as _time
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -101,6 +103,7 @@ class System:
         key = path.resolve()
         if key not in self._unzip_cache:
             d = safe_extract(path)
+            weakref.finalize(self, shutil.rmtree, d, True)  # the extraction goes with the system
             self._unzip_cache[key] = (d, load_model_description(path, d, name))
         d, md = self._unzip_cache[key]
         comp = FmuComponent(name, path, unzipdir=d, model_description=md)
@@ -443,8 +446,6 @@ class Simulation:
                     c.terminate()
                 except Exception:
                     pass
-            for d, _ in sysm._unzip_cache.values():
-                pass
         if profile:
             result.profile = {n: {"do_step_s": c.step_time, "steps": c.steps} for n, c in self._timed.items()}
         if out is not None:
