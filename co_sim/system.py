@@ -341,9 +341,12 @@ class Simulation:
                 if a in ft and b in ft and a != b and sysm.feedthrough(src):
                     ft[a].add(b)
             for sub in reversed(_sccs({n: sorted(ft[n]) for n in scc})):
-                if len(sub) > 1:
-                    members = set(sub)
-                    names_in = [c for c, m in zip(self.loops, loop_members) if m & members]
+                members = set(sub)
+                names_in = [c for c, m in zip(self.loops, loop_members) if m & members]
+                if len(sub) > 1 and not names_in:
+                    # instance-level cycle but no variable-level one: no loop to solve
+                    groups.extend([n] for n in sorted(sub, key=names.index))
+                elif len(sub) > 1:
                     bad = [n for n in sub if not sysm.instances[n].component.can_get_set_state]
                     if bad:
                         raise AlgebraicLoopError(names_in, f"It cannot be iterated: "

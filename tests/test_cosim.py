@@ -390,3 +390,21 @@ def test_python_component_exception_becomes_a_named_step_failure(fmus):
                                          r"ZeroDivisionError: wheel radius is zero") as e:
         s.run(stop=1.0, step=0.1)
     np.testing.assert_allclose(e.value.result["hil.y"], [0.0, 2.0, 2.1, 2.2], atol=1e-14)
+
+
+def test_instance_cycle_without_a_variable_loop_is_not_an_algebraic_loop(fmus):
+    # a.y depends on a.u only; b feeds a.w, which reaches no output of a within the step
+    a = Counter("a", {"u": Variable("u", "input", unit="m"), "w": Variable("w", "input"),
+                      "y": Variable("y", "output", unit="m", depends_on=("u",))})
+    s = System("noloop")
+    s.add_component(a)
+    s.add_fmu("b", fmus["Gain"], parameters={"k": 2.0})
+    s.add_fmu("src", fmus["Integrator"], parameters={"x0": 1.0, "u": 0.5})
+    s.connect("src.y", "a.u")
+    s.connect("a.y", "b.u")
+    s.connect("b.y", "a.w")
+    assert s.algebraic_loops() == []
+    sim = s.build("gauss-seidel")
+    assert sim.order.index("a") < sim.order.index("b")
+    r = sim.run(stop=0.3, step=0.1)
+    np.testing.assert_allclose(r["b.y"][1:], 2 * 2 * (1.0 + 0.5 * r["time"][1:]), atol=1e-14)
