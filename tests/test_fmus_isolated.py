@@ -71,6 +71,7 @@ for job in jobs:
         step(t, h)
         rows.append(outs())
     f.terminate()
+    f.freeInstance()  # also unloads the binary, as a host should (see the README on pythonfmu at exit)
     out[f'{job["name"]}/{job["fmi"]}'] = rows
 json.dump(out, sys.stdout)
 '''

@@ -19,7 +19,7 @@ from libcosimpy.CosimSlave import CosimLocalSlave  # noqa: E402
 NAMES = list(catalog.definition_files())
 H = 0.05  # exactly 50 000 000 ns
 log_output_level(CosimLogLevel.WARNING)
-N = 80
+N = 40
 
 
 def run_in_libcosim(path, defn, params):

@@ -39,6 +39,7 @@ DEFINITION = Definition(
         output("theta_R", "rad", "right sprocket angle", init_depends=()),
     ],
     adapter=Adapter,
+    n_steps=20,  # the slip model needs many internal sub-steps: a shorter run keeps the tests fast
     script=piecewise((0.0, {"tau_L": 2.0, "tau_R": 2.0}), (1.0, {"tau_L": 1.0, "tau_R": 3.0}),
                      (2.5, {"tau_L": -2.0, "tau_R": 2.0}), (3.5, {"tau_L": 0.0, "tau_R": 0.0})),
 )

@@ -15,9 +15,6 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 
 
-_KEEP = []
-
-
 class Instance:
     """One instantiated FMU with name-based get/set; ``messages`` collects the FMU's log."""
 
@@ -108,10 +105,9 @@ class Instance:
             if terminate:
                 self.fmu.terminate()
         finally:
-            # free the instance but keep the library mapped: pythonfmu leaves Python objects
-            # whose code lives in the .so, and the garbage collector crashes after dlclose
-            (self.fmu.fmi2FreeInstance if self.fmi == 2 else self.fmu.fmi3FreeInstance)(self.fmu.component)
-            _KEEP.append(self.fmu)
+            # frees the instance and unloads the binary: a pythonfmu binary still loaded at
+            # process exit can corrupt the heap in its library destructor (README, FMUs)
+            self.fmu.freeInstance()
             if self._own_dir:
                 shutil.rmtree(self.dir, ignore_errors=True)
 
