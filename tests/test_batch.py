@@ -149,12 +149,14 @@ def test_failing_runs_are_recorded_and_a_restart_runs_only_the_missing_ones(ref_
         assert st[(0.05, L)]["metrics"]["x"] == pytest.approx(circle(0.05, L, STOP)[0], abs=1e-12)
     assert res.n_failed == 4
 
-    # a crash lost the last two journal lines: the restart runs exactly those two
+    # the journal lost the lines of the two good runs (as if stopped before they finished):
+    # the restart runs exactly those two
     journal = (tmp_path / "runs.jsonl").read_text().splitlines()
-    lost = [json.loads(line)["run_id"] for line in journal[-2:]]
-    (tmp_path / "runs.jsonl").write_text("\n".join(journal[:-2]) + "\n")
+    lost = [json.loads(line)["run_id"] for line in journal if json.loads(line)["status"] == "ok"]
+    assert len(lost) == 2
+    (tmp_path / "runs.jsonl").write_text("\n".join(l for l in journal if json.loads(l)["run_id"] not in lost) + "\n")
     kept = {p: p.stat().st_mtime_ns for p in (tmp_path / "signals").iterdir()}
-    again = sweep(ref_ssp, grid=grid, metrics=metrics, out=tmp_path, workers=2, progress=False)
+    again = sweep(ref_ssp, grid=grid, metrics=metrics, out=tmp_path, executor="serial", progress=False)
     assert sorted(again.ran) == sorted(lost) and len(again.skipped) == 4
     assert [(r["run_id"], r["status"], r["metrics"]) for r in again.rows] == \
         [(r["run_id"], r["status"], r["metrics"]) for r in res.rows]
@@ -270,10 +272,11 @@ def test_grid_sweep_over_the_demo_reference_system(built_fmus, tmp_path):
     ssp = export_ssp(system, tmp_path / "reference.ssp", step=step, stop=stop)
     metrics = ["x=final(robot.x)", "path=path_length(robot.x,robot.y)", "tau=absmax(motor_L.tau)",
                "odo=pose_error(odo_exact.x,odo_exact.y,robot.x,robot.y)"]
-    res = sweep(ssp, grid={"robot.m": [7.0, 8.0, 9.0], "robot.J": [0.45]}, metrics=metrics, out=tmp_path / "out",
-                workers=2, progress=False, plots=False)
-    assert res.n_failed == 0 and len(res.rows) == 3
-    assert max(r["resets"] for r in res.rows) >= len(system.instances)  # a worker reused its instances
+    res = sweep(ssp, grid={"robot.m": [7.0, 9.0], "robot.J": [0.45]}, metrics=metrics, out=tmp_path / "out",
+                workers=1, progress=False, plots=False)
+    assert res.n_failed == 0 and len(res.rows) == 2
+    n = len(system.instances)  # one worker process: instantiated for the first run, reset for the second
+    assert [(r["instantiations"], r["resets"]) for r in res.rows] == [(n, 0), (n, n)]
     for row in res.rows:
         ref = alone(ssp, row["params"], stop=stop, step=step)
         x, y = ref["robot.x"], ref["robot.y"]
@@ -290,7 +293,7 @@ def test_dask_scheduler_address_records_a_dead_worker_and_an_fmu_error(ref_ssp, 
                           "distributed.scheduler.worker-saturation": 1.0}):
         cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
     try:
-        res = sweep(ref_ssp, grid={"robot.r": [-0.05, 0.05], "robot.L": [0.3, 0.4]},
+        res = sweep(ref_ssp, grid={"robot.r": [-0.05, 0.05], "robot.L": [0.3, 0.4]}, stop=1.0,
                     metrics=[Metric("x", crash_if)], out=tmp_path, executor="dask",
                     scheduler=cluster.scheduler_address, progress=False, plots=False)
     finally:
@@ -300,4 +303,4 @@ def test_dask_scheduler_address_records_a_dead_worker_and_an_fmu_error(ref_ssp, 
     assert st[(0.05, 0.4)]["status"] == "failed" and "worker process died" in st[(0.05, 0.4)]["error"]
     assert "KilledWorker" in st[(0.05, 0.4)]["error"]
     assert st[(0.05, 0.3)]["status"] == "ok"
-    assert st[(0.05, 0.3)]["metrics"]["x"] == pytest.approx(circle(0.05, 0.3, STOP)[0], abs=1e-12)
+    assert st[(0.05, 0.3)]["metrics"]["x"] == pytest.approx(circle(0.05, 0.3, 1.0)[0], abs=1e-12)
