@@ -66,6 +66,7 @@ class Counters:
     updates: int = 0
     coalesced: int = 0        # samples folded into a later update
     send_errors: int = 0
+    record_errors: int = 0    # frames the log writer refused
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -105,6 +106,7 @@ class OdometryBridge(can.Listener):
         self.map = bmap
         self.estimator = bmap.estimator() if estimator is None else estimator
         self.bus, self.recorder, self.clock = bus, recorder, clock
+        self.last_record_error = None
         _check_inputs(bmap, self.estimator)
         self.counters = Counters()
         self.coalesce = coalesce
@@ -320,9 +322,17 @@ class OdometryBridge(can.Listener):
         self.counters.frames_tx += 1
         if self.recorder is not None:
             msg.is_rx = False
-            with self._lock:
-                self.recorder.on_message_received(msg)
+            self.record(msg)
         return True
+
+    def record(self, msg: can.Message) -> None:
+        """Write a frame to the recorder; a writer error is counted, never stops the estimator."""
+        with self._lock:
+            try:
+                self.recorder.on_message_received(msg)
+            except Exception as e:  # e.g. BLF needs an integer channel
+                self.counters.record_errors += 1
+                self.last_record_error = e
 
     # ------------------------------------------------------------------ health
     def check_stale(self, now: float | None = None) -> list[str]:

@@ -33,8 +33,7 @@ class _Tap:
     def __call__(self, msg):
         r = self.runner
         if r.recorder is not None:
-            with r.bridge._lock:
-                r.recorder.on_message_received(msg)
+            r.bridge.record(msg)
         r.bridge.on_message_received(msg)
         if msg.is_error_frame and msg.arbitration_id & CAN_ERR_BUSOFF:
             r._broken.set()

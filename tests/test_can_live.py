@@ -51,7 +51,7 @@ def send_paced(bus, frames, period):
 @pytest.mark.parametrize("suffix", [".blf", ".asc", ".log"])
 def test_live_run_is_recorded_and_replay_gives_the_same_estimate(tmp_path, suffix):
     bm = mapping.load(mapping.builtin("diffdrive"))
-    ch = f"live-{uuid.uuid4().hex}"
+    ch = f"live-{uuid.uuid4().hex}-vbus"  # BLF stores a trailing number of the name as the channel
     n = 300
     counts = arc_counts(n)
     enc = EncoderFrames(bm)
@@ -74,6 +74,7 @@ def test_live_run_is_recorded_and_replay_gives_the_same_estimate(tmp_path, suffi
 
     np.testing.assert_allclose(live.pose, arc_pose(counts[0], counts[-1]), atol=1e-9)
     assert live.counters.accepted == n and live.counters.bad_checksum == 0
+    assert live.counters.record_errors == 0
     # poses and heartbeats went out on the bus and decode to the estimate (1 mm, 1e-4 rad)
     db = bm.db
     pose_frames = [m for m in seen if m.arbitration_id == 0x300]
@@ -103,6 +104,25 @@ def test_live_run_is_recorded_and_replay_gives_the_same_estimate(tmp_path, suffi
     assert len(rows) == 1 + live.counters.updates
     np.testing.assert_allclose([float(v) for v in rows[-1][1:4]], live.pose, atol=1e-12)
     assert abs(last["X"] - live.pose[0]) < 0.1 + 1e-3  # last published pose is at most 20 ms old
+
+
+def test_a_log_writer_error_is_counted_and_does_not_stop_the_estimate(tmp_path):
+    bm = mapping.load(mapping.builtin("diffdrive"))
+    ch = "writer-error-70000"  # BLF keeps the trailing number as a 16-bit channel: 70000 does not fit
+    enc = EncoderFrames(bm)
+    counts = arc_counts(50)
+    tx = can.Bus(interface="virtual", channel=ch)
+    runner = BridgeRunner(bm, {"interface": "virtual", "channel": ch}, record=tmp_path / "w.blf",
+                          heartbeat=False)
+    with runner:
+        for k in range(50):
+            tx.send(enc.frames(counts[k], k * T)[0])
+        assert wait_for(lambda: runner.bridge.counters.accepted == 50), runner.bridge.counters
+    tx.shutdown()
+    c = runner.bridge.counters
+    assert c.record_errors >= 50 and c.reconnects == 0 and c.bus_errors == 0
+    assert "65535" in str(runner.bridge.last_record_error)
+    np.testing.assert_allclose(runner.bridge.pose, arc_pose(counts[0], counts[-1]), atol=1e-9)
 
 
 def test_realtime_replay_takes_the_recorded_time(tmp_path):
