@@ -16,7 +16,8 @@ Output folder:
 
 - ``runs.csv`` (and ``runs.parquet`` with pyarrow): one row per run — run, run_id, status
   (ok|failed), error, the parameters, sample, the metrics, wall_time_s, worker;
-- ``signals/<run_id>.csv``: the recorded signals of each successful run (as ``co-sim run``);
+- ``signals/<run_id>.csv``: the recorded signals of each run (as ``co-sim run``; a run that
+  failed in a step keeps the rows up to the failure);
 - ``plots/<metric>.png``: each metric over the varied parameters;
 - ``runs.jsonl``: the journal, one line per finished run, written as runs finish; a sweep
   started again on the same folder skips the runs it already holds (``retry_failed`` reruns

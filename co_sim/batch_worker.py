@@ -258,20 +258,27 @@ class SystemRunner:
             c.set_parameters(per[n])
         try:
             res = sysm.run(stop=job.stop, step=job.step, start=job.start, algorithm=job.algorithm)
-        except BaseException:
+        except BaseException as e:
             # after an error FMI allows only reset or free (after a fatal one only free): start afresh
             for inst in sysm.instances.values():
                 if isinstance(inst.component, ReusedFmu):
                     inst.component.close()
+            part = getattr(e, "result", None)
+            if part is not None and part.n_rows:
+                e.partial = _data(part)
             raise
-        n = res.n_rows
-        return RunData(res.time[:n], res.names, res.units, res.types, res.values[:n])
+        return _data(res)
 
     def close(self):
         for inst in self.ssp.system.instances.values():
             if isinstance(inst.component, ReusedFmu):
                 inst.component.close()
         close_ssp(self.ssp)
+
+
+def _data(res) -> RunData:
+    n = res.n_rows
+    return RunData(res.time[:n], res.names, res.units, res.types, res.values[:n])
 
 
 def close_ssp(ssp) -> None:
@@ -424,6 +431,10 @@ def run_task(job: Job, task: Task, data: bytes | None = None) -> dict:
         rec["error"] = msg if isinstance(e, (RuntimeError, ValueError, KeyError)) else \
             f"{type(e).__name__}: {msg}"
         rec["traceback"] = traceback.format_exc(limit=8)
+        part = getattr(e, "partial", None)
+        if job.keep_signals and part is not None:  # the rows recorded up to the failure
+            rec["signals"] = {"time": part.time, "names": part.names, "units": part.units,
+                              "types": part.types, "values": part.values}
     rec["wall_time_s"] = time.perf_counter() - t0
     rec["worker"] = worker_id()
     rec.update({k: int(v) for k, v in getattr(runner, "stats", {}).items()})

@@ -304,3 +304,24 @@ def test_dask_scheduler_address_records_a_dead_worker_and_an_fmu_error(ref_ssp, 
     assert "KilledWorker" in st[(0.05, 0.4)]["error"]
     assert st[(0.05, 0.3)]["status"] == "ok"
     assert st[(0.05, 0.3)]["metrics"]["x"] == pytest.approx(circle(0.05, 0.3, 1.0)[0], abs=1e-12)
+
+
+def test_a_step_failure_keeps_its_rows_and_the_next_run_starts_afresh(tmp_path):
+    from pythonfmu.builder import FmuBuilder
+    from fmus_for_tests import HERE
+    fmu = FmuBuilder.build_FMU(HERE / "Failing.py", dest=tmp_path, project_files=[HERE / "_structure.py"])
+    s = System("stall")
+    s.add_fmu("c", fmu)
+    ssp = export_ssp(s, tmp_path / "stall.ssp", step=0.1, stop=1.0)
+    res = sweep(ssp, grid={"c.t_fail": [0.3, 5.0, 0.45]}, metrics=["n=final(c.n)"], out=tmp_path / "out",
+                executor="serial", progress=False, plots=False)
+    fail1, ok, fail2 = res.rows
+    assert fail1["status"] == "failed" and "instance 'c' failed its step at t = 0.3 s" in fail1["error"]
+    assert "motor stalled at t=0.300" in fail1["error"]
+    assert ok["status"] == "ok" and ok["metrics"] == {"n": 10.0}   # 10 steps counted from zero again
+    assert fail2["status"] == "failed" and "at t = 0.5 s" in fail2["error"]
+    # the rows up to the failure are kept: n counts the steps taken, 0..3 and 0..5
+    for row, n in ((fail1, 3), (fail2, 5)):
+        sig = Result.read_csv(tmp_path / "out" / "signals" / f"{row['run_id']}.csv")
+        np.testing.assert_array_equal(sig["c.n"], np.arange(n + 1))
+        np.testing.assert_allclose(sig["time"], 0.1 * np.arange(n + 1), atol=1e-12)
