@@ -254,3 +254,15 @@ def test_default_interface_is_socketcan_and_options_parse(monkeypatch, tmp_path)
     assert cli.bus_config("virtual", "x") == {"interface": "virtual", "channel": "x"}
     with pytest.raises(ValueError, match="--bus-option must be KEY=VALUE"):
         cli.bus_config(extra=["oops"])
+
+
+def test_cli_dbc_option_overrides_the_mapping_dbc(tmp_path):
+    own = tmp_path / "robot.dbc"
+    own.write_text(mapping.DEFAULT_DBC.read_text().replace("WMR_ENC_01", "MY_ENC"))
+    with pytest.raises(ValueError, match=r"message 'WMR_ENC_01' is not in robot.dbc"):
+        cli.load_map("diffdrive", dbc=str(own))
+    m = tmp_path / "m.toml"
+    m.write_text(mapping.builtin("diffdrive").read_text().replace("WMR_ENC_01", "MY_ENC")
+                 .replace('dbc = "../dbc/wmr.dbc"', 'dbc = "nowhere.dbc"'))
+    bm = cli.load_map(str(m), dbc=str(own))
+    assert bm.wheel_messages == ["MY_ENC"] and bm.message("MY_ENC").frame_id == 0x100
