@@ -51,12 +51,13 @@ def test_socketcan_end_to_end_on_vcan0_in_a_vm():
 def _run_vm(vng, k, out):
     (out / "guest.sh").write_text(textwrap.dedent(f"""\
         exec > {out}/guest.log 2>&1
+        echo "guest up: $(cut -d' ' -f1 /proc/uptime) s after boot"
         set -x
         modprobe vcan && ip link add dev vcan0 type vcan && ip link set up vcan0
         ip -details link show vcan0
         cd {REPO} && PYTHONPATH={REPO}:{sysconfig.get_paths()["purelib"]}:{sysconfig.get_paths()["platlib"]} \
             {sys.executable} -S -B {HERE}/vm/guest_socketcan.py {out}
-        echo guest-exit $?
+        echo guest-exit $? after $(cut -d' ' -f1 /proc/uptime) s
         """))
     # the root is exported read-only over 9p: let the guest cache it (cache=loose), python -S
     # skips site's .pth scan; both cut the guest's file round trips, slow under emulation

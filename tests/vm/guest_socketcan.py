@@ -15,7 +15,16 @@ from pathlib import Path
 
 out = Path(sys.argv[1])
 IFACE = sys.argv[2] if len(sys.argv) > 2 else "socketcan"  # "virtual" to try the script on a host
-res = {"stage": "import", "uname": os.uname().release}
+
+
+def uptime():
+    try:
+        return float(open("/proc/uptime").read().split()[0])
+    except OSError:
+        return None
+
+
+res = {"stage": "import", "uname": os.uname().release, "uptime_start": uptime()}
 try:
     import can
     import numpy as np
@@ -26,6 +35,7 @@ try:
     from can_bridge.runner import BridgeRunner
 
     res["stage"] = "run"
+    res["uptime_imported"] = uptime()
     bm = mapping.load(mapping.builtin("diffdrive"))
     enc = EncoderFrames(bm)
     n = 200
@@ -58,4 +68,5 @@ try:
                sent=len(stream))
 except BaseException:
     res["error"] = traceback.format_exc()
+res["uptime_end"] = uptime()
 (out / "result.json").write_text(json.dumps(res))
