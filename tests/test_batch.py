@@ -325,3 +325,9 @@ def test_a_step_failure_keeps_its_rows_and_the_next_run_starts_afresh(tmp_path):
         sig = Result.read_csv(tmp_path / "out" / "signals" / f"{row['run_id']}.csv")
         np.testing.assert_array_equal(sig["c.n"], np.arange(n + 1))
         np.testing.assert_allclose(sig["time"], 0.1 * np.arange(n + 1), atol=1e-12)
+    # started again: nothing runs, unless the failed runs are asked for again
+    kw = dict(grid={"c.t_fail": [0.3, 5.0, 0.45]}, metrics=["n=final(c.n)"], out=tmp_path / "out",
+              executor="serial", progress=False, plots=False)
+    assert sweep(ssp, **kw).ran == []
+    again = sweep(ssp, retry_failed=True, **kw)
+    assert sorted(again.ran) == sorted([fail1["run_id"], fail2["run_id"]]) and again.n_failed == 2
