@@ -2,7 +2,7 @@
 of a single FMU, on local processes (default), serially, or on Dask.
 
 >>> res = sweep("system.ssp", grid={"robot.r": np.linspace(0.04, 0.06, 5)},
-...             metrics=["err=distance(robot.x,robot.y,1.0,0.0)", "absmax(motor_L.i)"], out="out/sweep")
+...             metrics=["err=distance(robot.x,robot.y,1.0,0.0)", "absmax(motor_L.tau)"], out="out/sweep")
 >>> res = sweep("system.ssp", samples={"robot.m": Normal(8.0, 0.5)}, runs=100, seed=1,
 ...             executor="dask", scheduler="tcp://10.0.0.5:8786", out="out/mc")
 
@@ -49,7 +49,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -227,7 +227,7 @@ def load_target(path: str | Path) -> Target:
             close_ssp(ssp)
     if suffix == ".fmu":
         from fmpy import read_model_description
-        from .archive import UnsafeArchive, check_entries
+        from .archive import check_entries
         check_entries(path)
         md = read_model_description(str(path), validate=False)
         if md.coSimulation is None:
