@@ -30,14 +30,14 @@ import math
 import threading
 import time
 from collections import deque
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 
 import can
 import numpy as np
 
 from wmr_fmu.models.integrate import wrap_angle
 
-from .codec import Codec, own_protection
+from .codec import Codec
 from .mapping import BridgeMap
 
 CAN_ERR_BUSOFF = 0x00000040  # linux/can/error.h: error class of a bus-off error frame

@@ -17,7 +17,6 @@ gives the misses, the lateness and the command frame-to-apply latency.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import threading
 import time

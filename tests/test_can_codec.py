@@ -2,7 +2,6 @@
 
 import math
 
-import can
 import cantools
 import numpy as np
 import pytest

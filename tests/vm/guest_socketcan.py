@@ -27,7 +27,6 @@ def uptime():
 res = {"stage": "import", "uname": os.uname().release, "uptime_start": uptime()}
 try:
     import can
-    import numpy as np
 
     from can_bridge import mapping
     from can_bridge.codec import EncoderFrames
