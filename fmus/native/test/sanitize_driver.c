@@ -9,7 +9,8 @@
  * 2. Drives a deterministic fuzzed sequence (xorshift64*): inputs from
  *    {NaN, ±inf, 0, -0, ±1e308, denormal, random}, step sizes from
  *    {0, negative, NaN, inf, 1e-300, random}, get/set/serialise state, reset,
- *    bad parameters. Every call must return the status its arguments call for.
+ *    bad parameters. Every call must return the status its arguments call for; a step
+ *    with finite inputs and h > 0 may be refused only by the model, with a log message.
  * Exit status 0 when everything held; the sanitizers abort on any report. */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
@@ -370,7 +371,7 @@ static int fuzz(long n) {
     Comp c = instantiate();
     int bad = 0, k, n_inputs = 0, inputs[N_REAL > 0 ? N_REAL : 1];
     double t = 0.0;
-    long it;
+    long it, m0, refused = 0;
     State saved = NULL;
     if (!c) return 1;
     for (k = 0; k < N_REAL; k++)
@@ -393,10 +394,14 @@ static int fuzz(long n) {
 #endif
         }
         h = fuzz_h(&good_h);
+        m0 = n_messages;
         j = do_step(c, t, h);
         if (good_h && all_finite) {
-            bad += expect(j == ST_OK, "doStep with finite inputs and h > 0", it);
+            /* accepted, or refused by the model itself (theta past the counter range, t + h == t
+             * for the odometry's dt, ...) with a log message saying why */
+            bad += expect(j == ST_OK || n_messages > m0, "doStep with finite inputs and h > 0", it);
             if (j == ST_OK) t += h;
+            else refused++;
         } else {
             bad += expect(j != ST_OK, "doStep with a non-finite input or h <= 0", it);
         }
@@ -459,7 +464,8 @@ static int fuzz(long n) {
     }
     if (saved) FREESTATE(c, &saved);
     free_inst(c);
-    printf("fuzzed %ld iterations, %ld log messages, %d unexpected statuses\n", n, n_messages, bad);
+    printf("fuzzed %ld iterations, %ld log messages, %ld steps refused by the model, %d unexpected statuses\n", n,
+           n_messages, refused, bad);
     return bad != 0;
 }
 
