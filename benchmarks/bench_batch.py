@@ -16,7 +16,6 @@ run by run (same seed), which is checked.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import tempfile
 import time
@@ -55,14 +54,15 @@ def main(argv=None) -> int:
     p.add_argument("--runs", type=int, default=200, help="runs per executor (default: %(default)s)")
     p.add_argument("--stop", type=float, help="simulated time per run [s]")
     p.add_argument("--step", type=float, help="communication step [s]")
-    p.add_argument("--workers", type=int, default=os.cpu_count(), help="processes (default: all cores)")
+    p.add_argument("--workers", type=int, help="processes (default: all cores)")
     p.add_argument("--skip", nargs="*", default=[], choices=["processes", "dask"])
     a = p.parse_args(argv)
     if a.runs < 1:
         p.error("--runs must be >= 1")
 
-    from co_sim.batch import sweep
-    cores = os.cpu_count() or 1
+    from co_sim.batch import cores as n_cores, sweep
+    cores = n_cores()
+    a.workers = a.workers or cores
     with tempfile.TemporaryDirectory(prefix="bench_batch_") as tmp:
         tmp = Path(tmp)
         ssp, samples, metrics, stop, step, what = reference(tmp, a.stop, a.step)

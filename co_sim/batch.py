@@ -467,6 +467,14 @@ def _json_default(o):
 
 
 # -- executors -------------------------------------------------------------------------------------------
+def cores() -> int:
+    """CPU cores this process may run on (the default number of workers)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def _failed(task: Task, error: str) -> dict:
     return {"run": task.index, "run_id": task.run_id, "status": "failed", "error": error,
             "params": dict(task.params), "sample": task.sample, "metrics": {}, "signals": None,
@@ -537,7 +545,7 @@ def _processes(job, tasks, on_record, workers=None, mp_context=None, **_):
     ctx = mp.get_context(mp_context)
     if mp_context == "forkserver":
         ctx.set_forkserver_preload(["co_sim.batch_worker", "co_sim.ssp", "fmpy"])
-    workers = int(workers or os.cpu_count() or 1)
+    workers = int(workers or cores())
     pending, suspects = deque(tasks), deque()
     while pending or suspects:
         if suspects:  # one at a time in a fresh process, to find the run that kills its worker
@@ -558,7 +566,7 @@ def _dask(job, tasks, on_record, workers=None, scheduler=None, **_):
         # one task per one-thread worker process, and a run that kills its worker fails at once
         with dask.config.set({"distributed.scheduler.allowed-failures": 0,
                               "distributed.scheduler.worker-saturation": 1.0}):
-            cluster = LocalCluster(n_workers=int(workers or os.cpu_count() or 1), threads_per_worker=1,
+            cluster = LocalCluster(n_workers=int(workers or cores()), threads_per_worker=1,
                                    processes=True, dashboard_address=None, silence_logs=logging.CRITICAL)
             client = Client(cluster)
     try:
