@@ -86,7 +86,8 @@ def odometry_main(argv) -> int:
     except ValueError as e:
         p.error(str(e))
     from .runner import BridgeRunner
-    runner = BridgeRunner(bmap, cfg, record=a.record, csv_path=a.out, coalesce=not a.every_sample)
+    runner = BridgeRunner(bmap, cfg, record=a.record, csv_path=a.out, coalesce=not a.every_sample,
+                          log=lambda text: print(text, file=sys.stderr, flush=True))
     runner.run(a.duration)
     if runner.last_error is not None:
         print(f"last bus error: {runner.last_error}", file=sys.stderr)

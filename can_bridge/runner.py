@@ -53,7 +53,7 @@ class BridgeRunner:
 
     def __init__(self, bmap: BridgeMap, config: dict, *, record=None, csv_path=None,
                  coalesce: bool = True, bus_factory=can.Bus, backoff=(0.1, 5.0),
-                 heartbeat: bool = True, poll: float = 0.05, max_wait: float = 0.005):
+                 heartbeat: bool = True, poll: float = 0.05, max_wait: float = 0.005, log=None):
         self.map, self.config = bmap, dict(config)
         self.bus_factory = bus_factory
         self.backoff = backoff
@@ -61,6 +61,7 @@ class BridgeRunner:
         self.bridge = OdometryBridge(bmap, csv_path=csv_path, recorder=self.recorder, coalesce=coalesce)
         self.heartbeat = heartbeat and "status" in bmap.output
         self.poll = poll
+        self.log = log or (lambda text: None)  # called with one line per bus state change
         self.max_wait = max_wait  # [s] within a burst, apply waiting samples at least this often
         self.bus = self.notifier = None
         self.last_error = None
@@ -131,11 +132,14 @@ class BridgeRunner:
         while not self._stop.is_set():
             if self._broken.is_set():
                 self._close()
+                self.log(f"can-bridge: bus {self.config.get('interface', '?')}:{self.config.get('channel', '?')}"
+                         f" down ({self.last_error}); reopening in {delay:.2f} s")
                 if self._stop.wait(delay):
                     break
                 self._broken.clear()
                 if self._open():
                     self.bridge.counters.reconnects += 1
+                    self.log("can-bridge: bus reopened")
                     delay = self.backoff[0]
                 else:
                     self._broken.set()
