@@ -49,6 +49,14 @@ def reference(tmp: Path, stop: float | None, step: float | None):
     return ssp, samples, metrics, stop, step, what
 
 
+def _load() -> str:
+    import os
+    try:
+        return " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        return "n/a"
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--runs", type=int, default=200, help="runs per executor (default: %(default)s)")
@@ -67,7 +75,7 @@ def main(argv=None) -> int:
         tmp = Path(tmp)
         ssp, samples, metrics, stop, step, what = reference(tmp, a.stop, a.step)
         print(f"{what}\n{a.runs} runs of {stop} s at {step} s, Monte Carlo over {', '.join(samples)}; "
-              f"{cores} cores, {a.workers} workers")
+              f"{cores} cores, {a.workers} workers; load average {_load()} (other processes share the cores)")
         results = {}
         for ex in ["serial"] + [e for e in ("processes", "dask") if e not in a.skip]:
             t0 = time.perf_counter()
@@ -79,6 +87,7 @@ def main(argv=None) -> int:
             results[ex] = (wall, res)
             print(f"{ex:<10} {wall:8.2f} s wall  {a.runs / wall:8.2f} runs/s  "
                   f"({busy / a.runs * 1e3:.1f} ms per run inside the workers, {res.n_failed} failed)")
+        print(f"load average at the end {_load()}")
         base = results["serial"][0]
         ref = [(r["run_id"], r["metrics"]) for r in results["serial"][1].rows]
         for ex, (wall, res) in results.items():
