@@ -125,7 +125,8 @@ def list_main(argv=None) -> int:
         print(f"{name}: {d.description}")
         for v in d.variables:
             unit = v.unit or ("-" if v.type != "Enumeration" else v.enum_type)
-            print(f"  {v.causality:<9} {v.name:<12} {v.type:<11} [{unit}] default={_fmt(v)}  {v.description}")
+            default = f" default={_fmt(v)}" if v.causality in ("parameter", "input") else ""
+            print(f"  {v.causality:<9} {v.name:<12} {v.type:<11} [{unit}]{default}  {v.description}")
         print()
     sys.stdout.flush()
     return 0
