@@ -75,11 +75,12 @@ def _build_locked(cat, names, versions, out, jobs, force, log):
         n = jobs or min(len(todo), os.cpu_count() or 1, 2)
         if n > 1 and len(todo) > 2:
             with ProcessPoolExecutor(n) as ex:
-                for p in ex.map(_build_one, todo):
-                    log and log(f"built {p}")
+                built = list(ex.map(_build_one, todo))
         else:
-            for job in todo:
-                log and log(f"built {_build_one(job)}")
+            built = [_build_one(job) for job in todo]
+        if log:
+            for p in built:
+                log(f"built {p}")
     return paths
 
 

@@ -1,0 +1,80 @@
+"""The build API and command: outputs, rebuild only on change, errors, the listing."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import zipfile
+
+import pytest
+from fmpy import read_model_description
+
+from wmr_fmu import catalog
+from wmr_fmu.build import build
+
+
+def test_build_writes_both_versions_and_rebuilds_only_what_changed(tmp_path):
+    paths = build(["DiffDrive", "Unicycle"], out=tmp_path)  # no log: the serial path builds too
+    assert paths == [tmp_path / f"fmi{v}" / f"{n}.fmu" for n in ("DiffDrive", "Unicycle") for v in (2, 3)]
+    stamps = {p: p.stat().st_mtime_ns for p in paths}
+    assert build(["DiffDrive", "Unicycle"], out=tmp_path) == paths
+    assert {p: p.stat().st_mtime_ns for p in paths} == stamps
+    # a changed stamp (as after an edit of the definition or the models) rebuilds that one only
+    (tmp_path / "fmi3" / ".Unicycle.sha256").write_text("stale\n")
+    build(["DiffDrive", "Unicycle"], out=tmp_path)
+    changed = [p for p in paths if p.stat().st_mtime_ns != stamps[p]]
+    assert changed == [tmp_path / "fmi3" / "Unicycle.fmu"]
+    md = read_model_description(str(changed[0]))
+    assert md.fmiVersion == "3.0" and md.coSimulation.modelIdentifier == "Unicycle"
+
+
+def test_fmu_carries_the_definition_and_the_models_in_its_resources(tmp_path):
+    (p,) = build(["DiffDrive"], fmi=2, out=tmp_path)
+    names = set(zipfile.ZipFile(p).namelist())
+    assert {"resources/fmus/DiffDrive/definition.py", "resources/wmr_fmu/models/diffdrive.py",
+            "resources/wmr_fmu/models/integrate.py", "resources/wmr_fmu/fmi/definition.py",
+            "binaries/linux64/DiffDrive.so", "modelDescription.xml"} <= names
+    assert zipfile.ZipFile(p).read("resources/fmus/DiffDrive/definition.py") == \
+        open(catalog.get("DiffDrive").path, "rb").read()
+
+
+def test_model_description_units_enumeration_and_structure(built_fmus):
+    for fmi in (2, 3):
+        md = read_model_description(str(built_fmus["DiffDrive", fmi]))
+        units = {u.name: u.baseUnit for u in md.unitDefinitions}
+        assert (units["rad/s"].rad, units["rad/s"].s, units["m/s"].m, units["m/s"].s) == (1, -1, 1, -1)
+        v = {x.name: x for x in md.modelVariables}
+        assert all(x.description for x in md.modelVariables)
+        assert all(x.unit for x in md.modelVariables if x.type in ("Real", "Float64"))
+        assert v["integrator"].type == "Enumeration"
+        assert [i.name for i in v["integrator"].declaredType.items] == ["euler", "rk2", "exact"]
+        assert v["integrator"].start == "3"
+        deps = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.outputs}
+        assert deps["x"] == [] and deps["v"] == ["omega_L", "omega_R"]
+        init = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.initialUnknowns}
+        assert init["x"] == ["x0"] and init["omega"] == ["L", "omega_L", "omega_R", "r"]
+        assert md.defaultExperiment.stopTime == "10.0"
+        assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+
+
+def test_unknown_names_and_versions_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="unknown FMU name.*NoSuchRobot; the catalog has .*DiffDrive"):
+        build(["NoSuchRobot"], out=tmp_path)
+    with pytest.raises(ValueError, match="fmi must be 2 or 3, got 4"):
+        build(["DiffDrive"], fmi=4, out=tmp_path)
+
+
+def test_cli_build_and_list(tmp_path):
+    exe = shutil.which("wmr-fmu")
+    cmd = [exe] if exe else [sys.executable, "-m", "wmr_fmu.cli"]
+    p = subprocess.run(cmd + ["build", "Tracked", "--fmi", "2", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert (tmp_path / "fmi2" / "Tracked.fmu").exists() and not (tmp_path / "fmi3").exists()
+    p = subprocess.run(cmd + ["list", "Tracked"], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0
+    assert "parameter chi          Real        [1] default=1.0" in p.stdout
+    assert "output    v_y          Real        [m/s]  lateral speed (left), body frame" in p.stdout
+    p = subprocess.run(cmd + ["build", "Nope", "--out", str(tmp_path)], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "unknown FMU name(s) Nope" in p.stderr
