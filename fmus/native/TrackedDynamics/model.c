@@ -1,0 +1,87 @@
+/* Tracked (skid-steer) vehicle with track slip (MODELS.md §8, §10,
+ * wmr_fmu.models.dynamics.TrackedDynamics): traction mu N tanh(s/v_eps) of each track's slip
+ * s = r omega_i - (v_x ∓ omega B/2), N = m g/2; lateral resistance mu_lat m g tanh(v_y/v_eps);
+ * yaw moment mu_lat m g (l_t/4) tanh(omega l_t/(4 v_eps)); sprockets I_s omega_i' = tau_i - r F_i.
+ * The slip law is stiff: ceil(h/h_max) RK4 sub-steps, h_max = 1/lambda of the linearised slip. */
+#include <math.h>
+
+#include "wmr_fmu.h"
+#include "wmr_math.h"
+
+#define MAX_SUB 100000000.0
+
+static void rhs(const double *s, double *ds, const void *ctx) {
+    const Instance *inst = (const Instance *)ctx;
+    double vx = s[3], vy = s[4], w = s[5], wL = s[6], wR = s[7], c = cos(s[2]), sn = sin(s[2]);
+    double N = V(m) * V(g) / 2.0, h = V(B) / 2.0;
+    double F_L = V(mu) * N * tanh((V(r) * wL - (vx - w * h)) / V(v_eps));
+    double F_R = V(mu) * N * tanh((V(r) * wR - (vx + w * h)) / V(v_eps));
+    double F_y = V(mu_lat) * V(m) * V(g) * tanh(vy / V(v_eps));
+    double M_r = V(mu_lat) * V(m) * V(g) * V(l_t) / 4.0 * tanh(w * V(l_t) / (4.0 * V(v_eps)));
+    ds[0] = c * vx - sn * vy;
+    ds[1] = sn * vx + c * vy;
+    ds[2] = w;
+    ds[3] = (F_L + F_R) / V(m) + w * vy;
+    ds[4] = -F_y / V(m) - w * vx;
+    ds[5] = ((V(B) / 2.0) * (F_R - F_L) - M_r) / V(J);
+    ds[6] = (V(tau_L) - V(r) * F_L) / V(I_s);
+    ds[7] = (V(tau_R) - V(r) * F_R) / V(I_s);
+    ds[8] = wL;
+    ds[9] = wR;
+}
+
+/* TrackedDynamics.max_substep: 1/lambda of the fastest slip mode */
+static double max_substep(const Instance *inst) {
+    double k = V(mu) * V(m) * V(g) / (2.0 * V(v_eps));
+    double lam_track = k * ((V(r) * V(r)) / V(I_s) + 1.0 / V(m) + ((V(B) / 2.0) * (V(B) / 2.0)) / V(J));
+    double lam_lat = V(mu_lat) * V(g) / V(v_eps);
+    double lam_yaw = V(mu_lat) * V(m) * V(g) * ((V(l_t) / 4.0) * (V(l_t) / 4.0)) / (V(v_eps) * V(J));
+    double lam = fmax(fmax(lam_track, lam_lat), lam_yaw);
+    return 1.0 / lam;
+}
+
+WmrStatus model_check(Instance *inst) {
+    if (!(V(m) > 0.0)) return wmr_fail(inst, "m must be > 0, got %.17g", V(m));
+    if (!(V(J) > 0.0)) return wmr_fail(inst, "J must be > 0, got %.17g", V(J));
+    if (!(V(r) > 0.0)) return wmr_fail(inst, "r must be > 0, got %.17g", V(r));
+    if (!(V(B) > 0.0)) return wmr_fail(inst, "B must be > 0, got %.17g", V(B));
+    if (!(V(l_t) > 0.0)) return wmr_fail(inst, "l_t must be > 0, got %.17g", V(l_t));
+    if (!(V(mu) >= 0.0)) return wmr_fail(inst, "mu must be >= 0, got %.17g", V(mu));
+    if (!(V(mu_lat) >= 0.0)) return wmr_fail(inst, "mu_lat must be >= 0, got %.17g", V(mu_lat));
+    if (!(V(I_s) > 0.0)) return wmr_fail(inst, "I_s must be > 0, got %.17g", V(I_s));
+    if (!(V(v_eps) > 0.0)) return wmr_fail(inst, "v_eps must be > 0, got %.17g", V(v_eps));
+    if (!(V(g) > 0.0)) return wmr_fail(inst, "g must be > 0, got %.17g", V(g));
+    return WMR_OK;
+}
+
+void model_init(Instance *inst) {
+    V(x) = V(x0);
+    V(y) = V(y0);
+    V(phi) = V(phi0);
+    V(v_x) = V(v_y) = V(omega) = V(omega_L) = V(omega_R) = V(theta_L) = V(theta_R) = 0.0;
+}
+
+void model_outputs(Instance *inst) { (void)inst; }
+
+static void get_state(Instance *inst, double s[10]) {
+    s[0] = V(x); s[1] = V(y); s[2] = V(phi); s[3] = V(v_x); s[4] = V(v_y);
+    s[5] = V(omega); s[6] = V(omega_L); s[7] = V(omega_R); s[8] = V(theta_L); s[9] = V(theta_R);
+}
+
+WmrStatus model_step(Instance *inst, double h) {
+    double s[10], n = ceil(h / max_substep(inst));
+    if (!(n <= MAX_SUB))
+        return wmr_fail(inst, "communicationStepSize %.17g needs %.3g RK4 sub-steps of at most %.3g s (limit %.0f)",
+                        h, n, max_substep(inst), MAX_SUB);
+    get_state(inst, s);
+    wmr_rk4(rhs, s, 10, h, n < 1.0 ? 1 : (int)n, inst);
+    V(x) = s[0]; V(y) = s[1]; V(phi) = s[2]; V(v_x) = s[3]; V(v_y) = s[4];
+    V(omega) = s[5]; V(omega_L) = s[6]; V(omega_R) = s[7]; V(theta_L) = s[8]; V(theta_R) = s[9];
+    return WMR_OK;
+}
+
+void model_derivatives(Instance *inst, double dx[]) {
+    double s[10];
+    get_state(inst, s);
+    rhs(s, dx, inst);
+}
