@@ -130,3 +130,24 @@ def test_non_positive_step_is_refused(built_fmus, fmi):
         assert (3, "DiffDrive: step size must be finite and > 0, got 0.0") in i.messages
     finally:
         i.close(terminate=False)
+
+
+def _bounded_parameters():
+    out = []
+    for name in NAMES:
+        for p in catalog.get(name).parameters:
+            if p.type in ("Real", "Integer") and p.min is not None:
+                out.append((name, p.name, p.min - 1 if p.type == "Integer" else p.min - 1.0))
+    return out
+
+
+@pytest.mark.parametrize("name,param,value", _bounded_parameters())
+def test_every_declared_lower_bound_is_enforced_by_the_model(built_fmus, name, param, value):
+    """A value below a parameter's declared min fails initialisation with a message naming it (FMI 2)."""
+    i = Instance(built_fmus[name, 2])
+    try:
+        with pytest.raises(FMICallException, match="ExitInitializationMode"):
+            i.initialize({param: value})
+        assert any(s == ERROR and m.startswith(f"{name}: {param} must") for s, m in i.messages), i.messages
+    finally:
+        i.close(terminate=False)

@@ -5,6 +5,7 @@ import math
 from wmr_fmu.fmi.adapters import OdometryAdapter, odometry_outputs
 from wmr_fmu.fmi.definition import (Definition, enum_parameter, input_, int_input, int_parameter,  # noqa: F401
                                     integrator_parameter, parameter, pose_parameters)
+from wmr_fmu.models import _checks
 from wmr_fmu.models.odometry import BicycleOdometry
 
 COUNTS = ('count',)
@@ -13,6 +14,8 @@ RATES = (3000.0,)  # counts per second of each encoder in the scripted run
 
 class Adapter(OdometryAdapter):
     def make_model(self, p):
+        # checked in every drive mode, also where the model ignores it (front drive)
+        _checks.in_range("alpha_max", p["alpha_max"], 0.0, math.pi / 2, lo_open=True, hi_open=True)
         return BicycleOdometry(d=p["d"], r=p["r"], cpr=p["cpr"], bits=p["bits"], drive=p["drive"], alpha_max=p["alpha_max"], method=p["integrator"], k=p["k"])
 
 

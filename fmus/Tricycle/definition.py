@@ -1,8 +1,11 @@
 """Tricycle: the bicycle plus the rear-wheel speeds (track l, radius r), front or rear drive (MODELS.md §6)."""
 
+import math
+
 from wmr_fmu.fmi.adapters import PoseAdapter
 from wmr_fmu.fmi.definition import (Definition, enum_parameter, input_, integrator_parameter, output, parameter,
                                     piecewise, pose_outputs, pose_parameters)
+from wmr_fmu.models import _checks
 from wmr_fmu.models.bicycle import Tricycle
 
 U = ("v_s", "alpha")
@@ -10,6 +13,8 @@ U = ("v_s", "alpha")
 
 class Adapter(PoseAdapter):
     def make_model(self, p):
+        # checked in every drive mode, also where the model ignores it (front drive)
+        _checks.in_range("alpha_max", p["alpha_max"], 0.0, math.pi / 2, lo_open=True, hi_open=True)
         return Tricycle(d=p["d"], l=p["l"], r=p["r"], drive=p["drive"], alpha_max=p["alpha_max"])
 
     def extra_outputs(self, u):

@@ -29,7 +29,7 @@ DEFINITION = Definition(
     variables=[
         parameter("d", 1.0, "m", "distance from the tractor's rear axle to its steered wheel", min=0.0),
         parameter("L_t", 1.0, "m", "distance from the hitch to the trailer axle", min=0.0),
-        parameter("e", 0.0, "m", "hitch offset behind the tractor's rear-axle midpoint", min=0.0),
+        parameter("e", 0.0, "m", "hitch offset behind the tractor's rear-axle midpoint (< 0: ahead of it)"),
         *pose_parameters(),
         parameter("theta_t0", 0.0, "rad", "start trailer heading"),
         int_parameter("n_sub", 4, "fixed sub-steps per communication step", min=1),
