@@ -95,6 +95,7 @@ NATIVE = {
         dict(c_w=0.01, theta_0=0.5, n_sub=2), dict(m=3.0, J=0.2, R_b=0.35, I_w=0.0))),
     "TrackedDynamics": NativeModel(states=POSE + ("v_x", "v_y", "omega", "omega_L", "omega_R", "theta_L", "theta_R"),
                                    cases=(dict(mu=0.4, mu_lat=0.9, v_eps=0.2), dict(m=20.0, J=1.5, B=0.7, I_s=0.2))),
+    "BicycleDynamics": NativeModel(cases=(dict(drive="front", a=0.4, J_s=0.3, v0=0.5), dict(alpha_max=0.25, n_sub=1))),
     "DCMotor": NativeModel(cases=(dict(L_a=0.0), dict(L_a=0.02, eta=0.6, u_max=8.0, i0=1.5))),
     "WheelSpeedPI": NativeModel(cases=(dict(K_p=0.0, K_i=40.0, z0=3.0), dict(K_p=2.5, K_i=0.0, u_min=-2.0, u_max=5.0))),
     "DiffDriveOdometry": NativeModel(cases=(dict(integrator="euler", bits=12, k=0.0), dict(integrator="rk2", r=0.08, L=0.5,
