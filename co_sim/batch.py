@@ -441,7 +441,7 @@ class Store:
                                 label="failed")
                         ax.legend(fontsize=8)
                     ax.set_xlabel(c); ax.set_ylabel(m); ax.grid(True)
-            ax.set_title(f"{m} ({len(ok)} ok, {len(bad)} failed)", fontsize=10)
+            fig.suptitle(f"{m} ({len(ok)} ok, {len(bad)} failed)", fontsize=10)
             fig.tight_layout()
             p = folder / f"{re.sub(r'[^A-Za-z0-9_.-]+', '_', m)}.png"
             fig.savefig(p, dpi=100)
