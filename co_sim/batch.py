@@ -53,6 +53,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from .fmu import FmuError
 from .batch_worker import METRIC_FUNCS, METRIC_HELP, Job, Metric, RunData, Task, close_ssp, run_task
 
 EXECUTORS = ("processes", "serial", "dask")
@@ -786,7 +787,7 @@ def main(argv=None) -> int:
                     stop=a.stop, step=a.step, start=a.start, algorithm=a.algorithm, record=a.record,
                     seed_param=a.seed_param, signals=not a.no_signals, plots=not a.no_plots,
                     retry_failed=a.retry_failed, progress=not a.no_progress)
-    except (SweepError, ValueError, FileNotFoundError) as e:
+    except (SweepError, ValueError, FileNotFoundError, FmuError) as e:
         print(f"co-sim sweep: {e}", file=sys.stderr)
         return 2
     n, nf = len(res.rows), res.n_failed
