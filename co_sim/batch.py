@@ -53,8 +53,8 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .fmu import FmuError
 from .batch_worker import METRIC_FUNCS, METRIC_HELP, Job, Metric, RunData, Task, close_ssp, run_task
+from .fmu import FmuError
 
 EXECUTORS = ("processes", "serial", "dask")
 
