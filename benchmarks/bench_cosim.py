@@ -7,7 +7,8 @@ DiffDriveOdometry) for --stop seconds at --step, Jacobi in all three masters.
 Printed per master: wall time, real-time factor (simulated / wall), time per step, and the
 master's own overhead per instance and step = (wall - the FMUs' own doStep time) /
 (instances x steps). The doStep time is measured by a second co_sim run that times every
-doStep call (same FMUs, same calls), so it is the same figure for every master. Ratios are fmpy/co_sim and
+doStep call (same FMUs, same calls); co_sim's overhead is that run's wall time minus it, the
+other masters' their wall time minus it. On a loaded machine the figures move between runs. Ratios are fmpy/co_sim and
 libcosim/co_sim.
 
     python benchmarks/bench_cosim.py            # 60 s at 1 ms (about two minutes)
@@ -124,7 +125,10 @@ def bench(title, factory, signals, stop, a) -> bool:
           f"{'time / co_sim':>14}")
     over = {}
     for name, wall in rows.items():
-        over[name] = (wall - do_step) / (n_inst * n_steps) * 1e6
+        # co_sim's own overhead from its profiling run (wall and doStep time of the same run);
+        # the other masters' from their wall time minus that doStep time
+        base = prof.wall_time if name == "co_sim" else wall
+        over[name] = (base - do_step) / (n_inst * n_steps) * 1e6
         print(f"{name:<10} {wall:>9.3f} {stop / wall:>7.2f} {wall / n_steps * 1e6:>9.1f} {over[name]:>24.2f} "
               f"{wall / rows['co_sim']:>14.2f}")
     ok = True
