@@ -105,6 +105,12 @@ NATIVE = {
                                      dict(shape="lemniscate", size=0.7, speed=1.1, phi0=2.0, r=0.1, L=0.6))),
     # noise-free cases only: the noise generator is not numpy's (statistics: test_native_models.py)
     "Gyro": NativeModel(cases=(dict(bias=0.013), dict(bias=-0.2, quantum=0.0125), dict(quantum=0.3, seed=7))),
+    "TrackedOdometry": NativeModel(cases=(dict(chi=1.5, x_v=0.1, integrator="rk2"),)),
+    "BicycleOdometry": NativeModel(cases=(dict(drive="rear", alpha_max=0.3), dict(integrator="euler", bits=14))),
+    "TricycleOdometry": NativeModel(cases=(dict(d=0.6, r=0.15, phi0=1.0),)),
+    "AckermannOdometry": NativeModel(cases=(dict(alpha_max=0.2, integrator="rk2"),)),
+    "MecanumOdometry": NativeModel(cases=(dict(l_x=0.3, l_y=0.05, integrator="euler"),)),
+    "Omni3Odometry": NativeModel(cases=(dict(theta_0=0.3, R_b=0.3, k=0.0),)),
     "WheelEncoder": NativeModel(cases=(dict(bits=8, cpr=4096), dict(bits=32, cpr=1), dict(bits=2, cpr=7))),
 }
 

@@ -1,0 +1,21 @@
+/* Car odometry (MODELS.md §7): rear-axle travel the mean of the rear wheels', heading change
+ * from the mean steering angle through Ackermann.forward (alpha saturated). */
+#define N_WHEELS 2
+#define HAS_AUX 1
+#include "encoder_odometry.h"
+#include "steer.h"
+
+static int64_t count_in(const Instance *inst, int i) { return i == 0 ? I(count_RL) : I(count_RR); }
+
+static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, double *dx, double *dy, double *dphi) {
+    double s = 0.5 * (ds[0] + ds[1]);
+    *dx = s;
+    *dy = 0.0;
+    *dphi = s * tan(saturate(alpha, V(alpha_max))) / V(d);
+}
+
+static WmrStatus check_drive(Instance *inst) {
+    if (!(V(d) > 0.0)) return wmr_fail(inst, "d must be > 0, got %.17g", V(d));
+    if (!(V(l) > 0.0)) return wmr_fail(inst, "l must be > 0, got %.17g", V(l));
+    return check_alpha_max(inst, V(alpha_max));
+}

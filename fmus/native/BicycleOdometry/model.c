@@ -1,0 +1,26 @@
+/* Bicycle odometry from the encoded wheel and the measured steering angle (MODELS.md §6):
+ * drive 1 = front (encoder on the steered wheel, BicycleFront), 2 = rear (BicycleRear, alpha saturated). */
+#define N_WHEELS 1
+#define HAS_AUX 1
+#include "encoder_odometry.h"
+#include "steer.h"
+
+static int64_t count_in(const Instance *inst, int i) { (void)i; return I(count); }
+
+static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, double *dx, double *dy, double *dphi) {
+    if (I(drive) == 1) {
+        *dx = ds[0] * cos(alpha);
+        *dphi = ds[0] * sin(alpha) / V(d);
+    } else {
+        *dx = ds[0];
+        *dphi = ds[0] * tan(saturate(alpha, V(alpha_max))) / V(d);
+    }
+    *dy = 0.0;
+}
+
+static WmrStatus check_drive(Instance *inst) {
+    if (check_alpha_max(inst, V(alpha_max)) != WMR_OK) return WMR_ERROR;
+    if (I(drive) < 1 || I(drive) > 2) return wmr_fail(inst, "drive must be one of 1=front, 2=rear, got %d", (int)I(drive));
+    if (!(V(d) > 0.0)) return wmr_fail(inst, "d must be > 0, got %.17g", V(d));
+    return WMR_OK;
+}
