@@ -119,3 +119,31 @@ def test_every_fmu_rolls_back_through_a_serialized_state(built_fmus, name, fmi):
         assert rest() == first
     finally:
         i.close()
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_all_fmus_at_once_interleaved_match_their_references(built_fmus, fmi):
+    """Every FMU of the catalog instantiated in one process, stepped in turn: no interference."""
+    runs = {}
+    try:
+        for name in NAMES:
+            d = catalog.get(name)
+            inst = Instance(built_fmus[name, fmi], name=f"all_{name}")
+            sched = d.schedule()
+            inst.initialize({}, sched[0][2])
+            runs[name] = (d, inst, sched, [inst.get(*[o.name for o in d.outputs])])
+        for k in range(max(len(r[2]) for r in runs.values())):
+            for name, (d, inst, sched, rows) in runs.items():
+                if k < len(sched):
+                    t, h, u = sched[k]
+                    inst.set(**u)
+                    inst.step(t, h)
+                    rows.append(inst.get(*[o.name for o in d.outputs]))
+        for name, (d, inst, sched, rows) in runs.items():
+            _, ref = read_reference(d)
+            np.testing.assert_allclose(np.array(rows, dtype=float),
+                                       np.array(ref, dtype=float)[:, 1 + len(d.inputs):], rtol=0, atol=1e-12,
+                                       err_msg=name)
+    finally:
+        for d, inst, sched, rows in runs.values():
+            inst.close()
