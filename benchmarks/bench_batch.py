@@ -84,9 +84,10 @@ def main(argv=None) -> int:
                         progress=sys.stderr.isatty())
             wall = time.perf_counter() - t0
             busy = sum(r["wall_time_s"] or 0.0 for r in res.rows)
+            cpu = sum(r.get("cpu_time_s") or 0.0 for r in res.rows)
             results[ex] = (wall, res)
-            print(f"{ex:<10} {wall:8.2f} s wall  {a.runs / wall:8.2f} runs/s  "
-                  f"({busy / a.runs * 1e3:.1f} ms per run inside the workers, {res.n_failed} failed)")
+            print(f"{ex:<10} {wall:8.2f} s wall  {a.runs / wall:8.2f} runs/s  per run in the workers: "
+                  f"{busy / a.runs * 1e3:.1f} ms wall, {cpu / a.runs * 1e3:.1f} ms CPU ({res.n_failed} failed)")
         print(f"load average at the end {_load()}")
         base = results["serial"][0]
         ref = [(r["run_id"], r["metrics"]) for r in results["serial"][1].rows]

@@ -15,7 +15,7 @@ seed and sample index (``run_id``).
 Output folder:
 
 - ``runs.csv`` (and ``runs.parquet`` with pyarrow): one row per run — run, run_id, status
-  (ok|failed), error, the parameters, sample, the metrics, wall_time_s, worker;
+  (ok|failed), error, the parameters, sample, the metrics, wall_time_s, cpu_time_s, worker;
 - ``signals/<run_id>.csv``: the recorded signals of each run (as ``co-sim run``; a run that
   failed in a step keeps the rows up to the failure);
 - ``plots/<metric>.png``: each metric over the varied parameters;
@@ -357,7 +357,8 @@ class Store:
         return rec
 
     def write_table(self, rows: list[dict], param_cols: list[str], metric_cols: list[str]) -> list[Path]:
-        cols = ["run", "run_id", "status", "error", *param_cols, "sample", *metric_cols, "wall_time_s", "worker"]
+        cols = ["run", "run_id", "status", "error", *param_cols, "sample", *metric_cols, "wall_time_s",
+                "cpu_time_s", "worker"]
         table = {c: [] for c in cols}
         for r in rows:
             for c in cols:
@@ -384,7 +385,7 @@ class Store:
         arrays = {}
         for c in cols:
             vals = table[c]
-            if c in param_cols or c in metric_cols or c == "wall_time_s":
+            if c in param_cols or c in metric_cols or c in ("wall_time_s", "cpu_time_s"):
                 arrays[c] = pa.array([None if v is None else float(v) for v in vals], pa.float64())
             elif c in ("run", "sample"):
                 arrays[c] = pa.array(vals, pa.int64())
@@ -479,7 +480,7 @@ def cores() -> int:
 def _failed(task: Task, error: str) -> dict:
     return {"run": task.index, "run_id": task.run_id, "status": "failed", "error": error,
             "params": dict(task.params), "sample": task.sample, "metrics": {}, "signals": None,
-            "wall_time_s": None, "worker": None}
+            "wall_time_s": None, "cpu_time_s": None, "worker": None}
 
 
 def _serial(job, tasks, on_record, **_):

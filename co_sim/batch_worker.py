@@ -409,7 +409,7 @@ def worker_id() -> str:
 
 def run_task(job: Job, task: Task, data: bytes | None = None) -> dict:
     """Run one task; never raises for a failing run (the record says status 'failed' and why)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     rec = {"run": task.index, "run_id": task.run_id, "status": "ok", "error": "",
            "params": dict(task.params), "sample": task.sample, "metrics": {}, "signals": None}
     params = {**task.params, **task.fmu_seed}
@@ -436,6 +436,7 @@ def run_task(job: Job, task: Task, data: bytes | None = None) -> dict:
             rec["signals"] = {"time": part.time, "names": part.names, "units": part.units,
                               "types": part.types, "values": part.values}
     rec["wall_time_s"] = time.perf_counter() - t0
+    rec["cpu_time_s"] = time.process_time() - c0
     rec["worker"] = worker_id()
     rec.update({k: int(v) for k, v in getattr(runner, "stats", {}).items()})
     return rec
