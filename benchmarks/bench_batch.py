@@ -9,6 +9,11 @@ per-run signal files, table) into its own folder; printed: wall time, runs per s
 speed-up over serial and the target 0.8 x cores for processes. The three tables must agree
 run by run (same seed), which is checked.
 
+The speed-up needs otherwise idle cores: with Linux autogroup scheduling every process of one
+terminal session shares that session's CPU share, so while other sessions keep the cores busy
+more worker processes do not get more CPU. The CPU time per run (measured in the workers) does
+not depend on the load; the load average is printed before and after.
+
     python benchmarks/bench_batch.py                 # 200 runs
     python benchmarks/bench_batch.py --runs 40       # quicker
 """
