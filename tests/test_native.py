@@ -68,10 +68,11 @@ def test_matches_python_reference_vectors(native_fmus, name, fmi):
 
 
 @pytest.mark.parametrize("fmi", [2, 3])
-def test_model_description_is_the_catalogs(native_fmus, fmi):
+@pytest.mark.parametrize("name", NAMES)
+def test_model_description_is_the_catalogs(native_fmus, name, fmi):
     """Names, value references, types, units, starts: as pythonfmu assigns them from the same definition."""
-    defn = build.load("DiffDrive")
-    md = read_model_description(str(native_fmus["DiffDrive", fmi]))
+    defn = build.load(name)
+    md = read_model_description(str(native_fmus[name, fmi]))
     got = {v.name: v for v in md.modelVariables}
     expect_vr = list(range(len(defn.variables))) if fmi == 2 else list(range(1, len(defn.variables) + 1))
     for var, vr in zip(defn.variables, expect_vr):
@@ -83,9 +84,10 @@ def test_model_description_is_the_catalogs(native_fmus, fmi):
         if var.start is not None:
             assert float(mv.start) == float(var.to_raw(var.start))
     assert md.coSimulation.needsExecutionTool is False
-    assert md.modelExchange is not None
-    assert [d.variable.name for d in md.derivatives] == ["der(x)", "der(y)", "der(phi)"]
-    assert [d.variable.derivative.name for d in md.derivatives] == ["x", "y", "phi"]
+    states = build.NATIVE[name].states
+    assert (md.modelExchange is not None) == bool(states)
+    assert [d.variable.name for d in md.derivatives] == [f"der({s})" for s in states]
+    assert [d.variable.derivative.name for d in md.derivatives] == list(states)
 
 
 @pytest.mark.parametrize("fmi", [2, 3])
@@ -367,4 +369,50 @@ def test_matches_python_reference_in_libcosim(native_fmus, name):
             got[-1] = list(got[-1]) + list(obs.last_integer_values(idx, [vr[k] for k in iouts]))
     ref, got = np.array(ref), np.array(got)
     assert np.ptp(ref, axis=0).max() > 0.1  # the run goes somewhere
+    assert rel_error(ref, got) <= RTOL
+
+
+@pytest.fixture(scope="session")
+def fmu_issue_host(tmp_path_factory):
+    """The C host of the FMU issue (tests/c_host/fmi2_host.c), built with gcc."""
+    import subprocess
+    from pathlib import Path
+
+    src = Path(__file__).parent / "c_host" / "fmi2_host.c"
+    if not src.is_file() or shutil.which("gcc") is None:
+        pytest.skip("the FMU issue's C host (tests/c_host/fmi2_host.c) or gcc is missing")
+    exe = tmp_path_factory.mktemp("fmi2_host") / "fmi2_host"
+    subprocess.run(["gcc", "-O1", "-Wall", "-Werror", "-o", str(exe), str(src), "-ldl"], check=True)
+    return exe
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_steps_in_the_fmu_issues_c_host_like_the_python_reference(native_fmus, fmu_issue_host, name, tmp_path):
+    """Every native FMI 2 FMU in tests/c_host/fmi2_host.c with only PATH in the environment
+    (no interpreter could be found): 40 steps of 25 ms with constant Real inputs, every Real
+    output after every step against the pure-Python adapter (1e-12 relative)."""
+    import subprocess
+
+    defn = build.load(name)
+    md = read_model_description(str(native_fmus[name, 2]))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    u = {**{v.name: v.start for v in defn.inputs},
+         **{v.name: 1.0 + 0.25 * k for k, v in enumerate(defn.inputs) if v.type == "Real"}}
+    outs = [v.name for v in defn.outputs if v.type == "Real"]
+    extract(str(native_fmus[name, 2]), str(tmp_path))
+    args = [str(fmu_issue_host), str(tmp_path), name, md.guid, "40", "0.025",
+            *[f"set:{vr[k]}={u[k]!r}" for k, v in defn.by_name.items() if v.causality == "input" and v.type == "Real"],
+            *[f"get:{vr[k]}" for k in outs]]
+    p = subprocess.run(args, capture_output=True, text=True, env={"PATH": "/usr/bin:/bin"}, timeout=60)
+    assert p.returncode == 0, p.stderr
+    got = np.array([[float(x) for x in ln.split()] for ln in p.stdout.splitlines()])
+    a = defn.adapter()
+    a.setup({v.name: v.start for v in defn.parameters})
+    ref, t = [], 0.0
+    for _ in range(40):
+        y = a.do_step(t, 0.025, u)
+        t += 0.025
+        ref.append([t, *[y[k] for k in outs]])
+    ref = np.array(ref)
+    assert got.shape == ref.shape
     assert rel_error(ref, got) <= RTOL

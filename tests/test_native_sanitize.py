@@ -38,6 +38,12 @@ def test_sanitizers_are_live_in_this_toolchain(tmp_path):
 
 
 NAMES = build.native_names()
+# The FMI 3 layer is the same code for every model (only the table sizes differ): it runs
+# under the sanitizers with one model of each family, the FMI 2 layer with every model.
+FMI3_FAMILIES = ("DiffDrive", "BicycleSteerRate", "TricycleTrailer", "DiffDriveDynamics", "MecanumDynamics",
+                 "TrackedDynamics", "BicycleDynamics", "DiffDriveOdometry", "MecanumOdometry", "BicycleOdometry",
+                 "WheelEncoder", "Gyro", "Trajectory", "WheelSpeedPI", "DCMotor")
+JOBS = [(n, 2) for n in NAMES] + [(n, 3) for n in FMI3_FAMILIES if n in NAMES]
 
 
 @pytest.fixture(scope="module")
@@ -46,13 +52,13 @@ def drivers(tmp_path_factory):
     from concurrent.futures import ThreadPoolExecutor
 
     d = tmp_path_factory.mktemp("san")
-    jobs = [(n, v) for n in NAMES for v in (2, 3)]
+    for n, _ in JOBS:
+        build.load(n)  # import the definitions here, not in the worker threads
     with ThreadPoolExecutor(2) as ex:
-        return dict(zip(jobs, ex.map(lambda j: build_driver(j[0], j[1], d), jobs)))
+        return dict(zip(JOBS, ex.map(lambda j: build_driver(j[0], j[1], d), JOBS)))
 
 
-@pytest.mark.parametrize("fmi", [2, 3])
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name,fmi", JOBS)
 def test_vectors_and_fuzz_run_clean_under_asan_ubsan(drivers, name, fmi):
     r = run_driver(drivers[name, fmi], name, n_fuzz=5000)
     assert r.returncode == 0, r.stdout + r.stderr

@@ -22,7 +22,9 @@ SAN_FLAGS = ("-g", "-O0", "-fno-omit-frame-pointer", "-fsanitize=address,undefin
 
 
 def build_driver(name, fmi: int, workdir: Path, cc: str | None = None) -> Path:
-    root = stage(name, fmi, Path(workdir) / f"{name}_fmi{fmi}")
+    from .build import load
+
+    root = stage(name, fmi, Path(workdir) / f"{name}_fmi{fmi}", load(name))
     src = root / "sources"
     exe = root / f"driver_{name}_fmi{fmi}"
     cc = cc or os.environ.get("CC", "cc")
