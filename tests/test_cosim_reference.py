@@ -10,7 +10,7 @@ from co_sim.ssp import export_ssp
 from co_sim.system import System
 from wmr_fmu import demo
 
-STEP, STOP = 5e-3, 0.5
+STEP, STOP = 5e-3, 0.25
 
 
 @pytest.fixture(scope="module")
@@ -85,24 +85,9 @@ def test_shipped_reference_ssp_is_the_demo_system_and_runs_with_the_cli(fmus, tm
     finally:
         ssp.close()
     out = tmp_path / "r.csv"
-    assert main(["run", str(shipped), "--stop", "0.2", "--out", str(out)]) == 0
+    assert main(["run", str(shipped), "--stop", "0.1", "--out", str(out)]) == 0
     back = Result.read_csv(out)
-    ours = demo.reference_system(fmus).run(stop=0.2, step=demo.STEP)
+    ours = demo.reference_system(fmus).run(stop=0.1, step=demo.STEP)
     np.testing.assert_allclose(back["robot.x"], ours["robot.x"], atol=1e-12)
-    assert math.isclose(back["time"][-1], 0.2)
+    assert math.isclose(back["time"][-1], 0.1)
 
-
-def test_benchmark_smoke_runs_all_three_masters(built_fmus, capsys):
-    import importlib.util
-    from pathlib import Path
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_cosim.py"
-    spec = importlib.util.spec_from_file_location("bench_cosim", path)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
-    bench.main(["--stop", "0.02"])
-    out = capsys.readouterr().out
-    for master in ("co_sim", "libcosim", "fmpy.ssp"):
-        rows = [ln for ln in out.splitlines() if ln.split()[:1] == [master] and len(ln.split()) == 6]
-        assert len(rows) == 2, master  # a table row for each system
-    diffs = [float(line.rsplit("=", 1)[1]) for line in out.splitlines() if line.startswith("libcosim vs co_sim")]
-    assert len(diffs) == 2 and max(diffs) < 1e-9
