@@ -82,12 +82,13 @@ def test_shipped_reference_ssp_is_the_demo_system_and_runs_with_the_cli(fmus, tm
             n: (i.rate, {k: ssp.system.instances[n].component._enum_value(k, v) if isinstance(v, str) else v
                          for k, v in i.parameters.items()}) for n, i in ref.instances.items()}
         assert (ssp.step, ssp.stop) == (demo.STEP, 20.0)
+        ours = ssp.system.run(stop=0.1, step=demo.STEP)  # the shipped FMUs through the API
     finally:
         ssp.close()
     out = tmp_path / "r.csv"
     assert main(["run", str(shipped), "--stop", "0.1", "--out", str(out)]) == 0
     back = Result.read_csv(out)
-    ours = demo.reference_system(fmus).run(stop=0.1, step=demo.STEP)
-    np.testing.assert_allclose(back["robot.x"], ours["robot.x"], atol=1e-12)
-    assert math.isclose(back["time"][-1], 0.1)
+    for sig in ("robot.x", "robot.y", "odo_exact.x", "enc_L.count"):
+        np.testing.assert_array_equal(back[sig], ours[sig])
+    assert math.isclose(back["time"][-1], 0.1) and np.ptp(back["robot.x"]) > 0
 
