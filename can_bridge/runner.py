@@ -15,6 +15,7 @@ burst, and within a long burst every ``max_wait`` seconds.
 
 from __future__ import annotations
 
+import signal
 import threading
 import time
 
@@ -119,7 +120,9 @@ class BridgeRunner:
 
     def start(self) -> "BridgeRunner":
         """Open the bus and supervise it in a background thread until ``stop``."""
-        if not self._open():
+        if self._open():
+            self.log(f"can-bridge: listening on {self.config.get('interface', '?')}:{self.config.get('channel', '?')}")
+        else:
             self._broken.set()
         self._thread = threading.Thread(target=self._supervise, name="can-bridge", daemon=True)
         self._thread.start()
@@ -156,18 +159,20 @@ class BridgeRunner:
             self._stop.wait(min(self.poll, max(0.0, next_beat - time.monotonic())))
 
     def run(self, duration: float | None = None) -> None:
-        """Start, block for ``duration`` seconds (None: until KeyboardInterrupt), stop."""
+        """Start, block for ``duration`` seconds (None: until Ctrl-C or SIGTERM), stop."""
+        done = threading.Event()
+        old = None
+        if threading.current_thread() is threading.main_thread():
+            old = signal.signal(signal.SIGTERM, lambda *_: done.set())
         self.start()
         try:
-            if duration is None:
-                while True:
-                    time.sleep(0.5)
-            else:
-                time.sleep(duration)
+            done.wait(duration)
         except KeyboardInterrupt:
             pass
         finally:
             self.stop()
+            if old is not None:
+                signal.signal(signal.SIGTERM, old)
 
     def stop(self) -> None:
         self._stop.set()

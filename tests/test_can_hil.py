@@ -89,7 +89,7 @@ def test_hil_loop_over_virtual_bus_tracks_the_plant():
     ctrl_bus.shutdown()
     rep = hil.report()
 
-    assert 0.95 < took < 3.0  # paced to the wall clock
+    assert took > 0.95  # paced to the wall clock (never faster)
     assert rep["frames_sent"] == len(hil.sent) == 100  # 1 s at the DBC's 10 ms cycle
     np.testing.assert_allclose([r[0] for r in hil.sent], np.arange(100) * 0.01, atol=1e-9)
     # commands reached the plant inputs

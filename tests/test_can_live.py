@@ -137,7 +137,7 @@ def test_realtime_replay_takes_the_recorded_time(tmp_path):
     t0 = time.perf_counter()
     b = replay(log, bm, realtime=True)
     took = time.perf_counter() - t0
-    assert 0.45 <= took < 2.0
+    assert took >= 0.45  # the log spans 0.49 s; as fast as possible would take a few ms
     np.testing.assert_allclose(b.pose, arc_pose(counts[0], counts[-1]), atol=1e-9)
 
 

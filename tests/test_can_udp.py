@@ -38,15 +38,17 @@ def test_estimator_process_tracks_robot_process_over_udp_multicast(tmp_path):
         ip link set lo multicast on
         ip route add 224.0.0.0/4 dev lo
         {py} -m can_bridge.cli odometry --interface udp_multicast --channel {GROUP} \\
-            --bus-option port={PORT} --every-sample --duration 4.0 --out {pose} > {tmp_path}/est.json &
+            --bus-option port={PORT} --every-sample --out {pose} > {tmp_path}/est.json 2> {tmp_path}/est.err &
         EST=$!
-        sleep 1.0
+        for i in $(seq 300); do grep -q "listening" {tmp_path}/est.err && break; sleep 0.1; done
         {py} -m can_bridge.sim --interface udp_multicast --channel {GROUP} --port {PORT} \\
             --rate 100 --duration 2.0 --truth {truth}
+        sleep 0.5
+        kill -TERM $EST
         wait $EST
     """)
     r = subprocess.run(["unshare", "--net", "bash", "-c", script], capture_output=True, text=True, timeout=60)
-    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.returncode == 0, r.stderr[-3000:] + _read(tmp_path / "est.err")
     est = json.loads((tmp_path / "est.json").read_text())
     rows = np.array(json.loads(truth.read_text())["rows"])
     n = len(rows)
@@ -65,3 +67,10 @@ def test_estimator_process_tracks_robot_process_over_udp_multicast(tmp_path):
     for cl, cr in rows[:, 4:].astype(int):
         ref.update((cl, cr))
     np.testing.assert_allclose(est["pose"], ref.pose, atol=1e-12)
+
+
+def _read(p):
+    try:
+        return p.read_text()[-3000:]
+    except OSError:
+        return ""
