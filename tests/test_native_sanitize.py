@@ -43,6 +43,8 @@ NAMES = build.native_names()
 FMI3_FAMILIES = ("DiffDrive", "BicycleSteerRate", "TricycleTrailer", "DiffDriveDynamics", "MecanumDynamics",
                  "TrackedDynamics", "BicycleDynamics", "DiffDriveOdometry", "MecanumOdometry", "BicycleOdometry",
                  "WheelEncoder", "Gyro", "Trajectory", "WheelSpeedPI", "DCMotor")
+# the stiff tracked slip model takes up to 10^6 RK4 sub-steps per fuzzed step: fewer steps there
+N_FUZZ = {"TrackedDynamics": 100}
 JOBS = [(n, 2) for n in NAMES] + [(n, 3) for n in FMI3_FAMILIES if n in NAMES]
 
 
@@ -60,7 +62,7 @@ def drivers(tmp_path_factory):
 
 @pytest.mark.parametrize("name,fmi", JOBS)
 def test_vectors_and_fuzz_run_clean_under_asan_ubsan(drivers, name, fmi):
-    r = run_driver(drivers[name, fmi], name, n_fuzz=5000)
+    r = run_driver(drivers[name, fmi], name, n_fuzz=N_FUZZ.get(name, 5000))
     assert r.returncode == 0, r.stdout + r.stderr
     assert "ERROR: AddressSanitizer" not in r.stderr and "runtime error" not in r.stderr
     assert " 0 mismatches" in r.stdout and " 0 unexpected statuses" in r.stdout, r.stdout

@@ -8,7 +8,7 @@
 #include "wmr_fmu.h"
 #include "wmr_math.h"
 
-#define MAX_SUB 100000000.0
+#define MAX_SUB 1000000.0
 
 static void rhs(const double *s, double *ds, const void *ctx) {
     const Instance *inst = (const Instance *)ctx;

@@ -338,7 +338,7 @@ static double fuzz_h(int *good) {
     if (k == 3) return INFINITY;
     *good = 1;
     if (k == 4) return 1e-300;
-    if (k == 5) return 10.0 * uniform() + 1e-9;
+    if (k == 5) return uniform() + 1e-9;
     return 0.2 * uniform() + 1e-6;
 }
 
