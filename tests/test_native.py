@@ -103,27 +103,27 @@ def test_sources_listed_for_the_importing_tool(native_fmus, fmi):
     assert (fmi == 3) == ("sources/buildDescription.xml" in names)
 
 
-@pytest.mark.parametrize("fmi", [2, 3])
-def test_compiles_from_its_own_sources_with_fmpy(native_fmus, fmi, tmp_path):
+@pytest.mark.parametrize("name,fmi", [("DiffDrive", 2), ("DiffDrive", 3), ("MecanumOdometry", 2), ("MecanumDynamics", 3)])
+def test_compiles_from_its_own_sources_with_fmpy(native_fmus, name, fmi, tmp_path):
     """fmpy's CMake build of sources/ gives a binary that still reproduces the vectors."""
     from fmpy.build import build_platform_binary
 
     if shutil.which("cmake") is None:
         pytest.skip("cmake not installed")
     unzip = tmp_path / "fmu"
-    extract(str(native_fmus["DiffDrive", fmi]), str(unzip))
-    so = unzip / "binaries" / build.BINARY_DIR[fmi] / "DiffDrive.so"
+    extract(str(native_fmus[name, fmi]), str(unzip))
+    so = unzip / "binaries" / build.BINARY_DIR[fmi] / f"{name}.so"
     so.unlink()
     (tmp_path / "build").mkdir()
     build_platform_binary(unzip, build_dir=tmp_path / "build")
     assert so.is_file()
-    rebuilt = tmp_path / "DiffDrive.fmu"
+    rebuilt = tmp_path / f"{name}.fmu"
     with zipfile.ZipFile(rebuilt, "w") as zf:
         for p in unzip.rglob("*"):
             if p.is_file():
                 zf.write(p, p.relative_to(unzip).as_posix())
-    header, rows = vectors.read("DiffDrive")
-    for case, (ref, got) in replay(rebuilt, header, rows, build.load("DiffDrive")).items():
+    header, rows = vectors.read(name)
+    for case, (ref, got) in replay(rebuilt, header, rows, build.load(name)).items():
         assert rel_error(ref, got) <= RTOL, case
 
 
