@@ -63,8 +63,7 @@ def bench(names, fmi, n_native, n_python, h=1e-3, log=print):
         tmp = Path(tmp)
         host = build_host(tmp)
         native = {p.stem: p for p in nbuild.build_native(names, (fmi,), tmp / "native")}
-        # log= given: wmr_fmu.build only builds inside its log call when no log is passed
-        python = {p.stem: p for p in pybuild.build(names, fmi=(fmi,), out=tmp / "python", log=lambda m: None)}
+        python = {p.stem: p for p in pybuild.build(names, fmi=(fmi,), out=tmp / "python")}
         for name in names:
             defn = nbuild.load(name)
             u = _inputs(defn)
