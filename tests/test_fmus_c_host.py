@@ -3,10 +3,10 @@
 What such a host needs for a pythonfmu FMU, checked one by one: libpython loaded with global
 symbols (LD_PRELOAD, or dlopen RTLD_GLOBAL by the host) — without it the binary does not
 load (undefined symbol _Py_NoneStruct); PYTHONHOME when the environment does not lead the
-interpreter to its prefix; numpy importable by that interpreter. When the FMU starts the
-interpreter itself (LD_PRELOAD only), pythonfmu 0.7 finalises it from its library destructor
-at exit, which can abort the process after all results are out: such a host leaves with
-_exit(); a host that starts the interpreter itself (Py_InitializeEx) exits cleanly.
+interpreter to its prefix; numpy importable by that interpreter. At exit, pythonfmu 0.7's
+library destructor writes to a static it has already destroyed (valgrind: invalid access in
+finalizePythonInterpreter) and the process may abort after all results are out, whoever
+started the interpreter: the host leaves with _exit() after freeing the instance.
 """
 
 from __future__ import annotations
@@ -83,15 +83,6 @@ def test_c_host_runs_the_fmu_with_libpython_and_pythonhome(host, diffdrive, how)
     # MODELS.md §3 check values after the first step, then the Python model to 1e-12
     np.testing.assert_allclose(rows[0, 1:], (1.26221, 0.68955, 1.0), atol=5e-6)
     np.testing.assert_allclose(rows, python_model(5, 1.0), rtol=0, atol=1e-12)
-
-
-def test_host_that_starts_the_interpreter_itself_exits_cleanly(host, diffdrive):
-    env = clean_env(PYTHONHOME=PREFIX, FMI2_HOST_LIBPYTHON=LIBPYTHON)
-    for _ in range(3):
-        p = run_host(host, diffdrive, 5, 1.0, PARAMS, ["x", "y", "phi"], env)
-        assert p.returncode == 0, p.stderr
-        rows = np.array([[float(x) for x in line.split()] for line in p.stdout.splitlines()])
-        np.testing.assert_allclose(rows, python_model(5, 1.0), rtol=0, atol=1e-12)
 
 
 def test_c_host_sees_the_bad_parameter_status_and_message(host, diffdrive):

@@ -9,14 +9,12 @@
  *
  * Environment:
  *   FMI2_HOST_LIBPYTHON=path  dlopen this libpython with RTLD_GLOBAL and start the interpreter
- *                             before loading the FMU (instead of LD_PRELOAD=libpython...); then
- *                             the FMU does not own the interpreter and the process exits cleanly.
- *   FMI2_HOST_QUICK_EXIT=1    leave with _exit() (after fmi2FreeInstance, or on a failed call).
- *                             Needed with LD_PRELOAD: the FMU then starts the interpreter and its
- *                             library destructor finalises it at exit, after the C++ exit handlers
- *                             freed its static PyState pointer (valgrind: invalid access in
- *                             finalizePythonInterpreter); the process can abort at exit.
- * The FMI 2.0 types and signatures below are those of fmi2FunctionTypes.h.
+ *                             before loading the FMU (instead of LD_PRELOAD=libpython...).
+ *   FMI2_HOST_QUICK_EXIT=1    leave with _exit() (after fmi2FreeInstance, or on a failed call):
+ *                             at exit, pythonfmu 0.7's library destructor writes to its static
+ *                             PyState pointer after the C++ exit handlers destroyed it (valgrind:
+ *                             invalid access in finalizePythonInterpreter); the corrupted heap
+ *                             can abort the process after all results are out.
  */
 #include <dlfcn.h>
 #include <stdarg.h>

@@ -8,15 +8,20 @@ which pythonfmu turns into an error status.
 
 from __future__ import annotations
 
+import ctypes
 import os
-import sys
 
 from .loader import load_definition
 
-def _pins():
-    # one list per process, kept on sys: every FMU's copy of this module shares it, and it
-    # outlives the throw-away module copies pythonfmu's findClass makes on each instantiation
-    return sys.__dict__.setdefault("_wmr_fmu_pinned", [])
+def _pin(*objects):
+    """One extra reference to each object that is never given back, not even at shutdown.
+
+    They compensate pythonfmu's surplus Py_DECREFs (below); a list of references would be
+    released when the interpreter finalises and then free the objects one time too many
+    (a crash in the garbage collector at exit).
+    """
+    for o in objects:
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(o))
 
 
 def pin_globals(g):
@@ -27,7 +32,7 @@ def pin_globals(g):
     borrowed dict; without this the second instance of an FMU in one process, or
     the garbage collector, crashes.
     """
-    _pins().append(g)
+    _pin(g)
 
 
 class SlaveCore:
@@ -72,7 +77,7 @@ class SlaveCore:
         raise err
 
     def _pin(self, err):
-        _pins().extend([self, type(self), self.log_queue, err, type(err)])
+        _pin(self, type(self), self.log_queue, err, type(err))
 
     def _core_exit_init(self, status_error):
         try:
