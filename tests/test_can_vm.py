@@ -23,7 +23,9 @@ import pytest
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
-TIMEOUT = 240  # s: boot (about a minute without KVM) + python in the guest
+# s: boot (half a minute to two without KVM, by host load) + python in the guest; a slow
+# machine may raise it with WMR_VM_TIMEOUT
+TIMEOUT = float(os.environ.get("WMR_VM_TIMEOUT", 240))
 R, L, CPR = 0.05, 0.3, 4096
 
 
@@ -49,26 +51,18 @@ def test_socketcan_end_to_end_on_vcan0_in_a_vm():
 
 
 def _run_vm(vng, k, out):
-    sys.path.insert(0, str(HERE / "vm"))
-    import bundle
-    b = bundle.make(out / "bundle.tar", REPO)
-    B = f"{out}/b"
-    pypath = ":".join(B + p for p in b["pythonpath"].split(":"))
     (out / "guest.sh").write_text(textwrap.dedent(f"""\
         exec > {out}/guest.log 2>&1
         echo "guest up: $(cut -d' ' -f1 /proc/uptime) s after boot"
         set -x
         modprobe vcan && ip link add dev vcan0 type vcan && ip link set up vcan0
         ip -details link show vcan0
-        mkdir -p {B} && mount -t tmpfs -o size=512m tmpfs {B} && tar -C {B} -xf {out}/bundle.tar
-        echo "bundle unpacked: $(cut -d' ' -f1 /proc/uptime) s"
-        cd {B} && LD_LIBRARY_PATH={B}{b["libdir"]} PYTHONHOME={B}{b["home"]} PYTHONPATH={pypath} \\
-            {B}{b["python"]} -S -B {B}{REPO}/tests/vm/guest_socketcan.py {out}
+        cd {REPO} && PYTHONPATH={REPO}:{sysconfig.get_paths()["purelib"]}:{sysconfig.get_paths()["platlib"]} \
+            {sys.executable} -S -B {HERE}/vm/guest_socketcan.py {out}
         echo guest-exit $? after $(cut -d' ' -f1 /proc/uptime) s
-        umount {B}
         """))
-    # the root is exported read-only over 9p, slow under emulation: the guest caches it
-    # (cache=loose) and runs Python from one unpacked tar (tests/vm/bundle.py)
+    # the root is exported read-only over 9p: let the guest cache it (cache=loose), python -S
+    # skips site's .pth scan; both cut the guest's file round trips, slow under emulation
     cmd = [vng, "--run", k, "--disable-kvm", "--memory", "1G", "--cpus", "2", "--rwdir", str(out),
            "--append", "rootflags=version=9p2000.L,trans=virtio,access=any,msize=524288,cache=loose",
            "--exec", f"sh {out}/guest.sh"]
