@@ -49,3 +49,16 @@ def _as_result(data):
                np.stack([np.asarray(data[n]) for n in names], -1))
     r.n_rows = len(data)
     return r
+
+
+def test_demo_can_leg_estimate_equals_the_odometry_fmu(run):
+    _, data = run
+    res = _as_result(data)
+    leg = demo.can_leg(res, period=0.0)
+    n = len(np.arange(0, res.n_rows - demo.ODO_RATE, demo.ODO_RATE))
+    assert leg["counters"]["accepted"] == n and leg["counters"]["bad_checksum"] == 0
+    assert leg["max_diff_fmu"] <= 1e-12
+    # the comparison can fail: one count off by a tick after the start moves the CAN estimate
+    k = 5 * demo.ODO_RATE
+    res.values[k:, res.names.index("enc_R.count")] += 1
+    assert demo.can_leg(res, period=0.0)["max_diff_fmu"] > 1e-6

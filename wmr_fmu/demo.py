@@ -5,7 +5,10 @@ WheelEncoder (left, right) -> DiffDriveOdometry with each integrator (euler, rk2
 The trajectory's wheel-speed references are tracked by the PI loops around the motors;
 the encoders count the true wheel angles of the dynamics; the three odometry instances
 integrate the same counts at a coarser rate. The table compares each estimate with the
-true pose of the dynamics; the CSV and PNG go to --out.
+true pose of the dynamics. The CAN leg then sends the counts the odometry sampled as
+encoder frames over a python-can virtual bus into the bridge's estimator and checks that
+the estimate over CAN equals the odometry FMU's estimate without CAN. The CSV and PNG go
+to --out.
 """
 
 from __future__ import annotations
@@ -138,6 +141,27 @@ def quantisation_bounds(res) -> dict[str, float]:
     return dict(eps_s=eps_s, eps_phi=eps_phi, path_length=S, pos=eps_s + S * eps_phi)
 
 
+def can_leg(res, odo_rate: int = ODO_RATE, period: float = 2e-3) -> dict:
+    """Counts sampled by the odometry instances, sent as frames over a virtual CAN bus.
+
+    Under Jacobi an odometry instance steps [t_j, t_j + R h] on the counts of row j and
+    publishes at row j + R, so the pose after the k-th frame is compared with the
+    odo_exact FMU's output at row j_k + R. Frames leave every ``period`` [s] of wall time. Returns demo_leg.run's dict plus
+    ``max_diff_fmu`` [m or rad], the largest difference to the FMU estimate.
+    """
+    from can_bridge import demo_leg
+
+    rows = np.arange(0, res.n_rows - odo_rate, odo_rate)
+    leg = demo_leg.run(res["time"][rows], res["enc_L.count"][rows], res["enc_R.count"][rows],
+                       r=ROBOT["r"], L=ROBOT["b"], cpr=ENCODER["cpr"], bits=ENCODER["bits"],
+                       method="exact", period=period)
+    fmu = np.stack([res[f"odo_exact.{c}"][rows + odo_rate] for c in ("x", "y", "phi")], -1)
+    n = len(leg["pose_can"])
+    leg["max_diff_fmu"] = (float(np.max(np.abs(leg["pose_can"] - fmu[:n]))) if n == len(rows)
+                           else float("inf"))
+    return leg
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="wmr-fmu demo", description=__doc__)
     p.add_argument("--out", default="out/demo", help="output folder (default: %(default)s)")
@@ -146,6 +170,7 @@ def main(argv=None) -> int:
     p.add_argument("--algorithm", default="jacobi", choices=("jacobi", "gauss-seidel"))
     p.add_argument("--fmi", type=int, default=2, choices=(2, 3))
     p.add_argument("--no-plot", action="store_true", help="skip the PNG")
+    p.add_argument("--no-can", action="store_true", help="skip the CAN leg")
     a = p.parse_args(argv)
     if not a.step > 0 or not a.stop > 0:
         p.error("--step and --stop must be > 0")
@@ -174,6 +199,18 @@ def main(argv=None) -> int:
               f"{e['phi_max']:>22.3e}")
     print(f"quantisation bounds: heading < {b['eps_phi']:.3e} rad for every integrator, exact-arc position "
           f"< {b['pos']:.3e} m (one count per wheel plus the heading bound over the path)")
+    if not a.no_can and a.algorithm == "jacobi":
+        leg = can_leg(res)
+        c, lat = leg["counters"], leg["latency"]
+        print(f"\nCAN leg (python-can virtual bus, WMR_ENC_01 frames with counter, CRC-8 and sensor time): "
+              f"{c['frames_rx']} frames received, {c['accepted']} accepted, {c['updates']} estimator "
+              f"updates, {c['bad_checksum']} bad CRC, {c['counter_gap']} missed")
+        print(f"exact estimate over CAN vs odometry FMU without CAN: max |difference| "
+              f"{leg['max_diff_fmu']:.3e}; frame-to-pose latency p50 {lat['p50'] * 1e3:.3f} ms, "
+              f"p99 {lat['p99'] * 1e3:.3f} ms")
+        if not leg["max_diff_fmu"] <= 1e-12:
+            print("error: the estimate over CAN differs from the estimate without CAN", file=sys.stderr)
+            return 1
     print(f"\nwrote {out / 'demo.csv'}")
     if not a.no_plot:
         import matplotlib
