@@ -1,5 +1,4 @@
-/* DiffDriveOdometry: z[0..8] pose covariance P (row major), z[9] time of the last reading;
- * zi[0], zi[1] last counter readings, zi[2] 1 once a reading is latched, zi[3], zi[4]
- * cumulative signed counts (the no-loss distance). */
-#define N_Z 10
-#define N_ZI 5
+/* DiffDriveOdometry: z[0..8] P, z[9] time of the last reading, z[10] the held auxiliary
+ * input (unused: no steering); zi: last readings, latched flag, cumulative counts. */
+#define N_Z 11
+#define N_ZI (2 * 2 + 1)
