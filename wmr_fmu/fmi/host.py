@@ -15,46 +15,34 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 
 
-class Instance:
-    """One instantiated FMU with name-based get/set; ``messages`` collects the FMU's log."""
+class Slave:
+    """An fmpy co-simulation slave of one FMU, variables addressed by name.
 
-    def __init__(self, path, name=None, unzip_dir=None, logging=True):
+    The common part of ``Instance`` (here) and ``wmr_fmu.native.replay.Fmu``: the
+    model description, the unzipped directory, the fmpy slave (``fmu``, not yet
+    instantiated), typed get/set by name, initialisation, doStep and ``drive``, the
+    scripted sequence with the zero-order hold of MODELS.md §1."""
+
+    def __init__(self, path, name=None, unzip_dir=None):
         self.md = read_model_description(str(path))
         self.fmi = 2 if self.md.fmiVersion == "2.0" else 3
         self._own_dir = unzip_dir is None
         self.dir = unzip_dir or extract(str(path))
         self.vars = {v.name: v for v in self.md.modelVariables}
-        self.messages = []
         ident = self.md.coSimulation.modelIdentifier
-        name = name or f"{ident}_{uuid.uuid4().hex[:6]}"
+        self.name = name or f"{ident}_{uuid.uuid4().hex[:6]}"
+        self.new_slave()
+
+    def new_slave(self):
+        """A fresh fmpy slave in ``fmu`` (fmpy unloads the library in freeInstance, so one per instance)."""
+        kw = dict(unzipDirectory=self.dir, modelIdentifier=self.md.coSimulation.modelIdentifier,
+                  instanceName=self.name)
         if self.fmi == 2:
-            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir, modelIdentifier=ident,
-                                 instanceName=name)
-            from ctypes import byref
-            from fmpy.fmi2 import defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
-            cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(self._log2)
-            cb.allocateMemory = defaultCallbacks.allocateMemory
-            cb.freeMemory = defaultCallbacks.freeMemory
-            try:
-                from fmpy.logging import addLoggerProxy
-                addLoggerProxy(byref(cb))
-            except Exception:  # formatting proxy missing: messages arrive unformatted
-                pass
-            self._cb = cb
-            self.fmu.instantiate(callbacks=cb, loggingOn=logging)
+            self.fmu = FMU2Slave(guid=self.md.guid, **kw)
         else:
-            self.fmu = FMU3Slave(guid=self.md.instantiationToken, unzipDirectory=self.dir,
-                                 modelIdentifier=ident, instanceName=name)
-            self.fmu.instantiate(loggingOn=logging, logMessage=self._log3)
+            self.fmu = FMU3Slave(guid=self.md.instantiationToken, **kw)
 
-    def _log2(self, env, instance, status, category, message):
-        self.messages.append((int(status), message.decode(errors="replace")))
-
-    def _log3(self, env, status, category, message):
-        self.messages.append((int(status), message.decode(errors="replace")))
-
-    def set(self, **values):
+    def set_values(self, values: dict):
         for name, value in values.items():
             v = self.vars[name]
             vr = [v.valueReference]
@@ -71,7 +59,7 @@ class Instance:
             else:
                 raise TypeError(f"variable {name}: type {v.type} not supported")
 
-    def get(self, *names):
+    def get_values(self, names):
         out = []
         for name in names:
             v = self.vars[name]
@@ -86,19 +74,70 @@ class Instance:
                 out.append(self.fmu.getBoolean(vr)[0])
         return out
 
-    def initialize(self, params=None, inputs=None, start_time=0.0):
+    def enter_initialization(self, start_time=0.0):
         if self.fmi == 2:
             self.fmu.setupExperiment(startTime=start_time)
             self.fmu.enterInitializationMode()
         else:
             self.fmu.enterInitializationMode(startTime=start_time)
-        self.set(**(params or {}))
-        self.set(**(inputs or {}))
+
+    def initialize(self, params=None, inputs=None, start_time=0.0):
+        """Initialisation mode at ``start_time``: the parameters, then the first inputs."""
+        self.enter_initialization(start_time)
+        self.set_values(params or {})
+        self.set_values(inputs or {})
         self.fmu.exitInitializationMode()
 
     def step(self, t, h):
-        self.fmu.doStep(t, h) if self.fmi == 2 else self.fmu.doStep(currentCommunicationPoint=t,
-                                                                   communicationStepSize=h)
+        self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+
+    def drive(self, params, u0, steps, outputs, start_time=0.0):
+        """Outputs after initialisation (``params``, first inputs ``u0``) and after every step
+        of ``steps`` = (t_k, h_k, u_k): u_k set at t_k, then doStep(t_k, h_k). The slave
+        must be instantiated."""
+        self.initialize(params, u0, start_time)
+        got = [self.get_values(outputs)]
+        for t, h, u in steps:
+            self.set_values(u)
+            self.step(t, h)
+            got.append(self.get_values(outputs))
+        return got
+
+
+class Instance(Slave):
+    """One instantiated FMU with name-based get/set; ``messages`` collects the FMU's log."""
+
+    def __init__(self, path, name=None, unzip_dir=None, logging=True):
+        super().__init__(path, name, unzip_dir)
+        self.messages = []
+        if self.fmi == 2:
+            from ctypes import byref
+            from fmpy.fmi2 import defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+            cb = fmi2CallbackFunctions()
+            cb.logger = fmi2CallbackLoggerTYPE(self._log2)
+            cb.allocateMemory = defaultCallbacks.allocateMemory
+            cb.freeMemory = defaultCallbacks.freeMemory
+            try:
+                from fmpy.logging import addLoggerProxy
+                addLoggerProxy(byref(cb))
+            except Exception:  # formatting proxy missing: messages arrive unformatted
+                pass
+            self._cb = cb
+            self.fmu.instantiate(callbacks=cb, loggingOn=logging)
+        else:
+            self.fmu.instantiate(loggingOn=logging, logMessage=self._log3)
+
+    def _log2(self, env, instance, status, category, message):
+        self.messages.append((int(status), message.decode(errors="replace")))
+
+    def _log3(self, env, status, category, message):
+        self.messages.append((int(status), message.decode(errors="replace")))
+
+    def set(self, **values):
+        self.set_values(values)
+
+    def get(self, *names):
+        return self.get_values(names)
 
     def close(self, terminate=True):
         try:
@@ -120,12 +159,9 @@ def run_scripted(path, defn, params=None, unzip_dir=None):
         ins = [v.name for v in defn.inputs]
         outs = [v.name for v in defn.outputs]
         u0 = {**{v.name: v.start for v in defn.inputs}, **sched[0][2]}
-        inst.initialize(params or {}, u0, defn.start_time)
-        rows = [[defn.start_time, *[u0[n] for n in ins], *inst.get(*outs)]]
-        for t, h, u in sched:
-            inst.set(**u)
-            inst.step(t, h)
-            rows.append([t + h, *[u[n] for n in ins], *inst.get(*outs)])
-        return rows
+        got = inst.drive(params or {}, u0, sched, outs, defn.start_time)
+        times = [defn.start_time, *[t + h for t, h, _ in sched]]
+        inputs = [u0, *[u for _, _, u in sched]]
+        return [[t, *[u[n] for n in ins], *o] for t, u, o in zip(times, inputs, got)]
     finally:
         inst.close()

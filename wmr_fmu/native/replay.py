@@ -8,75 +8,44 @@ in the same layout as the vectors, for comparison by the caller.
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
-from fmpy.fmi3 import FMU3Slave
+
+from wmr_fmu.fmi.host import Slave
 
 
-class Fmu:
-    """A thin fmpy wrapper addressing variables by name (Real/Float64, Integer/Int32, Enumeration, Boolean)."""
+class Fmu(Slave):
+    """A thin fmpy wrapper addressing variables by name (Real/Float64, Integer/Int32, Enumeration,
+    Boolean), instantiated by ``start`` with fmpy's default callbacks (see wmr_fmu.fmi.host.Slave)."""
 
     def __init__(self, path, unzipdir=None, instance_name="replay"):
-        self.md = read_model_description(path)
-        self.fmi = int(self.md.fmiVersion[0])
-        self.unzipdir = unzipdir or extract(path)
-        self.vars = {v.name: v for v in self.md.modelVariables}
-        self.instance_name = instance_name
-        self.new()
+        super().__init__(path, name=instance_name, unzip_dir=unzipdir)
+
+    @property
+    def unzipdir(self):
+        return self.dir
+
+    @property
+    def instance_name(self):
+        return self.name
 
     def new(self):
         """A fresh fmpy slave (fmpy unloads the library in freeInstance, so one per instance)."""
-        kw = dict(unzipDirectory=self.unzipdir, modelIdentifier=self.md.coSimulation.modelIdentifier,
-                  instanceName=self.instance_name)
-        if self.fmi == 2:
-            self.fmu = FMU2Slave(guid=self.md.guid, **kw)
-        else:
-            self.fmu = FMU3Slave(guid=self.md.instantiationToken, **kw)
+        self.new_slave()
 
     def start(self, start_time=0.0):
         self.fmu.instantiate()
-        if self.fmi == 2:
-            self.fmu.setupExperiment(startTime=start_time)
-            self.fmu.enterInitializationMode()
-        else:
-            self.fmu.enterInitializationMode(startTime=start_time)
+        self.enter_initialization(start_time)
 
     def exit_init(self):
         self.fmu.exitInitializationMode()
 
     def set(self, values: dict):
-        for name, value in values.items():
-            v = self.vars[name]
-            vr = [v.valueReference]
-            if v.type in ("Real", "Float64"):
-                (self.fmu.setReal if self.fmi == 2 else self.fmu.setFloat64)(vr, [float(value)])
-            elif v.type == "Enumeration":
-                (self.fmu.setInteger if self.fmi == 2 else self.fmu.setInt64)(vr, [int(value)])
-            elif v.type in ("Integer", "Int32"):
-                (self.fmu.setInteger if self.fmi == 2 else self.fmu.setInt32)(vr, [int(value)])
-            elif v.type == "Boolean":
-                self.fmu.setBoolean(vr, [bool(value)])
-            else:
-                raise ValueError(f"variable {name}: type {v.type} not handled")
+        self.set_values(values)
 
     def get(self, names):
-        out = []
-        for name in names:
-            v = self.vars[name]
-            vr = [v.valueReference]
-            if v.type in ("Real", "Float64"):
-                out.append((self.fmu.getReal if self.fmi == 2 else self.fmu.getFloat64)(vr)[0])
-            elif v.type == "Enumeration":
-                out.append((self.fmu.getInteger if self.fmi == 2 else self.fmu.getInt64)(vr)[0])
-            elif v.type in ("Integer", "Int32"):
-                out.append((self.fmu.getInteger if self.fmi == 2 else self.fmu.getInt32)(vr)[0])
-            else:
-                out.append(self.fmu.getBoolean(vr)[0])
-        return out
-
-    def step(self, t, h):
-        self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        return self.get_values(names)
 
     def stop(self):
         self.fmu.terminate()
@@ -101,21 +70,15 @@ def replay(path, header, rows, defn):
     result = {}
     try:
         for case, rs in split_cases(rows).items():
-            f.start(rs[0]["time"])
-            f.set({n: rs[0][n] for n in pnames})
-            f.set({n: rs[0][n] for n in inames})
-            f.exit_init()
-            got = [f.get(onames)]
-            for prev, r in zip(rs, rs[1:]):
-                f.set({n: r[n] for n in inames})
-                f.step(prev["time"], r["h"])
-                got.append(f.get(onames))
+            f.fmu.instantiate()
+            steps = [(prev["time"], r["h"], {n: r[n] for n in inames}) for prev, r in zip(rs, rs[1:])]
+            got = f.drive({n: rs[0][n] for n in pnames}, {n: rs[0][n] for n in inames}, steps, onames,
+                          rs[0]["time"])
             f.stop()
             ref = np.array([[r[n] for n in onames] for r in rs], dtype=float)
             result[case] = (ref, np.array(got, dtype=float))
     finally:
-        import shutil
-        shutil.rmtree(f.unzipdir, ignore_errors=True)
+        shutil.rmtree(f.dir, ignore_errors=True)
     return result
 
 
