@@ -307,8 +307,9 @@ def test_dask_scheduler_address_records_a_dead_worker_and_an_fmu_error(ref_ssp, 
 
 
 def test_a_step_failure_keeps_its_rows_and_the_next_run_starts_afresh(tmp_path):
-    from pythonfmu.builder import FmuBuilder
     from fmus_for_tests import HERE
+    from wmr_fmu.fmi.package import installed_library
+    FmuBuilder = installed_library("pythonfmu")[1]
     fmu = FmuBuilder.build_FMU(HERE / "Failing.py", dest=tmp_path, project_files=[HERE / "_structure.py"])
     s = System("stall")
     s.add_fmu("c", fmu)

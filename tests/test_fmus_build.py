@@ -78,3 +78,29 @@ def test_cli_build_and_list(tmp_path):
     assert "output    v_y          Real        [m/s]  lateral speed (left), body frame" in p.stdout
     p = subprocess.run(cmd + ["build", "Nope", "--out", str(tmp_path)], capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "unknown FMU name(s) Nope" in p.stderr
+
+
+_POLLUTED_BUILD = r"""
+import sys, zipfile
+from fmpy import simulate_fmu
+from wmr_fmu.build import build
+out = sys.argv[1]
+for p in sys.argv[2:]:  # a Python host loads the FMUs: their pythonfmu copies and slave modules land here
+    simulate_fmu(p, stop_time=0.05)
+assert "resources" in sys.modules["pythonfmu"].__file__, sys.modules["pythonfmu"].__file__
+for p in build(["DiffDrive"], out=out, force=True):
+    print(p.name, sorted(n for n in zipfile.ZipFile(p).namelist() if n.startswith("binaries/")))
+sys.stdout.flush()
+import os; os._exit(0)  # pythonfmu's exit-time destructor may corrupt the heap (README, FMUs)
+"""
+
+
+def test_build_after_loading_fmus_in_the_same_process_still_packs_the_binaries(tmp_path):
+    first = [str(p) for p in build(["DiffDrive"], out=tmp_path / "a")]
+    r = subprocess.run([sys.executable, "-c", _POLLUTED_BUILD, str(tmp_path / "b"), *first],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    lines = r.stdout.strip().splitlines()
+    assert len(lines) == 2
+    assert "'binaries/linux64/DiffDrive.so'" in lines[0]
+    assert "'binaries/x86_64-linux/DiffDrive.so'" in lines[1]

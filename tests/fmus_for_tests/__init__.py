@@ -13,7 +13,8 @@ NAMES = ("Gain", "Integrator", "Failing")
 
 def build_all(dest) -> dict:
     """Build every test FMU into dest; returns {name: path}, plus 'GainNoState'."""
-    from pythonfmu.builder import FmuBuilder
+    from wmr_fmu.fmi.package import installed_library
+    FmuBuilder = installed_library("pythonfmu")[1]
     dest = Path(dest)
     out = {}
     for name in NAMES:

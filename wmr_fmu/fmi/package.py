@@ -8,6 +8,8 @@ then modelDescription.xml is replaced by the complete one from ``xml``.
 from __future__ import annotations
 
 import hashlib
+import importlib
+import importlib.metadata
 import os
 import shutil
 import sys
@@ -71,15 +73,39 @@ class {name}(_mixin, {base}):
 '''
 
 
+def _has_binaries(mod) -> bool:
+    return (Path(mod.__file__).parent / "resources" / "binaries").is_dir()
+
+
+def installed_library(lib: str):
+    """(module, FmuBuilder) of the installed pythonfmu or pythonfmu3.
+
+    A pythonfmu FMU carries a copy of its library, without the binaries, in its
+    resources, and a Python host that loads it gets that folder on sys.path; a later
+    import of the library in the same process finds the copy, whose builder silently
+    writes FMUs with no binaries. Such a copy is dropped and the installed one imported.
+    """
+    mod = sys.modules.get(lib)
+    if mod is None or not _has_binaries(mod):
+        for k in [k for k in sys.modules if k == lib or k.startswith(lib + ".")]:
+            del sys.modules[k]
+        root = str(importlib.metadata.distribution(lib).locate_file(""))
+        sys.path.insert(0, root)
+        try:
+            mod = importlib.import_module(lib)
+        finally:
+            sys.path.remove(root)
+    if not _has_binaries(mod):
+        raise RuntimeError(f"{lib} at {Path(mod.__file__).parent} has no resources/binaries: "
+                           f"reinstall it (pip install --force-reinstall {lib})")
+    return mod, importlib.import_module(lib + ".builder").FmuBuilder
+
+
 def _lib(fmi):
     if fmi == 2:
-        import pythonfmu
-        from pythonfmu.builder import FmuBuilder
-        return pythonfmu, FmuBuilder, "pythonfmu", "Fmi2Slave", "slave2", "WmrSlave2"
+        return (*installed_library("pythonfmu"), "pythonfmu", "Fmi2Slave", "slave2", "WmrSlave2")
     if fmi == 3:
-        import pythonfmu3
-        from pythonfmu3.builder import FmuBuilder
-        return pythonfmu3, FmuBuilder, "pythonfmu3", "Fmi3Slave", "slave3", "WmrSlave3"
+        return (*installed_library("pythonfmu3"), "pythonfmu3", "Fmi3Slave", "slave3", "WmrSlave3")
     raise ValueError(f"fmi must be 2 or 3, got {fmi!r}")
 
 
@@ -118,6 +144,7 @@ def build_fmu(defn: Definition, fmi: int, dest: Path) -> Path:
         module = f"wmrfmu_{defn.name}_fmi{fmi}"  # unique per FMU and version: one process can load all
         script = tmp / "stage" / f"{module}.py"
         script.write_text(_SCRIPT.format(name=defn.name, lib=lib, base=base, slave=slave, mixin=mixin))
+        sys.modules.pop(module, None)  # an instance loaded in this process cached it by name
         try:
             raw = Path(builder.build_FMU(script, dest=tmp / "out", project_files=project))
         finally:
