@@ -35,6 +35,15 @@ def sinc(a):
     return np.where(small, 1.0 - a2 / 6.0 + a2 * a2 / 120.0, np.sin(safe) / safe)
 
 
+def sinc_and_derivative(a):
+    """sin(a)/a and its derivative (cos a − sinc a)/a, both with the series of ``sinc`` near 0."""
+    a = np.asarray(a, dtype=float)
+    small = np.abs(a) < _SERIES
+    safe = np.where(small, 1.0, a)
+    s = sinc(a)
+    return s, np.where(small, -a / 3.0 + a * a * a / 30.0, (np.cos(safe) - s) / safe)
+
+
 def check_method(method: str) -> str:
     if method not in METHODS:
         raise ValueError(f"integrator must be one of {', '.join(METHODS)}, got {method!r}")

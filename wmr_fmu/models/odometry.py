@@ -27,7 +27,7 @@ import numpy as np
 
 from . import _checks
 from .diffdrive import DiffDrive
-from .integrate import body_step, check_method
+from .integrate import body_step, check_method, sinc_and_derivative
 
 _U64 = np.uint64
 
@@ -89,17 +89,6 @@ def wrap_delta(n, n_prev, bits):
     return d[()] if d.ndim == 0 else d
 
 
-def _sinc_and_derivative(a):
-    """sin(a)/a and its derivative (cos a − sinc a)/a, series below |a| < 1e-2."""
-    a = np.asarray(a, dtype=float)
-    small = np.abs(a) < 1e-2
-    safe = np.where(small, 1.0, a)
-    a2 = a * a
-    s = np.where(small, 1.0 - a2 / 6.0 + a2 * a2 / 120.0, np.sin(safe) / safe)
-    ds = np.where(small, -a / 3.0 + a * a2 / 30.0, (np.cos(safe) - np.sin(safe) / safe) / safe)
-    return s, ds
-
-
 def step_jacobians(q, dx, dy, dphi, method: str = "exact"):
     """Jacobians of ``body_step(q, dx, dy, dphi, method)``.
 
@@ -116,7 +105,7 @@ def step_jacobians(q, dx, dy, dphi, method: str = "exact"):
         ang, s, ds, h = phi + 0.5 * dphi, np.ones_like(phi), np.zeros_like(phi), 0.5
     else:
         ang, h = phi + 0.5 * dphi, 0.5
-        s, ds = _sinc_and_derivative(0.5 * dphi)
+        s, ds = sinc_and_derivative(0.5 * dphi)
         ds = 0.5 * ds
     c, sn = np.cos(ang), np.sin(ang)
     gx = c * dx - sn * dy  # global displacement before scaling
