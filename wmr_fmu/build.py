@@ -29,11 +29,11 @@ def _stamp(fmu: Path) -> Path:
 
 
 def _build_one(job):
-    name, fmi, dest = job
+    name, fmi, dest, shim = job
     from .fmi.package import build_fmu, source_hash
     defn = _catalog.get(name)
     h = source_hash(defn, fmi)
-    build_fmu(defn, fmi, dest)
+    build_fmu(defn, fmi, dest, shim=shim)
     _stamp(dest).write_text(h + "\n")
     return dest
 
@@ -72,6 +72,9 @@ def _build_locked(cat, names, versions, out, jobs, force, log):
             if not fresh:
                 todo.append((name, v, dest))
     if todo:
+        from .fmi.package import shim_library
+        shims = {v: shim_library(v) for v in {job[1] for job in todo}}  # compiled (or warned) once, here
+        todo = [(name, v, dest, shims[v]) for name, v, dest in todo]
         n = jobs or min(len(todo), os.cpu_count() or 1, 2)
         if n > 1 and len(todo) > 2:
             with ProcessPoolExecutor(n) as ex:

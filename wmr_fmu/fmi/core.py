@@ -2,8 +2,10 @@
 
 A slave keeps the raw FMI values of parameters and inputs, builds the adapter at
 the end of initialisation and evaluates outputs lazily (cached until an input
-is set or a step is taken). Errors are logged with the message and re-raised,
-which pythonfmu turns into an error status.
+is set or a step is taken). A refused value is logged at error level in the category
+``REFUSAL_CATEGORY`` and the error raised: pythonfmu turns the exception into Fatal, and the
+status shim of the FMU binary (``wmr_fmu/fmi/shim``), seeing that message in the same call,
+returns Error instead.
 """
 
 from __future__ import annotations
@@ -12,6 +14,8 @@ import ctypes
 import os
 
 from .loader import load_definition
+
+REFUSAL_CATEGORY = "logStatusError"  # SHIM_REFUSAL_CATEGORY in shim/shim.h
 
 def _pin(*objects):
     """One extra reference to each object that is never given back, not even at shutdown.
@@ -69,8 +73,12 @@ class SlaveCore:
         return {v.name: v.to_value(self._raw[v.name]) for v in self._def.inputs}
 
     # --- lifecycle ---------------------------------------------------------
+    def _log_refusal(self, err, status):
+        """The message of a refused value, in the category the status shim recognises."""
+        self.log(f"{self._def.name}: {err}", status, category=REFUSAL_CATEGORY)
+
     def _fail(self, err, status):
-        self.log(f"{self._def.name}: {err}", status)
+        self._log_refusal(err, status)
         # pythonfmu's handle_py_exception Py_DECREFs the class, this instance and its log
         # queue, and the instance destructor does it again: keep them alive for good
         self._pin(err)
@@ -102,7 +110,7 @@ class SlaveCore:
                 err = e
         if refuse is None:
             self._fail(err, status_error)
-        self.log(f"{self._def.name}: {err}", status_error)
+        self._log_refusal(err, status_error)
         return refuse()
 
     def _core_get_state(self):

@@ -2,7 +2,8 @@
 
 The FMU's resources get the slave script, a copy of ``wmr_fmu/models`` and of the
 runtime part of ``wmr_fmu/fmi``, and the definition, so it runs with only numpy;
-then modelDescription.xml is replaced by the complete one from ``xml``.
+then modelDescription.xml is replaced by the complete one from ``xml``, and the Linux
+binary by the status shim (``wmr_fmu/fmi/shim``) with pythonfmu's library beside it.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
+from . import shim as _shim
 from .definition import Definition
 from .xml import model_description
 
@@ -109,10 +111,21 @@ def _lib(fmi):
     raise ValueError(f"fmi must be 2 or 3, got {fmi!r}")
 
 
+def inner_library(fmi: int) -> Path:
+    """pythonfmu's (FMI 2) or pythonfmu3's (FMI 3) export library for x86_64 Linux."""
+    return Path(_lib(fmi)[0].__file__).parent / "resources" / "binaries" / _shim.PLATFORM[fmi] / _shim.INNER_NAME
+
+
+def shim_library(fmi: int) -> Path | None:
+    """The compiled status shim for FMI version ``fmi`` (None: FMUs keep pythonfmu's binary)."""
+    return _shim.library(fmi, inner_library(fmi))
+
+
 def source_hash(defn: Definition, fmi: int) -> str:
-    """Hash of everything that goes into the FMU: definition, models, glue, library version."""
+    """Hash of everything that goes into the FMU: definition, models, glue, library version, shim."""
     mod = _lib(fmi)[0]
-    h = hashlib.sha256(f"fmi{fmi} {mod.__name__} {getattr(mod, '__version__', '?')}\n".encode())
+    h = hashlib.sha256(f"fmi{fmi} {mod.__name__} {getattr(mod, '__version__', '?')}\n"
+                       f"{_shim.fingerprint(fmi)}\n".encode())
     files = [Path(defn.path)] + sorted((PKG / "models").glob("*.py")) + [PKG / "fmi" / f for f in GLUE]
     for f in files:
         h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
@@ -132,9 +145,15 @@ def _stage(defn: Definition, fmi: int, root: Path):
     return [w, root / "fmus"]
 
 
-def build_fmu(defn: Definition, fmi: int, dest: Path) -> Path:
-    """Write ``dest`` (a .fmu path) for FMI version ``fmi``; returns dest."""
+def build_fmu(defn: Definition, fmi: int, dest: Path, shim="auto") -> Path:
+    """Write ``dest`` (a .fmu path) for FMI version ``fmi``; returns dest.
+
+    ``shim``: the compiled status shim to use as the Linux binary (``shim_library(fmi)``),
+    None for pythonfmu's binary as it is; "auto" compiles or reuses it here."""
     _, builder, lib, base, slave, mixin = _lib(fmi)
+    if shim == "auto":
+        shim = shim_library(fmi)
+    linux = f"binaries/{_shim.PLATFORM[fmi]}/"
     dest = Path(dest)
     dest.parent.mkdir(parents=True, exist_ok=True)
     saved_path = list(sys.path)
@@ -158,7 +177,11 @@ def build_fmu(defn: Definition, fmi: int, dest: Path) -> Path:
                 for info in zin.infolist():
                     if info.filename == "modelDescription.xml":
                         continue
-                    zout.writestr(info.filename, zin.read(info.filename))
+                    data = zin.read(info.filename)
+                    if shim is not None and info.filename.startswith(linux) and info.filename.endswith(".so"):
+                        zout.writestr(linux + _shim.INNER_NAME, data)
+                        data = Path(shim).read_bytes()
+                    zout.writestr(info.filename, data)
                 zout.writestr("modelDescription.xml", xml)
     part.replace(dest)
     return dest

@@ -30,9 +30,7 @@ class WmrSlave2(SlaveCore):
     def _set_checked(self, var, value):
         if var.causality == "output":
             err = TypeError(f"{var.name} is an output and cannot be set")
-            self.log(f"{self._def.name}: {err}", self._status_error)
-            self._pin(err)
-            raise err
+            self._fail(err, self._status_error)
         self._set(var, value)
 
     _status_error = Fmi2Status.error

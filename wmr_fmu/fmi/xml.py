@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from lxml import etree
 
+from .core import REFUSAL_CATEGORY
 from .definition import UNITS, Definition
 
 _BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
@@ -91,8 +92,12 @@ def model_description(defn: Definition, generated: bytes, fmi: int) -> bytes:
             for i, item in enumerate(items, 1):
                 etree.SubElement(parent, "Item", name=item, value=str(i))
     lc = src.find("LogCategories")
-    if lc is not None:
-        root.append(lc)
+    if lc is None:
+        lc = etree.Element("LogCategories")
+    if not any(c.get("name") == REFUSAL_CATEGORY for c in lc):
+        etree.SubElement(lc, "Category", name=REFUSAL_CATEGORY,
+                         description="refused parameters, inputs and calls (status error)")
+    root.append(lc)
     etree.SubElement(root, "DefaultExperiment", startTime=_num(defn.start_time),
                      stopTime=_num(defn.stop_time), stepSize=_num(defn.step_size))
 

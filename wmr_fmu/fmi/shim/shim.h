@@ -1,0 +1,147 @@
+/* Status shim for the pythonfmu (FMI 2) and pythonfmu3 (FMI 3) FMUs: the part shim2.c and
+ * shim3.c share.
+ *
+ * The FMU's binary <modelIdentifier>.so is this library; pythonfmu's export library lies beside
+ * it as SHIM_INNER_NAME and is loaded with RTLD_LOCAL when this one is loaded (and closed when
+ * this one is). Every FMI function is forwarded to it (forward<N>.inc, generated from the
+ * standard header by forward.py) with one change: a call that returns Fatal after the model
+ * refused a value during that same call returns Error. A refusal is a log message with status
+ * Error and category SHIM_REFUSAL_CATEGORY, which the wmr-fmu slaves write just before they raise
+ * (wmr_fmu/fmi/core.py); pythonfmu's follow-up "Fatal py exception encountered" message for it
+ * is dropped. Any other Fatal (an unexpected Python exception) stays Fatal.
+ *
+ * To see every message the shim gives the inner library logging on for all categories and
+ * applies the host's logging settings itself, with the inner library's own rule (see
+ * shim_log_passes).
+ */
+#ifndef WMR_SHIM_H
+#define WMR_SHIM_H
+
+#include <dlfcn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define SHIM_INNER_NAME "libpythonfmu-export.so"
+#define SHIM_REFUSAL_CATEGORY "logStatusError"
+
+/* first member of every instance struct */
+typedef struct {
+    void *inner;             /* the inner library's instance */
+    int refused;             /* a refusal was logged during the running call */
+    int logging_on;          /* the host's loggingOn / fmiNSetDebugLogging settings */
+    size_t n_categories;
+    char **categories;
+} shim_core;
+
+static void *shim_lib;                 /* the inner library */
+static char shim_load_error[8300];     /* why it could not be loaded */
+
+static void shim_resolve(void);        /* generated: fills the table of inner functions */
+static int shim_missing(shim_core *s, const char *name);   /* per FMI version */
+
+__attribute__((constructor)) static void shim_load(void)
+{
+    Dl_info self;
+    char path[4096];
+    if (!dladdr((void *)&shim_load, &self) || !self.dli_fname) {
+        snprintf(shim_load_error, sizeof shim_load_error, "the status shim cannot find its own file");
+        return;
+    }
+    const char *slash = strrchr(self.dli_fname, '/');
+    if (slash)
+        snprintf(path, sizeof path, "%.*s/%s", (int)(slash - self.dli_fname), self.dli_fname, SHIM_INNER_NAME);
+    else
+        snprintf(path, sizeof path, "./%s", SHIM_INNER_NAME);
+    shim_lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!shim_lib) {
+        snprintf(shim_load_error, sizeof shim_load_error, "status shim: cannot load %s: %s", path, dlerror());
+        return;
+    }
+    shim_resolve();
+}
+
+__attribute__((destructor)) static void shim_unload(void)
+{
+    if (shim_lib)
+        dlclose(shim_lib);
+}
+
+static void shim_enter(shim_core *s)
+{
+    if (s)
+        s->refused = 0;
+}
+
+static int shim_leave(const shim_core *s, int status)
+{
+    return (s && status == SHIM_FATAL && s->refused) ? SHIM_ERROR : status;
+}
+
+#define SHIM_INNER(instance) ((instance) ? ((shim_core *)(instance))->inner : NULL)
+
+/* body of a generated forwarder */
+#define SHIM_CALL(name, instance, args) do {                                          \
+        shim_core *s_ = (shim_core *)(instance);                                      \
+        shim_enter(s_);                                                               \
+        return shim_leave(s_, inner.name ? (int)inner.name args : shim_missing(s_, #name)); \
+    } while (0)
+
+/* Sees a message from the inner library: notes a refusal; 0 when the message must not reach
+ * the host (pythonfmu's Fatal follow-up to a refusal). */
+static int shim_log_seen(shim_core *s, int status, const char *category)
+{
+    if (status == SHIM_ERROR && category && strcmp(category, SHIM_REFUSAL_CATEGORY) == 0) {
+        s->refused = 1;
+        return 1;
+    }
+    return !(status == SHIM_FATAL && s->refused);
+}
+
+/* The host's logging settings applied as the inner library applies them to ordinary messages:
+ * pythonfmu 0.7 (need_on=1) logs when logging is on and the category is listed (or none are);
+ * pythonfmu3 0.3.4 (need_on=0) when the category is listed (or none are), whatever loggingOn. */
+static int shim_log_passes(const shim_core *s, const char *category, int need_on)
+{
+    if (need_on && !s->logging_on)
+        return 0;
+    if (s->n_categories == 0)
+        return 1;
+    for (size_t i = 0; i < s->n_categories; i++)
+        if (strcmp(s->categories[i], category ? category : "") == 0)
+            return 1;
+    return 0;
+}
+
+static void shim_free_categories(shim_core *s)
+{
+    for (size_t i = 0; i < s->n_categories; i++)
+        free(s->categories[i]);
+    free(s->categories);
+    s->categories = NULL;
+    s->n_categories = 0;
+}
+
+/* fmiNSetDebugLogging: the settings are kept here, the inner library keeps logging everything */
+static int shim_set_logging(shim_core *s, int on, size_t n, const char *const categories[])
+{
+    shim_free_categories(s);
+    s->logging_on = on;
+    if (n == 0)
+        return 1;
+    s->categories = calloc(n, sizeof *s->categories);
+    if (!s->categories)
+        return 0;
+    for (size_t i = 0; i < n; i++) {
+        s->categories[i] = strdup(categories[i] ? categories[i] : "");
+        if (!s->categories[i]) {
+            s->n_categories = i;
+            shim_free_categories(s);
+            return 0;
+        }
+    }
+    s->n_categories = n;
+    return 1;
+}
+
+#endif
