@@ -3,6 +3,8 @@
 - Gain: y = k*u + b (direct feedthrough), with and without get/set state.
 - Integrator: x' = u, y = x (no feedthrough), units m/s -> m.
 - Failing: counts its steps (Integer n, Real y in rad/s) and fails at t >= t_fail.
+- Buggy (a wmr-fmu definition, built with the project's glue and status shim): an integrator
+  with planted bugs beside a refused parameter (``build_definition_fmu``).
 """
 
 from pathlib import Path
@@ -24,3 +26,11 @@ def build_all(dest) -> dict:
     out["GainNoState"] = Path(FmuBuilder.build_FMU(HERE / "Gain.py", dest=dest / "nostate",
                                                    project_files=[HERE / "_structure.py"]))
     return out
+
+
+def build_definition_fmu(name, fmi, dest) -> Path:
+    """Build the wmr-fmu definition ``<name>/definition.py`` here as ``dest/<name>.fmu``."""
+    from wmr_fmu.fmi.loader import load_definition
+    from wmr_fmu.fmi.package import build_fmu
+    defn = load_definition(HERE / name / "definition.py", name)
+    return build_fmu(defn, fmi, Path(dest) / f"fmi{fmi}" / f"{name}.fmu")

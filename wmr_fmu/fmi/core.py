@@ -94,6 +94,9 @@ class SlaveCore:
             a.setup(params)
         except ValueError as e:
             self._fail(e, status_error)
+        except Exception as e:  # a bug: no refusal message, stays Fatal; the instance survives it
+            self._pin(e)
+            raise
         self._adapter = a
         self._cache = None
 
@@ -108,6 +111,9 @@ class SlaveCore:
                 return True
             except ValueError as e:
                 err = e
+            except Exception as e:
+                self._pin(e)
+                raise
         if refuse is None:
             self._fail(err, status_error)
         self._log_refusal(err, status_error)
