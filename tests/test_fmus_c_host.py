@@ -1,8 +1,9 @@
 """An FMI 2 FMU in a C host with no Python in it (tests/c_host/fmi2_host.c, built with gcc here).
 
 What such a host needs for a pythonfmu FMU, checked one by one: libpython loaded with global
-symbols (LD_PRELOAD, or dlopen RTLD_GLOBAL by the host) — without it the binary does not
-load (undefined symbol _Py_NoneStruct); PYTHONHOME when the environment does not lead the
+symbols (LD_PRELOAD, or dlopen RTLD_GLOBAL by the host) — without it pythonfmu's library does
+not load (undefined symbol _Py_NoneStruct; the FMU binary, the status shim, reports it at
+fmi2Instantiate); PYTHONHOME when the environment does not lead the
 interpreter to its prefix; numpy importable by that interpreter. At exit, pythonfmu 0.7's
 library destructor writes to a static it has already destroyed (valgrind: invalid access in
 finalizePythonInterpreter) and the process may abort after all results are out, whoever
@@ -68,10 +69,14 @@ def python_model(n, h):
     return rows[1:, [0, 3, 4, 5]]
 
 
-def test_without_libpython_the_binary_does_not_load(host, diffdrive):
+def test_without_libpython_pythonfmus_library_does_not_load(host, diffdrive):
+    """The FMU binary (the status shim) loads; fmi2Instantiate reports why pythonfmu's library
+    beside it does not, at Fatal, and returns NULL."""
     p = run_host(host, diffdrive, 1, 1.0, PARAMS, ["x"], clean_env(PYTHONHOME=PREFIX))
-    assert p.returncode == 2
-    assert "undefined symbol: _Py_" in p.stderr
+    assert p.returncode == 3
+    assert "LOG 4 status shim: cannot load " in p.stderr
+    assert "libpythonfmu-export.so: undefined symbol: _Py_" in p.stderr
+    assert "fmi2Instantiate failed" in p.stderr
 
 
 @pytest.mark.parametrize("how", ["LD_PRELOAD", "FMI2_HOST_LIBPYTHON"])
@@ -90,4 +95,5 @@ def test_c_host_sees_the_bad_parameter_status_and_message(host, diffdrive):
     p = run_host(host, diffdrive, 1, 1.0, {"L": -2.0}, ["x"], env)
     assert p.returncode == 3
     assert "LOG 3 DiffDrive: L must be > 0, got -2.0" in p.stderr
-    assert "fmi2ExitInitializationMode failed with status 4" in p.stderr
+    assert "fmi2ExitInitializationMode failed with status 3" in p.stderr   # Error, from the status shim
+    assert "LOG 4" not in p.stderr and "Fatal py exception" not in p.stderr
