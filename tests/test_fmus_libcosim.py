@@ -72,3 +72,46 @@ def test_fmi2_fmu_in_libcosim_matches_python_model(built_fmus, name):
     raw_to_value = {p.name: p.to_value(params[p.name]) for p in d.parameters if p.name in params}
     ref = np.array(d.run(raw_to_value, schedule=sched), dtype=float)[1:, 1 + len(d.inputs):]
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
+
+
+_NAN_STEP = r'''
+import math, sys
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+from libcosimpy.CosimManipulator import CosimManipulator
+from libcosimpy.CosimObserver import CosimObserver
+from libcosimpy.CosimSlave import CosimLocalSlave
+log_output_level(CosimLogLevel.WARNING)
+ex = CosimExecution.from_step_size(50_000_000)
+idx = ex.add_local_slave(CosimLocalSlave(fmu_path=sys.argv[1], instance_name="robot"))
+vr = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}
+over = CosimManipulator.create_override()
+ex.add_manipulator(over)
+obs = CosimObserver.create_last_value()
+ex.add_observer(obs)
+ex.real_initial_value(idx, vr["omega_L"], 1.0)
+print(ex.step(1), obs.last_real_values(idx, [vr["x"]])[0], flush=True)
+over.slave_real_values(idx, [vr["omega_R"]], [math.nan])
+print(ex.step(1), obs.last_real_values(idx, [vr["x"]])[0], flush=True)
+'''
+
+
+def test_libcosim_reports_a_refused_input_as_an_error_and_carries_on(built_fmus):
+    """A NaN input at a step: libcosim logs the model's status error and message, step() is False,
+    the outputs keep their values. (A failed exitInitializationMode, Error or Fatal, native C FMU
+    or Python, makes libcosim 0.0.x throw from a worker thread and abort: not tested here.)"""
+    import subprocess
+    import sys
+    p = subprocess.run([sys.executable, "-c", _NAN_STEP, str(built_fmus["DiffDrive", 2])],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    out = [line.split() for line in p.stdout.splitlines() if line.startswith(("True", "False"))]
+    (ok1, x1), (ok2, x2) = out
+    assert (ok1, ok2) == ("True", "False") and x2 == x1
+    # MODELS.md §3, exact integrator, defaults r = 0.05 m, L = 0.3 m, wL = 1, wR = 0 rad/s:
+    # v = r (wL + wR) / 2, omega = r (wR - wL) / L, x = v sin(omega h) / omega
+    v, omega, h = 0.05 / 2, -0.05 / 0.3, 0.05
+    assert float(x1) == pytest.approx(v * np.sin(omega * h) / omega, abs=1e-15)
+    log = p.stdout + p.stderr   # libcosim logs to stdout
+    assert "[FMI status=error, category=logStatusError] DiffDrive: input omega_R is not finite (nan) at t=0.05" in log
+    assert "status=fatal" not in log and "Fatal py exception" not in log
