@@ -2,8 +2,8 @@
 
 Output: ``<out>/fmi2/<Name>.fmu`` and ``<out>/fmi3/<Name>.fmu`` (default out:
 ``fmus/dist/python``). An FMU is rebuilt only when the hash of its definition,
-the models package, the glue and the pythonfmu version changed (stored beside
-it as ``.<Name>.sha256``).
+the models package, the glue, the status shim's sources and the pythonfmu
+version changed (stored beside it as ``.<Name>.sha256``).
 """
 
 from __future__ import annotations
