@@ -1,8 +1,9 @@
 """An FMI 2 FMU in a C host with no Python in it (tests/c_host/fmi2_host.c, built with gcc here).
 
 What such a host needs for a pythonfmu FMU, checked one by one: libpython loaded with global
-symbols (LD_PRELOAD, or dlopen RTLD_GLOBAL by the host) — without it pythonfmu's library does
-not load (undefined symbol _Py_NoneStruct; the FMU binary, the status shim, reports it at
+symbols — by the FMU binary (the status shim loads the libpython recorded at build time when
+Python's symbols are not global yet), LD_PRELOAD or dlopen RTLD_GLOBAL by the host; without
+it pythonfmu's library does not load (undefined symbol _Py_NoneStruct, reported at
 fmi2Instantiate); PYTHONHOME when the environment does not lead the
 interpreter to its prefix; numpy importable by that interpreter. At exit, pythonfmu 0.7's
 library destructor writes to a static it has already destroyed (valgrind: invalid access in
@@ -24,6 +25,7 @@ import pytest
 from fmpy import read_model_description
 
 from wmr_fmu import catalog
+from wmr_fmu.fmi import shim
 
 HOST_SRC = Path(__file__).parent / "c_host" / "fmi2_host.c"
 LIBPYTHON = str(Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY"))
@@ -69,12 +71,26 @@ def python_model(n, h):
     return rows[1:, [0, 3, 4, 5]]
 
 
-def test_without_libpython_pythonfmus_library_does_not_load(host, diffdrive):
-    """The FMU binary (the status shim) loads; fmi2Instantiate reports why pythonfmu's library
-    beside it does not, at Fatal, and returns NULL."""
-    p = run_host(host, diffdrive, 1, 1.0, PARAMS, ["x"], clean_env(PYTHONHOME=PREFIX))
+def test_without_python_in_the_host_the_shim_loads_the_libpython_recorded_at_build(host, diffdrive):
+    d = diffdrive[0]
+    assert (d / "resources" / shim.LIBPYTHON_FILE).read_text() == f"{LIBPYTHON}\n"
+    env = clean_env(PYTHONHOME=PREFIX, FMI2_HOST_QUICK_EXIT="1")
+    p = run_host(host, diffdrive, 5, 1.0, PARAMS, ["x", "y", "phi"], env)
+    assert p.returncode == 0, p.stderr
+    rows = np.array([[float(x) for x in line.split()] for line in p.stdout.splitlines()])
+    np.testing.assert_allclose(rows, python_model(5, 1.0), rtol=0, atol=1e-12)
+
+
+def test_without_a_loadable_libpython_pythonfmus_library_does_not_load(host, diffdrive, tmp_path):
+    """The FMU binary (the status shim) loads; fmi2Instantiate reports why neither the recorded
+    libpython nor pythonfmu's library beside it did, at Fatal, and returns NULL."""
+    d = tmp_path / "fmu"
+    shutil.copytree(diffdrive[0], d)
+    (d / "resources" / shim.LIBPYTHON_FILE).write_text("/nonexistent/libpython3.so\n")
+    p = run_host(host, (d, *diffdrive[1:]), 1, 1.0, PARAMS, ["x"], clean_env(PYTHONHOME=PREFIX))
     assert p.returncode == 3
-    assert "LOG 4 status shim: cannot load " in p.stderr
+    assert "LOG 4 cannot load the libpython recorded at build time (/nonexistent/libpython3.so: " in p.stderr
+    assert "status shim: cannot load " in p.stderr
     assert "libpythonfmu-export.so: undefined symbol: _Py_" in p.stderr
     assert "fmi2Instantiate failed" in p.stderr
 

@@ -3,7 +3,8 @@
 The FMU's resources get the slave script, a copy of ``wmr_fmu/models`` and of the
 runtime part of ``wmr_fmu/fmi``, and the definition, so it runs with only numpy;
 then modelDescription.xml is replaced by the complete one from ``xml``, and the Linux
-binary by the status shim (``wmr_fmu/fmi/shim``) with pythonfmu's library beside it.
+binary by the status shim (``wmr_fmu/fmi/shim``) with pythonfmu's library beside it and
+the path of this interpreter's libpython in the resources.
 """
 
 from __future__ import annotations
@@ -182,6 +183,8 @@ def build_fmu(defn: Definition, fmi: int, dest: Path, shim="auto") -> Path:
                         zout.writestr(linux + _shim.INNER_NAME, data)
                         data = Path(shim).read_bytes()
                     zout.writestr(info.filename, data)
+                if shim is not None and _shim.libpython() is not None:
+                    zout.writestr(f"resources/{_shim.LIBPYTHON_FILE}", f"{_shim.libpython()}\n")
                 zout.writestr("modelDescription.xml", xml)
     part.replace(dest)
     return dest

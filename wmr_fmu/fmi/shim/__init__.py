@@ -6,6 +6,8 @@ FMI headers in ``fmus/native/include``) becomes the FMU's binary, loads pythonfm
 beside it and returns Error instead of Fatal for such refusals.
 
     library(fmi, inner) -> Path | None   compiled shim for the export library ``inner``, cached
+    libpython() -> Path | None           this interpreter's shared libpython, recorded in the FMU
+                                         (resources/LIBPYTHON_FILE) for hosts without Python
     fingerprint(fmi) -> str              what of the shim goes into an FMU's build hash
 
 Without a C compiler (``$CC``, ``cc`` or ``gcc``), or on a host other than x86_64 Linux, there
@@ -21,6 +23,7 @@ import shlex
 import shutil
 import subprocess
 import sys
+import sysconfig
 import tempfile
 import warnings
 from pathlib import Path
@@ -31,6 +34,7 @@ HERE = Path(__file__).resolve().parent
 SOURCES = ("shim.h", "shim2.c", "shim3.c", "forward.py", "__init__.py")
 PLATFORM = {2: "linux64", 3: "x86_64-linux"}       # the FMU binary folder the shim goes into
 INNER_NAME = "libpythonfmu-export.so"             # SHIM_INNER_NAME in shim.h
+LIBPYTHON_FILE = "wmr-fmu-libpython.txt"          # SHIM_LIBPYTHON_FILE in shim.h, in resources/
 CFLAGS = ("-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-std=c99", "-Wall", "-Wextra", "-Werror")
 
 _warned = False
@@ -70,9 +74,16 @@ def _unavailable() -> str | None:
     return None
 
 
+def libpython() -> Path | None:
+    """This interpreter's shared libpython (None when Python is linked statically)."""
+    name = sysconfig.get_config_var("LDLIBRARY") or ""
+    path = Path(sysconfig.get_config_var("LIBDIR") or "") / name
+    return path if ".so" in name and path.is_file() else None
+
+
 def fingerprint(fmi: int) -> str:
-    """``shim <digest>`` when the shim will be built into the FMUs, else ``no shim``."""
-    return "no shim" if _unavailable() else f"shim {source_digest(fmi)}"
+    """``shim <digest> libpython <path>`` when the shim will be built into the FMUs, else ``no shim``."""
+    return "no shim" if _unavailable() else f"shim {source_digest(fmi)} libpython {libpython()}"
 
 
 def _warn_once(reason: str):

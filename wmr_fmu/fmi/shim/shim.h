@@ -10,6 +10,9 @@
  * (wmr_fmu/fmi/core.py); pythonfmu's follow-up "Fatal py exception encountered" message for it
  * is dropped. Any other Fatal (an unexpected Python exception) stays Fatal.
  *
+ * Before it loads the inner library, the shim loads the build machine's libpython with RTLD_GLOBAL
+ * when Python's symbols are not global in the process yet (shim_load_python).
+ *
  * To see every message the shim gives the inner library logging on for all categories and
  * applies the host's logging settings itself, with the inner library's own rule (see
  * shim_log_passes).
@@ -24,6 +27,7 @@
 
 #define SHIM_INNER_NAME "libpythonfmu-export.so"
 #define SHIM_REFUSAL_CATEGORY "logStatusError"
+#define SHIM_LIBPYTHON_FILE "wmr-fmu-libpython.txt"
 
 /* first member of every instance struct */
 typedef struct {
@@ -35,10 +39,31 @@ typedef struct {
 } shim_core;
 
 static void *shim_lib;                 /* the inner library */
-static char shim_load_error[8300];     /* why it could not be loaded */
+static char shim_load_error[12500];     /* why it could not be loaded */
 
 static void shim_resolve(void);        /* generated: fills the table of inner functions */
 static int shim_missing(shim_core *s, const char *name);   /* per FMI version */
+
+/* When Python's C API is not global in the process yet (a host without Python and without
+ * LD_PRELOAD), load the libpython the FMU was built with, whose path the build wrote to
+ * resources/SHIM_LIBPYTHON_FILE, with RTLD_GLOBAL: pythonfmu's library needs its symbols.
+ * Leaves a note in shim_load_error when that fails; never unloaded. */
+static void shim_load_python(const char *dir, int dir_len)
+{
+    char file[4096], lib[4096];
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized"))
+        return;
+    snprintf(file, sizeof file, "%.*s/../../resources/%s", dir_len, dir, SHIM_LIBPYTHON_FILE);
+    FILE *f = fopen(file, "r");
+    if (!f)
+        return;
+    int ok = fgets(lib, sizeof lib, f) != NULL;
+    fclose(f);
+    lib[strcspn(lib, "\r\n")] = 0;
+    if (ok && lib[0] && !dlopen(lib, RTLD_NOW | RTLD_GLOBAL))
+        snprintf(shim_load_error, sizeof shim_load_error, "cannot load the libpython recorded at build time (%s); ",
+                 dlerror());
+}
 
 __attribute__((constructor)) static void shim_load(void)
 {
@@ -49,13 +74,14 @@ __attribute__((constructor)) static void shim_load(void)
         return;
     }
     const char *slash = strrchr(self.dli_fname, '/');
-    if (slash)
-        snprintf(path, sizeof path, "%.*s/%s", (int)(slash - self.dli_fname), self.dli_fname, SHIM_INNER_NAME);
-    else
-        snprintf(path, sizeof path, "./%s", SHIM_INNER_NAME);
+    const char *dir = slash ? self.dli_fname : ".";
+    int dir_len = slash ? (int)(slash - self.dli_fname) : 1;
+    shim_load_python(dir, dir_len);
+    snprintf(path, sizeof path, "%.*s/%s", dir_len, dir, SHIM_INNER_NAME);
     shim_lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!shim_lib) {
-        snprintf(shim_load_error, sizeof shim_load_error, "status shim: cannot load %s: %s", path, dlerror());
+        size_t n = strlen(shim_load_error);
+        snprintf(shim_load_error + n, sizeof shim_load_error - n, "status shim: cannot load %s: %s", path, dlerror());
         return;
     }
     shim_resolve();
