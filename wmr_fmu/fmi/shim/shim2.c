@@ -20,7 +20,7 @@ static void shim2_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Stat
                          fmi2String category, fmi2String message, ...)
 {
     shim2 *s = env;
-    if (shim_log_seen(&s->core, status, category) && shim_log_passes(&s->core, category, 1))
+    if (s->host.logger && shim_log_seen(&s->core, status, category) && shim_log_passes(&s->core, category, 1))
         s->host.logger(s->host.componentEnvironment, name, status, category, message);
 }
 
