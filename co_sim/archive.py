@@ -9,6 +9,7 @@ before anything is written. XML is parsed without DTDs, entities or network acce
 from __future__ import annotations
 
 import stat
+import shutil
 import tempfile
 import zipfile
 from pathlib import Path, PurePosixPath
@@ -57,8 +58,19 @@ def safe_extract(archive: str | Path, dest: str | Path | None = None,
                  max_total: int = MAX_TOTAL_BYTES) -> Path:
     """Extract archive into dest (a new temporary folder by default) after check_entries."""
     infos = check_entries(archive, max_total)
-    dest = Path(tempfile.mkdtemp(prefix="co_sim_") if dest is None else dest).resolve()
+    if dest is None:
+        dest = Path(tempfile.mkdtemp(prefix="co_sim_")).resolve()
+        try:
+            return _extract(archive, infos, dest)
+        except BaseException:
+            shutil.rmtree(dest, ignore_errors=True)
+            raise
+    dest = Path(dest).resolve()
     dest.mkdir(parents=True, exist_ok=True)
+    return _extract(archive, infos, dest)
+
+
+def _extract(archive, infos, dest: Path) -> Path:
     with zipfile.ZipFile(archive) as zf:
         for info in infos:
             target = (dest / info.filename).resolve()

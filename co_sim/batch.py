@@ -53,7 +53,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .batch_worker import METRIC_FUNCS, METRIC_HELP, Job, Metric, RunData, Task, close_ssp, run_task
+from .batch_worker import METRIC_FUNCS, METRIC_HELP, Job, Metric, RunData, Task, run_task
 from .fmu import FmuError
 
 EXECUTORS = ("processes", "serial", "dask")
@@ -215,8 +215,7 @@ def load_target(path: str | Path) -> Target:
     suffix = path.suffix.lower()
     if suffix == ".ssp":
         from .ssp import import_ssp
-        ssp = import_ssp(path)
-        try:
+        with import_ssp(path) as ssp:
             sysm = ssp.system
             variables = {f"{n}.{v}": (var.causality, var.type, var.unit)
                          for n, inst in sysm.instances.items() for v, var in inst.component.variables.items()}
@@ -224,8 +223,6 @@ def load_target(path: str | Path) -> Target:
                                         if c == "output" and t in ("Real", "Integer", "Boolean")]
             return Target("ssp", path, _sha256(path), variables, list(outputs), ssp.start or 0.0,
                           ssp.stop, ssp.step, ssp.algorithm)
-        finally:
-            close_ssp(ssp)
     if suffix == ".fmu":
         from fmpy import read_model_description
         from .archive import check_entries

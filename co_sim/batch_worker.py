@@ -178,70 +178,36 @@ class Metric:
         return f"Metric({self.name!r}, {self.spec})"
 
 
-# -- FMU instances that survive between runs -----------------------------------------------------
-class ReusedFmu(FmuComponent):
-    """An FmuComponent that is reset, not freed, between runs (``close()`` frees it)."""
-
-    def __init__(self, *args, **kw):
-        super().__init__(*args, **kw)
-        self.stats = {"instantiations": 0, "resets": 0}
-
-    def setup(self, start_time: float, stop_time: float | None = None) -> None:
-        self._log.clear()
-        if self.fmu is not None:
-            try:
-                st = self.fmu.reset()
-                ok = st is None or st <= 1
-            except Exception:
-                ok = False
-            if ok:
-                self.stats["resets"] += 1
-                self._initialise(start_time, stop_time)
-                return
-            self.close()
-        super().setup(start_time, stop_time)
-        self.stats["instantiations"] += 1
-
-    def _initialise(self, start_time, stop_time):
-        if self.fmi == 2:
-            self._call(lambda: self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time),
-                       "setupExperiment", start_time)
-            self._set_named(self._params)
-            self._call(self.fmu.enterInitializationMode, "enterInitializationMode", start_time)
-        else:
-            self._set_named(self._params)
-            self._call(lambda: self.fmu.enterInitializationMode(startTime=start_time, stopTime=stop_time),
-                       "enterInitializationMode", start_time)
-        self._call(self.fmu.exitInitializationMode, "exitInitializationMode", start_time)
-        self._fast_in = [(self._c_set[g[0]],) + g for g in self._in]
-        self._fast_out = [(self._c_get[g[0]],) + g for g in self._out]
-
-    def terminate(self) -> None:
-        if self.fmu is not None:
-            try:
-                self.fmu.terminate()
-            except Exception:
-                pass
-
-    def close(self) -> None:
-        FmuComponent.terminate(self)
-
-
+# -- a system loaded once per worker -------------------------------------------------------------
 class SystemRunner:
-    """An SSP system loaded once; runs it with per-run parameter overrides."""
+    """An SSP system loaded once; runs it with per-run parameter overrides.
+
+    Its FMU instances are kept between runs (``FmuComponent(reuse=True)``): reset, not freed,
+    when a run ends well; freed after a failed run (after an error FMI allows only reset or
+    free, after a fatal error only free), so the next run instantiates them again.
+    """
 
     def __init__(self, archive: Path):
         from .ssp import import_ssp
         self.ssp = import_ssp(archive)
-        self.stats = {"extractions": 1, "instantiations": 0, "resets": 0}
+        self.fmus: list[FmuComponent] = []
         self.base = {}
-        for name, inst in self.ssp.system.instances.items():
-            c = inst.component
-            if isinstance(c, FmuComponent):
-                rc = ReusedFmu(name, c.path, unzipdir=c.unzipdir, model_description=c.md)
-                rc.stats = self.stats
-                inst.component = rc
-            self.base[name] = dict(inst.parameters)
+        try:
+            for name, inst in self.ssp.system.instances.items():
+                c = inst.component
+                if isinstance(c, FmuComponent):
+                    inst.component = FmuComponent(name, c.path, unzipdir=c.unzipdir, model_description=c.md,
+                                                  reuse=True)
+                    self.fmus.append(inst.component)
+                self.base[name] = dict(inst.parameters)
+        except BaseException:
+            self.ssp.close()
+            raise
+
+    @property
+    def stats(self) -> dict:
+        return {"extractions": 1, "instantiations": sum(c.counts["instantiations"] for c in self.fmus),
+                "resets": sum(c.counts["resets"] for c in self.fmus)}
 
     def run(self, job: Job, params: dict) -> RunData:
         sysm = self.ssp.system
@@ -254,15 +220,13 @@ class SystemRunner:
         for n, inst in sysm.instances.items():
             c = inst.component
             if isinstance(c, FmuComponent):
-                c._params = {}
+                c.clear_parameters()
             c.set_parameters(per[n])
         try:
             res = sysm.run(stop=job.stop, step=job.step, start=job.start, algorithm=job.algorithm)
         except BaseException as e:
-            # after an error FMI allows only reset or free (after a fatal one only free): start afresh
-            for inst in sysm.instances.values():
-                if isinstance(inst.component, ReusedFmu):
-                    inst.component.close()
+            for c in self.fmus:
+                c.free()
             part = getattr(e, "result", None)
             if part is not None and part.n_rows:
                 e.partial = _data(part)
@@ -270,22 +234,14 @@ class SystemRunner:
         return _data(res)
 
     def close(self):
-        for inst in self.ssp.system.instances.values():
-            if isinstance(inst.component, ReusedFmu):
-                inst.component.close()
-        close_ssp(self.ssp)
+        for c in self.fmus:
+            c.close()
+        self.ssp.close()
 
 
 def _data(res) -> RunData:
     n = res.n_rows
     return RunData(res.time[:n], res.names, res.units, res.types, res.values[:n])
-
-
-def close_ssp(ssp) -> None:
-    """Remove an imported SSP's folder and the FMU folders its System extracted."""
-    for d, _ in getattr(ssp.system, "_unzip_cache", {}).values():
-        shutil.rmtree(d, ignore_errors=True)
-    ssp.close()
 
 
 class FmuRunner:

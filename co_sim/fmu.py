@@ -71,19 +71,27 @@ class FmuComponent(Component):
     """One instance of an FMU file (FMI 2 or 3, co-simulation)."""
 
     def __init__(self, name: str, path: str | Path, unzipdir: str | Path | None = None,
-                 model_description=None):
+                 model_description=None, reuse: bool = False):
+        """reuse: keep the instance when a run ends (``terminate`` only terminates it) and
+        ``reset`` it at the next ``setup`` instead of instantiating again; ``close`` frees it."""
         self.name = name
         self.path = Path(path)
+        self.reuse = bool(reuse)
+        self.counts = {"instantiations": 0, "resets": 0}
         if unzipdir is None:
             if not self.path.is_file():
                 raise FileNotFoundError(f"instance {name!r}: FMU file {self.path} does not exist")
             self.unzipdir, self._own_dir = safe_extract(self.path), True
         else:
             self.unzipdir, self._own_dir = Path(unzipdir), False
-        self.md = model_description or load_model_description(self.path, self.unzipdir, name)
-        self.fmi = int(self.md.fmiVersion.split(".")[0])
-        if self.fmi not in (2, 3):
-            raise FmuError(f"instance {name!r}: FMI {self.md.fmiVersion} is not supported (2 or 3)")
+        try:
+            self.md = model_description or load_model_description(self.path, self.unzipdir, name)
+            self.fmi = int(self.md.fmiVersion.split(".")[0])
+            if self.fmi not in (2, 3):
+                raise FmuError(f"instance {name!r}: FMI {self.md.fmiVersion} is not supported (2 or 3)")
+        except BaseException:
+            self._remove_dir()
+            raise
         self._mv = {v.name: v for v in self.md.modelVariables}
         self.variables = variables_of(self.md)
         self.can_get_set_state = bool(self.md.coSimulation.canGetAndSetFMUstate)
@@ -102,6 +110,10 @@ class FmuComponent(Component):
                 raise ValueError(f"{self.name}.{n} is a {v.causality}; only parameters and inputs "
                                  f"take a value")
             self._params[n] = val
+
+    def clear_parameters(self) -> None:
+        """Forget the values given with set_parameters (the FMU's own start values apply again)."""
+        self._params.clear()
 
     def bind(self, inputs, outputs) -> None:
         super().bind(inputs, outputs)
@@ -146,6 +158,15 @@ class FmuComponent(Component):
         self._logger2(env, None, status, category, message)
 
     def setup(self, start_time: float, stop_time: float | None = None) -> None:
+        """Instantiate and initialise at start_time [s] with the parameters set; with ``reuse``
+        an instance kept from the last run is reset instead (instantiated anew if that fails)."""
+        if self.fmu is not None and self.reuse:
+            try:
+                self.reset(start_time, stop_time)
+                return
+            except StepFailed:
+                self.free()
+        self._log.clear()
         kw = dict(guid=self.md.guid, unzipDirectory=str(self.unzipdir),
                   modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
         if self.fmi == 2:
@@ -164,11 +185,6 @@ class FmuComponent(Component):
                 pass
             self._callbacks = cb
             self._call(lambda: self.fmu.instantiate(callbacks=cb, loggingOn=True), "instantiate", start_time)
-            self._call(lambda: self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time),
-                       "setupExperiment", start_time)
-            self._set_named(self._params)
-            self._call(self.fmu.enterInitializationMode, "enterInitializationMode", start_time)
-            self._call(self.fmu.exitInitializationMode, "exitInitializationMode", start_time)
             f = self.fmu._functions
             self._c_set = {k: f[f"fmi2Set{k}"] for k in _FMI2}
             self._c_get = {k: f[f"fmi2Get{k}"] for k in _FMI2}
@@ -178,17 +194,45 @@ class FmuComponent(Component):
             self.fmu = FMU3Slave(**kw)
             self._call(lambda: self.fmu.instantiate(loggingOn=True, logMessage=self._logger3),
                        "instantiate", start_time)
-            self._set_named(self._params)
-            self._call(lambda: self.fmu.enterInitializationMode(startTime=start_time, stopTime=stop_time),
-                       "enterInitializationMode", start_time)
-            self._call(self.fmu.exitInitializationMode, "exitInitializationMode", start_time)
             f = self.fmu._functions
             self._c_set = {k: f[f"fmi3Set{k}"] for k in _FMI3}
             self._c_get = {k: f[f"fmi3Get{k}"] for k in _FMI3}
             self._c_step = f["fmi3DoStep"]
             self._flags = [c_bool(), c_bool(), c_bool(), c_double()]
             self._flag_refs = [byref(x) for x in self._flags]
+        self.counts["instantiations"] += 1
         self._comp = self.fmu.component
+        self._initialise(start_time, stop_time)
+
+    def reset(self, start_time: float, stop_time: float | None = None) -> None:
+        """fmi2Reset/fmi3Reset the instance, then initialise it again at start_time [s] with the
+        parameters set now (the FMU's start values for the others).
+
+        Raises StepFailed naming the instance if the reset or the initialisation fails; the
+        instance may then only be freed (``free``).
+        """
+        if self.fmu is None:
+            raise FmuError(f"instance {self.name!r}: reset before setup (no instance)")
+        self.__dict__.pop("set_inputs", None)
+        self.__dict__.pop("get_outputs", None)
+        self._log.clear()
+        st = self._call(self.fmu.reset, "reset", start_time)
+        if st is not None and st > 1:
+            raise StepFailed(self.name, start_time, f"reset returned {_LABEL[st] if st < 6 else st}", self.log())
+        self.counts["resets"] += 1
+        self._initialise(start_time, stop_time)
+
+    def _initialise(self, start_time, stop_time):
+        if self.fmi == 2:
+            self._call(lambda: self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time),
+                       "setupExperiment", start_time)
+            self._set_named(self._params)
+            self._call(self.fmu.enterInitializationMode, "enterInitializationMode", start_time)
+        else:
+            self._set_named(self._params)
+            self._call(lambda: self.fmu.enterInitializationMode(startTime=start_time, stopTime=stop_time),
+                       "enterInitializationMode", start_time)
+        self._call(self.fmu.exitInitializationMode, "exitInitializationMode", start_time)
         self._fast_in = [(self._c_set[g[0]],) + g for g in self._in]
         self._fast_out = [(self._c_get[g[0]],) + g for g in self._out]
         self._specialise()
@@ -392,6 +436,7 @@ class FmuComponent(Component):
         (self.fmu.freeFMUstate if self.fmi == 2 else self.fmu.freeFMUState)(state)
 
     def terminate(self) -> None:
+        """End the run: fmiTerminate, then free the instance (with ``reuse`` it is kept for a reset)."""
         self.__dict__.pop("set_inputs", None)
         self.__dict__.pop("get_outputs", None)
         if self.fmu is not None:
@@ -399,11 +444,26 @@ class FmuComponent(Component):
                 self.fmu.terminate()
             except Exception:
                 pass
+        if not self.reuse:
+            self.close()
+
+    def free(self) -> None:
+        """Free the instance (the next setup instantiates again)."""
+        self.__dict__.pop("set_inputs", None)
+        self.__dict__.pop("get_outputs", None)
+        if self.fmu is not None:
             try:
                 self.fmu.freeInstance()
             except Exception:
                 pass
             self.fmu = None
+
+    def close(self) -> None:
+        """Free the instance and remove the extraction folder this component made itself."""
+        self.free()
+        self._remove_dir()
+
+    def _remove_dir(self) -> None:
         if self._own_dir:
             shutil.rmtree(self.unzipdir, ignore_errors=True)
             self._own_dir = False

@@ -173,7 +173,21 @@ class SspSystem:
         self.algorithm, self.folder = algorithm, folder
 
     def close(self):
+        """Remove the archive's folder and the FMU folders the System extracted (it cannot run after)."""
+        _remove_extractions(self.system)
         shutil.rmtree(self.folder, ignore_errors=True)
+
+    def __enter__(self) -> "SspSystem":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _remove_extractions(system: System) -> None:
+    for d, _ in system._unzip_cache.values():
+        shutil.rmtree(d, ignore_errors=True)
+    system._unzip_cache.clear()
 
 
 def _inside(folder: Path, rel: str, what: str) -> Path:
@@ -228,6 +242,14 @@ def _import(path: Path, folder: Path) -> SspSystem:
     if sysel.find("ssd:Elements/ssd:System", NS) is not None:
         raise SystemDefinitionError(f"{path}: nested systems are not supported")
     system = System(sysel.get("name") or root.get("name") or path.stem)
+    try:
+        return _fill(system, root, sysel, path, folder)
+    except BaseException:
+        _remove_extractions(system)  # not left to the System's finalizer: a traceback keeps it alive
+        raise
+
+
+def _fill(system: System, root, sysel, path: Path, folder: Path) -> SspSystem:
     step = start = stop = algorithm = None
     de = root.find("ssd:DefaultExperiment", NS)
     start = float(de.get("startTime", 0.0)) if de is not None else 0.0

@@ -103,8 +103,13 @@ class System:
         key = path.resolve()
         if key not in self._unzip_cache:
             d = safe_extract(path)
+            try:
+                md = load_model_description(path, d, name)
+            except BaseException:
+                shutil.rmtree(d, ignore_errors=True)
+                raise
             weakref.finalize(self, shutil.rmtree, d, True)  # the extraction goes with the system
-            self._unzip_cache[key] = (d, load_model_description(path, d, name))
+            self._unzip_cache[key] = (d, md)
         d, md = self._unzip_cache[key]
         comp = FmuComponent(name, path, unzipdir=d, model_description=md)
         return self.add_component(comp, parameters, rate, source=str(path))

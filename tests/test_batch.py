@@ -332,3 +332,26 @@ def test_a_step_failure_keeps_its_rows_and_the_next_run_starts_afresh(tmp_path):
     assert sweep(ssp, **kw).ran == []
     again = sweep(ssp, retry_failed=True, **kw)
     assert sorted(again.ran) == sorted([fail1["run_id"], fail2["run_id"]]) and again.n_failed == 2
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_reset_hook_initialises_again_with_the_parameters_set_now(built_fmus, fmi):
+    from co_sim.fmu import FmuComponent
+    fmu = built_fmus[("DiffDrive", fmi)]
+    c = FmuComponent("robot", fmu, reuse=True)
+    s = System("reuse")
+    s.add_component(c, {"omega_L": WL, "omega_R": WR, "r": 0.04, "L": 0.25})
+    try:
+        first = s.run(stop=1.0, step=STEP)
+        assert c.fmu is not None and c.counts == {"instantiations": 1, "resets": 0}
+        # r and L dropped: after the reset the FMU's own start values (r = 0.05 m, L = 0.3 m) apply
+        c.clear_parameters()
+        c.set_parameters({"omega_L": WL, "omega_R": WR})
+        second = s.run(stop=1.0, step=STEP)
+        assert c.counts == {"instantiations": 1, "resets": 1}
+    finally:
+        c.close()
+    assert c.fmu is None and not c.unzipdir.exists()
+    assert first["robot.x"][-1] == pytest.approx(circle(0.04, 0.25, 1.0)[0], abs=1e-12)
+    assert second["robot.x"][-1] == pytest.approx(circle(0.05, 0.3, 1.0)[0], abs=1e-12)
+    assert second["robot.phi"][0] == 0.0   # the state starts from the start values again
