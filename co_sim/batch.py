@@ -44,7 +44,9 @@ import logging
 import math
 import os
 import re
+import shutil
 import sys
+import tempfile
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -343,12 +345,15 @@ class Store:
         return self.signals / f"{rid}.csv"
 
     def add(self, rec: dict) -> dict:
+        """Journal a finished run; write its signals file unless the worker wrote it."""
         sig = rec.pop("signals", None)
         if sig is not None:
             self.signals.mkdir(exist_ok=True)
             RunData(sig["time"], sig["names"], sig["units"], sig["types"], sig["values"]).to_result() \
                 .to_csv(self.signal_path(rec["run_id"]))
-            rec["signals_file"] = str(self.signal_path(rec["run_id"]).relative_to(self.out))
+            rec["signals_file"] = str(self.signal_path(rec["run_id"]))
+        if rec.get("signals_file"):
+            rec["signals_file"] = os.path.relpath(rec["signals_file"], self.out)
         with open(self.journal, "a") as f:
             f.write(json.dumps(rec, default=_json_default) + "\n")
         return rec
@@ -480,9 +485,41 @@ def _failed(task: Task, error: str) -> dict:
             "wall_time_s": None, "cpu_time_s": None, "worker": None}
 
 
+TASK_SECONDS = 0.1   # automatic chunking: about this much work per round trip to a worker [s]
+MAX_CHUNK = 64
+
+
+class _Chunker:
+    """How many runs go to a worker in one task: ``chunk`` if given, else (automatic) enough
+    runs for about TASK_SECONDS from the mean wall time of the runs finished so far (one run
+    until a run has finished), and never more than a quarter of what is left per worker, so
+    that the workers finish together."""
+
+    def __init__(self, chunk: int | None, workers: int):
+        self.fixed, self.workers = chunk, max(1, int(workers))
+        self.total, self.n = 0.0, 0
+
+    def seen(self, rec: dict) -> None:
+        if rec.get("wall_time_s"):
+            self.total += rec["wall_time_s"]
+            self.n += 1
+
+    def size(self, left: int) -> int:
+        if self.fixed:
+            return max(1, min(self.fixed, left))
+        if not self.n:
+            return 1
+        k = int(TASK_SECONDS / max(self.total / self.n, 1e-6))
+        return max(1, min(k, MAX_CHUNK, left // (4 * self.workers)))
+
+
 def _serial(job, tasks, on_record, **_):
-    for t in tasks:
-        on_record(run_task(job, t))
+    from .batch_worker import release
+    try:
+        for t in tasks:
+            on_record(run_task(job, t))
+    finally:
+        release(job)  # this process is no worker: the sweep does not leave its extractions behind
 
 
 def _died(procs) -> str:
@@ -493,41 +530,47 @@ def _died(procs) -> str:
     return f"worker process died while running this run ({f'killed by signal {-c}' if c < 0 else f'exit code {c}'})"
 
 
-def _pool(job, queue, n, ctx, on_record, suspects) -> None:
+def _pool(job, queue, n, ctx, on_record, suspects, chunker, scratch=None) -> None:
     """Run tasks from queue on an n-process pool until it is empty or the pool breaks.
 
-    When a worker dies every run in flight fails with BrokenProcessPool; they go to suspects.
-    With n == 1 and one run in flight (isolation) the run in flight is the one that killed it.
+    Runs go in chunks (``chunker``). When a worker dies every chunk in flight fails with
+    BrokenProcessPool; their runs go to suspects (the runs of a chunk that had finished
+    before are lost with it and run again). With n == 1 and one run in flight (isolation)
+    the run in flight is the one that killed it.
     """
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    from .batch_worker import init_worker
+    from .batch_worker import init_worker, run_chunk
     isolate = n == 1 and queue is suspects
     limit = 1 if isolate else n + 1
-    ex = ProcessPoolExecutor(n, mp_context=ctx, initializer=init_worker, initargs=(job,))
+    ex = ProcessPoolExecutor(n, mp_context=ctx, initializer=init_worker, initargs=(job, None, scratch))
     procs = []
     try:
         inflight = {}
         while queue or inflight:
             while queue and len(inflight) < limit:
-                t = queue.popleft()
-                inflight[ex.submit(run_task, job, t)] = t
+                k = 1 if isolate else chunker.size(len(queue))
+                batch = [queue.popleft() for _ in range(k)]
+                inflight[ex.submit(run_chunk, job, batch)] = batch
                 procs = list(getattr(ex, "_processes", {}).values()) or procs
             done, _ = wait(inflight, return_when=FIRST_COMPLETED)
             broken = []
             for f in done:
-                t = inflight.pop(f)
+                batch = inflight.pop(f)
                 try:
-                    rec = f.result()
+                    recs = f.result()
                 except BrokenProcessPool:
-                    broken.append(t)
+                    broken.extend(batch)
                     continue
                 except Exception as e:
-                    rec = _failed(t, f"{type(e).__name__}: {e}")
-                on_record(rec)
+                    recs = [_failed(t, f"{type(e).__name__}: {e}") for t in batch]
+                for rec in recs:
+                    chunker.seen(rec)
+                    on_record(rec)
             if broken:
-                broken += list(inflight.values())
+                for batch in inflight.values():
+                    broken.extend(batch)
                 if isolate and len(broken) == 1:
                     on_record(_failed(broken[0], _died(procs)))
                 else:
@@ -537,7 +580,7 @@ def _pool(job, queue, n, ctx, on_record, suspects) -> None:
         ex.shutdown(wait=True, cancel_futures=True)
 
 
-def _processes(job, tasks, on_record, workers=None, mp_context=None, **_):
+def _processes(job, tasks, on_record, workers=None, mp_context=None, chunk=None, scratch=None, **_):
     import multiprocessing as mp
     if mp_context is None:
         mp_context = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
@@ -545,19 +588,24 @@ def _processes(job, tasks, on_record, workers=None, mp_context=None, **_):
     if mp_context == "forkserver":
         ctx.set_forkserver_preload(["co_sim.batch_worker", "co_sim.ssp", "fmpy"])
     workers = int(workers or cores())
+    chunker = _Chunker(chunk, workers)
     pending, suspects = deque(tasks), deque()
     while pending or suspects:
         if suspects:  # one at a time in a fresh process, to find the run that kills its worker
-            _pool(job, suspects, 1, ctx, on_record, suspects)
+            _pool(job, suspects, 1, ctx, on_record, suspects, chunker, scratch)
         else:
-            _pool(job, pending, min(workers, len(pending)), ctx, on_record, suspects)
+            _pool(job, pending, min(workers, len(pending)), ctx, on_record, suspects, chunker, scratch)
 
 
-def _dask(job, tasks, on_record, workers=None, scheduler=None, **_):
+def _dask(job, tasks, on_record, workers=None, scheduler=None, chunk=None, scratch=None, **_):
+    from concurrent.futures import CancelledError
+
     import dask
     from distributed import Client, LocalCluster, as_completed
     from distributed.scheduler import KilledWorker
 
+    from .batch_dask import ScratchPlugin
+    from .batch_worker import run_chunk
     cluster = None
     if scheduler:
         client = Client(scheduler, timeout=30)
@@ -569,20 +617,62 @@ def _dask(job, tasks, on_record, workers=None, scheduler=None, **_):
                                    processes=True, dashboard_address=None, silence_logs=logging.CRITICAL)
             client = Client(cluster)
     try:
-        data = client.scatter(Path(job.path).read_bytes(), broadcast=True, hash=False)
+        if cluster is not None and scratch is not None:  # our own workers extract into the sweep's folder
+            client.register_plugin(ScratchPlugin(scratch))
+        threads = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values()) or 1
+        # our own workers read the archive where it is; remote ones get it scattered (again when
+        # the workers holding it died: the tasks needing it are then cancelled)
+        archive = None if cluster is not None else Path(job.path).read_bytes()
+        data = [None if archive is None else client.scatter(archive, broadcast=True, hash=False)]
+        lost = {"scatters": 0}
         tag = os.urandom(4).hex()
-        futures = {client.submit(run_task, job, t, data, key=f"co-sim-run-{t.run_id}-{tag}", pure=False): t
-                   for t in tasks}
-        for f in as_completed(futures):
-            t = futures[f]
+        chunker = _Chunker(chunk, threads)
+        queue, futures, done = deque(tasks), {}, as_completed()
+        # one task per worker thread at a time: chunks follow the run times, and a worker that dies
+        # holds no other run the scheduler would blame (allowed-failures 0)
+        window = threads
+        retried: set[str] = set()
+
+        def submit(batch):
+            key = f"co-sim-runs-{batch[0].run_id}-{len(futures) + len(queue)}-{os.urandom(3).hex()}-{tag}"
+            f = client.submit(run_chunk, job, batch, data[0], key=key, pure=False)
+            futures[f] = batch
+            done.add(f)
+
+        def top_up():
+            while queue and len(futures) < window:
+                submit([queue.popleft() for _ in range(chunker.size(len(queue)))])
+
+        top_up()
+        for f in done:
+            batch = futures.pop(f)
             try:
-                rec = f.result()
+                recs = f.result()
             except KilledWorker as e:
-                rec = _failed(t, f"worker process died while running this run (Dask KilledWorker: {e})")
+                # again one run per task, and a run once more alone: only the run that kills its worker fails
+                again = [t for t in batch if len(batch) > 1 or t.run_id not in retried]
+                if again:
+                    for t in again:
+                        if len(batch) == 1:
+                            retried.add(t.run_id)
+                        submit([t])
+                    f.release()
+                    continue
+                recs = [_failed(batch[0], f"worker process died while running this run, twice (Dask KilledWorker: {e})")]
+            except CancelledError as e:
+                if archive is not None and lost["scatters"] < 10:
+                    lost["scatters"] += 1
+                    data[0] = client.scatter(archive, broadcast=True, hash=False)
+                    submit(batch)
+                    continue
+                recs = [_failed(t, f"{type(e).__name__}: {e}") for t in batch]
             except Exception as e:
-                rec = _failed(t, f"{type(e).__name__}: {e}")
-            on_record(rec)
+                recs = [_failed(t, f"{type(e).__name__}: {e}") for t in batch]
+            for rec in recs:
+                chunker.seen(rec)
+                on_record(rec)
             f.release()
+            top_up()
     finally:
         client.close()
         if cluster is not None:
@@ -619,7 +709,8 @@ def sweep(target: str | Path, grid: Mapping[str, Sequence] | None = None,
           scheduler: str | None = None, stop: float | None = None, step: float | None = None,
           start: float | None = None, algorithm: str | None = None, record: Sequence[str] | None = None,
           seed_param: str | None = None, signals: bool = True, plots: bool = True,
-          retry_failed: bool = False, progress: bool = True, mp_context: str | None = None) -> SweepResult:
+          retry_failed: bool = False, progress: bool = True, mp_context: str | None = None,
+          chunk: int | None = None) -> SweepResult:
     """Run a grid sweep and/or seeded Monte Carlo of an SSP system or a single FMU (module docstring).
 
     grid: {ref: values}; samples: {ref: Normal|Uniform|LogNormal}; constants: {ref: value} for
@@ -627,6 +718,7 @@ def sweep(target: str | Path, grid: Mapping[str, Sequence] | None = None,
     metrics: 'NAME=func(signals..., numbers...)' strings (functions: ``METRIC_FUNCS``) or
     :class:`Metric`; by default the final value of every recorded signal.
     mp_context: start method of the worker processes (default forkserver where available).
+    chunk: runs per task sent to a worker (processes, dask); default automatic (``_Chunker``).
     """
     t0 = time.perf_counter()
     if executor not in EXECUTORS:
@@ -635,6 +727,8 @@ def sweep(target: str | Path, grid: Mapping[str, Sequence] | None = None,
         raise SweepError("--scheduler needs the dask executor")
     if workers is not None and (int(workers) != workers or workers < 1):
         raise SweepError(f"--workers must be an integer >= 1, got {workers!r}")
+    if chunk is not None and (int(chunk) != chunk or chunk < 1):
+        raise SweepError(f"--chunk must be an integer >= 1, got {chunk!r}")
     tgt = load_target(target)
     grid = {ref: _check_param(tgt, ref, vals, "--param") for ref, vals in (grid or {}).items()}
     constants = {ref: _check_param(tgt, ref, [v], "constant")[0] for ref, v in (constants or {}).items()}
@@ -684,13 +778,19 @@ def sweep(target: str | Path, grid: Mapping[str, Sequence] | None = None,
         raise SweepError(f"metric name(s) {', '.join(sorted(clash))} are also parameters")
 
     tasks = plan(grid, samples, runs, seed, constants, seed_param)
-    job = Job(tgt.kind, tgt.sha256, str(tgt.path.resolve()), tgt.path.name, start, stop, step, algorithm,
-              tuple(record) if record else None, tuple(ms), bool(signals))
     manifest = {"target": tgt.path.name, "kind": tgt.kind, "sha256": tgt.sha256,
                 "experiment": {"start": start, "stop": stop, "step": step, "algorithm": algorithm},
                 "record": list(record) if record else None, "metrics": {m.name: m.spec for m in ms},
                 "seed_param": seed_param}
     store = Store(out, manifest)
+    # workers on this machine write the signal files themselves (the main process only journals);
+    # workers of a scheduler given by address may not see the folder and send the signals back
+    local = executor != "dask" or not scheduler
+    if signals and local:
+        store.signals.mkdir(exist_ok=True)
+    job = Job(tgt.kind, tgt.sha256, str(tgt.path.resolve()), tgt.path.name, start, stop, step, algorithm,
+              tuple(record) if record else None, tuple(ms), bool(signals),
+              str(store.signals.resolve()) if signals and local else None)
     done = store.done()
     keep = {rid: rec for rid, rec in done.items() if rec["status"] == "ok" or not retry_failed}
     todo = [t for t in tasks if t.run_id not in keep]
@@ -716,13 +816,18 @@ def sweep(target: str | Path, grid: Mapping[str, Sequence] | None = None,
             bar.update(1)
             bar.set_postfix(failed=counts["failed"])
 
+    # worker processes started for this sweep make their temporary folders in here, removed
+    # at the end even when a worker was killed before it could clean up
+    scratch = tempfile.mkdtemp(prefix="co_sim_sweep_") if todo and executor != "serial" and local else None
     try:
         if todo:
             _RUNNERS[executor](job, todo, on_record, workers=workers, scheduler=scheduler,
-                               mp_context=mp_context)
+                               mp_context=mp_context, chunk=chunk, scratch=scratch)
     finally:
         if bar is not None:
             bar.close()
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
     by_id = {**keep, **fresh}
     rows = []
     for t in tasks:
@@ -764,6 +869,8 @@ def main(argv=None) -> int:
     g.add_argument("--dask", action="store_true", help="run on a Dask LocalCluster of --workers processes")
     g.add_argument("--serial", action="store_true", help="run in this process, one run after another")
     p.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    p.add_argument("--chunk", type=int, help="runs per task sent to a worker (default: automatic, about "
+                   f"{TASK_SECONDS:g} s of runs per task)")
     p.add_argument("--out", default="sweep", help="output folder (default: %(default)s)")
     p.add_argument("--retry-failed", action="store_true", help="rerun the failed runs found in --out")
     p.add_argument("--no-signals", action="store_true", help="do not keep the per-run signal files")
@@ -784,7 +891,7 @@ def main(argv=None) -> int:
                     metrics=a.metric, out=a.out, executor=executor, workers=a.workers, scheduler=a.scheduler,
                     stop=a.stop, step=a.step, start=a.start, algorithm=a.algorithm, record=a.record,
                     seed_param=a.seed_param, signals=not a.no_signals, plots=not a.no_plots,
-                    retry_failed=a.retry_failed, progress=not a.no_progress)
+                    retry_failed=a.retry_failed, progress=not a.no_progress, chunk=a.chunk)
     except (SweepError, ValueError, FileNotFoundError, FmuError) as e:
         print(f"co-sim sweep: {e}", file=sys.stderr)
         return 2

@@ -50,6 +50,8 @@ class Job:
     record: tuple | None = None    # signals to record; None: every output
     metrics: tuple = ()
     keep_signals: bool = True
+    signals_dir: str | None = None  # the worker writes <signals_dir>/<run_id>.csv itself (a shared
+    #                                 folder); None: the signals go back in the record
 
 
 @dataclass
@@ -323,15 +325,36 @@ def runner_for(job: Job, data: bytes | None = None):
     return r
 
 
-def init_worker(job: Job, data: bytes | None = None) -> None:
+def init_worker(job: Job, data: bytes | None = None, scratch: str | None = None) -> None:
     """Process-pool initializer: extract and load the target once in this worker.
 
-    A load error is not raised here (it would break the pool): the first run reports it.
+    scratch: a folder of the sweep for this process's temporary files (extractions), which
+    the sweep removes at the end even if this process is killed. A load error is not raised
+    here (it would break the pool): the first run reports it.
     """
+    if scratch is not None:
+        use_scratch(scratch)
     try:
         runner_for(job, data)
     except Exception:
         pass
+
+
+def use_scratch(scratch: str) -> None:
+    """Make this worker process put its temporary folders under scratch."""
+    tempfile.tempdir = scratch
+
+
+def release(job: Job) -> None:
+    """Close this thread's runner of job's target (its instances and extraction folders)."""
+    cache = getattr(_local, "runners", None) or {}
+    r = cache.pop((job.kind, job.sha256), None)
+    if r is None:
+        return
+    with _lock:
+        if r in _all_runners:
+            _all_runners.remove(r)
+    r.close()
 
 
 def close_all() -> None:
@@ -379,8 +402,7 @@ def run_task(job: Job, task: Task, data: bytes | None = None) -> dict:
             except Exception as e:
                 raise RuntimeError(f"metric {m.name!r} ({m.spec}): {type(e).__name__}: {e}") from e
         if job.keep_signals:
-            rec["signals"] = {"time": data_.time, "names": data_.names, "units": data_.units,
-                              "types": data_.types, "values": data_.values}
+            _keep_signals(job, rec, data_)
     except Exception as e:
         rec["status"] = "failed"
         msg = str(e) or type(e).__name__
@@ -389,10 +411,37 @@ def run_task(job: Job, task: Task, data: bytes | None = None) -> dict:
         rec["traceback"] = traceback.format_exc(limit=8)
         part = getattr(e, "partial", None)
         if job.keep_signals and part is not None:  # the rows recorded up to the failure
-            rec["signals"] = {"time": part.time, "names": part.names, "units": part.units,
-                              "types": part.types, "values": part.values}
+            try:
+                _keep_signals(job, rec, part)
+            except Exception as e2:
+                rec["error"] += f"; the rows up to the failure were not kept ({e2})"
     rec["wall_time_s"] = time.perf_counter() - t0
     rec["cpu_time_s"] = time.process_time() - c0
     rec["worker"] = worker_id()
     rec.update({k: int(v) for k, v in getattr(runner, "stats", {}).items()})
     return rec
+
+
+def run_chunk(job: Job, tasks: list[Task], data: bytes | None = None) -> list[dict]:
+    """Several runs in one round trip to the worker, one record each (in order)."""
+    return [run_task(job, t, data) for t in tasks]
+
+
+def _keep_signals(job: Job, rec: dict, data: RunData) -> None:
+    """The run's signals into the record, or (with ``job.signals_dir``) into its CSV file.
+
+    The file appears whole or not at all (written beside it, then renamed).
+    """
+    if job.signals_dir is None:
+        rec["signals"] = {"time": data.time, "names": data.names, "units": data.units,
+                          "types": data.types, "values": data.values}
+        return
+    path = Path(job.signals_dir) / f"{rec['run_id']}.csv"
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        data.to_result().to_csv(tmp)
+        os.replace(tmp, path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise OSError(f"signals file {path}: {e.strerror or e}") from e
+    rec["signals_file"] = str(path)

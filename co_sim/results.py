@@ -50,15 +50,20 @@ class Result:
     def to_csv(self, path: str | Path) -> Path:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
+        n = self.n_rows
+        times = np.asarray(self.time[:n], dtype=float).tolist()
+        rows = np.asarray(self.values[:n], dtype=float).reshape(n, len(self.names)).tolist()
+        real = [t == "Real" for t in self.types]
         with open(path, "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(self.header())
-            for i in range(self.n_rows):
-                row = [repr(float(self.time[i]))]
-                for j, t in enumerate(self.types):
-                    v = self.values[i, j]
-                    row.append(repr(float(v)) if t == "Real" else str(int(round(v))))
-                w.writerow(row)
+            # numbers never need csv quoting: one join per row, the csv module's line ends
+            if all(real):
+                lines = (",".join(map(repr, [t, *row])) for t, row in zip(times, rows))
+            else:
+                lines = (",".join([repr(t), *(repr(v) if r else str(int(round(v))) for v, r in zip(row, real))])
+                         for t, row in zip(times, rows))
+            f.writelines(line + "\r\n" for line in lines)
         return path
 
     @staticmethod

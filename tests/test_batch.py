@@ -355,3 +355,48 @@ def test_reset_hook_initialises_again_with_the_parameters_set_now(built_fmus, fm
     assert first["robot.x"][-1] == pytest.approx(circle(0.04, 0.25, 1.0)[0], abs=1e-12)
     assert second["robot.x"][-1] == pytest.approx(circle(0.05, 0.3, 1.0)[0], abs=1e-12)
     assert second["robot.phi"][0] == 0.0   # the state starts from the start values again
+
+
+def test_chunks_do_not_change_the_results_and_a_death_in_a_chunk_fails_only_its_run(ref_ssp, tmp_path):
+    grid = {"robot.r": [0.045, 0.05, 0.055], "robot.L": [0.3, 0.4, 0.35]}
+    metrics = [Metric("x", crash_if), "path=path_length(robot.x,robot.y)"]
+    serial = sweep(ref_ssp, grid=grid, metrics=metrics[1:], out=tmp_path / "serial", executor="serial",
+                   progress=False, plots=False)
+    chunked = sweep(ref_ssp, grid=grid, metrics=metrics[1:], out=tmp_path / "chunked", workers=2, chunk=4,
+                    progress=False, plots=False)
+    assert [(r["run_id"], r["metrics"], r["status"]) for r in chunked.rows] == \
+        [(r["run_id"], r["metrics"], "ok") for r in serial.rows]
+    for r in serial.rows:   # the workers wrote the same signal files as the serial sweep
+        assert r["signals_file"] == f"signals/{r['run_id']}.csv"
+        assert (tmp_path / "chunked" / r["signals_file"]).read_bytes() == (tmp_path / "serial" / r["signals_file"]).read_bytes()
+    assert not list((tmp_path / "chunked" / "signals").glob(".*"))   # no half-written files
+    # the three runs with L = 0.4 kill their worker; chunks of 4 hold innocent runs as well
+    for ex in ("processes", "dask"):
+        res = sweep(ref_ssp, grid=grid, metrics=metrics, out=tmp_path / ex, executor=ex, workers=2, chunk=4,
+                    progress=False, plots=False)
+        for row, ref in zip(res.rows, serial.rows):
+            if row["params"]["robot.L"] == 0.4:
+                assert row["status"] == "failed" and "worker process died while running this run" in row["error"]
+            else:
+                assert row["status"] == "ok", (ex, row["error"])
+                assert row["metrics"]["path"] == ref["metrics"]["path"]
+                assert row["metrics"]["x"] == pytest.approx(
+                    circle(row["params"]["robot.r"], row["params"]["robot.L"], STOP)[0], abs=1e-12)
+        assert res.n_failed == 3
+        journal = [json.loads(line) for line in (tmp_path / ex / "runs.jsonl").read_text().splitlines()]
+        assert sorted(j["run_id"] for j in journal) == sorted(r["run_id"] for r in serial.rows)  # each once
+
+
+def test_chunk_sizes():
+    from co_sim.batch import TASK_SECONDS, _Chunker
+    c = _Chunker(None, 2)
+    assert c.size(100) == 1                      # nothing measured yet
+    for _ in range(4):
+        c.seen({"wall_time_s": TASK_SECONDS / 10})
+    assert c.size(1000) == 10 and c.size(40) == 5 and c.size(3) == 1   # a quarter of what is left per worker
+    c.seen({"wall_time_s": None})                # a failed run without a time does not count
+    assert c.size(1000) == 10
+    slow = _Chunker(None, 2)
+    slow.seen({"wall_time_s": 2 * TASK_SECONDS})
+    assert slow.size(1000) == 1
+    assert _Chunker(7, 2).size(1000) == 7 and _Chunker(7, 2).size(3) == 3
