@@ -400,3 +400,41 @@ def test_chunk_sizes():
     slow.seen({"wall_time_s": 2 * TASK_SECONDS})
     assert slow.size(1000) == 1
     assert _Chunker(7, 2).size(1000) == 7 and _Chunker(7, 2).size(3) == 3
+
+
+def test_no_extraction_folder_is_left_behind(ref_ssp, tmp_path, monkeypatch):
+    import tempfile
+    import zipfile
+    from co_sim.system import SystemDefinitionError
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    monkeypatch.setenv("TMPDIR", str(tmp))
+
+    def folders():
+        return sorted(p.name for p in tmp.iterdir() if p.name.startswith("co_sim_"))
+
+    grid = {"robot.r": [-0.05, 0.05], "robot.L": [0.3, 0.4]}   # r < 0 fails at initialisation
+    metrics = [Metric("x", crash_if)]                            # L = 0.4 kills its worker
+    for ex in ("serial", "processes", "dask"):
+        res = sweep(ref_ssp, grid=grid, metrics=metrics if ex != "serial" else ["x=final(robot.x)"], stop=0.5,
+                    out=tmp_path / ex, executor=ex, workers=2, progress=False, plots=False)
+        assert [r["status"] for r in res.rows] == \
+            ["failed", "failed", "ok", "failed" if ex != "serial" else "ok"], (ex, [r["error"] for r in res.rows])
+        assert folders() == [], ex
+    # an SSP that fails to import after its FMUs were extracted (a connection to a missing variable)
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(ref_ssp) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename == "SystemStructure.ssd":
+                data = data.replace(b"</ssd:Elements>", b"</ssd:Elements><ssd:Connections><ssd:Connection "
+                                    b'startElement="robot" startConnector="nope" endElement="robot" '
+                                    b'endConnector="omega_L"/></ssd:Connections>', 1)
+                assert b"nope" in data
+            zout.writestr(info, data)
+    with pytest.raises(SystemDefinitionError, match="nope"):
+        import_ssp(bad)
+    with pytest.raises(SystemDefinitionError, match="nope"):
+        sweep(bad, grid={"robot.r": [0.05]}, out=tmp_path / "bad", progress=False)
+    assert folders() == []
