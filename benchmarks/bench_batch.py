@@ -4,15 +4,21 @@ N runs (--runs, default 200) of the reference system, seeded Monte Carlo over tw
 parameters, each run --stop seconds at --step. The reference system is the `wmr-fmu demo`
 closed loop (``wmr_fmu.demo.reference_system``: trajectory, PI, motors, dynamics, encoders,
 odometry) when its FMUs are in the catalog, else a DiffDrive FMU on constant wheel speeds
-(said in the output). Each executor runs the whole sweep end to end (loading, worker start-up,
-per-run signal files, table) into its own folder; printed: wall time, runs per second, the
-speed-up over serial and the target 0.8 x cores for processes. The three tables must agree
-run by run (same seed), which is checked.
+(said in the output). Each executor runs the whole sweep end to end (loading, worker start-up
+and each worker's first run, which extracts and instantiates, per-run signal files, table)
+into its own folder; printed: wall time, runs per second, per-run wall and CPU time inside the
+workers, the share of CPU time the hypervisor stole during the sweep (/proc/stat), and the
+speed-up over serial. The three tables must agree run by run (same seed), which is checked.
+
+The machine's own ceiling is measured in the same run, before and after the parallel sweeps:
+a pure-Python CPU loop, once in one process and then in ``workers`` processes at once; the
+ratio of the throughputs is what ``workers`` busy processes can get here at best. The target
+is 0.8 x cores for processes; it is also put beside that ceiling.
 
 The speed-up needs otherwise idle cores: with Linux autogroup scheduling every process of one
 terminal session shares that session's CPU share, so while other sessions keep the cores busy
-more worker processes do not get more CPU. The CPU time per run (measured in the workers) does
-not depend on the load; the load average is printed before and after.
+more worker processes do not get more CPU; on a VM the host may also take CPU time away
+(steal) once both virtual CPUs are busy. The load average is printed before and after.
 
     python benchmarks/bench_batch.py                 # 200 runs
     python benchmarks/bench_batch.py --runs 40       # quicker
@@ -54,6 +60,55 @@ def reference(tmp: Path, stop: float | None, step: float | None):
     return ssp, samples, metrics, stop, step, what
 
 
+def _spin(n: int) -> float:
+    """Seconds of wall time for n iterations of a pure-Python loop (no memory traffic)."""
+    t0 = time.perf_counter()
+    s = 0
+    for i in range(n):
+        s += i * i
+    return time.perf_counter() - t0
+
+
+def ceiling(workers: int, seconds: float = 1.5) -> float:
+    """Throughput of ``workers`` processes running the CPU loop at once over one process alone."""
+    import multiprocessing as mp
+    n = int(2e6)
+    while _spin(n) < seconds / 4:
+        n *= 2
+    n = int(n * seconds / max(_spin(n), 1e-3))
+    with mp.get_context("fork").Pool(workers) as pool:
+        pool.map(_spin, [1000] * workers)        # started
+        one = min(_spin(n) for _ in range(2))
+        many = max(pool.map(_spin, [n] * workers))
+    return workers * one / many
+
+
+class Steal:
+    """Share of the CPU time the hypervisor stole while busy, from /proc/stat (None off Linux)."""
+
+    def __enter__(self):
+        self.a = self._read()
+        return self
+
+    def __exit__(self, *exc):
+        self.b = self._read()
+
+    @staticmethod
+    def _read():
+        try:
+            with open("/proc/stat") as f:
+                v = [int(x) for x in f.readline().split()[1:9]]
+            return v[0] + v[1] + v[2], v[7]
+        except (OSError, ValueError, IndexError):
+            return None
+
+    @property
+    def share(self) -> float | None:
+        if self.a is None or self.b is None or self.b[0] == self.a[0]:
+            return None
+        return (self.b[1] - self.a[1]) / (self.b[0] - self.a[0] + self.b[1] - self.a[1])
+
+
 def _load() -> str:
     import os
     try:
@@ -69,6 +124,7 @@ def main(argv=None) -> int:
     p.add_argument("--step", type=float, help="communication step [s]")
     p.add_argument("--workers", type=int, help="processes (default: all cores)")
     p.add_argument("--skip", nargs="*", default=[], choices=["processes", "dask"])
+    p.add_argument("--chunk", type=int, help="runs per task (default: automatic)")
     a = p.parse_args(argv)
     if a.runs < 1:
         p.error("--runs must be >= 1")
@@ -82,28 +138,44 @@ def main(argv=None) -> int:
         print(f"{what}\n{a.runs} runs of {stop} s at {step} s, Monte Carlo over {', '.join(samples)}; "
               f"{cores} cores, {a.workers} workers; load average {_load()} (other processes share the cores)")
         results = {}
-        for ex in ["serial"] + [e for e in ("processes", "dask") if e not in a.skip]:
-            t0 = time.perf_counter()
-            res = sweep(ssp, samples=samples, runs=a.runs, seed=2024, metrics=metrics, out=tmp / ex,
-                        executor=ex, workers=None if ex == "serial" else a.workers, plots=False,
-                        progress=sys.stderr.isatty())
-            wall = time.perf_counter() - t0
+        executors = ["serial"] + [e for e in ("processes", "dask") if e not in a.skip]
+        ceilings = []
+        for ex in executors:
+            if ex == "processes" or (ex == "dask" and "processes" in a.skip):
+                ceilings.append(ceiling(a.workers))
+            with Steal() as st:
+                t0 = time.perf_counter()
+                res = sweep(ssp, samples=samples, runs=a.runs, seed=2024, metrics=metrics, out=tmp / ex,
+                            executor=ex, workers=None if ex == "serial" else a.workers, plots=False,
+                            progress=sys.stderr.isatty(), chunk=a.chunk)
+                wall = time.perf_counter() - t0
             busy = sum(r["wall_time_s"] or 0.0 for r in res.rows)
             cpu = sum(r.get("cpu_time_s") or 0.0 for r in res.rows)
             results[ex] = (wall, res)
+            steal = "n/a" if st.share is None else f"{100 * st.share:.0f} %"
             print(f"{ex:<10} {wall:8.2f} s wall  {a.runs / wall:8.2f} runs/s  per run in the workers: "
-                  f"{busy / a.runs * 1e3:.1f} ms wall, {cpu / a.runs * 1e3:.1f} ms CPU ({res.n_failed} failed)")
+                  f"{busy / a.runs * 1e3:.1f} ms wall, {cpu / a.runs * 1e3:.1f} ms CPU; steal {steal} "
+                  f"({res.n_failed} failed)", flush=True)
+        if len(executors) > 1:
+            ceilings.append(ceiling(a.workers))
         print(f"load average at the end {_load()}")
         base = results["serial"][0]
         ref = [(r["run_id"], r["metrics"]) for r in results["serial"][1].rows]
+        if ceilings:
+            ceil = sum(ceilings) / len(ceilings)
+            print(f"machine ceiling, {a.workers} processes of a pure CPU loop / 1: "
+                  f"{' and '.join(f'{c:.2f}x' for c in ceilings)} (before and after; mean {ceil:.2f}x)")
         for ex, (wall, res) in results.items():
             if ex == "serial":
                 continue
             same = [(r["run_id"], r["metrics"]) for r in res.rows] == ref
-            line = f"speed-up {ex}/serial: {base / wall:.2f}x"
+            ratio = base / wall
+            line = f"speed-up {ex}/serial: {ratio:.2f}x ({ratio / ceil:.0%} of the machine ceiling)"
             if ex == "processes":
                 target = 0.8 * min(cores, a.workers)
-                line += f" (target {target:.2f}x: {'met' if base / wall >= target else 'NOT met'})"
+                line += (f"; target 0.8 x {min(cores, a.workers)} cores = {target:.2f}x: "
+                         f"{'met' if ratio >= target else 'NOT met'}"
+                         f"{'' if ratio >= target or ceil >= target else ' (above this machine ceiling now)'}")
             print(line + f"; metrics identical to serial: {same}")
             if not same:
                 return 1

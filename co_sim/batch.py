@@ -610,9 +610,13 @@ def _dask(job, tasks, on_record, workers=None, scheduler=None, chunk=None, scrat
     if scheduler:
         client = Client(scheduler, timeout=30)
     else:
-        # one task per one-thread worker process, and a run that kills its worker fails at once
+        # one task per one-thread worker process, and a run that kills its worker fails at once;
+        # no sampling of the run's stack every 10 ms (profiler) nor of the GIL every 1 ms (they
+        # cost the runs CPU time)
         with dask.config.set({"distributed.scheduler.allowed-failures": 0,
-                              "distributed.scheduler.worker-saturation": 1.0}):
+                              "distributed.scheduler.worker-saturation": 1.0,
+                              "distributed.worker.profile.enabled": False,
+                              "distributed.admin.system-monitor.gil.enabled": False}):
             cluster = LocalCluster(n_workers=int(workers or cores()), threads_per_worker=1,
                                    processes=True, dashboard_address=None, silence_logs=logging.CRITICAL)
             client = Client(cluster)
