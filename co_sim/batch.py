@@ -25,11 +25,19 @@ Output folder:
 
 Executors: ``serial``; ``processes`` (``ProcessPoolExecutor``, ``workers`` processes, default
 all cores; each worker loads the target once in its initializer); ``dask`` (a scheduler
-address, or a ``LocalCluster`` of ``workers`` one-thread processes started for the sweep; the
-archive is scattered to the workers once). A run that fails (FMU error status, an exception,
-a metric error) is recorded with its error; a worker process that dies is found out and its
-run recorded as failed (processes: the runs in flight when the pool broke are rerun one at a
-time in a fresh process; Dask: ``KilledWorker``); the other runs finish.
+address, the archive scattered to its workers; or a ``LocalCluster`` of ``workers``
+one-thread processes started for the sweep, reading the archive where it is). Runs go to the
+workers in chunks (``chunk``; by default as many as take about ``TASK_SECONDS``, one for runs
+longer than that). Workers on this machine write each run's signal file themselves and send
+back only the row (metrics, status, times); workers of a scheduler given by address send the
+signals back. Worker processes started for a sweep make their temporary folders in a folder
+of the sweep, removed at the end even if a worker was killed.
+
+A run that fails (FMU error status, an exception, a metric error) is recorded with its error;
+a worker process that dies is found out and its run recorded as failed (processes: the runs
+in flight when the pool broke, whole chunks, are rerun one at a time in a fresh process;
+Dask: ``KilledWorker``, the runs of a chunk are run again one per task and a run once more
+alone); the other runs finish.
 """
 
 from __future__ import annotations

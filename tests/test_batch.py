@@ -229,6 +229,7 @@ def test_cli_sweep_and_its_errors(ref_ssp, tmp_path, capsys):
         (["--param", "robot.r=0.04,0.05", "--metric", "e=distance(robot.x,robot.y)"], "takes 2 signal(s) and 2"),
         (["--param", "robot.r=0.04,0.05", "--metric", "e=pose_error(robot.x,robot.y,1,2)"], "takes 4 signal(s) and 0"),
         (["--param", "robot.r=0.04,0.05", "--stop", "1.0"], "holds a different sweep (experiment"),
+        (["--param", "robot.r=0.04,0.05", "--chunk", "0"], "--chunk must be an integer >= 1, got 0"),
     ]
     for args, msg in bad:
         rc = sweep_main([str(ref_ssp), *args, "--serial", "--out", str(out), "--no-progress"])
