@@ -109,6 +109,20 @@ class Steal:
         return (self.b[1] - self.a[1]) / (self.b[0] - self.a[0] + self.b[1] - self.a[1])
 
 
+def split_first(rows):
+    """(first runs of a worker: it extracted and instantiated; the later runs: reset instances)."""
+    first = [r for r in rows if r["status"] == "ok" and not r.get("resets")]
+    return first, [r for r in rows if r["status"] == "ok" and r.get("resets")]
+
+
+def _mean(rows, key) -> float:
+    return sum(r[key] for r in rows) / len(rows) if rows else float("nan")
+
+
+def _ms(rows, key) -> str:
+    return f"{_mean(rows, key) * 1e3:.1f}"
+
+
 def _load() -> str:
     import os
     try:
@@ -149,28 +163,32 @@ def main(argv=None) -> int:
                             executor=ex, workers=None if ex == "serial" else a.workers, plots=False,
                             progress=sys.stderr.isatty(), chunk=a.chunk)
                 wall = time.perf_counter() - t0
-            busy = sum(r["wall_time_s"] or 0.0 for r in res.rows)
-            cpu = sum(r.get("cpu_time_s") or 0.0 for r in res.rows)
-            results[ex] = (wall, res)
+            first, steady = split_first(res.rows)
+            results[ex] = (wall, res, steady)
             steal = "n/a" if st.share is None else f"{100 * st.share:.0f} %"
             print(f"{ex:<10} {wall:8.2f} s wall  {a.runs / wall:8.2f} runs/s  per run in the workers: "
-                  f"{busy / a.runs * 1e3:.1f} ms wall, {cpu / a.runs * 1e3:.1f} ms CPU; steal {steal} "
-                  f"({res.n_failed} failed)", flush=True)
+                  f"{_ms(steady, 'wall_time_s')} ms wall, {_ms(steady, 'cpu_time_s')} ms CPU "
+                  f"(+ {len(first)} first run(s) extracting/instantiating, {_ms(first, 'wall_time_s')} ms each); "
+                  f"steal {steal} ({res.n_failed} failed)", flush=True)
         if len(executors) > 1:
             ceilings.append(ceiling(a.workers))
         print(f"load average at the end {_load()}")
         base = results["serial"][0]
         ref = [(r["run_id"], r["metrics"]) for r in results["serial"][1].rows]
+        ceil = float("nan")
         if ceilings:
             ceil = sum(ceilings) / len(ceilings)
             print(f"machine ceiling, {a.workers} processes of a pure CPU loop / 1: "
                   f"{' and '.join(f'{c:.2f}x' for c in ceilings)} (before and after; mean {ceil:.2f}x)")
-        for ex, (wall, res) in results.items():
+        for ex, (wall, res, steady) in results.items():
             if ex == "serial":
                 continue
             same = [(r["run_id"], r["metrics"]) for r in res.rows] == ref
             ratio = base / wall
-            line = f"speed-up {ex}/serial: {ratio:.2f}x ({ratio / ceil:.0%} of the machine ceiling)"
+            runs_at_once = len({r["worker"] for r in res.rows})
+            warm = runs_at_once * _mean(results["serial"][2], "wall_time_s") / _mean(steady, "wall_time_s")
+            line = (f"speed-up {ex}/serial: {ratio:.2f}x end to end ({ratio / ceil:.0%} of the machine ceiling), "
+                    f"{warm:.2f}x between first runs ({runs_at_once} workers x serial/{ex} wall per run)")
             if ex == "processes":
                 target = 0.8 * min(cores, a.workers)
                 line += (f"; target 0.8 x {min(cores, a.workers)} cores = {target:.2f}x: "

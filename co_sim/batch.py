@@ -588,13 +588,25 @@ def _pool(job, queue, n, ctx, on_record, suspects, chunker, scratch=None) -> Non
         ex.shutdown(wait=True, cancel_futures=True)
 
 
-def _processes(job, tasks, on_record, workers=None, mp_context=None, chunk=None, scratch=None, **_):
+def _mp_context(mp_context):
+    """The start method's context; the forkserver is started at once, so that it imports the
+    worker's modules while this process still reads the target."""
     import multiprocessing as mp
+    from multiprocessing.context import BaseContext
+    if isinstance(mp_context, BaseContext):
+        return mp_context
     if mp_context is None:
         mp_context = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
     ctx = mp.get_context(mp_context)
     if mp_context == "forkserver":
         ctx.set_forkserver_preload(["co_sim.batch_worker", "co_sim.ssp", "fmpy"])
+        from multiprocessing import forkserver
+        forkserver.ensure_running()
+    return ctx
+
+
+def _processes(job, tasks, on_record, workers=None, mp_context=None, chunk=None, scratch=None, **_):
+    ctx = _mp_context(mp_context)
     workers = int(workers or cores())
     chunker = _Chunker(chunk, workers)
     pending, suspects = deque(tasks), deque()
@@ -741,6 +753,8 @@ def sweep(target: str | Path, grid: Mapping[str, Sequence] | None = None,
         raise SweepError(f"--workers must be an integer >= 1, got {workers!r}")
     if chunk is not None and (int(chunk) != chunk or chunk < 1):
         raise SweepError(f"--chunk must be an integer >= 1, got {chunk!r}")
+    if executor == "processes":
+        mp_context = _mp_context(mp_context)
     tgt = load_target(target)
     grid = {ref: _check_param(tgt, ref, vals, "--param") for ref, vals in (grid or {}).items()}
     constants = {ref: _check_param(tgt, ref, [v], "constant")[0] for ref, v in (constants or {}).items()}
