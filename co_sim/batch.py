@@ -625,7 +625,7 @@ def _dask(job, tasks, on_record, workers=None, scheduler=None, chunk=None, scrat
     from distributed.scheduler import KilledWorker
 
     from .batch_dask import ScratchPlugin
-    from .batch_worker import run_chunk
+    from .batch_worker import release, run_chunk
     cluster = None
     if scheduler:
         client = Client(scheduler, timeout=30)
@@ -698,6 +698,11 @@ def _dask(job, tasks, on_record, workers=None, scheduler=None, chunk=None, scrat
             f.release()
             top_up()
     finally:
+        if cluster is None:  # the scheduler's workers outlive the sweep: they let go of its target
+            try:
+                client.run(release, job)
+            except Exception:
+                pass
         client.close()
         if cluster is not None:
             cluster.close()

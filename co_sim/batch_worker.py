@@ -29,7 +29,7 @@ import numpy as np
 from .fmu import FmuComponent
 
 _local = threading.local()
-_all_runners: list = []
+_all_runners: list = []   # (key, the thread's cache, runner) of every thread
 _copies: list = []
 _lock = threading.Lock()
 
@@ -321,7 +321,7 @@ def runner_for(job: Job, data: bytes | None = None):
         r = SystemRunner(archive) if job.kind == "ssp" else FmuRunner(archive)
         cache[key] = r
         with _lock:
-            _all_runners.append(r)
+            _all_runners.append((key, cache, r))
     return r
 
 
@@ -346,26 +346,36 @@ def use_scratch(scratch: str) -> None:
 
 
 def release(job: Job) -> None:
-    """Close this thread's runner of job's target (its instances and extraction folders)."""
-    cache = getattr(_local, "runners", None) or {}
-    r = cache.pop((job.kind, job.sha256), None)
-    if r is None:
-        return
+    """Close the runners of job's target in every thread of this process (instances, extraction
+    folders, the archive's copy); the next run of it loads it again."""
+    key = (job.kind, job.sha256)
     with _lock:
-        if r in _all_runners:
-            _all_runners.remove(r)
-    r.close()
+        mine = [e for e in _all_runners if e[0] == key]
+        for e in mine:
+            _all_runners.remove(e)
+        copies = [d for d in _copies if d.name.endswith(job.sha256[:16])]
+        for d in copies:
+            _copies.remove(d)
+    for _, cache, r in mine:
+        cache.pop(key, None)
+        _close(r)
+    for d in copies:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def _close(r) -> None:
+    try:
+        r.close()
+    except Exception:
+        pass
 
 
 def close_all() -> None:
     with _lock:
-        runners = list(_all_runners)
+        runners = [r for _, _, r in _all_runners]
         _all_runners.clear()
     for r in runners:
-        try:
-            r.close()
-        except Exception:
-            pass
+        _close(r)
     while _copies:
         shutil.rmtree(_copies.pop(), ignore_errors=True)
 

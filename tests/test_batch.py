@@ -439,3 +439,27 @@ def test_no_extraction_folder_is_left_behind(ref_ssp, tmp_path, monkeypatch):
     with pytest.raises(SystemDefinitionError, match="nope"):
         sweep(bad, grid={"robot.r": [0.05]}, out=tmp_path / "bad", progress=False)
     assert folders() == []
+
+
+def test_workers_of_a_scheduler_let_go_of_the_target_when_the_sweep_ends(ref_ssp, tmp_path, monkeypatch):
+    import tempfile
+    from distributed import Client, LocalCluster
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    monkeypatch.setenv("TMPDIR", str(tmp))   # the workers' temporary folder
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+    try:
+        res = sweep(ref_ssp, grid={"robot.r": [0.04, 0.05, 0.06]}, stop=0.5, metrics=["x=final(robot.x)"],
+                    out=tmp_path / "out", executor="dask", scheduler=cluster.scheduler_address, progress=False,
+                    plots=False)
+        assert res.n_failed == 0
+        assert [r["metrics"]["x"] for r in res.rows] == pytest.approx(
+            [circle(r, 0.3, 0.5)[0] for r in (0.04, 0.05, 0.06)], abs=1e-12)
+        # the signals came back to this process, which wrote them
+        assert all((tmp_path / "out" / r["signals_file"]).is_file() for r in res.rows)
+        with Client(cluster) as c:
+            assert sum(c.run(lambda: __import__("tempfile").gettempdir() == str(tmp)).values()) == 2
+        assert sorted(p.name for p in tmp.iterdir() if p.name.startswith("co_sim_")) == []  # workers still alive
+    finally:
+        cluster.close()
