@@ -6,7 +6,9 @@ then reset (``fmi2Reset``/``fmi3Reset``) and given the run's parameters for ever
 Each runner counts its extractions, instantiations and resets (``stats``, reported per run).
 The instances of a run that failed are freed and instantiated again for the next run (after
 an error FMI allows only reset or free, after a fatal error only free); a failing reset does
-the same.
+the same. A task is one run (``run_task``) or a chunk of runs (``run_chunk``); with
+``Job.signals_dir`` the worker writes each run's signal file itself and returns only the row.
+``release`` closes a target's runners (instances, extraction folders) when a sweep ends.
 """
 
 from __future__ import annotations
