@@ -286,9 +286,12 @@ def test_grid_sweep_over_the_demo_reference_system(built_fmus, tmp_path):
                                   "odo": math.hypot(ref["odo_exact.x"][-1] - x[-1], ref["odo_exact.y"][-1] - y[-1])}
 
 
-def test_dask_scheduler_address_records_a_dead_worker_and_an_fmu_error(ref_ssp, tmp_path):
+def test_dask_scheduler_address_records_a_dead_worker_and_an_fmu_error(ref_ssp, tmp_path, monkeypatch):
     dask = pytest.importorskip("dask")
     from distributed import LocalCluster
+    # the killed workers of a scheduler the sweep did not start cannot clean up: not in /tmp
+    (tmp_path / "tmp").mkdir()
+    monkeypatch.setenv("TMPDIR", str(tmp_path / "tmp"))
     # a scheduler that does not retry a task whose worker died, one task per worker at a time
     with dask.config.set({"distributed.scheduler.allowed-failures": 0,
                           "distributed.scheduler.worker-saturation": 1.0}):
