@@ -17,7 +17,7 @@ from pathlib import Path
 
 from . import catalog as _catalog
 
-DIST = _catalog.FMUS / "dist" / "python"
+DIST = _catalog.DIST_ROOT / "python"
 
 
 def _target(out: Path, name: str, fmi: int) -> Path:

@@ -2,11 +2,24 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from .fmi.loader import load_definition
 
 FMUS = Path(__file__).resolve().parent.parent / "fmus"
+
+
+def dist_root() -> Path:
+    """Where built FMUs go: ``fmus/dist`` in a source checkout (a pyproject.toml beside
+    ``fmus/``), else, for an installed wmr-fmu, ``$XDG_CACHE_HOME/wmr-fmu/dist``
+    (default ``~/.cache/wmr-fmu/dist``) instead of site-packages."""
+    if (FMUS.parent / "pyproject.toml").is_file():
+        return FMUS / "dist"
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "wmr-fmu" / "dist"
+
+
+DIST_ROOT = dist_root()
 _SKIP = {"dist", "native", "__pycache__"}
 _cache = {}
 

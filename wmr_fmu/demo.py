@@ -39,7 +39,8 @@ def reference_fmus(fmi: int = 2, native: bool = False, build: bool = True,
                    names=FMU_NAMES) -> dict[str, Path]:
     """{name: FMU path} of the reference system's FMUs, building them first if needed."""
     if native:
-        root = Path(__file__).resolve().parent.parent / "fmus" / "dist" / "native" / f"fmi{fmi}"
+        from .native.build import DIST as NATIVE_DIST
+        root = NATIVE_DIST / f"fmi{fmi}"
         paths = {n: root / f"{n}.fmu" for n in names}
         missing = [str(p) for p in paths.values() if not p.is_file()]
         if missing:

@@ -31,6 +31,7 @@ from pathlib import Path
 
 from lxml import etree
 
+from wmr_fmu import catalog as _catalog
 from wmr_fmu.fmi.definition import UNITS
 from wmr_fmu.fmi.xml import _BASE_UNITS
 
@@ -39,7 +40,7 @@ FMUS = ROOT / "fmus"
 NATIVE_DIR = FMUS / "native"
 COMMON = NATIVE_DIR / "common"
 INCLUDE = NATIVE_DIR / "include"
-DIST = FMUS / "dist" / "native"
+DIST = _catalog.DIST_ROOT / "native"
 
 FMI_HEADERS = {
     2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
