@@ -7,10 +7,18 @@ or a float ndarray.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+_FLOATS = (float, np.float64)
 
 
 def _as_float(name: str, value):
+    if type(value) in _FLOATS:  # one number: same checks without an array
+        if not math.isfinite(value):
+            raise ValueError(f"{name} must be finite, got {value!r}")
+        return value
     try:
         a = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -20,8 +28,12 @@ def _as_float(name: str, value):
     return a
 
 
-def _out(a: np.ndarray):
-    return float(a) if a.ndim == 0 else a
+def _out(a):
+    return float(a) if type(a) in _FLOATS or a.ndim == 0 else a
+
+
+def _any(bad) -> bool:
+    return bool(bad) if type(bad) in (bool, np.bool_) else bool(np.any(bad))
 
 
 def finite(name: str, value):
@@ -32,7 +44,7 @@ def finite(name: str, value):
 def positive(name: str, value):
     """A finite number > 0."""
     a = _as_float(name, value)
-    if np.any(a <= 0):
+    if _any(a <= 0):
         raise ValueError(f"{name} must be > 0, got {value!r}")
     return _out(a)
 
@@ -40,7 +52,7 @@ def positive(name: str, value):
 def nonnegative(name: str, value):
     """A finite number >= 0."""
     a = _as_float(name, value)
-    if np.any(a < 0):
+    if _any(a < 0):
         raise ValueError(f"{name} must be >= 0, got {value!r}")
     return _out(a)
 
@@ -49,7 +61,7 @@ def in_range(name: str, value, lo: float, hi: float, *, lo_open=False, hi_open=F
     """A finite number in [lo, hi] (open ends on request)."""
     a = _as_float(name, value)
     bad = (a <= lo if lo_open else a < lo) | (a >= hi if hi_open else a > hi)
-    if np.any(bad):
+    if _any(bad):
         lb = "(" if lo_open else "["
         rb = ")" if hi_open else "]"
         raise ValueError(f"{name} must be in {lb}{lo}, {hi}{rb}, got {value!r}")

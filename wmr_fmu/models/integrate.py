@@ -24,24 +24,35 @@ METHODS = ("euler", "rk2", "exact")
 _SERIES = 1e-2  # |a| below which sin(a)/a uses 1 - a²/6 + a⁴/120 (truncation < 2e-16)
 
 
+def _sinc_series(a):
+    a2 = a * a
+    return 1.0 - a2 / 6.0 + a2 * a2 / 120.0
+
+
+def _dsinc_series(a):
+    return -a / 3.0 + a * a * a / 30.0
+
+
 def sinc(a):
     """sin(a)/a, unnormalised, accurate to machine precision at and near 0."""
-    if isinstance(a, float):  # scalar fast path, same formula
-        return 1.0 - a * a / 6.0 + a ** 4 / 120.0 if abs(a) < _SERIES else math.sin(a) / a
+    if isinstance(a, float):
+        return _sinc_series(a) if abs(a) < _SERIES else math.sin(a) / a
     a = np.asarray(a, dtype=float)
     small = np.abs(a) < _SERIES
     safe = np.where(small, 1.0, a)
-    a2 = a * a
-    return np.where(small, 1.0 - a2 / 6.0 + a2 * a2 / 120.0, np.sin(safe) / safe)
+    return np.where(small, _sinc_series(a), np.sin(safe) / safe)
 
 
 def sinc_and_derivative(a):
     """sin(a)/a and its derivative (cos a − sinc a)/a, both with the series of ``sinc`` near 0."""
+    if isinstance(a, float):
+        s = sinc(a)
+        return s, _dsinc_series(a) if abs(a) < _SERIES else (math.cos(a) - s) / a
     a = np.asarray(a, dtype=float)
     small = np.abs(a) < _SERIES
     safe = np.where(small, 1.0, a)
     s = sinc(a)
-    return s, np.where(small, -a / 3.0 + a * a * a / 30.0, (np.cos(safe) - s) / safe)
+    return s, np.where(small, _dsinc_series(a), (np.cos(safe) - s) / safe)
 
 
 def check_method(method: str) -> str:
@@ -65,7 +76,7 @@ def body_step(q, dx, dy, dphi, method: str = "exact"):
     """Pose after a body-frame displacement (dx, dy, dphi) taken from pose q."""
     check_method(method)
     q = np.asarray(q, dtype=float)
-    if q.shape == (3,) and all(np.ndim(d) == 0 for d in (dx, dy, dphi)):
+    if q.shape == (3,) and all(type(d) is float or np.ndim(d) == 0 for d in (dx, dy, dphi)):
         return np.array(_apply(float(q[0]), float(q[1]), float(q[2]),
                                float(dx), float(dy), float(dphi), method, math))
     dx, dy, dphi = (np.asarray(d, dtype=float) for d in (dx, dy, dphi))

@@ -68,6 +68,13 @@ def _counter(name: str, n, bits: int) -> np.ndarray:
     return u
 
 
+def _wrap(n, n_prev, bits, ring):
+    """Δn = ((n − n_prev + 2^(bits−1)) mod 2^bits) − 2^(bits−1) in the ring of n and n_prev:
+    ``int`` (exact) or ``np.uint64`` (modulo 2^64, whose int64 reading is Δn since 2^bits divides 2^64)."""
+    half, mask = ring(1 << (bits - 1)), ring((1 << bits) - 1)
+    return ((n - n_prev + half) & mask) - half
+
+
 def wrap_delta(n, n_prev, bits):
     """Signed increment of a wrapping ``bits``-wide counter from n_prev to n (MODELS.md §4).
 
@@ -81,12 +88,26 @@ def wrap_delta(n, n_prev, bits):
     u = _counter("n", n, bits)
     u_prev = _counter("n_prev", n_prev, bits)
     with np.errstate(over="ignore"):
-        d = np.subtract(u, u_prev, dtype=_U64)
-        # sign-extend the low `bits` bits: the signed increment in [-2^(bits-1), 2^(bits-1))
-        shift = np.int64(64 - bits)
-        d = (d << _U64(64 - bits)).astype(np.int64) >> shift
-    d = np.asarray(d, dtype=np.int64)
+        d = np.asarray(_wrap(u, u_prev, bits, _U64)).astype(np.int64)
     return d[()] if d.ndim == 0 else d
+
+
+def _jacobian_rows(phi, dx, dy, dphi, method, xp):
+    """Rows of (F_q, F_d) as nested lists of floats or broadcastable arrays (xp: math or numpy)."""
+    if method == "euler":
+        ang, s, ds, h = phi, 1.0, 0.0, 0.0
+    elif method == "rk2":
+        ang, s, ds, h = phi + 0.5 * dphi, 1.0, 0.0, 0.5
+    else:
+        ang, h = phi + 0.5 * dphi, 0.5
+        s, ds = sinc_and_derivative(0.5 * dphi)
+        ds = 0.5 * ds
+    c, sn = xp.cos(ang), xp.sin(ang)
+    gx = c * dx - sn * dy  # global displacement before scaling
+    gy = sn * dx + c * dy
+    F_q = [[1.0, 0.0, -s * gy], [0.0, 1.0, s * gx], [0.0, 0.0, 1.0]]
+    F_d = [[s * c, -s * sn, -h * s * gy + ds * gx], [s * sn, s * c, h * s * gx + ds * gy], [0.0, 0.0, 1.0]]
+    return F_q, F_d
 
 
 def step_jacobians(q, dx, dy, dphi, method: str = "exact"):
@@ -97,32 +118,16 @@ def step_jacobians(q, dx, dy, dphi, method: str = "exact"):
     """
     check_method(method)
     q = np.asarray(q, dtype=float)
+    if q.shape == (3,) and all(type(d) is float or np.ndim(d) == 0 for d in (dx, dy, dphi)):
+        rows = _jacobian_rows(float(q[2]), float(dx), float(dy), float(dphi), method, math)
+        return tuple(np.array(F) for F in rows)
     dx, dy, dphi = (np.asarray(a, dtype=float) for a in (dx, dy, dphi))
     phi, dx, dy, dphi = np.broadcast_arrays(q[..., 2], dx, dy, dphi)
-    if method == "euler":
-        ang, s, ds, h = phi, np.ones_like(phi), np.zeros_like(phi), 0.0
-    elif method == "rk2":
-        ang, s, ds, h = phi + 0.5 * dphi, np.ones_like(phi), np.zeros_like(phi), 0.5
-    else:
-        ang, h = phi + 0.5 * dphi, 0.5
-        s, ds = sinc_and_derivative(0.5 * dphi)
-        ds = 0.5 * ds
-    c, sn = np.cos(ang), np.sin(ang)
-    gx = c * dx - sn * dy  # global displacement before scaling
-    gy = sn * dx + c * dy
-    F_q = np.zeros(phi.shape + (3, 3))
-    F_d = np.zeros(phi.shape + (3, 3))
-    for F in (F_q, F_d):
-        F[..., 2, 2] = 1.0
-    F_q[..., 0, 0] = F_q[..., 1, 1] = 1.0
-    F_q[..., 0, 2] = -s * gy
-    F_q[..., 1, 2] = s * gx
-    F_d[..., 0, 0] = F_d[..., 1, 1] = s * c
-    F_d[..., 0, 1] = -s * sn
-    F_d[..., 1, 0] = s * sn
-    F_d[..., 0, 2] = -h * s * gy + ds * gx
-    F_d[..., 1, 2] = h * s * gx + ds * gy
-    return F_q, F_d
+    out = []
+    for F in _jacobian_rows(phi, dx, dy, dphi, method, np):
+        flat = np.broadcast_arrays(phi, *(e for row in F for e in row))[1:]
+        out.append(np.stack(flat, -1).reshape(phi.shape + (3, 3)))
+    return tuple(out)
 
 
 def _scalars(**params):
@@ -160,6 +165,7 @@ class EncoderOdometry:
         self.method = check_method(method)
         self.k = _checks.nonnegative("k", k)
         self._last = None
+        self._B = None
         self.pose = None
         self.P = None
         self.total_counts = None
@@ -245,14 +251,27 @@ class EncoderOdometry:
             if not fits:
                 raise ValueError(f"{name} must broadcast to the batch shape {u.shape[:-1]}, "
                                  f"got shape {np.shape(val)}")
-        dn = wrap_delta(u, self._last, self.bits)
+        if u.ndim == 1:  # one robot: exact Python-int counter arithmetic, no array temporaries
+            dn = np.array([_wrap(a, b, self.bits, int) for a, b in zip(u.tolist(), self._last.tolist())],
+                          dtype=np.int64)
+        else:
+            dn = wrap_delta(u, self._last, self.bits)
         self._last = u
         self.total_counts = self.total_counts + dn
         ds = self.r * (2.0 * math.pi) * np.asarray(dn, dtype=float) / self.cpr
         self.path_length = self.path_length + np.abs(ds)
-        dx, dy, dphi = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in self._body(ds, **aux)))
+        body = self._body(ds, **aux)
+        if u.ndim == 1:
+            dx, dy, dphi = (float(a) for a in body)
+        else:
+            dx, dy, dphi = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in body))
         F_q, F_d = step_jacobians(self.pose, dx, dy, dphi, self.method)
-        B = self._wheel_jacobian(ds.shape, aux)
+        if u.ndim == 1 and not self.aux:  # constant: _body is linear and has no other input
+            if self._B is None:
+                self._B = self._wheel_jacobian(ds.shape, aux)
+            B = self._B
+        else:
+            B = self._wheel_jacobian(ds.shape, aux)
         G = F_d @ B
         Q = self.k * np.abs(ds)
         self.P = F_q @ self.P @ np.swapaxes(F_q, -1, -2) + (G * Q[..., None, :]) @ np.swapaxes(G, -1, -2)
