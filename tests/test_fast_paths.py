@@ -134,3 +134,60 @@ def test_one_robot_bad_counts_give_the_same_errors(counts, match):
         odo.update([1, 2], dt=float("inf"))
     with pytest.raises(ValueError, match="^alpha must be finite"):
         BicycleOdometry(1.2, 0.3, 1000, 12).update([0], alpha=float("nan"))
+
+
+# ---------------------------------------------------------------- dynamics
+DYNAMICS = {
+    "diffdrive": lambda n: dyn.DiffDriveDynamics(8.0, 0.4, 0.05, 0.3, I_w=0.002, c_roll=0.5, n_sub=n or 4),
+    "diffdrive-lossless": lambda n: dyn.DiffDriveDynamics(3.0, 0.1, 0.1, 0.5, n_sub=n or 1),
+    "unicycle": lambda n: dyn.UnicycleDynamics(5.0, 0.3, c_v=0.7, c_omega=0.05, n_sub=n or 4),
+    "tracked-auto": lambda n: dyn.TrackedDynamics(60.0, 4.0, 0.12, 0.6, 0.8),
+    "tracked": lambda n: dyn.TrackedDynamics(60.0, 4.0, 0.12, 0.6, 0.8, mu=0.6, v_eps=0.2, n_sub=n or 3),
+}
+
+
+@pytest.mark.parametrize("n_sub", [None, 1, 7])
+@pytest.mark.parametrize("name", DYNAMICS)
+def test_one_robot_dynamics_step_equals_the_batch_of_one(name, n_sub):
+    model = DYNAMICS[name](n_sub)
+    rng = np.random.default_rng(zlib.crc32(f"{name} {n_sub}".encode()))
+    for _ in range(25):
+        x = rng.normal(0, 1.5, model.n_state)
+        u = [float(a) for a in rng.normal(0, 2.0, len(model.inputs))]
+        T = float(rng.uniform(1e-3, 0.05))
+        one = model.step(x, *u, T=T)
+        batch = model.step(x[None], *(np.array([a]) for a in u), T=T)
+        assert one.shape == (model.n_state,)
+        np.testing.assert_allclose(one, batch[0], **TOL)
+        # and as the notes write x' = [S nu; nu'] through the array rhs, the step's first stage
+        k1 = model.rhs(x[None], *(np.array([a]) for a in u))[0]
+        np.testing.assert_allclose(np.array(model._rates(x.tolist(), u, math)), k1, **TOL)
+    # integer inputs and numpy scalars take the same path and give the same numbers
+    x = rng.normal(0, 1.0, model.n_state)
+    np.testing.assert_allclose(model.step(x, *(np.float64(2) for _ in model.inputs), T=0.01),
+                               model.step(x[None], *([2] for _ in model.inputs), T=0.01)[0], **TOL)
+    np.testing.assert_allclose(model.step(x, *(2 for _ in model.inputs), T=0.01),
+                               model.step(x[None], *([2] for _ in model.inputs), T=0.01)[0], **TOL)
+
+
+def test_one_robot_dynamics_bad_input_gives_the_same_errors():
+    dd = DYNAMICS["diffdrive"](None)
+    x = np.zeros(7)
+    for call, match in [
+        (lambda: dd.step(x, 1.0, T=0.01), "DiffDriveDynamics takes inputs tau_L, tau_R, got 1 values"),
+        (lambda: dd.step(np.zeros(6), 1.0, 1.0, T=0.01), r"state must have shape \(\.\.\., 7\)"),
+        (lambda: dd.step(x, 1.0, 1.0, T=0.0), "^T must be > 0"),
+        (lambda: dd.step(x, 1.0, 1.0, T=float("nan")), "^T must be finite"),
+        (lambda: dd.step(x, "a", 1.0, T=0.01), "could not convert string to float"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            call()
+
+
+def test_batch_parameters_keep_the_array_path():
+    dd = dyn.DiffDriveDynamics(np.array([8.0, 9.0]), 0.4, 0.05, 0.3, c_roll=0.5)
+    out = dd.step(np.zeros(7), 1.0, 2.0, T=0.01)
+    assert out.shape == (2, 7)
+    for i, m in enumerate((8.0, 9.0)):
+        np.testing.assert_allclose(out[i], dyn.DiffDriveDynamics(m, 0.4, 0.05, 0.3, c_roll=0.5)
+                                   .step(np.zeros(7), 1.0, 2.0, T=0.01), **TOL)

@@ -103,6 +103,14 @@ def _diag(shape, *d):
     return out
 
 
+_REALS = (int, float, np.integer, np.floating)
+
+
+def _real_scalars(values) -> bool:
+    """True when every value is one real number (not bool): the one-robot path applies."""
+    return all(isinstance(a, _REALS) and not isinstance(a, (bool, np.bool_)) for a in values)
+
+
 def _rot_body(phi):
     """Body→global rotation (..., 3, 3) acting on a body twist [v_x, v_y, omega]."""
     c, s = np.cos(phi), np.sin(phi)
@@ -121,9 +129,15 @@ class LagrangeModel:
     inputs: tuple[str, ...] = ()
     nu_names: tuple[str, ...] = ()
     extra_names: tuple[str, ...] = ()
+    _params: tuple[str, ...] = ()  # parameters ``_rates`` reads; all scalar for the one-robot path
 
     def __init__(self, n_sub):
         self.n_sub = _checks.integer("n_sub", n_sub, lo=1)
+
+    def _rates(self, x, u, xp):
+        """x' as a tuple in state order from the state components x and the inputs u, each a
+        float or an array, with xp = math or numpy (models without it step on arrays only)."""
+        raise NotImplementedError
 
     @property
     def state_names(self):
@@ -202,11 +216,25 @@ class LagrangeModel:
         """Number of RK4 sub-steps ``step`` takes over T [s]."""
         return self.n_sub
 
+    def _one_robot(self, state, u, T) -> bool:
+        if np.shape(state) != (self.n_state,) or not _real_scalars(u) or not isinstance(T, float):
+            return False
+        if not hasattr(self, "_scalar_params"):
+            self._scalar_params = all(np.ndim(getattr(self, p)) == 0 for p in self._params)
+        return self._scalar_params and type(self)._rates is not LagrangeModel._rates
+
     def step(self, state, *u, T):
-        """State after T [s] with the inputs held: ``substeps(T)`` fixed RK4 sub-steps."""
+        """State after T [s] with the inputs held: ``substeps(T)`` fixed RK4 sub-steps.
+
+        One robot (state (n_state,), scalar inputs and parameters) evaluates ``_rates`` on
+        floats with ``math`` in each RK4 stage instead of the array ``rhs``: same equations,
+        no array temporaries."""
         T = _checks.positive("T", T)
         self._count(u)
         self.split(state)
+        if self._one_robot(state, u, T):
+            u = tuple(float(a) for a in u)
+            return rk4(lambda x: np.array(self._rates(x.tolist(), u, math)), state, T, self.substeps(T))
         return rk4(lambda x: self.rhs(x, *u), state, T, self.substeps(T))
 
     def kinetic_energy(self, state):
@@ -246,6 +274,7 @@ class DiffDriveDynamics(LagrangeModel):
     inputs = ("tau_L", "tau_R")
     nu_names = ("v", "omega")
     extra_names = ("theta_L", "theta_R")
+    _params = ("m", "J", "r", "b", "I_w", "c_roll")
 
     def __init__(self, m, J, r, b, I_w=0.0, c_roll=0.0, n_sub=4):
         super().__init__(n_sub)
@@ -291,20 +320,27 @@ class DiffDriveDynamics(LagrangeModel):
         """J + I_w b²/(2 r²) [kg m²]."""
         return self.J + self.I_w * self.b ** 2 / (2.0 * self.r ** 2)
 
-    def accel(self, state, tau_L, tau_R):
-        x = np.asarray(state, dtype=float)
-        v, w = x[..., 3], x[..., 4]
-        tau_L, tau_R = np.asarray(tau_L, dtype=float), np.asarray(tau_R, dtype=float)
+    def _nu_dot(self, v, w, tau_L, tau_R):
         vdot = ((tau_L + tau_R) / self.r - 2.0 * self.c_roll * v) / self.mass_eff
         wdot = (self.b * (tau_R - tau_L) / (2.0 * self.r)
                 - 0.5 * self.c_roll * self.b ** 2 * w) / self.inertia_eff
-        return _vec(vdot, wdot)
+        return vdot, wdot
+
+    def _q_dot(self, phi, v, w, xp):
+        h = w * self.b / 2.0
+        return v * xp.cos(phi), v * xp.sin(phi), w, (v - h) / self.r, (v + h) / self.r
+
+    def _rates(self, x, u, xp):
+        q = self._q_dot(x[2], x[3], x[4], xp)
+        return q[:3] + self._nu_dot(x[3], x[4], *u) + q[3:]
+
+    def accel(self, state, tau_L, tau_R):
+        x = np.asarray(state, dtype=float)
+        tau_L, tau_R = np.asarray(tau_L, dtype=float), np.asarray(tau_R, dtype=float)
+        return _vec(*self._nu_dot(x[..., 3], x[..., 4], tau_L, tau_R))
 
     def coordinate_rates(self, q, nu):
-        phi = q[..., 2]
-        v, w = nu[..., 0], nu[..., 1]
-        h = w * self.b / 2.0
-        return _vec(v * np.cos(phi), v * np.sin(phi), w, (v - h) / self.r, (v + h) / self.r)
+        return _vec(*self._q_dot(q[..., 2], nu[..., 0], nu[..., 1], np))
 
     def outputs(self, state):
         """x, y, phi, v, omega, omega_L, omega_R [rad/s], theta_L, theta_R [rad] as a dict."""
@@ -329,6 +365,7 @@ class UnicycleDynamics(LagrangeModel):
 
     inputs = ("F", "tau")
     nu_names = ("v", "omega")
+    _params = ("m", "J", "c_v", "c_omega")
 
     def __init__(self, m, J, c_v=0.0, c_omega=0.0, n_sub=4):
         super().__init__(n_sub)
@@ -358,14 +395,21 @@ class UnicycleDynamics(LagrangeModel):
     def F(self, q, qdot):
         return _vec(self.c_v * qdot[..., 0], self.c_v * qdot[..., 1], self.c_omega * qdot[..., 2])
 
+    def _nu_dot(self, v, w, F, tau):
+        return (F - self.c_v * v) / self.m, (tau - self.c_omega * w) / self.J
+
+    def _q_dot(self, phi, v, w, xp):
+        return v * xp.cos(phi), v * xp.sin(phi), w
+
+    def _rates(self, x, u, xp):
+        return self._q_dot(x[2], x[3], x[4], xp) + self._nu_dot(x[3], x[4], *u)
+
     def accel(self, state, F, tau):
         x = np.asarray(state, dtype=float)
-        return _vec((np.asarray(F, dtype=float) - self.c_v * x[..., 3]) / self.m,
-                    (np.asarray(tau, dtype=float) - self.c_omega * x[..., 4]) / self.J)
+        return _vec(*self._nu_dot(x[..., 3], x[..., 4], np.asarray(F, dtype=float), np.asarray(tau, dtype=float)))
 
     def coordinate_rates(self, q, nu):
-        phi = q[..., 2]
-        return _vec(nu[..., 0] * np.cos(phi), nu[..., 0] * np.sin(phi), nu[..., 1])
+        return _vec(*self._q_dot(q[..., 2], nu[..., 0], nu[..., 1], np))
 
     def outputs(self, state):
         """x, y, phi, v, omega as a dict."""
@@ -551,6 +595,7 @@ class TrackedDynamics(LagrangeModel):
     inputs = ("tau_L", "tau_R")
     nu_names = ("v_x", "v_y", "omega", "omega_L", "omega_R")
     extra_names = ("theta_L", "theta_R")
+    _params = ("m", "J", "r", "B", "l_t", "mu", "mu_lat", "I_s", "v_eps", "g")
 
     def __init__(self, m, J, r, B, l_t, mu=0.8, mu_lat=0.5, I_s=0.05, v_eps=0.05,
                  g=G_EARTH, n_sub=None):
@@ -602,13 +647,15 @@ class TrackedDynamics(LagrangeModel):
 
     def body_forces(self, nu):
         """(F_L, F_R, F_y, M_r) [N, N, N, N m] of the slip model at nu (..., 5)."""
-        vx, vy, w, wL, wR = (nu[..., i] for i in range(5))
+        return self._forces(*(nu[..., i] for i in range(5)), np)
+
+    def _forces(self, vx, vy, w, wL, wR, xp):
         N = self.m * self.g / 2.0
         h = self.B / 2.0
-        F_L = self.mu * N * np.tanh((self.r * wL - (vx - w * h)) / self.v_eps)
-        F_R = self.mu * N * np.tanh((self.r * wR - (vx + w * h)) / self.v_eps)
-        F_y = self.mu_lat * self.m * self.g * np.tanh(vy / self.v_eps)
-        M_r = self.mu_lat * self.m * self.g * self.l_t / 4.0 * np.tanh(w * self.l_t / (4.0 * self.v_eps))
+        F_L = self.mu * N * xp.tanh((self.r * wL - (vx - w * h)) / self.v_eps)
+        F_R = self.mu * N * xp.tanh((self.r * wR - (vx + w * h)) / self.v_eps)
+        F_y = self.mu_lat * self.m * self.g * xp.tanh(vy / self.v_eps)
+        M_r = self.mu_lat * self.m * self.g * self.l_t / 4.0 * xp.tanh(w * self.l_t / (4.0 * self.v_eps))
         return F_L, F_R, F_y, M_r
 
     def F(self, q, qdot):
@@ -624,21 +671,27 @@ class TrackedDynamics(LagrangeModel):
         shape = np.shape(q)[:-1]
         return np.broadcast_to(np.concatenate([np.zeros((3, 2)), np.eye(2)]), shape + (5, 2))
 
+    def _nu_dot(self, vx, vy, w, wL, wR, tau_L, tau_R, xp):
+        F_L, F_R, F_y, M_r = self._forces(vx, vy, w, wL, wR, xp)
+        return ((F_L + F_R) / self.m + w * vy, -F_y / self.m - w * vx,
+                ((self.B / 2.0) * (F_R - F_L) - M_r) / self.J,
+                (tau_L - self.r * F_L) / self.I_s, (tau_R - self.r * F_R) / self.I_s)
+
+    def _q_dot(self, phi, vx, vy, w, wL, wR, xp):
+        c, s = xp.cos(phi), xp.sin(phi)
+        return c * vx - s * vy, s * vx + c * vy, w, wL, wR
+
+    def _rates(self, x, u, xp):
+        q = self._q_dot(x[2], *x[3:8], xp)
+        return q[:3] + self._nu_dot(*x[3:8], *u, xp) + q[3:]
+
     def accel(self, state, tau_L, tau_R):
         x = np.asarray(state, dtype=float)
-        nu = x[..., 3:8]
-        vx, vy, w = nu[..., 0], nu[..., 1], nu[..., 2]
-        F_L, F_R, F_y, M_r = self.body_forces(nu)
-        return _vec((F_L + F_R) / self.m + w * vy, -F_y / self.m - w * vx,
-                    ((self.B / 2.0) * (F_R - F_L) - M_r) / self.J,
-                    (np.asarray(tau_L, dtype=float) - self.r * F_L) / self.I_s,
-                    (np.asarray(tau_R, dtype=float) - self.r * F_R) / self.I_s)
+        return _vec(*self._nu_dot(*(x[..., i] for i in range(3, 8)), np.asarray(tau_L, dtype=float),
+                                  np.asarray(tau_R, dtype=float), np))
 
     def coordinate_rates(self, q, nu):
-        phi = q[..., 2]
-        c, s = np.cos(phi), np.sin(phi)
-        vx, vy = nu[..., 0], nu[..., 1]
-        return _vec(c * vx - s * vy, s * vx + c * vy, nu[..., 2], nu[..., 3], nu[..., 4])
+        return _vec(*self._q_dot(q[..., 2], *(nu[..., i] for i in range(5)), np))
 
     def outputs(self, state):
         """x, y, phi, v_x, v_y, omega, omega_L, omega_R, theta_L, theta_R and the
