@@ -161,7 +161,7 @@ def test_one_robot_dynamics_step_equals_the_batch_of_one(name, n_sub):
         np.testing.assert_allclose(one, batch[0], **TOL)
         # and as the notes write x' = [S nu; nu'] through the array rhs, the step's first stage
         k1 = model.rhs(x[None], *(np.array([a]) for a in u))[0]
-        np.testing.assert_allclose(np.array(model._rates(x.tolist(), u, math)), k1, **TOL)
+        np.testing.assert_allclose(np.array(model._rates(x.tolist(), u, dyn.FLOAT_MATH)), k1, **TOL)
     # integer inputs and numpy scalars take the same path and give the same numbers
     x = rng.normal(0, 1.0, model.n_state)
     np.testing.assert_allclose(model.step(x, *(np.float64(2) for _ in model.inputs), T=0.01),

@@ -104,3 +104,77 @@ def test_build_after_loading_fmus_in_the_same_process_still_packs_the_binaries(t
     assert len(lines) == 2
     assert "'binaries/linux64/DiffDrive.so'" in lines[0]
     assert "'binaries/x86_64-linux/DiffDrive.so'" in lines[1]
+
+
+_RUN_ONE_STEP = r'''
+import os
+import sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
+path, where = sys.argv[1], sys.argv[2]
+md = read_model_description(path)
+vr = {v.name: v.valueReference for v in md.modelVariables}
+ident = md.coSimulation.modelIdentifier
+if md.fmiVersion.startswith("2"):
+    f = FMU2Slave(guid=md.guid, unzipDirectory=where, modelIdentifier=ident, instanceName="pyc")
+    f.instantiate(); f.setupExperiment(startTime=0.0); f.enterInitializationMode()
+    setr, getr = f.setReal, f.getReal
+else:
+    f = FMU3Slave(guid=md.instantiationToken, unzipDirectory=where, modelIdentifier=ident, instanceName="pyc")
+    f.instantiate(); f.enterInitializationMode(startTime=0.0)
+    setr, getr = f.setFloat64, f.getFloat64
+setr([vr["omega_L"], vr["omega_R"]], [8.0, 12.0])
+f.exitInitializationMode()
+f.doStep(0.0, 0.5)
+print(repr(getr([vr["x"], vr["y"], vr["phi"]])), flush=True)
+f.terminate(); f.freeInstance()
+os._exit(0)  # README: pythonfmu's library can corrupt the heap at interpreter exit
+'''
+
+
+def test_fmu_resources_carry_unchecked_hash_bytecode_that_the_fmu_imports(tmp_path):
+    import importlib.util
+    import math
+    import struct
+    paths = build(["DiffDrive"], out=tmp_path / "a")
+    tag = sys.implementation.cache_tag
+    for p in paths:
+        z = zipfile.ZipFile(p)
+        sources = [n for n in z.namelist() if n.startswith("resources/") and n.endswith(".py")]
+        assert len(sources) > 30 and "resources/wmr_fmu/models/odometry.py" in sources
+        for n in sources:
+            folder, _, file = n.rpartition("/")
+            pyc = z.read(f"{folder}/__pycache__/{file[:-3]}.{tag}.pyc")
+            magic, flags = pyc[:4], struct.unpack("<I", pyc[4:8])[0]
+            assert magic == importlib.util.MAGIC_NUMBER
+            assert flags == 0b01  # PEP 552: hash-based, source not checked
+            assert pyc[8:16] == importlib.util.source_hash(z.read(n))
+        # the imports use the bytecode: with every source replaced by an error the FMU still runs
+        # (all but the slave script, whose text pythonfmu's loader reads to find the class)
+        where = tmp_path / f"x_{p.parent.name}"
+        z.extractall(where)
+        slave = "resources/" + z.read("resources/slavemodule.txt").decode().strip() + ".py"
+        for n in sources:
+            if n != slave:
+                (where / n).write_text("raise ImportError('the source was compiled, not its bytecode')\n")
+        out = subprocess.run([sys.executable, "-c", _RUN_ONE_STEP, str(p), str(where)],
+                             capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stderr[-2000:]
+        x, y, phi = eval(out.stdout.strip().splitlines()[-1])
+        # MODELS.md §2 closed form: v = r (wL + wR)/2, omega = r (wR - wL)/L, exact arc over 0.5 s
+        r, L = 0.05, 0.3
+        v, w = r * 10.0, r * 4.0 / L
+        assert (x, y, phi) == pytest.approx((v / w * math.sin(w * 0.5), v / w * (1 - math.cos(w * 0.5)),
+                                             w * 0.5), rel=1e-12, abs=1e-12)
+
+
+def test_fmu_bytecode_is_the_same_from_another_build_folder_and_process(tmp_path):
+    (a,) = build(["DiffDrive"], fmi=(2,), out=tmp_path / "a")
+    subprocess.run([sys.executable, "-m", "wmr_fmu.cli", "build", "DiffDrive", "--fmi", "2",
+                    "--out", str(tmp_path / "b")], check=True, capture_output=True)
+    b = tmp_path / "b" / "fmi2" / "DiffDrive.fmu"
+    za, zb = zipfile.ZipFile(a), zipfile.ZipFile(b)
+    pycs = [n for n in za.namelist() if n.endswith(".pyc")]
+    assert len(pycs) > 30 and sorted(pycs) == sorted(n for n in zb.namelist() if n.endswith(".pyc"))
+    assert [za.read(n) for n in pycs] == [zb.read(n) for n in pycs]

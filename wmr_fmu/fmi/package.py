@@ -5,6 +5,11 @@ runtime part of ``wmr_fmu/fmi``, and the definition, so it runs with only numpy;
 then modelDescription.xml is replaced by the complete one from ``xml``, and the Linux
 binary by the status shim (``wmr_fmu/fmi/shim``) with pythonfmu's library beside it and
 the path of this interpreter's libpython in the resources.
+
+Every Python file in the resources also gets its bytecode for this interpreter
+(``__pycache__/<name>.<cache tag>.pyc``, PEP 552 unchecked-hash pycs, so the files'
+extraction times do not matter): a process that loads the FMU imports them instead
+of compiling ~40 files. Other Python versions look for their own tag and compile as before.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ import hashlib
 import importlib
 import importlib.metadata
 import os
+import py_compile
 import shutil
 import sys
 import tempfile
@@ -123,14 +129,35 @@ def shim_library(fmi: int) -> Path | None:
 
 
 def source_hash(defn: Definition, fmi: int) -> str:
-    """Hash of everything that goes into the FMU: definition, models, glue, library version, shim."""
+    """Hash of everything that goes into the FMU: definition, models, glue, library version, shim
+    and the bytecode tag of this interpreter."""
     mod = _lib(fmi)[0]
-    h = hashlib.sha256(f"fmi{fmi} {mod.__name__} {getattr(mod, '__version__', '?')}\n"
+    h = hashlib.sha256(f"fmi{fmi} {mod.__name__} {getattr(mod, '__version__', '?')} "
+                       f"{sys.implementation.cache_tag}\n"
                        f"{_shim.fingerprint(fmi)}\n".encode())
     files = [Path(defn.path)] + sorted((PKG / "models").glob("*.py")) + [PKG / "fmi" / f for f in GLUE]
     for f in files:
         h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
     return h.hexdigest()
+
+
+def bytecode(source: bytes, name: str) -> tuple[str, bytes]:
+    """(archive name, bytes) of the unchecked-hash .pyc of ``source`` at archive name ``name``.
+
+    The code objects record ``name`` relative to the resources (an import replaces it
+    with the extracted file's path), so the bytes do not depend on the build folder."""
+    tag = sys.implementation.cache_tag
+    if tag is None:
+        raise RuntimeError(f"{sys.implementation.name} has no bytecode cache tag: build with bytecode=False")
+    folder, _, file = name.rpartition("/")
+    dfile = name.split("/", 1)[1] if name.startswith("resources/") else name
+    with tempfile.TemporaryDirectory(prefix="wmrfmu_pyc_") as tmp:
+        src, pyc = Path(tmp) / "src.py", Path(tmp) / "out.pyc"
+        src.write_bytes(source)
+        py_compile.compile(str(src), cfile=str(pyc), dfile=dfile, doraise=True,
+                           invalidation_mode=py_compile.PycInvalidationMode.UNCHECKED_HASH)
+        data = pyc.read_bytes()
+    return f"{folder}/__pycache__/{file[:-3]}.{tag}.pyc", data
 
 
 def _stage(defn: Definition, fmi: int, root: Path):
@@ -146,11 +173,12 @@ def _stage(defn: Definition, fmi: int, root: Path):
     return [w, root / "fmus"]
 
 
-def build_fmu(defn: Definition, fmi: int, dest: Path, shim="auto") -> Path:
+def build_fmu(defn: Definition, fmi: int, dest: Path, shim="auto", pyc: bool = True) -> Path:
     """Write ``dest`` (a .fmu path) for FMI version ``fmi``; returns dest.
 
     ``shim``: the compiled status shim to use as the Linux binary (``shim_library(fmi)``),
-    None for pythonfmu's binary as it is; "auto" compiles or reuses it here."""
+    None for pythonfmu's binary as it is; "auto" compiles or reuses it here.
+    ``pyc``: add this interpreter's bytecode of the resources' Python files."""
     _, builder, lib, base, slave, mixin = _lib(fmi)
     if shim == "auto":
         shim = shim_library(fmi)
@@ -183,6 +211,8 @@ def build_fmu(defn: Definition, fmi: int, dest: Path, shim="auto") -> Path:
                         zout.writestr(linux + _shim.INNER_NAME, data)
                         data = Path(shim).read_bytes()
                     zout.writestr(info.filename, data)
+                    if pyc and info.filename.startswith("resources/") and info.filename.endswith(".py"):
+                        zout.writestr(*bytecode(data, info.filename))
                 if shim is not None and _shim.libpython() is not None:
                     zout.writestr(f"resources/{_shim.LIBPYTHON_FILE}", f"{_shim.libpython()}\n")
                 zout.writestr("modelDescription.xml", xml)

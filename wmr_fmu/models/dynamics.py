@@ -21,6 +21,7 @@ Everything broadcasts over leading batch dimensions, parameters included.
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -106,6 +107,11 @@ def _diag(shape, *d):
 _REALS = (int, float, np.integer, np.floating)
 
 
+# ``xp`` of the one-robot path: math's cos and sin round as numpy's do, its tanh does not
+# (numpy has its own), so tanh stays numpy's and both paths give the same bits.
+FLOAT_MATH = SimpleNamespace(cos=math.cos, sin=math.sin, tanh=lambda a: float(np.tanh(a)))
+
+
 def _real_scalars(values) -> bool:
     """True when every value is one real number (not bool): the one-robot path applies."""
     return all(isinstance(a, _REALS) and not isinstance(a, (bool, np.bool_)) for a in values)
@@ -136,7 +142,7 @@ class LagrangeModel:
 
     def _rates(self, x, u, xp):
         """x' as a tuple in state order from the state components x and the inputs u, each a
-        float or an array, with xp = math or numpy (models without it step on arrays only)."""
+        float or an array, with xp = FLOAT_MATH or numpy (models without it step on arrays only)."""
         raise NotImplementedError
 
     @property
@@ -227,14 +233,14 @@ class LagrangeModel:
         """State after T [s] with the inputs held: ``substeps(T)`` fixed RK4 sub-steps.
 
         One robot (state (n_state,), scalar inputs and parameters) evaluates ``_rates`` on
-        floats with ``math`` in each RK4 stage instead of the array ``rhs``: same equations,
+        floats with ``FLOAT_MATH`` in each RK4 stage instead of the array ``rhs``: same equations,
         no array temporaries."""
         T = _checks.positive("T", T)
         self._count(u)
         self.split(state)
         if self._one_robot(state, u, T):
             u = tuple(float(a) for a in u)
-            return rk4(lambda x: np.array(self._rates(x.tolist(), u, math)), state, T, self.substeps(T))
+            return rk4(lambda x: np.array(self._rates(x.tolist(), u, FLOAT_MATH)), state, T, self.substeps(T))
         return rk4(lambda x: self.rhs(x, *u), state, T, self.substeps(T))
 
     def kinetic_energy(self, state):
