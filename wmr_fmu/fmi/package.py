@@ -18,8 +18,8 @@ import hashlib
 import importlib
 import importlib.metadata
 import os
-import py_compile
 import shutil
+import subprocess
 import sys
 import tempfile
 import zipfile
@@ -141,23 +141,41 @@ def source_hash(defn: Definition, fmi: int) -> str:
     return h.hexdigest()
 
 
-def bytecode(source: bytes, name: str) -> tuple[str, bytes]:
-    """(archive name, bytes) of the unchecked-hash .pyc of ``source`` at archive name ``name``.
+_COMPILE = """
+import py_compile, sys
+for src, cfile, dfile in zip(*[iter(sys.argv[1:])] * 3):
+    py_compile.compile(src, cfile=cfile, dfile=dfile, doraise=True,
+                       invalidation_mode=py_compile.PycInvalidationMode.UNCHECKED_HASH)
+"""
 
-    The code objects record ``name`` relative to the resources (an import replaces it
-    with the extracted file's path), so the bytes do not depend on the build folder."""
+
+def bytecode(sources: dict[str, bytes]) -> dict[str, bytes]:
+    """{archive name: bytes} of the unchecked-hash .pycs of {archive name: source} (resources/...).
+
+    Compiled by a fresh interpreter with a fixed hash seed: marshal's output depends on the
+    reference counts of the strings it writes and on set order, so compiling in a process
+    that has imported these modules gives other bytes. The code objects record the name
+    relative to the resources (an import replaces it with the extracted file's path), so
+    the bytes do not depend on the build folder either."""
     tag = sys.implementation.cache_tag
     if tag is None:
-        raise RuntimeError(f"{sys.implementation.name} has no bytecode cache tag: build with bytecode=False")
-    folder, _, file = name.rpartition("/")
-    dfile = name.split("/", 1)[1] if name.startswith("resources/") else name
+        raise RuntimeError(f"{sys.implementation.name} has no bytecode cache tag: build with pyc=False")
+    out = {}
     with tempfile.TemporaryDirectory(prefix="wmrfmu_pyc_") as tmp:
-        src, pyc = Path(tmp) / "src.py", Path(tmp) / "out.pyc"
-        src.write_bytes(source)
-        py_compile.compile(str(src), cfile=str(pyc), dfile=dfile, doraise=True,
-                           invalidation_mode=py_compile.PycInvalidationMode.UNCHECKED_HASH)
-        data = pyc.read_bytes()
-    return f"{folder}/__pycache__/{file[:-3]}.{tag}.pyc", data
+        args = []
+        for i, (name, source) in enumerate(sorted(sources.items())):
+            folder, _, file = name.rpartition("/")
+            src = Path(tmp) / f"{i}.py"
+            src.write_bytes(source)
+            out[f"{folder}/__pycache__/{file[:-3]}.{tag}.pyc"] = Path(tmp) / f"{i}.pyc"
+            args += [str(src), str(Path(tmp) / f"{i}.pyc"), name.split("/", 1)[1]]
+        env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
+        env["PYTHONHASHSEED"] = "0"
+        done = subprocess.run([sys.executable, "-S", "-s", "-c", _COMPILE, *args], env=env,
+                              capture_output=True, text=True)
+        if done.returncode != 0:
+            raise RuntimeError(f"compiling the FMU's Python files failed: {done.stderr.strip()[-2000:]}")
+        return {name: pyc.read_bytes() for name, pyc in out.items()}
 
 
 def _stage(defn: Definition, fmi: int, root: Path):
@@ -211,8 +229,11 @@ def build_fmu(defn: Definition, fmi: int, dest: Path, shim="auto", pyc: bool = T
                         zout.writestr(linux + _shim.INNER_NAME, data)
                         data = Path(shim).read_bytes()
                     zout.writestr(info.filename, data)
-                    if pyc and info.filename.startswith("resources/") and info.filename.endswith(".py"):
-                        zout.writestr(*bytecode(data, info.filename))
+                if pyc:
+                    sources = {n: zin.read(n) for n in zin.namelist()
+                               if n.startswith("resources/") and n.endswith(".py")}
+                    for name, data in bytecode(sources).items():
+                        zout.writestr(name, data)
                 if shim is not None and _shim.libpython() is not None:
                     zout.writestr(f"resources/{_shim.LIBPYTHON_FILE}", f"{_shim.libpython()}\n")
                 zout.writestr("modelDescription.xml", xml)
