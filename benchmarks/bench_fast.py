@@ -7,8 +7,8 @@
   fmpy (which imports the FMU's ~40 Python files); the FMU built with its bytecode against the
   same FMU built without (``build_fmu(..., pyc=False)``), median of --starts processes each.
 
-Prints microseconds per call of both paths and their ratio (baseline / new); the numbers agree
-to 1e-12 (checked by tests/test_fast_paths.py).
+Prints microseconds per call of both paths and their ratio (baseline / new); the results of the
+timed calls are checked bit-equal here (tests/test_fast_paths.py checks 1e-12 on random inputs).
 
     python benchmarks/bench_fast.py [--n 2000] [--starts 5] [--skip fmu]
 """
@@ -52,6 +52,7 @@ def odometry(n: int):
         baux = {k: np.array([v]) for k, v in aux.items()}
         t_new = _per_call(lambda i: one.update(i * inc, dt=0.01, **aux), n)
         t_old = _per_call(lambda i: batch.update((i * inc)[None], dt=0.01, **baux), n)
+        assert np.array_equal(one.pose, batch.pose[0]) and np.array_equal(one.P, batch.P[0])
         yield f"odometry update {name}", t_old, t_new
 
 
@@ -61,6 +62,7 @@ def dynamics(n: int):
         "DiffDriveDynamics n_sub=4": dyn.DiffDriveDynamics(8.0, 0.4, 0.05, 0.3, I_w=0.002, c_roll=0.5),
         "UnicycleDynamics n_sub=4": dyn.UnicycleDynamics(5.0, 0.3, c_v=0.7, c_omega=0.05),
         "TrackedDynamics n_sub=4": dyn.TrackedDynamics(60.0, 4.0, 0.12, 0.6, 0.8, n_sub=4),
+        "BicycleDynamics rate n_sub=4": dyn.BicycleDynamics(150.0, 20.0, 1.1, 0.3, a=0.4, steering="rate"),
     }
     for name, model in cases.items():
         x = np.full(model.n_state, 0.1)
@@ -68,6 +70,7 @@ def dynamics(n: int):
         ub = [np.array([a]) for a in u]
         t_new = _per_call(lambda i: model.step(x, *u, T=0.01), n // 4)
         t_old = _per_call(lambda i: model.step(x[None], *ub, T=0.01), n // 4)
+        assert np.array_equal(model.step(x, *u, T=0.01), model.step(x[None], *ub, T=0.01)[0])
         yield f"dynamics step {name}", t_old, t_new
 
 

@@ -170,6 +170,27 @@ def test_one_robot_dynamics_step_equals_the_batch_of_one(name, n_sub):
                                model.step(x[None], *([2] for _ in model.inputs), T=0.01)[0], **TOL)
 
 
+BICYCLES = [dict(drive=d, steering=st, a=a, J_s=js) for d in ("rear", "front") for st in ("angle", "rate")
+            for a, js in ((0.0, 0.0), (0.4, 0.08))]
+
+
+@pytest.mark.parametrize("kw", BICYCLES, ids=lambda kw: "-".join(map(str, kw.values())))
+def test_one_robot_bicycle_step_equals_the_batch_of_one(kw):
+    model = dyn.BicycleDynamics(m=150.0, J=20.0, d=1.1, r=0.3, alpha_max=0.6, n_sub=3, **kw)
+    rng = np.random.default_rng(zlib.crc32(repr(kw).encode()))
+    at_limit = 0
+    for _ in range(60):
+        x = rng.normal(0, 1.0, 5)
+        x[3] = rng.choice([rng.uniform(-0.6, 0.6), 0.6, -0.6])  # on the steering stops too
+        tau, u2 = float(rng.normal(0, 20.0)), float(rng.normal(0, 1.0))
+        T = float(rng.uniform(1e-3, 0.05))
+        one = model.step(x, tau, u2, T)
+        batch = model.step(x[None], np.array([tau]), np.array([u2]), T)
+        np.testing.assert_allclose(one, batch[0], **TOL)
+        at_limit += abs(x[3]) == 0.6 and x[3] * u2 > 0
+    assert at_limit > 0  # an outward steering rate at the stop was held at zero in both paths
+
+
 def test_one_robot_dynamics_bad_input_gives_the_same_errors():
     dd = DYNAMICS["diffdrive"](None)
     x = np.zeros(7)

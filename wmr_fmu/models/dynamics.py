@@ -107,9 +107,10 @@ def _diag(shape, *d):
 _REALS = (int, float, np.integer, np.floating)
 
 
-# ``xp`` of the one-robot path: math's cos and sin round as numpy's do, its tanh does not
-# (numpy has its own), so tanh stays numpy's and both paths give the same bits.
-FLOAT_MATH = SimpleNamespace(cos=math.cos, sin=math.sin, tanh=lambda a: float(np.tanh(a)))
+# ``xp`` of the one-robot path: math's cos and sin round as numpy's do, its tan and tanh do
+# not (numpy has its own), so those stay numpy's and both paths give the same bits.
+FLOAT_MATH = SimpleNamespace(cos=math.cos, sin=math.sin, tan=lambda a: float(np.tan(a)),
+                             tanh=lambda a: float(np.tanh(a)))
 
 
 def _real_scalars(values) -> bool:
@@ -753,6 +754,9 @@ class BicycleDynamics:
         self.n_sub = _checks.integer("n_sub", n_sub, lo=1)
         self.inputs = ("tau", "alpha") if steering == "angle" else ("tau", "gamma")
 
+    def _scalar_params(self) -> bool:
+        return all(np.ndim(p) == 0 for p in (self.m, self.J, self.d, self.r, self.a, self.J_s, self.alpha_max))
+
     def _check(self, state):
         x = np.asarray(state, dtype=float)
         if x.shape[-1:] != (5,):
@@ -799,9 +803,11 @@ class BicycleDynamics:
 
     def _gamma(self, alpha, u2):
         if self.steering == "angle":
-            return np.zeros_like(alpha)
-        g = np.asarray(u2, dtype=float)
+            return 0.0 if isinstance(alpha, float) else np.zeros_like(alpha)
+        g = u2 if type(u2) is float else np.asarray(u2, dtype=float)
         at_limit = ((alpha >= self.alpha_max) & (g > 0)) | ((alpha <= -self.alpha_max) & (g < 0))
+        if isinstance(at_limit, bool):
+            return 0.0 if at_limit else g
         return np.where(at_limit, 0.0, g)
 
     def reduced(self, state, gamma):
@@ -822,10 +828,10 @@ class BicycleDynamics:
         x = self._check(state)
         return self._accel_generic(x, np.asarray(tau, dtype=float), self._gamma(x[..., 3], u2))[0]
 
-    def _accel(self, alpha, v, tau, gamma):
+    def _accel(self, alpha, v, tau, gamma, xp=np):
         K = self.J + self.m * self.a ** 2 + self.J_s
-        c = np.cos(alpha)
-        k = np.tan(alpha) / self.d
+        c = xp.cos(alpha)
+        k = xp.tan(alpha) / self.d
         e = 1.0 / self.r if self.drive == "rear" else 1.0 / (self.r * c)
         return (e * tau - K * k * gamma * v / (self.d * c * c)) / (self.m + K * k * k)
 
@@ -835,13 +841,16 @@ class BicycleDynamics:
         x = self._check(state)
         return self._accel(x[..., 3], x[..., 4], np.asarray(tau, dtype=float), self._gamma(x[..., 3], u2))
 
+    def _rates(self, x, tau, u2, xp):
+        phi, alpha, v = x[2], x[3], x[4]
+        gamma = self._gamma(alpha, u2)
+        vdot = self._accel(alpha, v, tau, gamma, xp)
+        return v * xp.cos(phi), v * xp.sin(phi), v * xp.tan(alpha) / self.d, gamma, vdot
+
     def rhs(self, state, tau, u2):
         """x' = [s1 v + s2 gamma; v'] (..., 5) with gamma = 0 for steering="angle"."""
         x = self._check(state)
-        phi, alpha, v = x[..., 2], x[..., 3], x[..., 4]
-        gamma = self._gamma(alpha, u2)
-        vdot = self._accel(alpha, v, np.asarray(tau, dtype=float), gamma)
-        return _vec(v * np.cos(phi), v * np.sin(phi), v * np.tan(alpha) / self.d, gamma, vdot)
+        return _vec(*self._rates([x[..., i] for i in range(5)], np.asarray(tau, dtype=float), u2, np))
 
     def steering_torque(self, state, tau, u2):
         """Torque [N m] the steering actuator applies to hold the prescribed gamma (0 for J_s = 0)."""
@@ -866,7 +875,12 @@ class BicycleDynamics:
             x, alpha = np.broadcast_arrays(x, alpha[..., None])
             x = x.copy()
             x[..., 3] = alpha[..., 0]
-        x = rk4(lambda s: self.rhs(s, tau, u2), x, T, self.n_sub)
+        if x.shape == (5,) and _real_scalars((tau, u2)) and self._scalar_params():
+            tau, u2 = float(tau), float(u2)
+            f = lambda s: np.array(self._rates(s.tolist(), tau, u2, FLOAT_MATH))  # noqa: E731
+        else:
+            f = lambda s: self.rhs(s, tau, u2)  # noqa: E731
+        x = rk4(f, x, T, self.n_sub)
         x[..., 3] = np.clip(x[..., 3], -self.alpha_max, self.alpha_max)
         return x
 
