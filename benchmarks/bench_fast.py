@@ -7,7 +7,7 @@
   fmpy (which imports the FMU's ~40 Python files); the FMU built with its bytecode against the
   same FMU built without (``build_fmu(..., pyc=False)``), median of --starts processes each.
 
-Prints microseconds per call of both paths and their ratio (baseline / new); the results of the
+Prints microseconds per call (milliseconds per start) of both paths and their ratio (baseline / new); the results of the
 timed calls are checked bit-equal here (tests/test_fast_paths.py checks 1e-12 on random inputs).
 
     python benchmarks/bench_fast.py [--n 2000] [--starts 5] [--skip fmu]
@@ -104,7 +104,7 @@ def first_instantiation(starts: int, name: str = "DiffDriveDynamics"):
                 out = subprocess.run([sys.executable, "-c", _START, str(path)], capture_output=True,
                                      text=True, check=True)
                 times[pyc].append(float(out.stdout.strip().splitlines()[-1]))
-    med = {k: statistics.median(v) * 1e6 for k, v in times.items()}
+    med = {k: statistics.median(v) * 1e3 for k, v in times.items()}
     yield f"first instantiation {name} FMU (fresh process)", med[False], med[True]
 
 
@@ -121,7 +121,7 @@ def main(argv=None):
         if key in a.skip:
             continue
         for what, old, new in gen():
-            unit = "us"
+            unit = "ms" if what.startswith("first") else "us"
             print(f"{what:58s} {old:10.1f}{unit} {new:10.1f}{unit} {old / new:6.2f}x", flush=True)
 
 
