@@ -1,19 +1,76 @@
-"""Trajectory: a reference path with its inverse kinematics for a differential drive (MODELS.md §5)."""
+"""Trajectory: a reference path with the inverse kinematics of a chosen drive (MODELS.md §5).
+
+The references come from ``wmr_fmu.models.paths.Trajectory``; output ``<u>_ref`` feeds
+input ``<u>`` of the chosen drive's FMU. Outputs the chosen drive does not set are 0.0.
+"""
+
+import math
 
 from wmr_fmu.fmi.definition import Adapter as _Adapter
 from wmr_fmu.fmi.definition import Definition, enum_parameter, output, parameter
+from wmr_fmu.models import _checks
+from wmr_fmu.models.ackermann import Ackermann
+from wmr_fmu.models.bicycle import BicycleFront, BicycleRear, BicycleSteerRate, Tricycle, check_alpha_max
 from wmr_fmu.models.diffdrive import DiffDrive
+from wmr_fmu.models.omni import Mecanum, Omni
 from wmr_fmu.models.paths import Trajectory
+from wmr_fmu.models.tracked import Tracked
+from wmr_fmu.models.unicycle import Unicycle
 
-OUT = ("x_ref", "y_ref", "phi_ref", "v_ref", "omega_ref", "kappa_ref")
+DRIVES = ("diffdrive", "unicycle", "bicycle_front", "bicycle_rear", "bicycle_steer_rate", "tricycle",
+          "ackermann", "mecanum", "omni3", "tracked")
+PATH_OUT = ("x_ref", "y_ref", "phi_ref", "v_ref", "omega_ref", "kappa_ref")
+
+MAKE = {
+    "diffdrive": lambda p: DiffDrive(r=p["r"], L=p["L"]),
+    "unicycle": lambda p: Unicycle(),
+    "bicycle_front": lambda p: BicycleFront(d=p["d"]),
+    "bicycle_rear": lambda p: BicycleRear(d=p["d"], alpha_max=p["alpha_max"]),
+    "bicycle_steer_rate": lambda p: BicycleSteerRate(d=p["d"], alpha_max=p["alpha_max"]),
+    "tricycle": lambda p: Tricycle(d=p["d"], l=p["l"], r=p["r"], drive=p["tricycle_drive"],
+                                   alpha_max=p["alpha_max"]),
+    "ackermann": lambda p: Ackermann(d=p["d"], l=p["l"], r=p["r"], alpha_max=p["alpha_max"]),
+    "mecanum": lambda p: Mecanum(r=p["r"], l_x=p["l_x"], l_y=p["l_y"]),
+    "omni3": lambda p: Omni(r=p["r"], R_b=p["R_b"], theta_0=p["theta_0"], n=3),
+    "tracked": lambda p: Tracked(r=p["r"], B=p["B"], chi=p["chi"], x_v=p["x_v"]),
+}
+
+# drive-input reference outputs: name, unit, the drives that set it
+DRIVE_OUT = (
+    ("omega_L_ref", "rad/s", "left wheel (diffdrive) or sprocket (tracked) speed reference", ("diffdrive", "tracked")),
+    ("omega_R_ref", "rad/s", "right wheel (diffdrive) or sprocket (tracked) speed reference", ("diffdrive", "tracked")),
+    ("v_s_ref", "m/s", "driving-speed reference v_s (bicycle_front: steered wheel; tricycle: per tricycle_drive)",
+     ("bicycle_front", "tricycle")),
+    ("v_r_ref", "m/s", "rear-wheel speed reference v_r", ("bicycle_rear",)),
+    ("alpha_ref", "rad", "steering-angle reference (ackermann: virtual mean angle)",
+     ("bicycle_front", "bicycle_rear", "bicycle_steer_rate", "tricycle", "ackermann")),
+    ("gamma_ref", "rad/s", "steering-rate reference d(alpha)/dt", ("bicycle_steer_rate",)),
+    ("omega_FL_ref", "rad/s", "front-left wheel speed reference", ("ackermann", "mecanum")),
+    ("omega_FR_ref", "rad/s", "front-right wheel speed reference", ("ackermann", "mecanum")),
+    ("omega_RL_ref", "rad/s", "rear-left wheel speed reference", ("tricycle", "ackermann", "mecanum")),
+    ("omega_RR_ref", "rad/s", "rear-right wheel speed reference", ("tricycle", "ackermann", "mecanum")),
+    ("omega_1_ref", "rad/s", "omni wheel 1 speed reference", ("omni3",)),
+    ("omega_2_ref", "rad/s", "omni wheel 2 speed reference", ("omni3",)),
+    ("omega_3_ref", "rad/s", "omni wheel 3 speed reference", ("omni3",)),
+)
+OUT = PATH_OUT + tuple(o[0] for o in DRIVE_OUT)
+
+
+def _check_geometry(p):
+    """Every geometry parameter, whichever drive is chosen (as the drive FMUs check them)."""
+    for n in ("r", "L", "d", "l", "l_x", "l_y", "R_b", "B"):
+        _checks.positive(n, p[n])
+    _checks.in_range("chi", p["chi"], 1.0, math.inf)
+    check_alpha_max(p["alpha_max"])
 
 
 class Adapter(_Adapter):
     def build(self, p):
-        drive = DiffDrive(r=p["r"], L=p["L"])
+        _check_geometry(p)
         size = None if p["shape"] == "line" else p["size"]
-        self.model = Trajectory(p["shape"], size=size, speed=p["speed"], drive=drive,
+        self.model = Trajectory(p["shape"], size=size, speed=p["speed"], drive=MAKE[p["drive"]](p),
                                 pose0=(p["x0"], p["y0"], p["phi0"]))
+        self.omni = p["drive"] == "omni3"
         return {"t": 0.0}
 
     def advance(self, t, h, u):
@@ -21,14 +78,27 @@ class Adapter(_Adapter):
 
     def compute_outputs(self, u):
         ref = self.model.reference(self.state["t"])
-        y = {k: float(ref[k]) for k in OUT}
-        y["omega_L_ref"], y["omega_R_ref"] = float(ref["omega_L"]), float(ref["omega_R"])
+        y = dict.fromkeys(OUT, 0.0)
+        for k, val in ref.items():
+            if self.omni and k == "omega":
+                y.update(("omega_%d_ref" % (i + 1), float(w)) for i, w in enumerate(val))
+            elif k.endswith("_ref"):
+                y[k] = float(val)
+            else:
+                y[k + "_ref"] = float(val)
+        if len(y) != len(OUT):
+            raise RuntimeError(f"Trajectory: unexpected reference names {sorted(set(y) - set(OUT))}")
         return y
+
+
+def _uses(*drives):
+    return " (" + ", ".join(drives) + ")"
 
 
 DEFINITION = Definition(
     name="Trajectory",
-    description="Reference trajectory (line, circle, lemniscate) with differential-drive wheel-speed references (MODELS.md §5)",
+    description="Reference trajectory (line, circle, lemniscate) with the input references of a chosen "
+                "drive (MODELS.md §5); <u>_ref feeds input <u> of that drive's FMU",
     variables=[
         enum_parameter("shape", ("line", "circle", "lemniscate"), "circle", "PathShape", "path shape"),
         parameter("size", 1.0, "m", "circle radius (signed; < 0 turns right) or lemniscate half-width"),
@@ -36,16 +106,36 @@ DEFINITION = Definition(
         parameter("x0", 0.0, "m", "start position x"),
         parameter("y0", 0.0, "m", "start position y"),
         parameter("phi0", 0.0, "rad", "start heading"),
-        parameter("r", 0.05, "m", "wheel radius of the differential drive", min=0.0),
-        parameter("L", 0.3, "m", "wheel separation of the differential drive", min=0.0),
+        enum_parameter("drive", DRIVES, "diffdrive", "TrajectoryDrive",
+                       "drive whose input references are given; holonomic drives keep the heading along the path"),
+        parameter("r", 0.05, "m", "wheel radius (diffdrive, tricycle rear wheels, ackermann, mecanum, omni3; "
+                                  "tracked: sprocket radius)", min=0.0),
+        parameter("L", 0.3, "m", "wheel separation (diffdrive)", min=0.0),
+        parameter("d", 1.0, "m", "distance from the rear axle to the steered wheel (bicycle_*, tricycle); "
+                                 "wheelbase (ackermann)", min=0.0),
+        parameter("l", 0.5, "m", "rear track (tricycle); track (ackermann)", min=0.0),
+        enum_parameter("tricycle_drive", ("front", "rear"), "front", "TricycleDrive",
+                       "the Tricycle FMU's drive (tricycle): front: v_s is the steered wheel's ground speed; "
+                       "rear: v_s is the rear-axle-midpoint speed"),
+        parameter("alpha_max", 1.4, "rad", "steering saturation, in (0, pi/2) (bicycle_rear, tricycle rear drive, "
+                                           "ackermann; bicycle_steer_rate: its limit, not applied to alpha_ref)",
+                  min=0.0, max=1.5707963267948966),
+        parameter("l_x", 0.2, "m", "half wheelbase (mecanum)", min=0.0),
+        parameter("l_y", 0.15, "m", "half track (mecanum)", min=0.0),
+        parameter("R_b", 0.2, "m", "distance from the centre to each wheel (omni3)", min=0.0),
+        parameter("theta_0", 0.0, "rad", "angular position of wheel 1 from body x (omni3)"),
+        parameter("B", 0.5, "m", "track separation (tracked)", min=0.0),
+        parameter("chi", 1.0, "1", "terrain factor >= 1: track ICRs at ±chi B/2 (tracked)", min=1.0),
+        parameter("x_v", 0.0, "m", "longitudinal position of the vehicle ICR (tracked; the path is followed "
+                                   "by the reference point only for x_v = 0)"),
         output("x_ref", "m", "reference position x"),
         output("y_ref", "m", "reference position y"),
         output("phi_ref", "rad", "reference heading (continuous)"),
-        output("v_ref", "m/s", "reference forward speed"),
-        output("omega_ref", "rad/s", "reference yaw rate"),
+        output("v_ref", "m/s", "reference forward speed; input v of unicycle, bicycle_steer_rate, ackermann"),
+        output("omega_ref", "rad/s", "reference yaw rate; input omega of unicycle"),
         output("kappa_ref", "1/m", "reference curvature"),
-        output("omega_L_ref", "rad/s", "left wheel speed reference"),
-        output("omega_R_ref", "rad/s", "right wheel speed reference"),
+        *[output(n, unit, desc + _uses(*drives) + "; 0.0 for the other drives")
+          for n, unit, desc, drives in DRIVE_OUT],
     ],
     adapter=Adapter,
     script=lambda t: {},

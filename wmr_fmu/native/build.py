@@ -71,6 +71,21 @@ class NativeModel:
 
 POSE = ("x", "y", "phi")
 
+# one case per drive of the Trajectory FMU, on a lemniscate (kappa and kappa_dot vary; the
+# Ackermann case saturates alpha), plus a circle turning right with the rear tricycle
+TRAJECTORY_DRIVE_CASES = (
+    dict(drive="unicycle", shape="lemniscate", size=1.5),
+    dict(drive="bicycle_front", shape="lemniscate", size=1.2, d=0.4, phi0=0.3),
+    dict(drive="bicycle_rear", shape="lemniscate", size=1.0, d=0.8, alpha_max=0.5),
+    dict(drive="bicycle_steer_rate", shape="lemniscate", size=1.3, d=0.7, speed=0.9),
+    dict(drive="tricycle", shape="lemniscate", size=1.4, d=0.6, l=0.4, r=0.12),
+    dict(drive="tricycle", tricycle_drive="rear", shape="circle", size=-2.0, d=0.9, alpha_max=0.6),
+    dict(drive="ackermann", shape="lemniscate", size=4.0, speed=2.0, d=2.5, l=1.5, r=0.3, alpha_max=0.55),
+    dict(drive="mecanum", shape="lemniscate", size=1.1, l_x=0.25, l_y=0.18),
+    dict(drive="omni3", shape="lemniscate", size=0.9, R_b=0.25, theta_0=0.4, r=0.04),
+    dict(drive="tracked", shape="lemniscate", size=1.6, B=0.6, chi=1.4, x_v=0.05, r=0.09),
+)
+
 NATIVE = {
     "DiffDrive": NativeModel(states=POSE, cases=(dict(r=0.11, L=0.47, x0=1.5, y0=-2.0, phi0=2.9),)),
     "Unicycle": NativeModel(states=POSE, cases=(dict(x0=-1.0, y0=3.0, phi0=-0.7),)),
@@ -103,7 +118,8 @@ NATIVE = {
                                                                                        cpr=333, x0=1.0, phi0=-2.0))),
     "Trajectory": NativeModel(cases=(dict(shape="line", speed=1.3, phi0=0.6, x0=2.0), dict(shape="lemniscate", size=2.0),
                                      dict(shape="circle", size=-1.5, speed=0.8, y0=1.0, phi0=-1.0),
-                                     dict(shape="lemniscate", size=0.7, speed=1.1, phi0=2.0, r=0.1, L=0.6))),
+                                     dict(shape="lemniscate", size=0.7, speed=1.1, phi0=2.0, r=0.1, L=0.6),
+                                     *TRAJECTORY_DRIVE_CASES)),
     # noise-free cases only: the noise generator is not numpy's (statistics: test_native_models.py)
     "Gyro": NativeModel(cases=(dict(bias=0.013), dict(bias=-0.2, quantum=0.0125), dict(quantum=0.3, seed=7))),
     "TrackedOdometry": NativeModel(cases=(dict(chi=1.5, x_v=0.1, integrator="rk2"),)),

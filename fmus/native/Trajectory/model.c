@@ -1,9 +1,14 @@
-/* Reference trajectory with differential-drive inverse kinematics (MODELS.md §5,
+/* Reference trajectory with the inverse kinematics of a chosen drive (MODELS.md §5,
  * wmr_fmu.models.paths): a line, circle (signed radius) or lemniscate of Gerono placed
- * by (x0, y0, phi0); v = |p'|, omega = (x'y'' - y'x'')/|p'|², kappa = omega/v, and the
- * wheel speeds of DiffDrive.inverse. shape: 1 line, 2 circle, 3 lemniscate. */
+ * by (x0, y0, phi0); v = |p'|, omega = (x'y'' - y'x'')/|p'|², kappa = omega/v,
+ * kappa_dot from the third derivative, and the drive inputs of paths.drive_inputs (each
+ * drive's inverse). shape: 1 line, 2 circle, 3 lemniscate; drive: 1 diffdrive,
+ * 2 unicycle, 3 bicycle_front, 4 bicycle_rear, 5 bicycle_steer_rate, 6 tricycle,
+ * 7 ackermann, 8 mecanum, 9 omni3, 10 tracked; tricycle_drive: 1 front, 2 rear.
+ * Outputs the chosen drive does not set are 0. */
 #include <math.h>
 
+#include "steer.h"
 #include "wmr_fmu.h"
 
 #define WMR_PI 3.141592653589793
@@ -26,8 +31,22 @@ static double lap_length(double a) {
 WmrStatus model_check(Instance *inst) {
     if (I(shape) < 1 || I(shape) > 3)
         return wmr_fail(inst, "shape must be one of 1=line, 2=circle, 3=lemniscate, got %d", (int)I(shape));
+    if (I(drive) < 1 || I(drive) > 10)
+        return wmr_fail(inst, "drive must be one of 1=diffdrive, 2=unicycle, 3=bicycle_front, 4=bicycle_rear, "
+                        "5=bicycle_steer_rate, 6=tricycle, 7=ackermann, 8=mecanum, 9=omni3, 10=tracked, got %d",
+                        (int)I(drive));
+    if (I(tricycle_drive) < 1 || I(tricycle_drive) > 2)
+        return wmr_fail(inst, "tricycle_drive must be one of 1=front, 2=rear, got %d", (int)I(tricycle_drive));
     if (!(V(r) > 0.0)) return wmr_fail(inst, "r must be > 0, got %.17g", V(r));
     if (!(V(L) > 0.0)) return wmr_fail(inst, "L must be > 0, got %.17g", V(L));
+    if (!(V(d) > 0.0)) return wmr_fail(inst, "d must be > 0, got %.17g", V(d));
+    if (!(V(l) > 0.0)) return wmr_fail(inst, "l must be > 0, got %.17g", V(l));
+    if (!(V(l_x) > 0.0)) return wmr_fail(inst, "l_x must be > 0, got %.17g", V(l_x));
+    if (!(V(l_y) > 0.0)) return wmr_fail(inst, "l_y must be > 0, got %.17g", V(l_y));
+    if (!(V(R_b) > 0.0)) return wmr_fail(inst, "R_b must be > 0, got %.17g", V(R_b));
+    if (!(V(B) > 0.0)) return wmr_fail(inst, "B must be > 0, got %.17g", V(B));
+    if (!(V(chi) >= 1.0)) return wmr_fail(inst, "chi must be in [1.0, inf], got %.17g", V(chi));
+    if (check_alpha_max(inst, V(alpha_max)) != WMR_OK) return WMR_ERROR;
     if (I(shape) == 2 && V(size) == 0.0) return wmr_fail(inst, "R must be nonzero (signed radius), got %.17g", V(size));
     if (I(shape) == 3 && !(V(size) > 0.0)) return wmr_fail(inst, "size must be > 0, got %.17g", V(size));
     if (!(V(speed) > 0.0)) return wmr_fail(inst, "speed must be > 0, got %.17g", V(speed));
@@ -39,16 +58,109 @@ void model_init(Instance *inst) {
     PERIOD = I(shape) == 3 ? lap_length(V(size)) / V(speed) : 0.0;
 }
 
+/* DiffDrive.inverse, Tricycle.rear_wheel_speeds, Tracked.inverse: speeds (v - omega y_l, v + omega y_l)/r */
+static void track_speeds(double v, double omega, double y_l, double r, double *w_l, double *w_r) {
+    double half = omega * y_l;
+    *w_l = (v - half) / r;
+    *w_r = (v + half) / r;
+}
+
+/* BicycleRear.inverse / Ackermann.inverse steering angle, saturated at +-alpha_max */
+static double rear_steer(double v, double omega, double d, double alpha_max) {
+    double sgn = v < 0 ? -1.0 : 1.0;
+    return saturate(atan2(sgn * d * omega, fabs(v)), alpha_max);
+}
+
+/* BicycleFront.inverse: (v_s, alpha), alpha in [-pi/2, pi/2], v_s with the sign of v */
+static void front_steer(double v, double omega, double d, double *v_s, double *alpha) {
+    double sgn = v < 0 ? -1.0 : 1.0;
+    *v_s = sgn * hypot(v, d * omega);
+    *alpha = atan2(sgn * d * omega, sgn * v);
+}
+
+static void drive_outputs(Instance *inst, double v, double omega, double kappa_dot) {
+    V(omega_L_ref) = V(omega_R_ref) = V(v_s_ref) = V(v_r_ref) = V(alpha_ref) = V(gamma_ref) = 0.0;
+    V(omega_FL_ref) = V(omega_FR_ref) = V(omega_RL_ref) = V(omega_RR_ref) = 0.0;
+    V(omega_1_ref) = V(omega_2_ref) = V(omega_3_ref) = 0.0;
+    switch (I(drive)) {
+    case 1:
+        track_speeds(v, omega, V(L) / 2.0, V(r), &V(omega_L_ref), &V(omega_R_ref));
+        break;
+    case 3:
+        front_steer(v, omega, V(d), &V(v_s_ref), &V(alpha_ref));
+        break;
+    case 4:
+        V(v_r_ref) = v;
+        V(alpha_ref) = rear_steer(v, omega, V(d), V(alpha_max));
+        break;
+    case 5: {
+        double dk = V(d) * omega / v;
+        V(gamma_ref) = V(d) * kappa_dot / (1.0 + dk * dk);
+        V(alpha_ref) = atan(V(d) * omega / v);
+        break;
+    }
+    case 6:
+        if (I(tricycle_drive) == 1) {
+            front_steer(v, omega, V(d), &V(v_s_ref), &V(alpha_ref));
+        } else {
+            V(v_s_ref) = v;
+            V(alpha_ref) = rear_steer(v, omega, V(d), V(alpha_max));
+        }
+        track_speeds(v, omega, V(l) / 2.0, V(r), &V(omega_RL_ref), &V(omega_RR_ref));
+        break;
+    case 7: {
+        /* Ackermann.wheel_speeds at the saturated angle: yaw rate v tan(alpha)/d */
+        double w, half, wd, sgn;
+        V(alpha_ref) = rear_steer(v, omega, V(d), V(alpha_max));
+        w = v * tan(V(alpha_ref)) / V(d);
+        half = w * V(l) / 2.0;
+        wd = w * V(d);
+        sgn = v > 0 ? 1.0 : v < 0 ? -1.0 : 0.0;
+        V(omega_RL_ref) = (v - half) / V(r);
+        V(omega_RR_ref) = (v + half) / V(r);
+        V(omega_FL_ref) = sgn * hypot(v - half, wd) / V(r);
+        V(omega_FR_ref) = sgn * hypot(v + half, wd) / V(r);
+        break;
+    }
+    case 8: {
+        /* Mecanum.inverse with v_y = 0 */
+        double kw = (V(l_x) + V(l_y)) * omega;
+        V(omega_FL_ref) = (v - 0.0 - kw) / V(r);
+        V(omega_FR_ref) = (v + 0.0 + kw) / V(r);
+        V(omega_RL_ref) = (v + 0.0 - kw) / V(r);
+        V(omega_RR_ref) = (v - 0.0 + kw) / V(r);
+        break;
+    }
+    case 9: {
+        /* Omni.inverse with v_y = 0: omega_i = (-sin(theta_i) v + R_b omega)/r, theta_i = theta_0 + 2 pi i/3 */
+        double *out[3] = {&V(omega_1_ref), &V(omega_2_ref), &V(omega_3_ref)};
+        int i;
+        for (i = 0; i < 3; i++) {
+            double th = V(theta_0) + 2.0 * WMR_PI * i / 3.0;
+            *out[i] = -sin(th) / V(r) * v + cos(th) / V(r) * 0.0 + V(R_b) / V(r) * omega;
+        }
+        break;
+    }
+    case 10:
+        /* Tracked.inverse: track ICRs at y_l = chi B/2, y_r = -y_l */
+        track_speeds(v, omega, V(chi) * V(B) / 2.0, V(r), &V(omega_L_ref), &V(omega_R_ref));
+        break;
+    default: /* 2 unicycle: its inputs are v_ref, omega_ref */
+        break;
+    }
+}
+
 void model_outputs(Instance *inst) {
-    double t = T_REF, a, b, da, db, dda, ddb, head, c = cos(V(phi0)), s = sin(V(phi0));
-    double dx, dy, ddx, ddy, s2, speed, cross, half;
+    double t = T_REF, a, b, da, db, dda, ddb, ddda, dddb, head, c = cos(V(phi0)), s = sin(V(phi0));
+    double dx, dy, ddx, ddy, dddx, dddy, s2, speed, cross, dcross, kappa_dot;
     if (I(shape) == 1) {
-        a = V(speed) * t; b = 0.0; da = V(speed); db = 0.0; dda = ddb = 0.0; head = 0.0;
+        a = V(speed) * t; b = 0.0; da = V(speed); db = 0.0; dda = ddb = ddda = dddb = 0.0; head = 0.0;
     } else if (I(shape) == 2) {
         double R = V(size), W = V(speed) / R, sn = sin(W * t), cs = cos(W * t);
         a = R * sn; b = R * (1 - cs);
         da = R * W * cs; db = R * W * sn;
         dda = -R * W * W * sn; ddb = R * W * W * cs;
+        ddda = -R * (W * W * W) * cs; dddb = -R * (W * W * W) * sn;
         head = W * t;
     } else {
         double A = V(size), W = 2.0 * WMR_PI / PERIOD, u = W * t;
@@ -56,6 +168,7 @@ void model_outputs(Instance *inst) {
         a = A * s1; b = 0.5 * A * sn2;
         da = A * W * c1; db = A * W * c2;
         dda = -A * W * W * s1; ddb = -2 * A * W * W * sn2;
+        ddda = -A * (W * W * W) * c1; dddb = -4 * A * (W * W * W) * c2;
         head = -0.5 * WMR_PI + atan2(cos(u), -cos(2 * u));
     }
     V(x_ref) = (c * a - s * b) + V(x0);
@@ -64,16 +177,18 @@ void model_outputs(Instance *inst) {
     dy = s * da + c * db;
     ddx = c * dda - s * ddb;
     ddy = s * dda + c * ddb;
+    dddx = c * ddda - s * dddb;
+    dddy = s * ddda + c * dddb;
     s2 = dx * dx + dy * dy;
     speed = sqrt(s2);
     cross = dx * ddy - dy * ddx;
+    dcross = dx * dddy - dy * dddx;
+    kappa_dot = (dcross * s2 - 3.0 * cross * (dx * ddx + dy * ddy)) / (s2 * s2 * speed);
     V(phi_ref) = head + V(phi0) + 0.0;
     V(v_ref) = 1.0 * speed;
     V(omega_ref) = cross / s2;
     V(kappa_ref) = 1.0 * cross / (s2 * speed);
-    half = V(omega_ref) * V(L) / 2.0;
-    V(omega_L_ref) = (V(v_ref) - half) / V(r);
-    V(omega_R_ref) = (V(v_ref) + half) / V(r);
+    drive_outputs(inst, V(v_ref), V(omega_ref), kappa_dot);
 }
 
 WmrStatus model_step(Instance *inst, double h) {
