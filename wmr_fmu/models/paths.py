@@ -23,6 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _checks
+from .ackermann import Ackermann
+from .bicycle import BicycleSteerRate, Tricycle
+from .diffdrive import DiffDrive
+from .omni import Mecanum, Omni
+from .tracked import Tracked
 
 SHAPES = ("line", "circle", "lemniscate")
 
@@ -249,10 +254,6 @@ def drive_inputs(drive, v, omega, kappa_dot=None):
     ``BicycleSteerRate`` needs kappa_dot for its steering rate
     gamma = d·κ̇/(1 + (dκ)²) (α = arctan(dκ), κ = omega/v).
     """
-    from .bicycle import BicycleSteerRate
-    from .omni import Mecanum, Omni
-    from .tracked import Tracked
-
     v = np.asarray(v, dtype=float)
     omega = np.asarray(omega, dtype=float)
     if isinstance(drive, (Mecanum, Omni)):
@@ -302,8 +303,6 @@ def turn_drive_turn(q0, q_goal, drive, v, omega=None):
     way (|Δφ| ≤ π), so the final heading equals the goal's modulo 2π.
     Returns three ``Phase``s ("turn", "drive", "turn"); a phase with nothing to do has T = 0.
     """
-    from .diffdrive import DiffDrive
-
     q0 = np.asarray(_checks.finite("q0", q0), dtype=float)
     q_goal = np.asarray(_checks.finite("q_goal", q_goal), dtype=float)
     for name, q in (("q0", q0), ("q_goal", q_goal)):
@@ -388,8 +387,6 @@ class Trajectory:
         dr = self.drive
         if dr is not None:
             out.update(drive_inputs(dr, ik["v"], ik["omega"], ik["kappa_dot"]))
-            from .ackermann import Ackermann
-            from .bicycle import BicycleSteerRate, Tricycle
             if isinstance(dr, BicycleSteerRate):
                 out["alpha_ref"] = steer_rate_alpha(dr, ik["v"], ik["omega"])
             elif isinstance(dr, Ackermann):
