@@ -84,22 +84,22 @@ def test_references_are_the_python_trajectorys(built_fmus, drive, fmi):
         i.close()
 
 
-# drive item: (drive FMU, its parameters, position tolerance [m]); circle R = 6 m at 1.2 m/s
+# drive item: (drive FMU, its parameters, position tolerance [m]); circle R = 6 m at 1.2 m/s.
+# Constant references and the exact SE(2) integrator: rounding only (measured <= 2e-14 m)
 R, V = 6.0, 1.2
 LOOP = {
-    "diffdrive": ("DiffDrive", dict(r=0.07, L=0.42), 1e-9),
-    "unicycle": ("Unicycle", {}, 1e-9),
-    "bicycle_front": ("BicycleFront", dict(d=0.45), 1e-9),
-    "bicycle_rear": ("BicycleRear", dict(d=0.8, alpha_max=0.5), 1e-9),
+    "diffdrive": ("DiffDrive", dict(r=0.07, L=0.42), 1e-12),
+    "unicycle": ("Unicycle", {}, 1e-12),
+    "bicycle_front": ("BicycleFront", dict(d=0.45), 1e-12),
+    "bicycle_rear": ("BicycleRear", dict(d=0.8, alpha_max=0.5), 1e-12),
     # RK4 sub-steps of x' = v cos(phi): global error ~ (omega h/n_sub)^4 (6.5e-8 m with n_sub = 8)
     "bicycle_steer_rate": ("BicycleSteerRate", dict(d=0.7, n_sub=32), 1e-9),
-    "tricycle": ("Tricycle", dict(d=0.6, l=0.4, r=0.12, alpha_max=0.9), 1e-9),
-    "ackermann": ("Ackermann", dict(d=2.5, l=1.5, r=0.3, alpha_max=0.6), 1e-9),
-    "mecanum": ("Mecanum", dict(r=0.06, l_x=0.25, l_y=0.18), 1e-9),
-    "omni3": ("Omni3", dict(r=0.04, R_b=0.25, theta_0=0.4), 1e-9),
-    "tracked": ("Tracked", dict(r=0.09, B=0.6, chi=1.4), 1e-9),
+    "tricycle": ("Tricycle", dict(d=0.6, l=0.4, r=0.12, alpha_max=0.9), 1e-12),
+    "ackermann": ("Ackermann", dict(d=2.5, l=1.5, r=0.3, alpha_max=0.6), 1e-12),
+    "mecanum": ("Mecanum", dict(r=0.06, l_x=0.25, l_y=0.18), 1e-12),
+    "omni3": ("Omni3", dict(r=0.04, R_b=0.25, theta_0=0.4), 1e-12),
+    "tracked": ("Tracked", dict(r=0.09, B=0.6, chi=1.4), 1e-12),
 }
-TRAJ_ONLY = {"tricycle_drive"}
 
 
 @pytest.mark.parametrize("fmi", (2, 3))
