@@ -37,18 +37,24 @@ MAKE = {
 
 # drive-input reference outputs: name, unit, the drives that set it
 DRIVE_OUT = (
-    ("omega_L_ref", "rad/s", "left wheel (diffdrive) or sprocket (tracked) speed reference", ("diffdrive", "tracked")),
-    ("omega_R_ref", "rad/s", "right wheel (diffdrive) or sprocket (tracked) speed reference", ("diffdrive", "tracked")),
+    ("omega_L_ref", "rad/s", "left wheel (diffdrive) or sprocket (tracked) speed reference",
+     ("diffdrive", "tracked")),
+    ("omega_R_ref", "rad/s", "right wheel (diffdrive) or sprocket (tracked) speed reference",
+     ("diffdrive", "tracked")),
     ("v_s_ref", "m/s", "driving-speed reference v_s (bicycle_front: steered wheel; tricycle: per tricycle_drive)",
      ("bicycle_front", "tricycle")),
     ("v_r_ref", "m/s", "rear-wheel speed reference v_r", ("bicycle_rear",)),
     ("alpha_ref", "rad", "steering-angle reference (ackermann: virtual mean angle)",
      ("bicycle_front", "bicycle_rear", "bicycle_steer_rate", "tricycle", "ackermann")),
     ("gamma_ref", "rad/s", "steering-rate reference d(alpha)/dt", ("bicycle_steer_rate",)),
-    ("omega_FL_ref", "rad/s", "front-left wheel speed reference", ("ackermann", "mecanum")),
-    ("omega_FR_ref", "rad/s", "front-right wheel speed reference", ("ackermann", "mecanum")),
-    ("omega_RL_ref", "rad/s", "rear-left wheel speed reference", ("tricycle", "ackermann", "mecanum")),
-    ("omega_RR_ref", "rad/s", "rear-right wheel speed reference", ("tricycle", "ackermann", "mecanum")),
+    ("omega_FL_ref", "rad/s", "front-left wheel speed reference (mecanum: its input; "
+     "ackermann: the drive FMU's output omega_FL)", ("ackermann", "mecanum")),
+    ("omega_FR_ref", "rad/s", "front-right wheel speed reference (mecanum: its input; "
+     "ackermann: the drive FMU's output omega_FR)", ("ackermann", "mecanum")),
+    ("omega_RL_ref", "rad/s", "rear-left wheel speed reference (mecanum: its input; "
+     "tricycle, ackermann: the drive FMU's output omega_RL)", ("tricycle", "ackermann", "mecanum")),
+    ("omega_RR_ref", "rad/s", "rear-right wheel speed reference (mecanum: its input; "
+     "tricycle, ackermann: the drive FMU's output omega_RR)", ("tricycle", "ackermann", "mecanum")),
     ("omega_1_ref", "rad/s", "omni wheel 1 speed reference", ("omni3",)),
     ("omega_2_ref", "rad/s", "omni wheel 2 speed reference", ("omni3",)),
     ("omega_3_ref", "rad/s", "omni wheel 3 speed reference", ("omni3",)),
