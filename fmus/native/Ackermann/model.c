@@ -14,19 +14,16 @@ static void twist(const Instance *inst, double *v_x, double *v_y, double *omega)
     *v_y = 0.0;
 }
 
-static double sign(double x) { return x > 0.0 ? 1.0 : x < 0.0 ? -1.0 : 0.0; }
-
 static void extra_outputs(Instance *inst) {
-    double v, w, half, wd, t = tan(saturate(V(alpha), V(alpha_max))), dt = V(d) * t;
+    double v, w, ws[4], t = tan(saturate(V(alpha), V(alpha_max))), dt = V(d) * t;
     forward(inst, &v, &w);
     V(alpha_L) = atan2(dt, V(d) - V(l) * t / 2.0);
     V(alpha_R) = atan2(dt, V(d) + V(l) * t / 2.0);
-    half = w * V(l) / 2.0;
-    wd = w * V(d);
-    V(omega_RL) = (v - half) / V(r);
-    V(omega_RR) = (v + half) / V(r);
-    V(omega_FL) = sign(v) * hypot(v - half, wd) / V(r);
-    V(omega_FR) = sign(v) * hypot(v + half, wd) / V(r);
+    ackermann_wheel_speeds(v, w, V(d), V(l), V(r), ws);
+    V(omega_RL) = ws[0];
+    V(omega_RR) = ws[1];
+    V(omega_FL) = ws[2];
+    V(omega_FR) = ws[3];
 }
 
 WmrStatus model_check(Instance *inst) {

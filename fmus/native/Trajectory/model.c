@@ -58,13 +58,6 @@ void model_init(Instance *inst) {
     PERIOD = I(shape) == 3 ? lap_length(V(size)) / V(speed) : 0.0;
 }
 
-/* DiffDrive.inverse, Tricycle.rear_wheel_speeds, Tracked.inverse: speeds (v - omega y_l, v + omega y_l)/r */
-static void track_speeds(double v, double omega, double y_l, double r, double *w_l, double *w_r) {
-    double half = omega * y_l;
-    *w_l = (v - half) / r;
-    *w_r = (v + half) / r;
-}
-
 /* BicycleRear.inverse / Ackermann.inverse steering angle, saturated at +-alpha_max */
 static double rear_steer(double v, double omega, double d, double alpha_max) {
     double sgn = v < 0 ? -1.0 : 1.0;
@@ -84,7 +77,7 @@ static void drive_outputs(Instance *inst, double v, double omega, double kappa_d
     V(omega_1_ref) = V(omega_2_ref) = V(omega_3_ref) = 0.0;
     switch (I(drive)) {
     case 1:
-        track_speeds(v, omega, V(L) / 2.0, V(r), &V(omega_L_ref), &V(omega_R_ref));
+        wheel_pair(v, omega * V(L) / 2.0, V(r), &V(omega_L_ref), &V(omega_R_ref));
         break;
     case 3:
         front_steer(v, omega, V(d), &V(v_s_ref), &V(alpha_ref));
@@ -106,20 +99,17 @@ static void drive_outputs(Instance *inst, double v, double omega, double kappa_d
             V(v_s_ref) = v;
             V(alpha_ref) = rear_steer(v, omega, V(d), V(alpha_max));
         }
-        track_speeds(v, omega, V(l) / 2.0, V(r), &V(omega_RL_ref), &V(omega_RR_ref));
+        wheel_pair(v, omega * V(l) / 2.0, V(r), &V(omega_RL_ref), &V(omega_RR_ref));
         break;
     case 7: {
-        /* Ackermann.wheel_speeds at the saturated angle: yaw rate v tan(alpha)/d */
-        double w, half, wd, sgn;
+        /* wheel speeds at the saturated angle: yaw rate v tan(alpha)/d */
+        double ws[4];
         V(alpha_ref) = rear_steer(v, omega, V(d), V(alpha_max));
-        w = v * tan(V(alpha_ref)) / V(d);
-        half = w * V(l) / 2.0;
-        wd = w * V(d);
-        sgn = v > 0 ? 1.0 : v < 0 ? -1.0 : 0.0;
-        V(omega_RL_ref) = (v - half) / V(r);
-        V(omega_RR_ref) = (v + half) / V(r);
-        V(omega_FL_ref) = sgn * hypot(v - half, wd) / V(r);
-        V(omega_FR_ref) = sgn * hypot(v + half, wd) / V(r);
+        ackermann_wheel_speeds(v, v * tan(V(alpha_ref)) / V(d), V(d), V(l), V(r), ws);
+        V(omega_RL_ref) = ws[0];
+        V(omega_RR_ref) = ws[1];
+        V(omega_FL_ref) = ws[2];
+        V(omega_FR_ref) = ws[3];
         break;
     }
     case 8: {
@@ -143,7 +133,7 @@ static void drive_outputs(Instance *inst, double v, double omega, double kappa_d
     }
     case 10:
         /* Tracked.inverse: track ICRs at y_l = chi B/2, y_r = -y_l */
-        track_speeds(v, omega, V(chi) * V(B) / 2.0, V(r), &V(omega_L_ref), &V(omega_R_ref));
+        wheel_pair(v, omega * (V(chi) * V(B) / 2.0), V(r), &V(omega_L_ref), &V(omega_R_ref));
         break;
     default: /* 2 unicycle: its inputs are v_ref, omega_ref */
         break;

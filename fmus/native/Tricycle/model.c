@@ -20,11 +20,8 @@ static void twist(const Instance *inst, double *v_x, double *v_y, double *omega)
 }
 
 static void extra_outputs(Instance *inst) {
-    double half;
     forward(inst, &V(v), &V(omega));
-    half = V(omega) * V(l) / 2.0;
-    V(omega_RL) = (V(v) - half) / V(r);
-    V(omega_RR) = (V(v) + half) / V(r);
+    wheel_pair(V(v), V(omega) * V(l) / 2.0, V(r), &V(omega_RL), &V(omega_RR));
 }
 
 WmrStatus model_check(Instance *inst) {
