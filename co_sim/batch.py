@@ -535,6 +535,8 @@ def _died(procs) -> str:
     if not codes:
         return "worker process died while running this run"
     c = codes[0]
+    if c == 255:  # multiprocessing's forkserver also reports 255 when it could not read the status
+        return "worker process died while running this run (exit code 255, or a status the forkserver lost)"
     return f"worker process died while running this run ({f'killed by signal {-c}' if c < 0 else f'exit code {c}'})"
 
 

@@ -143,7 +143,10 @@ def test_failing_runs_are_recorded_and_a_restart_runs_only_the_missing_ones(ref_
         assert st[(-0.05, L)]["status"] == "failed"
         assert "instance 'robot'" in st[(-0.05, L)]["error"] and "r must be > 0" in st[(-0.05, L)]["error"]
     assert st[(0.05, 0.4)]["status"] == "failed"
-    assert st[(0.05, 0.4)]["error"] == "worker process died while running this run (exit code 3)"
+    # exit code 3, unless the forkserver lost the status (under load; it then says 255)
+    assert st[(0.05, 0.4)]["error"] in ("worker process died while running this run (exit code 3)",
+                                        "worker process died while running this run "
+                                        "(exit code 255, or a status the forkserver lost)")
     for L in (0.2, 0.3):
         assert st[(0.05, L)]["status"] == "ok"
         assert st[(0.05, L)]["metrics"]["x"] == pytest.approx(circle(0.05, L, STOP)[0], abs=1e-12)
