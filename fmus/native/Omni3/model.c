@@ -3,31 +3,13 @@
  * kinematics is its pseudo-inverse, for three wheels the inverse of the 3x3 matrix J. */
 #include "twist_drive.h"
 
-#define WMR_PI 3.141592653589793
-
 static void twist(const Instance *inst, double *v_x, double *v_y, double *omega) {
-    double J[3][3], A[3][3], det, w[3] = {V(omega_1), V(omega_2), V(omega_3)};
-    int i;
-    for (i = 0; i < 3; i++) {
-        double th = V(theta_0) + 2.0 * WMR_PI * i / 3;
-        J[i][0] = -sin(th) / V(r);
-        J[i][1] = cos(th) / V(r);
-        J[i][2] = V(R_b) / V(r);
-    }
-    /* adjugate: A = adj(J), J^-1 = A / det */
-    A[0][0] = J[1][1] * J[2][2] - J[1][2] * J[2][1];
-    A[0][1] = J[0][2] * J[2][1] - J[0][1] * J[2][2];
-    A[0][2] = J[0][1] * J[1][2] - J[0][2] * J[1][1];
-    A[1][0] = J[1][2] * J[2][0] - J[1][0] * J[2][2];
-    A[1][1] = J[0][0] * J[2][2] - J[0][2] * J[2][0];
-    A[1][2] = J[0][2] * J[1][0] - J[0][0] * J[1][2];
-    A[2][0] = J[1][0] * J[2][1] - J[1][1] * J[2][0];
-    A[2][1] = J[0][1] * J[2][0] - J[0][0] * J[2][1];
-    A[2][2] = J[0][0] * J[1][1] - J[0][1] * J[1][0];
-    det = J[0][0] * A[0][0] + J[0][1] * A[1][0] + J[0][2] * A[2][0];
-    *v_x = (A[0][0] * w[0] + A[0][1] * w[1] + A[0][2] * w[2]) / det;
-    *v_y = (A[1][0] * w[0] + A[1][1] * w[1] + A[1][2] * w[2]) / det;
-    *omega = (A[2][0] * w[0] + A[2][1] * w[1] + A[2][2] * w[2]) / det;
+    double J[3][3], t[3], w[3] = {V(omega_1), V(omega_2), V(omega_3)};
+    wmr_omni3_jacobian(V(theta_0), V(R_b), V(r), J);
+    wmr_solve3(J, w, t);
+    *v_x = t[0];
+    *v_y = t[1];
+    *omega = t[2];
 }
 
 static void extra_outputs(Instance *inst) { twist(inst, &V(v_x), &V(v_y), &V(omega)); }

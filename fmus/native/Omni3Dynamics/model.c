@@ -4,17 +4,7 @@
 #define N_WHEELS 3
 #include "planar_wheeled.h"
 
-#define WMR_PI 3.141592653589793
-
-static void jacobian(const Instance *inst, double W[N_WHEELS][3]) {
-    int i;
-    for (i = 0; i < 3; i++) {
-        double th = V(theta_0) + 2.0 * WMR_PI * i / 3;
-        W[i][0] = -sin(th) / V(r);
-        W[i][1] = cos(th) / V(r);
-        W[i][2] = V(R_b) / V(r);
-    }
-}
+static void jacobian(const Instance *inst, double W[N_WHEELS][3]) { wmr_omni3_jacobian(V(theta_0), V(R_b), V(r), W); }
 
 static double wheel_torque(const Instance *inst, int i) { return i == 0 ? V(tau_1) : i == 1 ? V(tau_2) : V(tau_3); }
 

@@ -3,34 +3,18 @@
 #define HAS_AUX 0
 #include "encoder_odometry.h"
 
-#define WMR_PI 3.141592653589793
-
 static int64_t count_in(const Instance *inst, int i) { return i == 0 ? I(count_1) : i == 1 ? I(count_2) : I(count_3); }
 
 static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, double *dx, double *dy, double *dphi) {
-    double J[3][3], A[3][3], det, w[3];
+    double J[3][3], d[3], w[3];
     int i;
     (void)alpha;
-    for (i = 0; i < 3; i++) {
-        double th = V(theta_0) + 2.0 * WMR_PI * i / 3;
-        J[i][0] = -sin(th) / V(r);
-        J[i][1] = cos(th) / V(r);
-        J[i][2] = V(R_b) / V(r);
-        w[i] = ds[i] / V(r);
-    }
-    A[0][0] = J[1][1] * J[2][2] - J[1][2] * J[2][1];
-    A[0][1] = J[0][2] * J[2][1] - J[0][1] * J[2][2];
-    A[0][2] = J[0][1] * J[1][2] - J[0][2] * J[1][1];
-    A[1][0] = J[1][2] * J[2][0] - J[1][0] * J[2][2];
-    A[1][1] = J[0][0] * J[2][2] - J[0][2] * J[2][0];
-    A[1][2] = J[0][2] * J[1][0] - J[0][0] * J[1][2];
-    A[2][0] = J[1][0] * J[2][1] - J[1][1] * J[2][0];
-    A[2][1] = J[0][1] * J[2][0] - J[0][0] * J[2][1];
-    A[2][2] = J[0][0] * J[1][1] - J[0][1] * J[1][0];
-    det = J[0][0] * A[0][0] + J[0][1] * A[1][0] + J[0][2] * A[2][0];
-    *dx = (A[0][0] * w[0] + A[0][1] * w[1] + A[0][2] * w[2]) / det;
-    *dy = (A[1][0] * w[0] + A[1][1] * w[1] + A[1][2] * w[2]) / det;
-    *dphi = (A[2][0] * w[0] + A[2][1] * w[1] + A[2][2] * w[2]) / det;
+    wmr_omni3_jacobian(V(theta_0), V(R_b), V(r), J);
+    for (i = 0; i < 3; i++) w[i] = ds[i] / V(r);
+    wmr_solve3(J, w, d);
+    *dx = d[0];
+    *dy = d[1];
+    *dphi = d[2];
 }
 
 static WmrStatus check_drive(Instance *inst) {

@@ -9,9 +9,9 @@
 #include <math.h>
 
 #include "steer.h"
+#include "wmr_math.h"
 #include "wmr_fmu.h"
 
-#define WMR_PI 3.141592653589793
 #define T_REF (inst->s.z[0])
 #define PERIOD (inst->s.z[1])
 #define N_LAP 4096
@@ -123,12 +123,10 @@ static void drive_outputs(Instance *inst, double v, double omega, double kappa_d
     }
     case 9: {
         /* Omni.inverse with v_y = 0: omega_i = (-sin(theta_i) v + R_b omega)/r, theta_i = theta_0 + 2 pi i/3 */
-        double *out[3] = {&V(omega_1_ref), &V(omega_2_ref), &V(omega_3_ref)};
+        double *out[3] = {&V(omega_1_ref), &V(omega_2_ref), &V(omega_3_ref)}, J[3][3];
         int i;
-        for (i = 0; i < 3; i++) {
-            double th = V(theta_0) + 2.0 * WMR_PI * i / 3.0;
-            *out[i] = -sin(th) / V(r) * v + cos(th) / V(r) * 0.0 + V(R_b) / V(r) * omega;
-        }
+        wmr_omni3_jacobian(V(theta_0), V(R_b), V(r), J);
+        for (i = 0; i < 3; i++) *out[i] = J[i][0] * v + J[i][1] * 0.0 + J[i][2] * omega;
         break;
     }
     case 10:

@@ -4,6 +4,8 @@
 #ifndef WMR_MATH_H
 #define WMR_MATH_H
 
+#define WMR_PI 3.141592653589793
+
 /* Integrator codes, in the order of integrate.METHODS. */
 enum { WMR_EULER = 0, WMR_RK2 = 1, WMR_EXACT = 2 };
 
@@ -24,5 +26,13 @@ void wmr_rk4_step(wmr_rhs f, double *x, int n, double h, const void *ctx);
 
 /* n_sub equal RK4 sub-steps over [0, T] (integrate.rk4). */
 void wmr_rk4(wmr_rhs f, double *x, int n, double T, int n_sub, const void *ctx);
+
+/* Three omni wheels (MODELS.md §8, omni.Omni.J): row i of the inverse-kinematics matrix J,
+ * (-sin th_i, cos th_i, R_b)/r with th_i = theta_0 + 2 pi i/3, maps the body twist
+ * (v_x, v_y, omega) to the wheel speeds [rad/s]. */
+void wmr_omni3_jacobian(double theta_0, double R_b, double r, double J[3][3]);
+
+/* x = J^-1 b for a 3x3 J, as adj(J) b / det(J) (each component divided once). */
+void wmr_solve3(const double J[3][3], const double b[3], double x[3]);
 
 #endif
