@@ -27,6 +27,7 @@ import numpy as np
 
 from . import _checks
 from .integrate import rk4
+from .omni import Omni
 
 G_EARTH = 9.80665
 
@@ -551,8 +552,7 @@ class OmniDynamics(_PlanarWheeled):
         self.R_b = _checks.positive("R_b", R_b)
         self.theta_0 = _checks.finite("theta_0", theta_0)
         self.n = _checks.integer("n", n, lo=3)
-        th = self.theta_0 + 2.0 * math.pi * np.arange(self.n) / self.n
-        self._W = np.stack([-np.sin(th), np.cos(th), np.full(self.n, self.R_b)], -1) / self.r
+        self._W = Omni(self.r, self.R_b, self.theta_0, self.n).J
         self.extra_names = tuple(f"theta_{i}" for i in range(self.n))
         self._finish()
 
