@@ -119,6 +119,11 @@ def _real_scalars(values) -> bool:
     return all(isinstance(a, _REALS) and not isinstance(a, (bool, np.bool_)) for a in values)
 
 
+def _scalar_params(model) -> bool:
+    """True when every parameter in ``model._params`` is one number: the one-robot path applies."""
+    return all(np.ndim(getattr(model, p)) == 0 for p in model._params)
+
+
 def _rot_body(phi):
     """Body→global rotation (..., 3, 3) acting on a body twist [v_x, v_y, omega]."""
     c, s = np.cos(phi), np.sin(phi)
@@ -227,9 +232,7 @@ class LagrangeModel:
     def _one_robot(self, state, u, T) -> bool:
         if np.shape(state) != (self.n_state,) or not _real_scalars(u) or not isinstance(T, float):
             return False
-        if not hasattr(self, "_scalar_params"):
-            self._scalar_params = all(np.ndim(getattr(self, p)) == 0 for p in self._params)
-        return self._scalar_params and type(self)._rates is not LagrangeModel._rates
+        return type(self)._rates is not LagrangeModel._rates and _scalar_params(self)
 
     def step(self, state, *u, T):
         """State after T [s] with the inputs held: ``substeps(T)`` fixed RK4 sub-steps.
@@ -738,6 +741,7 @@ class BicycleDynamics:
 
     state_names = ("x", "y", "phi", "alpha", "v")
     n_state = 5
+    _params = ("m", "J", "d", "r", "a", "J_s", "alpha_max")  # all scalar for the one-robot path
 
     def __init__(self, m, J, d, r, a=0.0, J_s=0.0, drive="rear", steering="angle",
                  alpha_max=1.4, n_sub=4):
@@ -753,9 +757,6 @@ class BicycleDynamics:
                                           lo_open=True, hi_open=True)
         self.n_sub = _checks.integer("n_sub", n_sub, lo=1)
         self.inputs = ("tau", "alpha") if steering == "angle" else ("tau", "gamma")
-
-    def _scalar_params(self) -> bool:
-        return all(np.ndim(p) == 0 for p in (self.m, self.J, self.d, self.r, self.a, self.J_s, self.alpha_max))
 
     def _check(self, state):
         x = np.asarray(state, dtype=float)
@@ -875,7 +876,7 @@ class BicycleDynamics:
             x, alpha = np.broadcast_arrays(x, alpha[..., None])
             x = x.copy()
             x[..., 3] = alpha[..., 0]
-        if x.shape == (5,) and _real_scalars((tau, u2)) and self._scalar_params():
+        if x.shape == (5,) and _real_scalars((tau, u2)) and _scalar_params(self):
             tau, u2 = float(tau), float(u2)
             f = lambda s: np.array(self._rates(s.tolist(), tau, u2, FLOAT_MATH))  # noqa: E731
         else:
