@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
+from . import user_cache
 from .fmi.loader import load_definition
 
 FMUS = Path(__file__).resolve().parent.parent / "fmus"
@@ -16,7 +16,7 @@ def dist_root() -> Path:
     (default ``~/.cache/wmr-fmu/dist``) instead of site-packages."""
     if (FMUS.parent / "pyproject.toml").is_file():
         return FMUS / "dist"
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "wmr-fmu" / "dist"
+    return user_cache() / "dist"
 
 
 DIST_ROOT = dist_root()

@@ -28,6 +28,7 @@ import tempfile
 import warnings
 from pathlib import Path
 
+from ... import user_cache
 from . import forward
 
 HERE = Path(__file__).resolve().parent
@@ -96,7 +97,7 @@ def _warn_once(reason: str):
 
 
 def cache_dir() -> Path:
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "wmr-fmu" / "shim"
+    return user_cache() / "shim"
 
 
 def library(fmi: int, inner: Path) -> Path | None:
