@@ -2,7 +2,7 @@
 
 N runs (--runs, default 200) of the reference system, seeded Monte Carlo over two robot
 parameters, each run --stop seconds at --step. The reference system is the `wmr-fmu demo`
-closed loop (``wmr_fmu.demo.reference_system``: trajectory, PI, motors, dynamics, encoders,
+closed loop (``wmr_fmu.apps.demo.reference_system``: trajectory, PI, motors, dynamics, encoders,
 odometry) when its FMUs are in the catalog, else a DiffDrive FMU on constant wheel speeds
 (said in the output). Each executor runs the whole sweep end to end (loading, worker start-up
 and each worker's first run, which extracts and instantiates, per-run signal files, table)
@@ -38,8 +38,8 @@ def reference(tmp: Path, stop: float | None, step: float | None):
     from co_sim.batch import Normal
     from co_sim.ssp import export_ssp
     try:
-        from wmr_fmu.demo import reference_fmus, reference_system
-        import wmr_fmu.demo as demo
+        from wmr_fmu.apps.demo import reference_fmus, reference_system
+        import wmr_fmu.apps.demo as demo
         system = reference_system(reference_fmus(fmi=2))
         stop, step = stop or 1.0, step or getattr(demo, "STEP", 1e-2)
         samples = {"robot.m": Normal(8.0, 0.4), "robot.J": Normal(0.4, 0.02)}

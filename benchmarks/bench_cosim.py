@@ -37,7 +37,7 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     stop = 1.0 if a.quick else a.stop
 
-    from wmr_fmu.demo import FMU_NAMES, reference_fmus, reference_system
+    from wmr_fmu.apps.demo import FMU_NAMES, reference_fmus, reference_system
 
     if a.native:
         # the native catalog so far has the kinematic drives: DiffDrive's (v, omega) drive a Unicycle
@@ -79,7 +79,7 @@ def native_pair(fmus):
 
 def two_fmu_system(fmus):
     from co_sim.system import System
-    from wmr_fmu.demo import PATH, ROBOT
+    from wmr_fmu.apps.demo import PATH, ROBOT
     s = System("two_fmus")
     s.add_fmu("traj", fmus["Trajectory"], parameters=dict(r=ROBOT["r"], L=ROBOT["b"], **PATH))
     s.add_fmu("robot", fmus["DiffDrive"], parameters=dict(r=ROBOT["r"], L=ROBOT["b"]))

@@ -4,7 +4,7 @@ For every FMU with a native implementation (``wmr_fmu.native.build.native_names`
 both backends are built from the same catalog definition and stepped with the
 definition's default parameters and constant inputs:
 
-- in the C host (``fmus/native/host/wmr_host.c``): doStep timed inside the
+- in the C host (``fmus/_native/host/wmr_host.c``): doStep timed inside the
   host process, no Python in the loop (the pythonfmu twin gets libpython
   preloaded, which it needs);
 - through fmpy (Python calling doStep via ctypes), the way a Python master does.
@@ -90,9 +90,9 @@ def bench_cosim(stop, step, log=print):
     import numpy as np
 
     try:
-        from wmr_fmu.demo import FMU_NAMES, reference_fmus, reference_system
+        from wmr_fmu.apps.demo import FMU_NAMES, reference_fmus, reference_system
     except ImportError:
-        log("co_sim reference system: wmr_fmu.demo has no reference_fmus/reference_system yet, skipped")
+        log("co_sim reference system: wmr_fmu.apps.demo has no reference_fmus/reference_system yet, skipped")
         return None
     from wmr_fmu.native.build import build_native, native_names
 

@@ -199,7 +199,7 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     from co_sim.ssp import import_ssp
 
-    from .cli import bus_config, load_map
+    from .mapping import bus_config, load_map
     try:
         bmap = load_map(a.map)
         cfg = bus_config(a.interface, a.channel)

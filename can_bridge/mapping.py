@@ -41,11 +41,13 @@ wheels must sit in one message (nothing else could group them into one sample).
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import can
 import cantools
 
 from . import crc as _crc
@@ -277,3 +279,44 @@ def builtin(name: str) -> Path:
         have = ", ".join(sorted(q.stem for q in MAPS.glob("*.toml")))
         raise ValueError(f"no built-in mapping {name!r} (have: {have})")
     return p
+
+
+def bus_config(interface=None, channel=None, bitrate=None, extra=()) -> dict:
+    """python-can keyword arguments; with no interface given here or in python-can's
+    configuration files/environment, ``socketcan``."""
+    cfg = {}
+    if interface:
+        cfg["interface"] = interface
+    if channel:
+        cfg["channel"] = channel
+    if bitrate:
+        cfg["bitrate"] = bitrate
+    for kv in extra:
+        k, sep, v = kv.partition("=")
+        if not sep or not k:
+            raise ValueError(f"--bus-option must be KEY=VALUE, got {kv!r}")
+        try:
+            cfg[k] = json.loads(v)
+        except json.JSONDecodeError:
+            cfg[k] = v
+    if "interface" not in cfg:
+        try:
+            can.util.load_config(config=dict(cfg))
+        except can.CanInterfaceNotImplementedError:
+            cfg["interface"] = "socketcan"
+    return cfg
+
+
+def load_map(map_arg, dbc=None) -> BridgeMap:
+    """A mapping from a path or a built-in name; ``dbc`` overrides the file's DBC."""
+    path = Path(map_arg) if map_arg and (Path(map_arg).exists() or map_arg.endswith(".toml")) \
+        else builtin(map_arg or "diffdrive")
+    if dbc is None:
+        return load(path)
+    import tomllib
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"mapping file {path} does not exist") from None
+    raw["dbc"] = str(Path(dbc).resolve())
+    return from_dict(raw, path)

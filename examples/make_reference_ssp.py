@@ -1,6 +1,6 @@
 """Write examples/reference_system.ssp: the `wmr-fmu demo` closed loop as an SSP 1.0 archive.
 
-The system is built by ``wmr_fmu.demo.reference_system`` from the catalog FMUs (built
+The system is built by ``wmr_fmu.apps.demo.reference_system`` from the catalog FMUs (built
 first if needed) and exported by ``co_sim.ssp.export_ssp`` with the demo's base step and
 stop time, so libcosim, fmpy.ssp and ``co-sim run`` can run it:
 
@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from co_sim.ssp import export_ssp
-from wmr_fmu.demo import STEP, reference_fmus, reference_system
+from wmr_fmu.apps.demo import STEP, reference_fmus, reference_system
 
 
 def main(argv=None) -> int:

@@ -20,7 +20,7 @@ def dist_root() -> Path:
 
 
 DIST_ROOT = dist_root()
-_SKIP = {"dist", "native", "__pycache__"}
+_SKIP = {"dist", "_native", "__pycache__"}
 _cache = {}
 
 

@@ -42,4 +42,6 @@ DEFINITION = Definition(
     adapter=Adapter,
     script=piecewise((0.0, {"v": 2.0, "alpha": 0.0}), (1.0, {"v": 3.0, "alpha": 0.3}),
                      (2.5, {"v": 1.5, "alpha": -0.55}), (3.5, {"v": -1.0, "alpha": 0.8})),
+    states=("x", "y", "phi"),
+    cases=(dict(d=1.2, l=0.9, r=0.15, alpha_max=0.25),),
 )

@@ -44,4 +44,5 @@ DEFINITION = Definition(
     ],
     adapter=Adapter,
     script=script,
+    cases=(dict(alpha_max=0.2, integrator='rk2'),),
 )

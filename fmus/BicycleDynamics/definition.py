@@ -38,4 +38,8 @@ DEFINITION = Definition(
     adapter=Adapter,
     script=piecewise((0.0, {"tau": 4.0, "alpha": 0.0}), (1.0, {"tau": 2.0, "alpha": 0.3}),
                      (2.5, {"tau": -3.0, "alpha": -0.4}), (3.5, {"tau": 0.0, "alpha": 0.1})),
+    cases=(
+        dict(drive="front", a=0.4, J_s=0.3, v0=0.5),
+        dict(alpha_max=0.25, n_sub=1),
+    ),
 )

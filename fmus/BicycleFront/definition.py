@@ -33,4 +33,6 @@ DEFINITION = Definition(
     adapter=Adapter,
     script=piecewise((0.0, {"v_s": 1.0, "alpha": 0.0}), (1.0, {"v_s": 1.2, "alpha": 0.4}),
                      (2.5, {"v_s": 0.7, "alpha": 1.5707963267948966}), (3.5, {"v_s": -0.8, "alpha": -0.3})),
+    states=("x", "y", "phi"),
+    cases=(dict(d=0.35, phi0=1.0),),
 )

@@ -46,4 +46,8 @@ DEFINITION = Definition(
     ],
     adapter=Adapter,
     script=script,
+    cases=(
+        dict(drive="rear", alpha_max=0.3),
+        dict(integrator="euler", bits=14),
+    ),
 )

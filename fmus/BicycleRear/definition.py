@@ -34,4 +34,6 @@ DEFINITION = Definition(
     adapter=Adapter,
     script=piecewise((0.0, {"v_r": 1.0, "alpha": 0.0}), (1.0, {"v_r": 1.5, "alpha": 0.5}),
                      (2.5, {"v_r": 0.6, "alpha": 1.55}), (3.5, {"v_r": -1.0, "alpha": -0.7})),
+    states=("x", "y", "phi"),
+    cases=(dict(d=2.2, alpha_max=0.45, y0=1.0),),
 )

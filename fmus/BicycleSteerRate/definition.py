@@ -38,4 +38,9 @@ DEFINITION = Definition(
     adapter=Adapter,
     script=piecewise((0.0, {"v": 1.0, "gamma": 0.0}), (0.8, {"v": 1.2, "gamma": 0.6}),
                      (2.0, {"v": 0.9, "gamma": -1.1}), (3.2, {"v": -0.7, "gamma": 2.0})),
+    states=("x", "y", "phi", "alpha"),
+    cases=(
+        dict(integrator="euler", n_sub=7),
+        dict(d=0.6, alpha_max=0.3, alpha0=-0.25, n_sub=1),
+    ),
 )

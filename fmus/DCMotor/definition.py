@@ -46,4 +46,8 @@ DEFINITION = Definition(
     script=piecewise((0.0, {"u": 12.0, "omega_w": 0.0}), (0.5, {"u": 12.0, "omega_w": 5.0}),
                      (1.5, {"u": -6.0, "omega_w": 8.0}), (3.0, {"u": 30.0, "omega_w": -2.0})),
     steps=(0.1, 0.0005, 0.2, 0.013, 0.137),
+    cases=(
+        dict(L_a=0.0),
+        dict(L_a=0.02, eta=0.6, u_max=8.0, i0=1.5),
+    ),
 )

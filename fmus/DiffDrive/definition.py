@@ -41,4 +41,6 @@ DEFINITION = Definition(
     adapter=Adapter,
     script=script,
     stop_time=10.0,
+    states=("x", "y", "phi"),
+    cases=(dict(r=0.11, L=0.47, x0=1.5, y0=-2.0, phi0=2.9),),
 )

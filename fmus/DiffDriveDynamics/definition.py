@@ -55,4 +55,9 @@ DEFINITION = Definition(
     adapter=Adapter,
     script=piecewise((0.0, {"tau_L": 0.2, "tau_R": 0.2}), (1.0, {"tau_L": 0.1, "tau_R": 0.3}),
                      (2.5, {"tau_L": -0.2, "tau_R": 0.0}), (3.5, {"tau_L": 0.0, "tau_R": -0.1})),
+    states=("x", "y", "phi", "v", "omega", "theta_L", "theta_R"),
+    cases=(
+        dict(c_roll=0.8, I_w=0.0, n_sub=1, v0=0.3, omega0=-0.2),
+        dict(m=3.0, J=0.08, b=0.45, n_sub=9),
+    ),
 )

@@ -38,4 +38,8 @@ DEFINITION = Definition(
     ],
     adapter=Adapter,
     script=script,
+    cases=(
+        dict(integrator="euler", bits=12, k=0.0),
+        dict(integrator="rk2", r=0.08, L=0.5, cpr=333, x0=1.0, phi0=-2.0),
+    ),
 )

@@ -39,4 +39,10 @@ DEFINITION = Definition(
     ],
     adapter=Adapter,
     script=piecewise((0.0, {"omega": 0.0}), (1.0, {"omega": 0.5}), (2.5, {"omega": -1.2}), (4.0, {"omega": 0.1})),
+    # noise-free cases only: the noise generator is not numpy's (statistics: tests/native)
+    cases=(
+        dict(bias=0.013),
+        dict(bias=-0.2, quantum=0.0125),
+        dict(quantum=0.3, seed=7),
+    ),
 )

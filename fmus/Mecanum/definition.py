@@ -36,4 +36,6 @@ DEFINITION = Definition(
     adapter=Adapter,
     script=piecewise((0.0, dict(zip(U, (10.0, 10.0, 10.0, 10.0)))), (1.0, dict(zip(U, (-8.0, 8.0, 8.0, -8.0)))),
                      (2.0, dict(zip(U, (-5.0, 5.0, -5.0, 5.0)))), (3.0, dict(zip(U, (3.0, 12.0, 7.0, -2.0))))),
+    states=("x", "y", "phi"),
+    cases=(dict(r=0.03, l_x=0.35, l_y=0.1, phi0=0.5),),
 )

@@ -38,4 +38,9 @@ DEFINITION = Definition(
     script=piecewise((0.0, dict(zip([f"tau_{w}" for w in W], (0.1, 0.1, 0.1, 0.1)))),
                      (1.0, dict(zip([f"tau_{w}" for w in W], (-0.1, 0.1, 0.1, -0.1)))),
                      (2.5, dict(zip([f"tau_{w}" for w in W], (0.05, -0.02, 0.08, 0.0))))),
+    states=("x", "y", "phi", "v_x", "v_y", "omega"),
+    cases=(
+        dict(c_w=0.02, I_w=0.0, n_sub=1),
+        dict(m=4.0, J=0.1, l_x=0.3, phi0=0.7, n_sub=6),
+    ),
 )

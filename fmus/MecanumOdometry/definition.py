@@ -44,4 +44,5 @@ DEFINITION = Definition(
     ],
     adapter=Adapter,
     script=script,
+    cases=(dict(l_x=0.3, l_y=0.05, integrator='euler'),),
 )

@@ -37,4 +37,6 @@ DEFINITION = Definition(
     adapter=Adapter,
     script=piecewise((0.0, dict(zip(U, (0.0, 8.66, -8.66)))), (1.0, dict(zip(U, (5.0, 5.0, 5.0)))),
                      (2.0, dict(zip(U, (-10.0, 5.0, 5.0)))), (3.0, dict(zip(U, (3.0, -7.0, 2.0))))),
+    states=("x", "y", "phi"),
+    cases=(dict(theta_0=0.4, R_b=0.33, r=0.07),),
 )

@@ -50,4 +50,9 @@ DEFINITION = Definition(
     adapter=Adapter,
     script=piecewise((0.0, dict(zip(U, (0.0, 0.1, -0.1)))), (1.0, dict(zip(U, (0.05, 0.05, 0.05)))),
                      (2.5, dict(zip(U, (-0.1, 0.05, 0.05))))),
+    states=("x", "y", "phi", "v_x", "v_y", "omega"),
+    cases=(
+        dict(c_w=0.01, theta_0=0.5, n_sub=2),
+        dict(m=3.0, J=0.2, R_b=0.35, I_w=0.0),
+    ),
 )

@@ -45,4 +45,5 @@ DEFINITION = Definition(
     ],
     adapter=Adapter,
     script=script,
+    cases=(dict(theta_0=0.3, R_b=0.3, k=0.0),),
 )

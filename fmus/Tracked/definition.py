@@ -36,4 +36,6 @@ DEFINITION = Definition(
     adapter=Adapter,
     script=piecewise((0.0, {"omega_L": 5.0, "omega_R": 5.0}), (1.0, {"omega_L": 3.0, "omega_R": 7.0}),
                      (2.5, {"omega_L": -4.0, "omega_R": 4.0}), (3.5, {"omega_L": 6.0, "omega_R": -1.0})),
+    states=("x", "y", "phi"),
+    cases=(dict(chi=1.6, x_v=0.12, B=0.8),),
 )

@@ -42,4 +42,9 @@ DEFINITION = Definition(
     n_steps=20,  # the slip model needs many internal sub-steps: a shorter run keeps the tests fast
     script=piecewise((0.0, {"tau_L": 2.0, "tau_R": 2.0}), (1.0, {"tau_L": 1.0, "tau_R": 3.0}),
                      (2.5, {"tau_L": -2.0, "tau_R": 2.0}), (3.5, {"tau_L": 0.0, "tau_R": 0.0})),
+    states=("x", "y", "phi", "v_x", "v_y", "omega", "omega_L", "omega_R", "theta_L", "theta_R"),
+    cases=(
+        dict(mu=0.4, mu_lat=0.9, v_eps=0.2),
+        dict(m=20.0, J=1.5, B=0.7, I_s=0.2),
+    ),
 )

@@ -43,4 +43,5 @@ DEFINITION = Definition(
     ],
     adapter=Adapter,
     script=script,
+    cases=(dict(chi=1.5, x_v=0.1, integrator='rk2'),),
 )

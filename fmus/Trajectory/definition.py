@@ -101,6 +101,22 @@ def _uses(*drives):
     return " (" + ", ".join(drives) + ")"
 
 
+# one case per drive, on a lemniscate (kappa and kappa_dot vary; the Ackermann case
+# saturates alpha), plus a circle turning right with the rear tricycle
+DRIVE_CASES = (
+    dict(drive="unicycle", shape="lemniscate", size=1.5),
+    dict(drive="bicycle_front", shape="lemniscate", size=1.2, d=0.4, phi0=0.3),
+    dict(drive="bicycle_rear", shape="lemniscate", size=1.0, d=0.8, alpha_max=0.5),
+    dict(drive="bicycle_steer_rate", shape="lemniscate", size=1.3, d=0.7, speed=0.9),
+    dict(drive="tricycle", shape="lemniscate", size=1.4, d=0.6, l=0.4, r=0.12),
+    dict(drive="tricycle", tricycle_drive="rear", shape="circle", size=-2.0, d=0.9, alpha_max=0.6),
+    dict(drive="ackermann", shape="lemniscate", size=4.0, speed=2.0, d=2.5, l=1.5, r=0.3, alpha_max=0.55),
+    dict(drive="mecanum", shape="lemniscate", size=1.1, l_x=0.25, l_y=0.18),
+    dict(drive="omni3", shape="lemniscate", size=0.9, R_b=0.25, theta_0=0.4, r=0.04),
+    dict(drive="tracked", shape="lemniscate", size=1.6, B=0.6, chi=1.4, x_v=0.05, r=0.09),
+)
+
+
 DEFINITION = Definition(
     name="Trajectory",
     description="Reference trajectory (line, circle, lemniscate) with the input references of a chosen "
@@ -145,4 +161,11 @@ DEFINITION = Definition(
     ],
     adapter=Adapter,
     script=lambda t: {},
+    cases=(
+        dict(shape="line", speed=1.3, phi0=0.6, x0=2.0),
+        dict(shape="lemniscate", size=2.0),
+        dict(shape="circle", size=-1.5, speed=0.8, y0=1.0, phi0=-1.0),
+        dict(shape="lemniscate", size=0.7, speed=1.1, phi0=2.0, r=0.1, L=0.6),
+        *DRIVE_CASES,
+    ),
 )

@@ -47,4 +47,9 @@ DEFINITION = Definition(
     adapter=Adapter,
     script=piecewise((0.0, {"v_s": 1.0, "alpha": 0.0}), (1.0, {"v_s": 1.3, "alpha": 0.5}),
                      (2.5, {"v_s": 0.8, "alpha": -0.9}), (3.5, {"v_s": -0.6, "alpha": 0.2})),
+    states=("x", "y", "phi"),
+    cases=(
+        dict(drive="rear", alpha_max=0.5, l=0.8, r=0.2),
+        dict(drive="rear"),
+    ),
 )

@@ -42,4 +42,5 @@ DEFINITION = Definition(
     ],
     adapter=Adapter,
     script=script,
+    cases=(dict(d=0.6, r=0.15, phi0=1.0),),
 )

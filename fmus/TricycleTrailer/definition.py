@@ -46,4 +46,9 @@ DEFINITION = Definition(
     adapter=Adapter,
     script=piecewise((0.0, {"v_s": 1.0, "alpha": 0.0}), (1.0, {"v_s": 1.2, "alpha": 0.45}),
                      (2.5, {"v_s": 0.8, "alpha": -0.6}), (3.5, {"v_s": -0.5, "alpha": 0.1})),
+    states=("x", "y", "phi", "theta_t"),
+    cases=(
+        dict(e=0.4, L_t=2.0, theta_t0=0.3, n_sub=2),
+        dict(integrator="euler", e=0.0, n_sub=9),
+    ),
 )

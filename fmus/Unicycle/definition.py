@@ -24,4 +24,6 @@ DEFINITION = Definition(
     adapter=Adapter,
     script=piecewise((0.0, {"v": 1.0, "omega": 0.0}), (1.2, {"v": 0.8, "omega": 0.9}),
                      (2.7, {"v": 0.0, "omega": -1.5}), (4.0, {"v": -0.5, "omega": 0.3})),
+    states=("x", "y", "phi"),
+    cases=(dict(x0=-1.0, y0=3.0, phi0=-0.7),),
 )

@@ -32,4 +32,9 @@ DEFINITION = Definition(
     adapter=Adapter,
     script=piecewise((0.0, {"F": 5.0, "tau": 0.0}), (1.0, {"F": 2.0, "tau": 0.4}),
                      (2.5, {"F": -4.0, "tau": -0.2}), (3.5, {"F": 0.0, "tau": 0.0})),
+    states=("x", "y", "phi", "v", "omega"),
+    cases=(
+        dict(c_v=2.0, c_omega=0.3, v0=0.5, omega0=-0.4, n_sub=1),
+        dict(m=2.0, J=0.05, n_sub=11, phi0=1.0),
+    ),
 )

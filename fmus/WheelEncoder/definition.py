@@ -29,4 +29,9 @@ DEFINITION = Definition(
     adapter=Adapter,
     script=piecewise((0.0, {"theta": 0.0}), (0.3, {"theta": 1.0}), (1.0, {"theta": 250.0}),
                      (2.0, {"theta": 421.7}), (3.0, {"theta": -7.5})),
+    cases=(
+        dict(bits=8, cpr=4096),
+        dict(bits=32, cpr=1),
+        dict(bits=2, cpr=7),
+    ),
 )

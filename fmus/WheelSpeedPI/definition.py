@@ -41,4 +41,8 @@ DEFINITION = Definition(
     step_size=1e-3,
     script=piecewise((0.0, {"omega_ref": 10.0, "omega_meas": 0.0}), (0.5, {"omega_ref": 10.0, "omega_meas": 6.0}),
                      (1.5, {"omega_ref": -5.0, "omega_meas": 9.0}), (3.0, {"omega_ref": 50.0, "omega_meas": 0.0})),
+    cases=(
+        dict(K_p=0.0, K_i=40.0, z0=3.0),
+        dict(K_p=2.5, K_i=0.0, u_min=-2.0, u_max=5.0),
+    ),
 )

@@ -267,6 +267,12 @@ class Definition:
     ``script(t) -> {input: value}`` is the scripted input sequence used for the
     reference result (piecewise constant, sampled at communication points);
     ``steps`` the communication step sizes of that run (variable on purpose).
+
+    For the native (C) backend, beside ``model.c`` in the same folder:
+    ``states`` are the variables that are the continuous states of the Model
+    Exchange interface (empty: Co-Simulation only; their derivatives become
+    ``der(<state>)`` locals); ``cases`` are parameter overrides for the golden
+    vectors, in addition to the defaults and one case per integrator.
     """
 
     name: str
@@ -279,6 +285,8 @@ class Definition:
     script: object = None
     steps: tuple = (0.1, 0.05, 0.2, 0.013, 0.137)
     n_steps: int = 60
+    states: tuple = ()
+    cases: tuple = ()
     path: str | None = field(default=None, repr=False)
 
     def __post_init__(self):
@@ -290,6 +298,13 @@ class Definition:
             for d in v.depends:
                 if d not in self.by_name or self.by_name[d].causality != "input":
                     raise ValueError(f"{self.name}.{v.name}: depends on {d!r}, which is not an input")
+        for s in self.states:
+            if s not in self.by_name:
+                raise ValueError(f"{self.name}: state {s!r} is not a variable")
+        for k, c in enumerate(self.cases, 1):
+            bad = [n for n in c if n not in self.by_name or self.by_name[n].causality != "parameter"]
+            if bad:
+                raise ValueError(f"{self.name}: case {k} sets {bad}, which are not parameters")
         self.adapter.definition = self
 
     @property

@@ -1,48 +1,32 @@
-"""Reference results ``fmus/<Name>/<Name>_ref.csv``: the pure-Python run of the scripted sequence.
+"""The reference result of an FMU: the ``default`` case of its golden file ``fmus/<Name>/vectors.csv``.
 
-    python -m wmr_fmu.fmi.reference [NAME ...]
-
-Each row: time, the inputs held over the step that ends there (row 0: the
-inputs at the start), the outputs at that time. Numbers are written with
-17 significant digits, so they read back bit-exact.
+The file is written by ``python -m wmr_fmu.native.vectors`` (the pure-Python run of the
+scripted sequence for the defaults and the definition's cases). Here each row is: time,
+the inputs held over the step that ends there (row 0: the inputs at the start), the
+outputs at that time; floats read back bit-exact (17 significant digits).
 """
 
 from __future__ import annotations
 
 import csv
-import sys
 from pathlib import Path
 
 
 def ref_path(defn) -> Path:
-    return Path(defn.path).parent / f"{defn.name}_ref.csv"
-
-
-def write_reference(defn) -> Path:
-    p = ref_path(defn)
-    with open(p, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(defn.columns())
-        for row in defn.run():
-            w.writerow([repr(float(x)) if isinstance(x, float) else x for x in row])
-    return p
+    return Path(defn.path).parent / "vectors.csv"
 
 
 def read_reference(defn):
-    """(columns, rows as lists of floats)."""
-    with open(ref_path(defn), newline="") as f:
+    """(columns, rows as lists of floats) of the default case: ``defn.columns()`` order."""
+    path = ref_path(defn)
+    if not path.is_file():
+        raise FileNotFoundError(f"no golden file {path}; run python -m wmr_fmu.native.vectors {defn.name}")
+    with open(path, newline="") as f:
         r = csv.reader(f)
-        cols = next(r)
-        return cols, [[float(x) for x in row] for row in r]
-
-
-def main(argv=None):
-    from wmr_fmu import catalog
-    names = list(sys.argv[1:] if argv is None else argv) or list(catalog.catalog())
-    for n in names:
-        print(write_reference(catalog.get(n)))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+        header = next(r)
+        t, h = header.index("time"), header.index("h")
+        cols = [header[t], *header[h + 1:]]
+        rows = [[float(row[t]), *map(float, row[h + 1:])] for row in r if row[0] == "default"]
+    if not rows:
+        raise ValueError(f"{path}: no rows of case 'default'")
+    return cols, rows

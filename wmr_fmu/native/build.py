@@ -1,4 +1,4 @@
-"""Native C FMUs (FMI 2.0 and 3.0) from the catalog definitions and ``fmus/native/``.
+"""Native C FMUs (FMI 2.0 and 3.0) from the catalog folders ``fmus/<Name>/``.
 
 The modelDescription is written by the same code as the Python FMUs'
 (``wmr_fmu.fmi.xml.model_description``) from the same ``fmus/<Name>/definition.py``,
@@ -26,7 +26,6 @@ import sys
 import tempfile
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 
 from lxml import etree
@@ -37,9 +36,8 @@ from wmr_fmu.fmi.xml import _BASE_UNITS
 
 ROOT = Path(__file__).resolve().parents[2]
 FMUS = ROOT / "fmus"
-NATIVE_DIR = FMUS / "native"
-COMMON = NATIVE_DIR / "common"
-INCLUDE = NATIVE_DIR / "include"
+COMMON = FMUS / "_native"
+INCLUDE = ROOT / "third_party" / "fmi"
 DIST = _catalog.DIST_ROOT / "native"
 
 FMI_HEADERS = {
@@ -54,87 +52,14 @@ DER_UNIT = {"m": "m/s", "rad": "rad/s", "m/s": "m/s2", "rad/s": "rad/s2"}
 LOG_CATEGORIES = ("logStatusError", "logStatusWarning", "logEvents")
 
 
-@dataclass(frozen=True)
-class NativeModel:
-    """What the native build needs beyond the catalog definition.
-
-    ``states``: the catalog variables that are the continuous states of the
-    Model Exchange interface (empty: Co-Simulation only); their derivatives
-    are added as ``der(<state>)`` locals.
-    ``cases``: parameter sets (overrides of the defaults) for the test vectors,
-    in addition to the defaults and one case per integrator.
-    """
-
-    states: tuple[str, ...] = ()
-    cases: tuple[dict, ...] = ()
-
-
-POSE = ("x", "y", "phi")
-
-# one case per drive of the Trajectory FMU, on a lemniscate (kappa and kappa_dot vary; the
-# Ackermann case saturates alpha), plus a circle turning right with the rear tricycle
-TRAJECTORY_DRIVE_CASES = (
-    dict(drive="unicycle", shape="lemniscate", size=1.5),
-    dict(drive="bicycle_front", shape="lemniscate", size=1.2, d=0.4, phi0=0.3),
-    dict(drive="bicycle_rear", shape="lemniscate", size=1.0, d=0.8, alpha_max=0.5),
-    dict(drive="bicycle_steer_rate", shape="lemniscate", size=1.3, d=0.7, speed=0.9),
-    dict(drive="tricycle", shape="lemniscate", size=1.4, d=0.6, l=0.4, r=0.12),
-    dict(drive="tricycle", tricycle_drive="rear", shape="circle", size=-2.0, d=0.9, alpha_max=0.6),
-    dict(drive="ackermann", shape="lemniscate", size=4.0, speed=2.0, d=2.5, l=1.5, r=0.3, alpha_max=0.55),
-    dict(drive="mecanum", shape="lemniscate", size=1.1, l_x=0.25, l_y=0.18),
-    dict(drive="omni3", shape="lemniscate", size=0.9, R_b=0.25, theta_0=0.4, r=0.04),
-    dict(drive="tracked", shape="lemniscate", size=1.6, B=0.6, chi=1.4, x_v=0.05, r=0.09),
-)
-
-NATIVE = {
-    "DiffDrive": NativeModel(states=POSE, cases=(dict(r=0.11, L=0.47, x0=1.5, y0=-2.0, phi0=2.9),)),
-    "Unicycle": NativeModel(states=POSE, cases=(dict(x0=-1.0, y0=3.0, phi0=-0.7),)),
-    "BicycleFront": NativeModel(states=POSE, cases=(dict(d=0.35, phi0=1.0),)),
-    "BicycleRear": NativeModel(states=POSE, cases=(dict(d=2.2, alpha_max=0.45, y0=1.0),)),
-    "BicycleSteerRate": NativeModel(states=POSE + ("alpha",), cases=(
-        dict(integrator="euler", n_sub=7), dict(d=0.6, alpha_max=0.3, alpha0=-0.25, n_sub=1))),
-    "Tricycle": NativeModel(states=POSE, cases=(dict(drive="rear", alpha_max=0.5, l=0.8, r=0.2),
-                                                dict(drive="rear"))),
-    "TricycleTrailer": NativeModel(states=POSE + ("theta_t",), cases=(
-        dict(e=0.4, L_t=2.0, theta_t0=0.3, n_sub=2), dict(integrator="euler", e=0.0, n_sub=9))),
-    "Ackermann": NativeModel(states=POSE, cases=(dict(d=1.2, l=0.9, r=0.15, alpha_max=0.25),)),
-    "Mecanum": NativeModel(states=POSE, cases=(dict(r=0.03, l_x=0.35, l_y=0.1, phi0=0.5),)),
-    "Omni3": NativeModel(states=POSE, cases=(dict(theta_0=0.4, R_b=0.33, r=0.07),)),
-    "Tracked": NativeModel(states=POSE, cases=(dict(chi=1.6, x_v=0.12, B=0.8),)),
-    "DiffDriveDynamics": NativeModel(states=POSE + ("v", "omega", "theta_L", "theta_R"), cases=(
-        dict(c_roll=0.8, I_w=0.0, n_sub=1, v0=0.3, omega0=-0.2), dict(m=3.0, J=0.08, b=0.45, n_sub=9))),
-    "UnicycleDynamics": NativeModel(states=POSE + ("v", "omega"), cases=(
-        dict(c_v=2.0, c_omega=0.3, v0=0.5, omega0=-0.4, n_sub=1), dict(m=2.0, J=0.05, n_sub=11, phi0=1.0))),
-    "MecanumDynamics": NativeModel(states=POSE + ("v_x", "v_y", "omega"), cases=(
-        dict(c_w=0.02, I_w=0.0, n_sub=1), dict(m=4.0, J=0.1, l_x=0.3, phi0=0.7, n_sub=6))),
-    "Omni3Dynamics": NativeModel(states=POSE + ("v_x", "v_y", "omega"), cases=(
-        dict(c_w=0.01, theta_0=0.5, n_sub=2), dict(m=3.0, J=0.2, R_b=0.35, I_w=0.0))),
-    "TrackedDynamics": NativeModel(states=POSE + ("v_x", "v_y", "omega", "omega_L", "omega_R", "theta_L", "theta_R"),
-                                   cases=(dict(mu=0.4, mu_lat=0.9, v_eps=0.2), dict(m=20.0, J=1.5, B=0.7, I_s=0.2))),
-    "BicycleDynamics": NativeModel(cases=(dict(drive="front", a=0.4, J_s=0.3, v0=0.5), dict(alpha_max=0.25, n_sub=1))),
-    "DCMotor": NativeModel(cases=(dict(L_a=0.0), dict(L_a=0.02, eta=0.6, u_max=8.0, i0=1.5))),
-    "WheelSpeedPI": NativeModel(cases=(dict(K_p=0.0, K_i=40.0, z0=3.0), dict(K_p=2.5, K_i=0.0, u_min=-2.0, u_max=5.0))),
-    "DiffDriveOdometry": NativeModel(cases=(dict(integrator="euler", bits=12, k=0.0), dict(integrator="rk2", r=0.08, L=0.5,
-                                                                                       cpr=333, x0=1.0, phi0=-2.0))),
-    "Trajectory": NativeModel(cases=(dict(shape="line", speed=1.3, phi0=0.6, x0=2.0), dict(shape="lemniscate", size=2.0),
-                                     dict(shape="circle", size=-1.5, speed=0.8, y0=1.0, phi0=-1.0),
-                                     dict(shape="lemniscate", size=0.7, speed=1.1, phi0=2.0, r=0.1, L=0.6),
-                                     *TRAJECTORY_DRIVE_CASES)),
-    # noise-free cases only: the noise generator is not numpy's (statistics: test_native_models.py)
-    "Gyro": NativeModel(cases=(dict(bias=0.013), dict(bias=-0.2, quantum=0.0125), dict(quantum=0.3, seed=7))),
-    "TrackedOdometry": NativeModel(cases=(dict(chi=1.5, x_v=0.1, integrator="rk2"),)),
-    "BicycleOdometry": NativeModel(cases=(dict(drive="rear", alpha_max=0.3), dict(integrator="euler", bits=14))),
-    "TricycleOdometry": NativeModel(cases=(dict(d=0.6, r=0.15, phi0=1.0),)),
-    "AckermannOdometry": NativeModel(cases=(dict(alpha_max=0.2, integrator="rk2"),)),
-    "MecanumOdometry": NativeModel(cases=(dict(l_x=0.3, l_y=0.05, integrator="euler"),)),
-    "Omni3Odometry": NativeModel(cases=(dict(theta_0=0.3, R_b=0.3, k=0.0),)),
-    "WheelEncoder": NativeModel(cases=(dict(bits=8, cpr=4096), dict(bits=32, cpr=1), dict(bits=2, cpr=7))),
-}
+def model_dir(name) -> Path:
+    """The FMU's folder: definition.py, model.c (+ model.h), vectors.csv."""
+    return FMUS / name
 
 
 def native_names():
-    """Catalog names with a native implementation, in build order."""
-    return [n for n in NATIVE if (NATIVE_DIR / n / "model.c").is_file() and (FMUS / n / "definition.py").is_file()]
+    """Catalog names with a native implementation (a model.c beside the definition), sorted."""
+    return [n for n in _catalog.definition_files() if (model_dir(n) / "model.c").is_file()]
 
 
 def load(name):
@@ -176,8 +101,7 @@ def source_files(name, fmi: int):
               if p.suffix in (".c", ".h") and not p.name.startswith("fmi")]
     files += [(h, INCLUDE / h) for h in FMI_HEADERS[fmi]]
     files += [("LICENSE_FMI_HEADERS.txt", INCLUDE / "LICENSE.txt")]
-    model_dir = NATIVE_DIR / name
-    files += [(p.name, p) for p in sorted(model_dir.iterdir()) if p.suffix in (".c", ".h")]
+    files += [(p.name, p) for p in sorted(model_dir(name).iterdir()) if p.suffix in (".c", ".h")]
     return files
 
 
@@ -242,7 +166,7 @@ def _skeleton(name, defn, fmi, token) -> bytes:
     vr = value_references(defn, fmi)
     root = etree.Element("fmiModelDescription", {
         "fmiVersion": f"{fmi}.0", "modelName": name, ("guid" if fmi == 2 else "instantiationToken"): token,
-        "generationTool": "native C layer (fmus/native)"})
+        "generationTool": "native C layer (fmus/_native)"})
     if fmi == 2:
         root.set("variableNamingConvention", "flat")
         root.set("numberOfEventIndicators", "0")
@@ -371,18 +295,17 @@ def build_description(name, sources) -> bytes:
 def stage(name, fmi: int, root: Path, defn=None) -> Path:
     """Write the unzipped FMU (without binary) into ``root``; returns root."""
     defn = defn or load(name)
-    spec = NATIVE[name]
     files = source_files(name, fmi)
     token = _token(name, fmi, defn, files)
     src = root / "sources"
     src.mkdir(parents=True, exist_ok=True)
     for fname, path in files:
         shutil.copyfile(path, src / fname)
-    (src / "model_vars.h").write_text(model_vars_h(name, defn, fmi, token, spec.states))
+    (src / "model_vars.h").write_text(model_vars_h(name, defn, fmi, token, defn.states))
     csrc = c_sources(name, fmi)
     if fmi == 3:
         (src / "buildDescription.xml").write_bytes(build_description(name, csrc))
-    (root / "modelDescription.xml").write_bytes(model_description(name, defn, fmi, token, spec.states, csrc))
+    (root / "modelDescription.xml").write_bytes(model_description(name, defn, fmi, token, defn.states, csrc))
     return root
 
 

@@ -1,4 +1,4 @@
-"""The C host (fmus/native/host/wmr_host.c): build it, and step an FMU in it.
+"""The C host (fmus/_native/host/wmr_host.c): build it, and step an FMU in it.
 
 ``run_host(fmu, n_steps, h, values={name: value}, get=[names])`` extracts the
 FMU, runs it in a separate process that has no Python in it (unless the FMU
@@ -16,9 +16,9 @@ from pathlib import Path
 
 from fmpy import extract, read_model_description
 
-from .build import INCLUDE, NATIVE_DIR
+from .build import COMMON, INCLUDE
 
-HOST_SRC = NATIVE_DIR / "host" / "wmr_host.c"
+HOST_SRC = COMMON / "host" / "wmr_host.c"
 
 
 def build_host(out_dir: Path, cc: str | None = None) -> Path:

@@ -1,7 +1,7 @@
 """AddressSanitizer + UndefinedBehaviorSanitizer build of a native FMU with its test driver.
 
 ``build_driver(name, fmi, workdir)`` stages the FMU sources and links them
-statically with ``fmus/native/test/sanitize_driver.c`` under
+statically with ``fmus/_native/test/sanitize_driver.c`` under
 ``-fsanitize=address,undefined -fno-sanitize-recover=all``; ``run_driver``
 runs it on the model's vectors.csv plus a fuzzed sequence and returns the
 CompletedProcess (exit 0 and an empty sanitizer report mean clean).
@@ -13,9 +13,9 @@ import os
 import subprocess
 from pathlib import Path
 
-from .build import NATIVE_DIR, c_sources, stage
+from .build import COMMON, c_sources, model_dir, stage
 
-DRIVER = NATIVE_DIR / "test" / "sanitize_driver.c"
+DRIVER = COMMON / "test" / "sanitize_driver.c"
 
 SAN_FLAGS = ("-g", "-O0", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
              "-fno-sanitize-recover=all", "-fsanitize=float-cast-overflow")
@@ -39,5 +39,5 @@ def build_driver(name, fmi: int, workdir: Path, cc: str | None = None) -> Path:
 def run_driver(exe: Path, name: str, n_fuzz: int = 5000, timeout: float = 120.0):
     env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0:halt_on_error=1",
                UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
-    return subprocess.run([str(exe), str(NATIVE_DIR / name / "vectors.csv"), str(n_fuzz)],
+    return subprocess.run([str(exe), str(model_dir(name) / "vectors.csv"), str(n_fuzz)],
                           capture_output=True, text=True, timeout=timeout, env=env)

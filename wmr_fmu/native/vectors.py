@@ -2,10 +2,11 @@
 
     python -m wmr_fmu.native.vectors [NAMES]
 
-For every native FMU, runs the catalog definition's scripted input sequence
+For every FMU, runs the catalog definition's scripted input sequence
 through its pure-Python adapter (the code the pythonfmu FMUs run, which calls
 ``wmr_fmu.models``) for several parameter sets and writes
-``fmus/native/<Name>/vectors.csv``: one row per communication point with the
+``fmus/<Name>/vectors.csv`` (the FMU's one golden file; its ``default`` case
+is the reference of the Python FMUs too): one row per communication point with the
 columns ``case``, the parameters (enumerations as their FMI integer), ``time``,
 ``h`` (the step that led to this row, 0 on the first), the inputs and the
 outputs. Floats are written with 17 significant digits (round trip exact).
@@ -17,7 +18,11 @@ import csv
 import sys
 from pathlib import Path
 
-from .build import NATIVE, NATIVE_DIR, load, native_names
+from .build import load, model_dir
+
+
+def vectors_path(name) -> Path:
+    return model_dir(name) / "vectors.csv"
 
 
 def cases(name, defn):
@@ -26,7 +31,7 @@ def cases(name, defn):
     integ = defn.by_name.get("integrator")
     if integ is not None:
         out += [(f"integrator={it}", {"integrator": it}) for it in integ.items if it != integ.start]
-    out += [(f"case{k}", dict(c)) for k, c in enumerate(NATIVE[name].cases, 1)]
+    out += [(f"case{k}", dict(c)) for k, c in enumerate(defn.cases, 1)]
     return out
 
 
@@ -55,7 +60,7 @@ def vectors(name, defn=None):
 
 def write(name) -> Path:
     header, rows = vectors(name)
-    path = NATIVE_DIR / name / "vectors.csv"
+    path = vectors_path(name)
     with open(path, "w", newline="") as f:
         w = csv.writer(f, lineterminator="\n")
         w.writerow(header)
@@ -66,7 +71,7 @@ def write(name) -> Path:
 
 def read(name):
     """(header, rows as list of dicts with floats, case as str) of a committed vector file."""
-    path = NATIVE_DIR / name / "vectors.csv"
+    path = vectors_path(name)
     if not path.is_file():
         raise FileNotFoundError(f"no test vectors {path}; run python -m wmr_fmu.native.vectors {name}")
     with open(path, newline="") as f:
@@ -76,8 +81,13 @@ def read(name):
     return header, rows
 
 
+def _all():
+    from wmr_fmu import catalog
+    return catalog.definition_files()
+
+
 def main(argv=None) -> int:
-    names = list(sys.argv[1:] if argv is None else argv) or native_names()
+    names = list(sys.argv[1:] if argv is None else argv) or list(_all())
     for n in names:
         print(write(n))
     return 0

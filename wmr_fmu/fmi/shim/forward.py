@@ -20,7 +20,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-INCLUDE = Path(__file__).resolve().parents[3] / "fmus" / "native" / "include"
+INCLUDE = Path(__file__).resolve().parents[3] / "third_party" / "fmi"
 HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
            3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
 INSTANCE = {2: "fmi2Component", 3: "fmi3Instance"}
