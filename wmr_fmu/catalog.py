@@ -1,7 +1,10 @@
-"""The FMU catalog: every ``fmus/<Name>/definition.py`` of the project."""
+"""The FMU catalog: every ``fmus/<Name>/definition.py`` of the project, and of the folders
+named in ``WMR_FMU_PATH`` (``os.pathsep``-separated, each holding ``<Name>/definition.py``
+folders laid out as ``fmus/``): adding an FMU is adding a folder."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from . import user_cache
@@ -24,9 +27,25 @@ _SKIP = {"dist", "_native", "__pycache__"}
 _cache = {}
 
 
-def definition_files(root: Path = FMUS):
-    """{name: path} of every definition module under ``root``."""
-    return {p.parent.name: p for p in sorted(root.glob("*/definition.py")) if p.parent.name not in _SKIP}
+def roots() -> list[Path]:
+    """The catalog folders: the project's ``fmus/``, then each folder of ``WMR_FMU_PATH``."""
+    extra = [Path(p) for p in os.environ.get("WMR_FMU_PATH", "").split(os.pathsep) if p]
+    return [FMUS, *extra]
+
+
+def definition_files(root: Path | None = None):
+    """{name: path} of every definition module under ``root`` (default: every catalog folder);
+    a name found in two folders is refused."""
+    files = {}
+    for r in [Path(root)] if root is not None else roots():
+        for p in sorted(r.glob("*/definition.py")):
+            name = p.parent.name
+            if name in _SKIP:
+                continue
+            if name in files:
+                raise ValueError(f"FMU {name!r} is defined twice: {files[name]} and {p}")
+            files[name] = p
+    return files
 
 
 def get(name: str):

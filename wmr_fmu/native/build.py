@@ -54,12 +54,15 @@ LOG_CATEGORIES = ("logStatusError", "logStatusWarning", "logEvents")
 
 def model_dir(name) -> Path:
     """The FMU's folder: definition.py, model.c (+ model.h), vectors.csv."""
-    return FMUS / name
+    files = _catalog.definition_files()
+    if name not in files:
+        raise ValueError(f"no FMU named {name!r}; the catalog has {', '.join(files)}")
+    return files[name].parent
 
 
 def native_names():
     """Catalog names with a native implementation (a model.c beside the definition), sorted."""
-    return [n for n in _catalog.definition_files() if (model_dir(n) / "model.c").is_file()]
+    return [n for n, p in _catalog.definition_files().items() if (p.parent / "model.c").is_file()]
 
 
 def load(name):
