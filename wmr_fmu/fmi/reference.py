@@ -8,7 +8,6 @@ outputs at that time; floats read back bit-exact (17 significant digits).
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 
@@ -17,16 +16,13 @@ def ref_path(defn) -> Path:
 
 
 def read_reference(defn):
-    """(columns, rows as lists of floats) of the default case: ``defn.columns()`` order."""
+    """(columns, rows as lists of floats) of the default case, in ``defn.columns()`` order."""
+    from wmr_fmu.native.vectors import read
+
     path = ref_path(defn)
-    if not path.is_file():
-        raise FileNotFoundError(f"no golden file {path}; run python -m wmr_fmu.native.vectors {defn.name}")
-    with open(path, newline="") as f:
-        r = csv.reader(f)
-        header = next(r)
-        t, h = header.index("time"), header.index("h")
-        cols = [header[t], *header[h + 1:]]
-        rows = [[float(row[t]), *map(float, row[h + 1:])] for row in r if row[0] == "default"]
-    if not rows:
+    header, rows = read(defn.name, path)
+    cols = ["time", *header[header.index("h") + 1:]]
+    out = [[r[c] for c in cols] for r in rows if r["case"] == "default"]
+    if not out:
         raise ValueError(f"{path}: no rows of case 'default'")
-    return cols, rows
+    return cols, out

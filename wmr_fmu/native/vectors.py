@@ -69,11 +69,12 @@ def write(name) -> Path:
     return path
 
 
-def read(name):
-    """(header, rows as list of dicts with floats, case as str) of a committed vector file."""
-    path = vectors_path(name)
+def read(name, path=None):
+    """(header, rows as list of dicts with floats, case as str) of a committed vector file
+    (``path``, default the FMU's ``vectors.csv``)."""
+    path = Path(path) if path is not None else vectors_path(name)
     if not path.is_file():
-        raise FileNotFoundError(f"no test vectors {path}; run python -m wmr_fmu.native.vectors {name}")
+        raise FileNotFoundError(f"no golden file {path}; run python -m wmr_fmu.native.vectors {name}")
     with open(path, newline="") as f:
         rd = csv.reader(f)
         header = next(rd)
