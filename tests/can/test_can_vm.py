@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 
 HERE = Path(__file__).resolve().parent
-REPO = HERE.parent
+REPO = HERE.parents[1]
 # s: boot (half a minute to two without KVM, by host load) + python in the guest; a slow
 # machine may raise it with WMR_VM_TIMEOUT
 TIMEOUT = float(os.environ.get("WMR_VM_TIMEOUT", 240))
