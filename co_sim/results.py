@@ -74,35 +74,19 @@ class Result:
         data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
         return np.rec.fromarrays(data.T, names=names)
 
-    def plot(self, folder: str | Path, prefix: str = "") -> list[Path]:
-        """PNG figures: x-y paths of every instance recording both x and y, and signals over time."""
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+    def plot(self, folder: str | Path, prefix: str = "", signals: str | None = None) -> list[Path]:
+        """PNG figures: x-y paths of every instance recording both x and y, and the signals
+        over time (``co_sim.plots``: panels per instance and unit, constants in the titles;
+        ``signals``: comma-separated patterns choosing what is drawn)."""
+        from . import plots
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         written = []
         pairs = [(n, n[:-1] + "y") for n in self.names if n.endswith(".x") and n[:-1] + "y" in self.names]
         if pairs:
-            fig, ax = plt.subplots(figsize=(6, 6))
-            for xn, yn in pairs:
-                ax.plot(self[xn], self[yn], label=xn[:-2])
-            ax.set_xlabel("x [m]"); ax.set_ylabel("y [m]"); ax.axis("equal"); ax.grid(True); ax.legend()
-            p = folder / f"{prefix}trajectory.png"
-            fig.savefig(p, dpi=110); plt.close(fig); written.append(p)
-        by_inst: dict[str, list[int]] = {}
-        for j, n in enumerate(self.names):
-            by_inst.setdefault(n.split(".", 1)[0], []).append(j)
-        fig, axes = plt.subplots(len(by_inst), 1, figsize=(8, 2.2 * len(by_inst) + 0.5), sharex=True,
-                                 squeeze=False)
-        t = self["time"]
-        for ax, (inst, cols) in zip(axes[:, 0], by_inst.items()):
-            for j in cols:
-                u = f" [{self.units[j]}]" if self.units[j] else ""
-                ax.plot(t, self.values[:self.n_rows, j], label=self.names[j].split(".", 1)[1] + u)
-            ax.set_title(inst, fontsize=9); ax.grid(True); ax.legend(fontsize=7, loc="best")
-        axes[-1, 0].set_xlabel("time [s]")
-        fig.tight_layout()
-        p = folder / f"{prefix}signals.png"
-        fig.savefig(p, dpi=100); plt.close(fig); written.append(p)
+            xu = self.units[self.names.index(pairs[0][0])] or "m"
+            yu = self.units[self.names.index(pairs[0][1])] or "m"
+            written.append(plots.draw_paths(pairs, self.__getitem__, folder / f"{prefix}trajectory.png", (xu, yu)))
+        panels = plots.signal_panels(self.names, self.units, self.__getitem__, signals)
+        written.append(plots.draw_signals(panels, self["time"], self.__getitem__, folder / f"{prefix}signals.png"))
         return written

@@ -22,6 +22,9 @@ def run_main(argv) -> int:
     p.add_argument("--algorithm", choices=ALGORITHMS, help="default: the SSP's, else jacobi")
     p.add_argument("--out", default="results.csv", help="CSV file (default: %(default)s)")
     p.add_argument("--plot", action="store_true", help="write PNG figures next to the CSV")
+    p.add_argument("--signals", metavar="PATTERN",
+                   help="signals to plot: comma-separated patterns on instance.variable, e.g. 'robot.*,enc_L.count' "
+                        "(default: every signal that is not constant over the run)")
     p.add_argument("--realtime", action="store_true", help="pace steps to the wall clock")
     a = p.parse_args(argv)
 
@@ -47,7 +50,7 @@ def run_main(argv) -> int:
             print(f"co-sim: {e}\nco-sim: results up to t = {e.result['time'][-1]:.9g} s kept in {out}",
                   file=sys.stderr)
             if a.plot:
-                e.result.plot(out.parent, prefix=out.stem + "_")
+                e.result.plot(out.parent, prefix=out.stem + "_", signals=a.signals)
             return 1
         except (SystemDefinitionError, ValueError) as e:
             print(f"co-sim: {e}", file=sys.stderr)
@@ -58,7 +61,12 @@ def run_main(argv) -> int:
             print(f"real time: {res.realtime['deadline_misses']} deadline misses of "
                   f"{res.realtime['steps']} steps, worst {res.realtime['max_lateness_s'] * 1e3:.3f} ms late")
         if a.plot:
-            for f in res.plot(out.parent, prefix=out.stem + "_"):
+            try:
+                figures = res.plot(out.parent, prefix=out.stem + "_", signals=a.signals)
+            except ValueError as e:
+                print(f"co-sim: --signals: {e}", file=sys.stderr)
+                return 2
+            for f in figures:
                 print(f"wrote {f}")
         return 0
     finally:
