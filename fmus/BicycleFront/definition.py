@@ -21,7 +21,7 @@ DEFINITION = Definition(
     name="BicycleFront",
     description="Front-wheel-driven bicycle kinematics, reference point mid rear axle (MODELS.md §6)",
     variables=[
-        parameter("d", 1.0, "m", "distance from the rear axle to the steered wheel", min=0.0),
+        parameter("d", 1.0, "m", "distance from the rear axle to the steered wheel", gt=0.0),
         *pose_parameters(),
         integrator_parameter(),
         input_("v_s", 0.0, "m/s", "ground speed of the driven steered wheel"),

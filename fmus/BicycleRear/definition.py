@@ -21,8 +21,8 @@ DEFINITION = Definition(
     name="BicycleRear",
     description="Rear-wheel-driven bicycle kinematics, reference point mid rear axle (MODELS.md §6)",
     variables=[
-        parameter("d", 1.0, "m", "distance from the rear axle to the steered wheel", min=0.0),
-        parameter("alpha_max", 1.4, "rad", "steering saturation, in (0, pi/2)", min=0.0, max=1.5707963267948966),
+        parameter("d", 1.0, "m", "distance from the rear axle to the steered wheel", gt=0.0),
+        parameter("alpha_max", 1.4, "rad", "steering saturation, in (0, pi/2)", gt=0.0, lt=1.5707963267948966),
         *pose_parameters(),
         integrator_parameter(),
         input_("v_r", 0.0, "m/s", "ground speed of the driven rear wheel"),

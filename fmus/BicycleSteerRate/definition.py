@@ -23,8 +23,8 @@ DEFINITION = Definition(
     name="BicycleSteerRate",
     description="Rear-driven bicycle with steering-rate input, RK4 sub-steps inside a step (MODELS.md §6)",
     variables=[
-        parameter("d", 1.0, "m", "distance from the rear axle to the steered wheel", min=0.0),
-        parameter("alpha_max", 1.4, "rad", "steering limit, in (0, pi/2)", min=0.0, max=1.5707963267948966),
+        parameter("d", 1.0, "m", "distance from the rear axle to the steered wheel", gt=0.0),
+        parameter("alpha_max", 1.4, "rad", "steering limit, in (0, pi/2)", gt=0.0, lt=1.5707963267948966),
         *pose_parameters(),
         parameter("alpha0", 0.0, "rad", "start steering angle, within ±alpha_max"),
         int_parameter("n_sub", 4, "fixed sub-steps per communication step", min=1),

@@ -28,8 +28,8 @@ DEFINITION = Definition(
     name="DiffDrive",
     description="Differential drive kinematics: wheel speeds to pose (MODELS.md §2, §3)",
     variables=[
-        parameter("r", 0.05, "m", "wheel radius", min=0.0),
-        parameter("L", 0.3, "m", "wheel separation (track)", min=0.0),
+        parameter("r", 0.05, "m", "wheel radius", gt=0.0),
+        parameter("L", 0.3, "m", "wheel separation (track)", gt=0.0),
         *pose_parameters(),
         integrator_parameter(),
         input_("omega_L", 0.0, "rad/s", "left wheel angular speed"),

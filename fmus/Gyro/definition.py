@@ -30,8 +30,8 @@ DEFINITION = Definition(
     variables=[
         parameter("bias", 0.0, "rad/s", "constant bias"),
         parameter("noise_psd", 0.0, "rad2/s", "white-noise power spectral density (density squared); "
-                  "one sample over a step h has variance noise_psd/h"),
-        parameter("quantum", 0.0, "rad/s", "output resolution (0: none)", min=0.0),
+                  "one sample over a step h has variance noise_psd/h", ge=0.0),
+        parameter("quantum", 0.0, "rad/s", "output resolution (0: none)", ge=0.0),
         int_parameter("seed", 0, "noise generator seed (same seed, same sequence)", min=0),
         input_("omega", 0.0, "rad/s", "true yaw rate"),
         output("omega_meas", "rad/s", "measured yaw rate over the last step (at start: omega + bias)",

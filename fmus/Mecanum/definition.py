@@ -22,9 +22,9 @@ DEFINITION = Definition(
     name="Mecanum",
     description="Mecanum-wheeled platform (4 wheels, 45° rollers), reference point at the centre (MODELS.md §8)",
     variables=[
-        parameter("r", 0.05, "m", "wheel radius", min=0.0),
-        parameter("l_x", 0.2, "m", "half wheelbase", min=0.0),
-        parameter("l_y", 0.15, "m", "half track", min=0.0),
+        parameter("r", 0.05, "m", "wheel radius", gt=0.0),
+        parameter("l_x", 0.2, "m", "half wheelbase", gt=0.0),
+        parameter("l_y", 0.15, "m", "half track", gt=0.0),
         *pose_parameters(),
         integrator_parameter(),
         *[input_(f"omega_{k}", 0.0, "rad/s", f"{w} wheel angular speed") for k, w in _W.items()],

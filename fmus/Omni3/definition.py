@@ -23,8 +23,8 @@ DEFINITION = Definition(
     name="Omni3",
     description="Three-wheeled omnidirectional platform, wheel i at theta_0 + 2 pi i/3 (MODELS.md §8)",
     variables=[
-        parameter("r", 0.05, "m", "wheel radius", min=0.0),
-        parameter("R_b", 0.2, "m", "distance from the centre to each wheel", min=0.0),
+        parameter("r", 0.05, "m", "wheel radius", gt=0.0),
+        parameter("R_b", 0.2, "m", "distance from the centre to each wheel", gt=0.0),
         parameter("theta_0", 0.0, "rad", "angular position of wheel 1 from body x"),
         *pose_parameters(),
         integrator_parameter(),

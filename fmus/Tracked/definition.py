@@ -20,9 +20,9 @@ DEFINITION = Definition(
     name="Tracked",
     description="Tracked (skid-steer) vehicle kinematics with slip, reference point at the centre (MODELS.md §8)",
     variables=[
-        parameter("r", 0.1, "m", "sprocket radius (track speed = r omega)", min=0.0),
-        parameter("B", 0.5, "m", "track separation", min=0.0),
-        parameter("chi", 1.0, "1", "terrain factor >= 1: track ICRs at ±chi B/2", min=1.0),
+        parameter("r", 0.1, "m", "sprocket radius (track speed = r omega)", gt=0.0),
+        parameter("B", 0.5, "m", "track separation", gt=0.0),
+        parameter("chi", 1.0, "1", "terrain factor >= 1: track ICRs at ±chi B/2", ge=1.0),
         parameter("x_v", 0.0, "m", "longitudinal position of the vehicle ICR"),
         *pose_parameters(),
         integrator_parameter(),

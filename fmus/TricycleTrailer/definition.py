@@ -27,8 +27,8 @@ DEFINITION = Definition(
     name="TricycleTrailer",
     description="Front-wheel-driven tricycle tractor with a trailer hitched behind the rear axle (MODELS.md §6)",
     variables=[
-        parameter("d", 1.0, "m", "distance from the tractor's rear axle to its steered wheel", min=0.0),
-        parameter("L_t", 1.0, "m", "distance from the hitch to the trailer axle", min=0.0),
+        parameter("d", 1.0, "m", "distance from the tractor's rear axle to its steered wheel", gt=0.0),
+        parameter("L_t", 1.0, "m", "distance from the hitch to the trailer axle", gt=0.0),
         parameter("e", 0.0, "m", "hitch offset behind the tractor's rear-axle midpoint (< 0: ahead of it)"),
         *pose_parameters(),
         parameter("theta_t0", 0.0, "rad", "start trailer heading"),

@@ -28,8 +28,8 @@ DEFINITION = Definition(
     name="WheelSpeedPI",
     description="Wheel-speed PI controller, u = clip(K_p e + z), anti-windup, e sampled at the step start",
     variables=[
-        parameter("K_p", 1.0, "V.s/rad", "proportional gain"),
-        parameter("K_i", 5.0, "V/rad", "integral gain"),
+        parameter("K_p", 1.0, "V.s/rad", "proportional gain", ge=0.0),
+        parameter("K_i", 5.0, "V/rad", "integral gain", ge=0.0),
         parameter("u_min", -12.0, "V", "lower output limit"),
         parameter("u_max", 12.0, "V", "upper output limit"),
         parameter("z0", 0.0, "V", "start value of the integral part"),

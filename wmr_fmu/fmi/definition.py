@@ -69,6 +69,13 @@ class Variable:
     ``depends`` lists the inputs an output depends on directly (feedthrough);
     ``init_depends`` the parameters/inputs it depends on at initialisation
     (default: every parameter plus ``depends``).
+
+    Bounds of a parameter are declared here once (docs/constraints.md): ``gt``/``ge``
+    (> / >=) and ``lt``/``le`` (< / <=) for a Real or an Integer, ``finite`` (default
+    True for a Real), ``min``/``max`` the inclusive FMI bounds (``min=`` alone means
+    ``ge=``). From them come the modelDescription ``min``/``max`` (an open bound is
+    written as its value: ``gt=0`` gives ``min="0"``), the Python FMU's refusal
+    (``check``) and the native FMU's (``wmr_fmu.native.build``), with one message.
     """
 
     name: str
@@ -85,6 +92,11 @@ class Variable:
     enum_type: str | None = None
     depends: tuple[str, ...] = ()
     init_depends: tuple[str, ...] | None = None
+    gt: float | None = None
+    ge: float | None = None
+    lt: float | None = None
+    le: float | None = None
+    finite: bool | None = None
 
     def __post_init__(self):
         if self.causality not in CAUSALITIES:
@@ -110,6 +122,92 @@ class Variable:
                 self.variability = "discrete"
         if self.initial is None:
             self.initial = {"parameter": "exact", "input": None, "output": "calculated", "local": "calculated"}[self.causality]
+        self._declare_bounds()
+
+    # --- declared bounds ----------------------------------------------------
+    def _declare_bounds(self):
+        given = {k: getattr(self, k) for k in ("gt", "ge", "lt", "le", "min", "max") if getattr(self, k) is not None}
+        if self.type not in ("Real", "Integer"):
+            if given or self.finite:
+                raise ValueError(f"variable {self.name}: a {self.type} takes no bounds, got {sorted(given)}")
+            return
+        if self.type == "Real":
+            self.finite = True if self.finite is None else bool(self.finite)
+            num = (int, float)
+        else:
+            if self.finite is not None:
+                raise ValueError(f"variable {self.name}: an Integer is always finite, finite= is for a Real")
+            num = (int,)
+        for k, x in given.items():
+            if isinstance(x, bool) or not isinstance(x, num) or not math.isfinite(x):
+                raise ValueError(f"variable {self.name}: bound {k}={x!r} must be a finite "
+                                 f"{'number' if self.type == 'Real' else 'integer'}")
+            if self.type == "Real":
+                setattr(self, k, float(x))
+        for open_, closed, fmi in (("gt", "ge", "min"), ("lt", "le", "max")):
+            o, c, m = getattr(self, open_), getattr(self, closed), getattr(self, fmi)
+            if o is not None and c is not None:
+                raise ValueError(f"variable {self.name}: give {open_}= or {closed}=, not both")
+            if c is None and o is None and m is not None:
+                c = m
+                setattr(self, closed, m)
+            step = 0 if self.type == "Real" else (1 if open_ == "gt" else -1)
+            emitted = c if o is None else o + step
+            if m is not None and emitted != m:
+                raise ValueError(f"variable {self.name}: {fmi}={m!r} contradicts "
+                                 f"{open_ if o is not None else closed}={o if o is not None else c!r}")
+            setattr(self, fmi, emitted)
+        if self.min is not None and self.max is not None and not self.inside((self.min + self.max) / 2):
+            raise ValueError(f"variable {self.name}: the declared bounds leave no value ({self.bound_text()})")
+        if self.start is not None and self.causality == "parameter":
+            try:
+                self.check(self.start)
+            except ValueError as e:
+                raise ValueError(f"variable {self.name}: the start value breaks the declared bounds: {e}") from None
+
+    @property
+    def bounded(self):
+        """Whether check() can refuse a value (bounds, finite or enumeration items)."""
+        return self.min is not None or self.max is not None or bool(self.finite) or self.type == "Enumeration"
+
+    def inside(self, x):
+        """Whether x satisfies the declared gt/ge/lt/le (not the finite flag)."""
+        return ((self.gt is None or x > self.gt) and (self.ge is None or x >= self.ge)
+                and (self.lt is None or x < self.lt) and (self.le is None or x <= self.le))
+
+    def bound_text(self):
+        """What the refusal says a value must be: '> 0', '>= 0', 'in (0.0, 1.0]', 'in 1..inf'.
+
+        A lone zero lower bound reads as _checks.positive/nonnegative, other Real bounds as
+        _checks.in_range, Integer ones as _checks.integer (an Integer lone gt as '> n')."""
+        if self.type == "Enumeration":
+            return "one of " + ", ".join(f"{k + 1}={n}" for k, n in enumerate(self.items))
+        upper = self.lt is None and self.le is None
+        if self.type == "Integer":
+            if self.gt is not None and upper:
+                return f"> {self.gt}"
+            return f"in {self.min if self.min is not None else '-inf'}..{self.max if self.max is not None else 'inf'}"
+        if upper and self.gt is not None and self.gt == 0:
+            return "> 0"
+        if upper and self.ge is not None and self.ge == 0:
+            return ">= 0"
+        lo = self.gt if self.gt is not None else self.ge
+        hi = self.lt if self.lt is not None else self.le
+        return (f"in {'(' if self.gt is not None else '['}{float(-math.inf if lo is None else lo)}, "
+                f"{float(math.inf if hi is None else hi)}{')' if self.lt is not None else ']'}")
+
+    def check(self, value):
+        """Refuse (ValueError naming the variable) a value outside the declared bounds."""
+        if self.type == "Real":
+            x = float(value)
+            if self.finite and not math.isfinite(x):
+                raise ValueError(f"{self.name} must be finite, got {value!r}")
+        elif self.type == "Integer":
+            x = int(value)
+        else:
+            return
+        if not self.inside(x):
+            raise ValueError(f"{self.name} must be {self.bound_text()}, got {value!r}")
 
     def to_value(self, raw):
         """FMI value (float, int, bool, enum index) -> adapter value (enum item name)."""
@@ -229,8 +327,12 @@ class Adapter:
 
     # --- the interface ---------------------------------------------------
     def setup(self, params):
-        """Check the parameters through the model and set the initial state."""
+        """Check the parameters against their declared bounds, then through the model, and set
+        the initial state."""
         self.params = dict(params)
+        defn = getattr(self, "definition", None)
+        if defn is not None:
+            defn.check_parameters(self.params)
         self.state = self.build(self.params)
         self._initial_state = copy.deepcopy(self.state)
 
@@ -325,6 +427,12 @@ class Definition:
     @property
     def outputs(self):
         return self.of("output")
+
+    def check_parameters(self, params):
+        """ValueError naming the first parameter (declaration order) outside its declared bounds."""
+        for v in self.parameters:
+            if v.name in params:
+                v.check(params[v.name])
 
     def defaults(self):
         """{parameter or input: start value} (enumerations by item name)."""
