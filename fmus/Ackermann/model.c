@@ -27,9 +27,6 @@ static void extra_outputs(Instance *inst) {
 }
 
 WmrStatus model_check(Instance *inst) {
-    if (!(V(d) > 0.0)) return wmr_fail(inst, "d must be > 0, got %.17g", V(d));
-    if (!(V(l) > 0.0)) return wmr_fail(inst, "l must be > 0, got %.17g", V(l));
-    if (!(V(r) > 0.0)) return wmr_fail(inst, "r must be > 0, got %.17g", V(r));
-    if (check_alpha_max(inst, V(alpha_max)) != WMR_OK) return WMR_ERROR;
-    return check_integrator(inst);
+    (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
+    return WMR_OK;
 }

@@ -14,8 +14,3 @@ static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, 
     *dphi = s * tan(saturate(alpha, V(alpha_max))) / V(d);
 }
 
-static WmrStatus check_drive(Instance *inst) {
-    if (!(V(d) > 0.0)) return wmr_fail(inst, "d must be > 0, got %.17g", V(d));
-    if (!(V(l) > 0.0)) return wmr_fail(inst, "l must be > 0, got %.17g", V(l));
-    return check_alpha_max(inst, V(alpha_max));
-}

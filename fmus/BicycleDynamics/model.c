@@ -22,14 +22,7 @@ static void rhs(const double *x, double *dx, const void *ctx) {
 }
 
 WmrStatus model_check(Instance *inst) {
-    if (!(V(m) > 0.0)) return wmr_fail(inst, "m must be > 0, got %.17g", V(m));
-    if (!(V(J) > 0.0)) return wmr_fail(inst, "J must be > 0, got %.17g", V(J));
-    if (!(V(d) > 0.0)) return wmr_fail(inst, "d must be > 0, got %.17g", V(d));
-    if (!(V(r) > 0.0)) return wmr_fail(inst, "r must be > 0, got %.17g", V(r));
-    if (!(V(J_s) >= 0.0)) return wmr_fail(inst, "J_s must be >= 0, got %.17g", V(J_s));
-    if (I(drive) < 1 || I(drive) > 2) return wmr_fail(inst, "drive must be one of 1=rear, 2=front, got %d", (int)I(drive));
-    if (check_alpha_max(inst, V(alpha_max)) != WMR_OK) return WMR_ERROR;
-    if (I(n_sub) < 1) return wmr_fail(inst, "n_sub must be in 1..inf, got %d", (int)I(n_sub));
+    (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
     return WMR_OK;
 }
 

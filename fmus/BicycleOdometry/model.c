@@ -18,9 +18,3 @@ static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, 
     *dy = 0.0;
 }
 
-static WmrStatus check_drive(Instance *inst) {
-    if (check_alpha_max(inst, V(alpha_max)) != WMR_OK) return WMR_ERROR;
-    if (I(drive) < 1 || I(drive) > 2) return wmr_fail(inst, "drive must be one of 1=front, 2=rear, got %d", (int)I(drive));
-    if (!(V(d) > 0.0)) return wmr_fail(inst, "d must be > 0, got %.17g", V(d));
-    return WMR_OK;
-}

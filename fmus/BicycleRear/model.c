@@ -16,7 +16,6 @@ static void twist(const Instance *inst, double *v_x, double *v_y, double *omega)
 static void extra_outputs(Instance *inst) { forward(inst, &V(v), &V(omega)); }
 
 WmrStatus model_check(Instance *inst) {
-    if (!(V(d) > 0.0)) return wmr_fail(inst, "d must be > 0, got %.17g", V(d));
-    if (check_alpha_max(inst, V(alpha_max)) != WMR_OK) return WMR_ERROR;
-    return check_integrator(inst);
+    (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
+    return WMR_OK;
 }

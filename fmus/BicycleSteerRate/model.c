@@ -17,11 +17,10 @@ static void rhs(const double *q, double *dq, const void *ctx) {
 }
 
 WmrStatus model_check(Instance *inst) {
-    if (!(V(d) > 0.0)) return wmr_fail(inst, "d must be > 0, got %.17g", V(d));
-    if (check_alpha_max(inst, V(alpha_max)) != WMR_OK) return WMR_ERROR;
+    /* the declared bounds (d, alpha_max, n_sub, integrator) are checked before: DECLARED_CHECKS */
     if (!(V(alpha0) >= -V(alpha_max) && V(alpha0) <= V(alpha_max)))
         return wmr_fail(inst, "alpha0 must be in [%.17g, %.17g], got %.17g", -V(alpha_max), V(alpha_max), V(alpha0));
-    return check_substep(inst, I(n_sub), I(integrator));
+    return WMR_OK;
 }
 
 void model_init(Instance *inst) {

@@ -6,13 +6,7 @@
 #include "wmr_fmu.h"
 
 WmrStatus model_check(Instance *inst) {
-    if (!(V(R_a) > 0.0)) return wmr_fail(inst, "R_a must be > 0, got %.17g", V(R_a));
-    if (!(V(L_a) >= 0.0)) return wmr_fail(inst, "L_a must be >= 0, got %.17g", V(L_a));
-    if (!(V(k_t) > 0.0)) return wmr_fail(inst, "k_t must be > 0, got %.17g", V(k_t));
-    if (!(V(k_e) > 0.0)) return wmr_fail(inst, "k_e must be > 0, got %.17g", V(k_e));
-    if (!(V(N) > 0.0)) return wmr_fail(inst, "N must be > 0, got %.17g", V(N));
-    if (!(V(eta) > 0.0 && V(eta) <= 1.0)) return wmr_fail(inst, "eta must be in (0.0, 1.0], got %.17g", V(eta));
-    if (!(V(u_max) > 0.0)) return wmr_fail(inst, "u_max must be > 0, got %.17g", V(u_max));
+    (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
     return WMR_OK;
 }
 

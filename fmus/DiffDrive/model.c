@@ -14,7 +14,6 @@ static void twist(const Instance *inst, double *v_x, double *v_y, double *omega)
 static void extra_outputs(Instance *inst) { forward(inst, &V(v), &V(omega)); }
 
 WmrStatus model_check(Instance *inst) {
-    if (!(V(r) > 0.0)) return wmr_fail(inst, "r must be > 0, got %.17g", V(r));
-    if (!(V(L) > 0.0)) return wmr_fail(inst, "L must be > 0, got %.17g", V(L));
-    return check_integrator(inst);
+    (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
+    return WMR_OK;
 }

@@ -23,13 +23,7 @@ static void rhs(const double *s, double *ds, const void *ctx) {
 }
 
 WmrStatus model_check(Instance *inst) {
-    if (!(V(m) > 0.0)) return wmr_fail(inst, "m must be > 0, got %.17g", V(m));
-    if (!(V(J) > 0.0)) return wmr_fail(inst, "J must be > 0, got %.17g", V(J));
-    if (!(V(r) > 0.0)) return wmr_fail(inst, "r must be > 0, got %.17g", V(r));
-    if (!(V(b) > 0.0)) return wmr_fail(inst, "b must be > 0, got %.17g", V(b));
-    if (!(V(I_w) >= 0.0)) return wmr_fail(inst, "I_w must be >= 0, got %.17g", V(I_w));
-    if (!(V(c_roll) >= 0.0)) return wmr_fail(inst, "c_roll must be >= 0, got %.17g", V(c_roll));
-    if (I(n_sub) < 1) return wmr_fail(inst, "n_sub must be in 1..inf, got %d", (int)I(n_sub));
+    (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
     return WMR_OK;
 }
 

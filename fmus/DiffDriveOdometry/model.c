@@ -14,7 +14,3 @@ static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, 
     *dphi = V(r) * (wr - wl) / V(L);
 }
 
-static WmrStatus check_drive(Instance *inst) {
-    if (!(V(L) > 0.0)) return wmr_fail(inst, "L must be > 0, got %.17g", V(L));
-    return WMR_OK;
-}

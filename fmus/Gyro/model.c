@@ -65,9 +65,7 @@ static double normal(Instance *inst) {
 }
 
 WmrStatus model_check(Instance *inst) {
-    if (!(V(noise_psd) >= 0.0)) return wmr_fail(inst, "noise_psd must be >= 0, got %.17g", V(noise_psd));
-    if (!(V(quantum) >= 0.0)) return wmr_fail(inst, "quantum must be >= 0, got %.17g", V(quantum));
-    if (I(seed) < 0) return wmr_fail(inst, "seed must be in 0..inf, got %d", (int)I(seed));
+    (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
     return WMR_OK;
 }
 

@@ -12,8 +12,6 @@ static void twist(const Instance *inst, double *v_x, double *v_y, double *omega)
 static void extra_outputs(Instance *inst) { twist(inst, &V(v_x), &V(v_y), &V(omega)); }
 
 WmrStatus model_check(Instance *inst) {
-    if (!(V(r) > 0.0)) return wmr_fail(inst, "r must be > 0, got %.17g", V(r));
-    if (!(V(l_x) > 0.0)) return wmr_fail(inst, "l_x must be > 0, got %.17g", V(l_x));
-    if (!(V(l_y) > 0.0)) return wmr_fail(inst, "l_y must be > 0, got %.17g", V(l_y));
-    return check_integrator(inst);
+    (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
+    return WMR_OK;
 }

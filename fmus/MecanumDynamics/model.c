@@ -26,9 +26,6 @@ static double *wheel_speed(Instance *inst, int i) {
 }
 
 WmrStatus model_check(Instance *inst) {
-    if (check_body(inst) != WMR_OK) return WMR_ERROR;
-    if (!(V(r) > 0.0)) return wmr_fail(inst, "r must be > 0, got %.17g", V(r));
-    if (!(V(l_x) > 0.0)) return wmr_fail(inst, "l_x must be > 0, got %.17g", V(l_x));
-    if (!(V(l_y) > 0.0)) return wmr_fail(inst, "l_y must be > 0, got %.17g", V(l_y));
+    (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
     return WMR_OK;
 }

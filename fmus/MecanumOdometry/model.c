@@ -15,8 +15,3 @@ static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, 
     *dphi = q / (V(l_x) + V(l_y)) * (-fl + fr - rl + rr);
 }
 
-static WmrStatus check_drive(Instance *inst) {
-    if (!(V(l_x) > 0.0)) return wmr_fail(inst, "l_x must be > 0, got %.17g", V(l_x));
-    if (!(V(l_y) > 0.0)) return wmr_fail(inst, "l_y must be > 0, got %.17g", V(l_y));
-    return WMR_OK;
-}

@@ -13,8 +13,6 @@ static double *wheel_angle(Instance *inst, int i) { return &inst->s.z[i]; }
 static double *wheel_speed(Instance *inst, int i) { return i == 0 ? &V(omega_1) : i == 1 ? &V(omega_2) : &V(omega_3); }
 
 WmrStatus model_check(Instance *inst) {
-    if (check_body(inst) != WMR_OK) return WMR_ERROR;
-    if (!(V(r) > 0.0)) return wmr_fail(inst, "r must be > 0, got %.17g", V(r));
-    if (!(V(R_b) > 0.0)) return wmr_fail(inst, "R_b must be > 0, got %.17g", V(R_b));
+    (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
     return WMR_OK;
 }

@@ -17,7 +17,3 @@ static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, 
     *dphi = d[2];
 }
 
-static WmrStatus check_drive(Instance *inst) {
-    if (!(V(R_b) > 0.0)) return wmr_fail(inst, "R_b must be > 0, got %.17g", V(R_b));
-    return WMR_OK;
-}

@@ -14,8 +14,6 @@ static void twist(const Instance *inst, double *v_x, double *v_y, double *omega)
 static void extra_outputs(Instance *inst) { twist(inst, &V(v_x), &V(v_y), &V(omega)); }
 
 WmrStatus model_check(Instance *inst) {
-    if (!(V(r) > 0.0)) return wmr_fail(inst, "r must be > 0, got %.17g", V(r));
-    if (!(V(B) > 0.0)) return wmr_fail(inst, "B must be > 0, got %.17g", V(B));
-    if (!(V(chi) >= 1.0)) return wmr_fail(inst, "chi must be in [1.0, inf], got %.17g", V(chi));
-    return check_integrator(inst);
+    (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
+    return WMR_OK;
 }

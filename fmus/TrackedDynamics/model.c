@@ -41,16 +41,7 @@ static double max_substep(const Instance *inst) {
 }
 
 WmrStatus model_check(Instance *inst) {
-    if (!(V(m) > 0.0)) return wmr_fail(inst, "m must be > 0, got %.17g", V(m));
-    if (!(V(J) > 0.0)) return wmr_fail(inst, "J must be > 0, got %.17g", V(J));
-    if (!(V(r) > 0.0)) return wmr_fail(inst, "r must be > 0, got %.17g", V(r));
-    if (!(V(B) > 0.0)) return wmr_fail(inst, "B must be > 0, got %.17g", V(B));
-    if (!(V(l_t) > 0.0)) return wmr_fail(inst, "l_t must be > 0, got %.17g", V(l_t));
-    if (!(V(mu) >= 0.0)) return wmr_fail(inst, "mu must be >= 0, got %.17g", V(mu));
-    if (!(V(mu_lat) >= 0.0)) return wmr_fail(inst, "mu_lat must be >= 0, got %.17g", V(mu_lat));
-    if (!(V(I_s) > 0.0)) return wmr_fail(inst, "I_s must be > 0, got %.17g", V(I_s));
-    if (!(V(v_eps) > 0.0)) return wmr_fail(inst, "v_eps must be > 0, got %.17g", V(v_eps));
-    if (!(V(g) > 0.0)) return wmr_fail(inst, "g must be > 0, got %.17g", V(g));
+    (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
     return WMR_OK;
 }
 

@@ -14,8 +14,3 @@ static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, 
     *dphi = w;
 }
 
-static WmrStatus check_drive(Instance *inst) {
-    if (!(V(B) > 0.0)) return wmr_fail(inst, "B must be > 0, got %.17g", V(B));
-    if (!(V(chi) >= 1.0)) return wmr_fail(inst, "chi must be in [1.0, inf], got %.17g", V(chi));
-    return WMR_OK;
-}

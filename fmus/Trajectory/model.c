@@ -29,27 +29,9 @@ static double lap_length(double a) {
 }
 
 WmrStatus model_check(Instance *inst) {
-    if (I(shape) < 1 || I(shape) > 3)
-        return wmr_fail(inst, "shape must be one of 1=line, 2=circle, 3=lemniscate, got %d", (int)I(shape));
-    if (I(drive) < 1 || I(drive) > 10)
-        return wmr_fail(inst, "drive must be one of 1=diffdrive, 2=unicycle, 3=bicycle_front, 4=bicycle_rear, "
-                        "5=bicycle_steer_rate, 6=tricycle, 7=ackermann, 8=mecanum, 9=omni3, 10=tracked, got %d",
-                        (int)I(drive));
-    if (I(tricycle_drive) < 1 || I(tricycle_drive) > 2)
-        return wmr_fail(inst, "tricycle_drive must be one of 1=front, 2=rear, got %d", (int)I(tricycle_drive));
-    if (!(V(r) > 0.0)) return wmr_fail(inst, "r must be > 0, got %.17g", V(r));
-    if (!(V(L) > 0.0)) return wmr_fail(inst, "L must be > 0, got %.17g", V(L));
-    if (!(V(d) > 0.0)) return wmr_fail(inst, "d must be > 0, got %.17g", V(d));
-    if (!(V(l) > 0.0)) return wmr_fail(inst, "l must be > 0, got %.17g", V(l));
-    if (!(V(l_x) > 0.0)) return wmr_fail(inst, "l_x must be > 0, got %.17g", V(l_x));
-    if (!(V(l_y) > 0.0)) return wmr_fail(inst, "l_y must be > 0, got %.17g", V(l_y));
-    if (!(V(R_b) > 0.0)) return wmr_fail(inst, "R_b must be > 0, got %.17g", V(R_b));
-    if (!(V(B) > 0.0)) return wmr_fail(inst, "B must be > 0, got %.17g", V(B));
-    if (!(V(chi) >= 1.0)) return wmr_fail(inst, "chi must be in [1.0, inf], got %.17g", V(chi));
-    if (check_alpha_max(inst, V(alpha_max)) != WMR_OK) return WMR_ERROR;
+    /* the declared bounds (enumerations, geometry, speed) are checked before: DECLARED_CHECKS */
     if (I(shape) == 2 && V(size) == 0.0) return wmr_fail(inst, "R must be nonzero (signed radius), got %.17g", V(size));
     if (I(shape) == 3 && !(V(size) > 0.0)) return wmr_fail(inst, "size must be > 0, got %.17g", V(size));
-    if (!(V(speed) > 0.0)) return wmr_fail(inst, "speed must be > 0, got %.17g", V(speed));
     return WMR_OK;
 }
 

@@ -12,8 +12,3 @@ static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, 
     *dphi = ds[0] * sin(alpha) / V(d);
 }
 
-static WmrStatus check_drive(Instance *inst) {
-    if (!(V(l) > 0.0)) return wmr_fail(inst, "l must be > 0, got %.17g", V(l));
-    if (!(V(d) > 0.0)) return wmr_fail(inst, "d must be > 0, got %.17g", V(d));
-    return WMR_OK;
-}

@@ -16,9 +16,8 @@ static void rhs(const double *q, double *dq, const void *ctx) {
 }
 
 WmrStatus model_check(Instance *inst) {
-    if (!(V(d) > 0.0)) return wmr_fail(inst, "d must be > 0, got %.17g", V(d));
-    if (!(V(L_t) > 0.0)) return wmr_fail(inst, "L_t must be > 0, got %.17g", V(L_t));
-    return check_substep(inst, I(n_sub), I(integrator));
+    (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
+    return WMR_OK;
 }
 
 void model_init(Instance *inst) {

@@ -9,4 +9,7 @@ static void twist(const Instance *inst, double *v_x, double *v_y, double *omega)
 
 static void extra_outputs(Instance *inst) { (void)inst; }
 
-WmrStatus model_check(Instance *inst) { return check_integrator(inst); }
+WmrStatus model_check(Instance *inst) {
+    (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
+    return WMR_OK;
+}

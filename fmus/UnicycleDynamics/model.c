@@ -16,11 +16,7 @@ static void rhs(const double *s, double *ds, const void *ctx) {
 }
 
 WmrStatus model_check(Instance *inst) {
-    if (!(V(m) > 0.0)) return wmr_fail(inst, "m must be > 0, got %.17g", V(m));
-    if (!(V(J) > 0.0)) return wmr_fail(inst, "J must be > 0, got %.17g", V(J));
-    if (!(V(c_v) >= 0.0)) return wmr_fail(inst, "c_v must be >= 0, got %.17g", V(c_v));
-    if (!(V(c_omega) >= 0.0)) return wmr_fail(inst, "c_omega must be >= 0, got %.17g", V(c_omega));
-    if (I(n_sub) < 1) return wmr_fail(inst, "n_sub must be in 1..inf, got %d", (int)I(n_sub));
+    (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
     return WMR_OK;
 }
 

@@ -12,8 +12,7 @@
 static double raw(const Instance *inst) { return floor(V(theta) * (I(cpr) / WMR_TWO_PI)); }
 
 WmrStatus model_check(Instance *inst) {
-    if (I(cpr) < 1) return wmr_fail(inst, "cpr must be in 1..inf, got %d", (int)I(cpr));
-    if (I(bits) < 2 || I(bits) > 32) return wmr_fail(inst, "bits must be in 2..32, got %d", (int)I(bits));
+    (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
     return WMR_OK;
 }
 

@@ -9,8 +9,7 @@
 static double clip(double v, double lo, double hi) { return v < lo ? lo : v > hi ? hi : v; }
 
 WmrStatus model_check(Instance *inst) {
-    if (!(V(K_p) >= 0.0)) return wmr_fail(inst, "K_p must be >= 0, got %.17g", V(K_p));
-    if (!(V(K_i) >= 0.0)) return wmr_fail(inst, "K_i must be >= 0, got %.17g", V(K_i));
+    /* the declared bounds (K_p, K_i, finite limits) are checked before: DECLARED_CHECKS */
     if (!(V(u_min) < V(u_max)))
         return wmr_fail(inst, "u_min must be < u_max, got u_min=%.17g, u_max=%.17g", V(u_min), V(u_max));
     return WMR_OK;

@@ -4,8 +4,9 @@
  * ds = r 2 pi dn/cpr, the body displacement body(ds, alpha_(k-1)), the step with the chosen
  * integrator, P+ = F_q P F_q' + G diag(k |ds|) G', G = F_d B, B = body of unit wheel travels.
  * The including model.c defines N_WHEELS, HAS_AUX (a measured steering angle input alpha,
- * held over the update interval), count_in(inst, i), body(inst, ds, alpha, &dx, &dy, &dphi)
- * and check_drive(inst); this header gives the model functions. */
+ * held over the update interval), count_in(inst, i) and body(inst, ds, alpha, &dx, &dy, &dphi);
+ * the parameters' bounds are declared in definition.py (DECLARED_CHECKS). This header gives
+ * the model functions. */
 #ifndef WMR_ENCODER_ODOMETRY_H
 #define WMR_ENCODER_ODOMETRY_H
 
@@ -25,16 +26,10 @@
 
 static int64_t count_in(const Instance *inst, int i);
 static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, double *dx, double *dy, double *dphi);
-static WmrStatus check_drive(Instance *inst);
 
 WmrStatus model_check(Instance *inst) {
-    if (!(V(r) > 0.0)) return wmr_fail(inst, "r must be > 0, got %.17g", V(r));
-    if (I(cpr) < 1) return wmr_fail(inst, "cpr must be > 0, got %d", (int)I(cpr));
-    if (I(bits) < 2 || I(bits) > 32) return wmr_fail(inst, "bits must be in 2..32, got %d", (int)I(bits));
-    if (!(V(k) >= 0.0)) return wmr_fail(inst, "k must be >= 0, got %.17g", V(k));
-    if (I(integrator) < 1 || I(integrator) > 3)
-        return wmr_fail(inst, "integrator must be one of 1=euler, 2=rk2, 3=exact, got %d", (int)I(integrator));
-    return check_drive(inst);
+    (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
+    return WMR_OK;
 }
 
 void model_init(Instance *inst) {

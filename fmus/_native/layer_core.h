@@ -12,6 +12,7 @@
 #include <string.h>
 
 #include "wmr_fmu.h"
+#include "param_check.h"
 
 enum { MODE_INSTANTIATED, MODE_INIT, MODE_STEP, MODE_EVENT, MODE_CONT, MODE_TERMINATED, MODE_ERROR };
 
@@ -136,11 +137,9 @@ static WmrStatus core_check_inputs(Instance *inst) {
     return WMR_OK;
 }
 
+/* the declared bounds of the parameters (param_check.h), the inputs, then the model's own checks */
 static WmrStatus core_check_all(Instance *inst) {
-    int k;
-    for (k = 0; k < N_REAL; k++)
-        if ((KIND_REAL[k] == 'p' || KIND_REAL[k] == 't' || KIND_REAL[k] == 's') && !isfinite(inst->s.real[k]))
-            return wmr_fail(inst, "%s must be finite, got %g", NAME_REAL[k], inst->s.real[k]);
+    if (wmr_check_declared(inst) != WMR_OK) return WMR_ERROR;
     if (core_check_inputs(inst) != WMR_OK) return WMR_ERROR;
     return model_check(inst);
 }

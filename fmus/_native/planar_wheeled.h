@@ -79,15 +79,6 @@ static void pw_set(Instance *inst, const double s[N_PW]) {
     for (k = 0; k < N_WHEELS; k++) *wheel_angle(inst, k) = s[6 + k];
 }
 
-static WmrStatus check_body(Instance *inst) {
-    if (!(V(m) > 0.0)) return wmr_fail(inst, "m must be > 0, got %.17g", V(m));
-    if (!(V(J) > 0.0)) return wmr_fail(inst, "J must be > 0, got %.17g", V(J));
-    if (!(V(I_w) >= 0.0)) return wmr_fail(inst, "I_w must be >= 0, got %.17g", V(I_w));
-    if (!(V(c_w) >= 0.0)) return wmr_fail(inst, "c_w must be >= 0, got %.17g", V(c_w));
-    if (I(n_sub) < 1) return wmr_fail(inst, "n_sub must be in 1..inf, got %d", (int)I(n_sub));
-    return WMR_OK;
-}
-
 void model_init(Instance *inst) {
     double s[N_PW] = {0};
     s[0] = V(x0);

@@ -16,12 +16,6 @@
 static void twist(const Instance *inst, double *v_x, double *v_y, double *omega);
 static void extra_outputs(Instance *inst);
 
-static WmrStatus check_integrator(Instance *inst) {
-    if (I(integrator) < 1 || I(integrator) > 3)
-        return wmr_fail(inst, "integrator must be one of 1=euler, 2=rk2, 3=exact, got %d", (int)I(integrator));
-    return WMR_OK;
-}
-
 void model_init(Instance *inst) {
     V(x) = V(x0);
     V(y) = V(y0);

@@ -9,7 +9,10 @@ Exchange interface for ODE models (derivative variables after the last value
 reference), the source-code description and ``needsExecutionTool="false"``.
 
 The C code reads its variables by name through ``model_vars.h``, generated here
-from the same list, so a renamed or missing variable is a compile error.
+from the same list, so a renamed or missing variable is a compile error. The
+parameters' declared bounds become ``DECLARED_CHECKS`` there, which the layer
+runs (``fmus/_native/param_check.h``) before the model's own ``model_check``,
+with the Python FMU's messages.
 
     build_native(names=None, fmi=(2, 3), out=None) -> [Path of each .fmu]
 """
@@ -113,10 +116,40 @@ def _token(name, fmi, defn, files) -> str:
     h = hashlib.sha256(f"{name} fmi{fmi}".encode())
     for v in defn.variables:
         h.update(repr((v.name, v.causality, v.variability, v.type, v.unit, v.start, v.items)).encode())
+        h.update(repr((v.gt, v.ge, v.lt, v.le, v.min, v.max, v.finite)).encode())
     for _, p in files:
         h.update(p.read_bytes())
     d = h.hexdigest()
     return "{%s-%s-%s-%s-%s}" % (d[:8], d[8:12], d[12:16], d[16:20], d[20:32])
+
+
+def _c_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def declared_checks(defn) -> list:
+    """C lines of DECLARED_CHECKS: for each parameter in declaration order, the refusals of
+    ``Variable.check`` (finite first, then the bounds), with its messages."""
+    lines = []
+    for v in defn.parameters:
+        c = _c_name(v.name)
+        if v.type == "Real":
+            x = f"V({c})"
+            if v.finite:
+                lines.append(f"WMR_CHECK_REAL({c}, isfinite({x}), {_c_string(f'{v.name} must be finite')})")
+            conds = [f"{x} {op} {repr(float(b))}" for op, b in ((">", v.gt), (">=", v.ge), ("<", v.lt), ("<=", v.le))
+                     if b is not None]
+            if conds:
+                lines.append(f"WMR_CHECK_REAL({c}, {' && '.join(conds)}, "
+                             f"{_c_string(f'{v.name} must be {v.bound_text()}')})")
+        elif v.type in ("Integer", "Enumeration"):
+            x = f"I({c})"
+            lo, hi = (1, len(v.items)) if v.type == "Enumeration" else (v.min, v.max)
+            conds = [f"{x} {op} {b}" for op, b in ((">=", lo), ("<=", hi)) if b is not None]
+            if conds:
+                lines.append(f"WMR_CHECK_INT({c}, {' && '.join(conds)}, "
+                             f"{_c_string(f'{v.name} must be {v.bound_text()}')})")
+    return lines
 
 
 def model_vars_h(name, defn, fmi, token, states) -> str:
@@ -141,6 +174,9 @@ def model_vars_h(name, defn, fmi, token, states) -> str:
            f"#define N_X {len(states)}", ""]
     for prefix, rows in (("RI", reals), ("II", ints), ("BI", bools)):
         out += [f"#define {prefix}_{_c_name(r[0])} {k}" for k, r in enumerate(rows)]
+    checks = declared_checks(defn)
+    out += ["", "/* declared parameter bounds (definition.py), run by param_check.h before model_check */",
+            "#define DECLARED_CHECKS" + "".join(f" \\\n    {c}" for c in checks)]
     out += ["", "#ifdef WMR_LAYER"]
 
     def table(ctype, tname, rows, fmt):
