@@ -21,19 +21,20 @@ from wmr_fmu.native import build
 NAMES = build.native_names()
 ERROR = 3
 
-# The model (wmr_fmu.models, called by the adapter's build) does not see or check these:
-# start values of the state (the adapter copies them into the state), parameters the chosen
-# default drive ignores, and FMU ranges narrower than the model's (Int32 counters).
-NOT_CHECKED_BY_THE_MODEL = {
-    ("*", "x0"), ("*", "y0"), ("*", "phi0"), ("*", "v0"), ("*", "omega0"), ("*", "alpha0"),
-    ("DCMotor", "i0"), ("DCMotor", "u_max"), ("WheelSpeedPI", "z0"), ("TricycleTrailer", "theta_t0"),
-    ("Trajectory", "theta_0"), ("Trajectory", "x_v"), ("Tricycle", "alpha_max"),
+# Where the model alone (wmr_fmu.models, called by the adapter's build) does not refuse a value
+# outside the declared bounds with the same message: start values of the state, which the adapter
+# copies into the state (the Trajectory's model says "pose0 must be finite"); parameters the
+# default drive ignores; DCMotor u_max, which the model allows to be inf; and the encoder counter
+# width, which the models allow up to 62/64 bits while the FMU's counts are Int32.
+MODEL_DIFFERS = {
+    ("*", "x0"), ("*", "y0"), ("*", "phi0"), ("*", "v0"), ("*", "omega0"),
+    ("DCMotor", "u_max"), ("TricycleTrailer", "theta_t0"), ("Trajectory", "theta_0"), ("Trajectory", "x_v"),
     ("*", "bits"),
 }
 
 
-def _not_checked(name, param):
-    return (name, param) in NOT_CHECKED_BY_THE_MODEL or ("*", param) in NOT_CHECKED_BY_THE_MODEL
+def _model_differs(name, param):
+    return (name, param) in MODEL_DIFFERS or ("*", param) in MODEL_DIFFERS
 
 
 def _values(p):
@@ -115,8 +116,8 @@ def test_a_value_just_outside_a_declared_bound_is_refused_alike(native, name, pa
     assert by_setup.endswith(f", got {raw!r}") or by_setup.endswith(f", got {float(raw)!r}"), by_setup
     for fmi in (2, 3):
         assert _native(native, name, fmi, param, raw) == by_setup
-    if not _not_checked(name, param) and catalog.get(name).by_name[param].type != "Enumeration":
-        assert by_model is not None and by_model.startswith(f"{param} must be "), by_model
+    if not _model_differs(name, param):
+        assert by_model == by_setup
 
 
 @pytest.mark.parametrize("name,param,raw", _cases("inside"))
@@ -151,3 +152,13 @@ def test_the_native_message_prints_the_value_as_pythons_repr(native, fmi):
     for x in (-0.0, -1e-4, -1e-5, -0.1, -1 / 3, -2 / 3, -1234.5, -1e15, -9999999999999998.0, -1e16,
               -123456789012345680.0, -1e22, -1.7976931348623157e308, -2.5e-310, -5e-324, -1.5e-7, -100.0):
         assert _native(native, "DiffDrive", fmi, "r", x) == f"r must be > 0, got {x!r}"
+
+
+def test_every_listed_model_difference_is_real():
+    """MODEL_DIFFERS hides nothing: each entry names a parameter whose model check does differ."""
+    differ = set()
+    for name in NAMES:
+        for p in catalog.get(name).parameters:
+            if any(len(set(_python(name, p.name, raw))) > 1 for raw in _values(p)[0]):
+                differ |= {(name, p.name), ("*", p.name)}
+    assert MODEL_DIFFERS <= differ, MODEL_DIFFERS - differ

@@ -165,11 +165,6 @@ class Variable:
             except ValueError as e:
                 raise ValueError(f"variable {self.name}: the start value breaks the declared bounds: {e}") from None
 
-    @property
-    def bounded(self):
-        """Whether check() can refuse a value (bounds, finite or enumeration items)."""
-        return self.min is not None or self.max is not None or bool(self.finite) or self.type == "Enumeration"
-
     def inside(self, x):
         """Whether x satisfies the declared gt/ge/lt/le (not the finite flag)."""
         return ((self.gt is None or x > self.gt) and (self.ge is None or x >= self.ge)
