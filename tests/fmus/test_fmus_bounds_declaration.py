@@ -62,3 +62,27 @@ def test_open_bounds_are_written_as_the_fmi_min_and_max(fmi):
     assert (el.get("min"), el.get("max")) == ("0.0", repr(math.pi / 2))
     r = root.find(".//*[@name='r']")
     assert (r if fmi == 3 else r[0]).get("min") == "0.0" and (r if fmi == 3 else r[0]).get("max") is None
+
+
+START_POSE = [(n, p.name) for n in catalog.definition_files() for p in catalog.get(n).parameters
+              if p.name in ("x0", "y0", "phi0")]
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+@pytest.mark.parametrize("name,param", START_POSE)
+def test_the_python_fmus_refuse_a_non_finite_start_pose(built_fmus, name, param, fmi):
+    """Issue: a NaN/inf start pose gave NaN outputs with status OK; now Error at exitInitializationMode."""
+    from fmpy.fmi1 import FMICallException
+
+    from wmr_fmu.fmi import shim
+    from wmr_fmu.fmi.host import Instance
+
+    bad = math.nan if param != "y0" else -math.inf
+    i = Instance(built_fmus[name, fmi])
+    try:
+        with pytest.raises(FMICallException, match="ExitInitializationMode") as e:
+            i.initialize({param: bad})
+        assert e.value.status == (3 if shim.fingerprint(2) != "no shim" else 4)
+        assert (3, f"{name}: {param} must be finite, got {bad!r}") in i.messages
+    finally:
+        i.close(terminate=False)
