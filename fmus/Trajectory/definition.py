@@ -4,13 +4,10 @@ The references come from ``wmr_fmu.models.paths.Trajectory``; output ``<u>_ref``
 input ``<u>`` of the chosen drive's FMU. Outputs the chosen drive does not set are 0.0.
 """
 
-import math
-
 from wmr_fmu.fmi.definition import Adapter as _Adapter
 from wmr_fmu.fmi.definition import Definition, enum_parameter, output, parameter
-from wmr_fmu.models import _checks
 from wmr_fmu.models.ackermann import Ackermann
-from wmr_fmu.models.bicycle import BicycleFront, BicycleRear, BicycleSteerRate, Tricycle, check_alpha_max
+from wmr_fmu.models.bicycle import BicycleFront, BicycleRear, BicycleSteerRate, Tricycle
 from wmr_fmu.models.diffdrive import DiffDrive
 from wmr_fmu.models.omni import Mecanum, Omni
 from wmr_fmu.models.paths import Trajectory
@@ -62,17 +59,8 @@ DRIVE_OUT = (
 OUT = PATH_OUT + tuple(o[0] for o in DRIVE_OUT)
 
 
-def _check_geometry(p):
-    """Every geometry parameter, whichever drive is chosen (as the drive FMUs check them)."""
-    for n in ("r", "L", "d", "l", "l_x", "l_y", "R_b", "B"):
-        _checks.positive(n, p[n])
-    _checks.in_range("chi", p["chi"], 1.0, math.inf)
-    check_alpha_max(p["alpha_max"])
-
-
 class Adapter(_Adapter):
     def build(self, p):
-        _check_geometry(p)
         size = None if p["shape"] == "line" else p["size"]
         self.model = Trajectory(p["shape"], size=size, speed=p["speed"], drive=MAKE[p["drive"]](p),
                                 pose0=(p["x0"], p["y0"], p["phi0"]))

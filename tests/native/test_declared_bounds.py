@@ -28,7 +28,8 @@ ERROR = 3
 # width, which the models allow up to 62/64 bits while the FMU's counts are Int32.
 MODEL_DIFFERS = {
     ("*", "x0"), ("*", "y0"), ("*", "phi0"), ("*", "v0"), ("*", "omega0"),
-    ("DCMotor", "u_max"), ("TricycleTrailer", "theta_t0"), ("Trajectory", "theta_0"), ("Trajectory", "x_v"),
+    ("DCMotor", "u_max"), ("TricycleTrailer", "theta_t0"),
+    *(("Trajectory", n) for n in ("d", "l", "alpha_max", "l_x", "l_y", "R_b", "theta_0", "B", "chi", "x_v")),
     ("*", "bits"),
 }
 
