@@ -4,13 +4,10 @@ The references come from ``wmr_fmu.models.paths.Trajectory``; output ``<u>_ref``
 input ``<u>`` of the chosen drive's FMU. Outputs the chosen drive does not set are 0.0.
 """
 
-import math
-
 from wmr_fmu.fmi.definition import Adapter as _Adapter
 from wmr_fmu.fmi.definition import Definition, enum_parameter, output, parameter
-from wmr_fmu.models import _checks
 from wmr_fmu.models.ackermann import Ackermann
-from wmr_fmu.models.bicycle import BicycleFront, BicycleRear, BicycleSteerRate, Tricycle, check_alpha_max
+from wmr_fmu.models.bicycle import BicycleFront, BicycleRear, BicycleSteerRate, Tricycle
 from wmr_fmu.models.diffdrive import DiffDrive
 from wmr_fmu.models.omni import Mecanum, Omni
 from wmr_fmu.models.paths import Trajectory
@@ -62,17 +59,8 @@ DRIVE_OUT = (
 OUT = PATH_OUT + tuple(o[0] for o in DRIVE_OUT)
 
 
-def _check_geometry(p):
-    """Every geometry parameter, whichever drive is chosen (as the drive FMUs check them)."""
-    for n in ("r", "L", "d", "l", "l_x", "l_y", "R_b", "B"):
-        _checks.positive(n, p[n])
-    _checks.in_range("chi", p["chi"], 1.0, math.inf)
-    check_alpha_max(p["alpha_max"])
-
-
 class Adapter(_Adapter):
     def build(self, p):
-        _check_geometry(p)
         size = None if p["shape"] == "line" else p["size"]
         self.model = Trajectory(p["shape"], size=size, speed=p["speed"], drive=MAKE[p["drive"]](p),
                                 pose0=(p["x0"], p["y0"], p["phi0"]))
@@ -124,30 +112,30 @@ DEFINITION = Definition(
     variables=[
         enum_parameter("shape", ("line", "circle", "lemniscate"), "circle", "PathShape", "path shape"),
         parameter("size", 1.0, "m", "circle radius (signed; < 0 turns right) or lemniscate half-width"),
-        parameter("speed", 0.5, "m/s", "path speed (mean speed for the lemniscate)"),
+        parameter("speed", 0.5, "m/s", "path speed (mean speed for the lemniscate)", gt=0.0),
         parameter("x0", 0.0, "m", "start position x"),
         parameter("y0", 0.0, "m", "start position y"),
         parameter("phi0", 0.0, "rad", "start heading"),
         enum_parameter("drive", DRIVES, "diffdrive", "TrajectoryDrive",
                        "drive whose input references are given; holonomic drives keep the heading along the path"),
         parameter("r", 0.05, "m", "wheel radius (diffdrive, tricycle rear wheels, ackermann, mecanum, omni3; "
-                                  "tracked: sprocket radius)", min=0.0),
-        parameter("L", 0.3, "m", "wheel separation (diffdrive)", min=0.0),
+                                  "tracked: sprocket radius)", gt=0.0),
+        parameter("L", 0.3, "m", "wheel separation (diffdrive)", gt=0.0),
         parameter("d", 1.0, "m", "distance from the rear axle to the steered wheel (bicycle_*, tricycle); "
-                                 "wheelbase (ackermann)", min=0.0),
-        parameter("l", 0.5, "m", "rear track (tricycle); track (ackermann)", min=0.0),
+                                 "wheelbase (ackermann)", gt=0.0),
+        parameter("l", 0.5, "m", "rear track (tricycle); track (ackermann)", gt=0.0),
         enum_parameter("tricycle_drive", ("front", "rear"), "front", "TricycleDrive",
                        "the Tricycle FMU's drive (tricycle): front: v_s is the steered wheel's ground speed; "
                        "rear: v_s is the rear-axle-midpoint speed"),
         parameter("alpha_max", 1.4, "rad", "steering saturation, in (0, pi/2) (bicycle_rear, tricycle rear drive, "
                                            "ackermann; bicycle_steer_rate: its limit, not applied to alpha_ref)",
-                  min=0.0, max=1.5707963267948966),
-        parameter("l_x", 0.2, "m", "half wheelbase (mecanum)", min=0.0),
-        parameter("l_y", 0.15, "m", "half track (mecanum)", min=0.0),
-        parameter("R_b", 0.2, "m", "distance from the centre to each wheel (omni3)", min=0.0),
+                  gt=0.0, lt=1.5707963267948966),
+        parameter("l_x", 0.2, "m", "half wheelbase (mecanum)", gt=0.0),
+        parameter("l_y", 0.15, "m", "half track (mecanum)", gt=0.0),
+        parameter("R_b", 0.2, "m", "distance from the centre to each wheel (omni3)", gt=0.0),
         parameter("theta_0", 0.0, "rad", "angular position of wheel 1 from body x (omni3)"),
-        parameter("B", 0.5, "m", "track separation (tracked)", min=0.0),
-        parameter("chi", 1.0, "1", "terrain factor >= 1: track ICRs at ±chi B/2 (tracked)", min=1.0),
+        parameter("B", 0.5, "m", "track separation (tracked)", gt=0.0),
+        parameter("chi", 1.0, "1", "terrain factor >= 1: track ICRs at ±chi B/2 (tracked)", ge=1.0),
         parameter("x_v", 0.0, "m", "longitudinal position of the vehicle ICR (tracked; the path is followed "
                                    "by the reference point only for x_v = 0)"),
         output("x_ref", "m", "reference position x"),
