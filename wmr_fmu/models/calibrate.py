@@ -327,7 +327,8 @@ def _as_array(name, a, shape_tail=None, n=None):
 
 
 def calibrate(drive, counts, aux, t, ground_truth_poses, params, fit=None, *, t_truth=None,
-              segment=None, latency=True, max_latency=0.5, closed_form=True) -> CalibrationResult:
+              segment=None, latency=True, max_latency=0.5, closed_form=True,
+              objective="segments") -> CalibrationResult:
     """Fit the geometry ``fit`` of ``drive``'s odometry to ground-truth poses (module docstring).
 
     drive: a key of ``PARAMS`` or an odometry class name; counts: raw encoder readings
@@ -337,7 +338,11 @@ def calibrate(drive, counts, aux, t, ground_truth_poses, params, fit=None, *, t_
     geometry (``PARAMS`` names) plus cpr and bits (see ``params_from_odometry``); fit: names
     to fit (default: the drive's default list); segment: segment length [s] (default: 1/30 of
     the log, at least 2 truth samples); latency: fit the truth delay (else 0), bounded by
-    ±max_latency [s]; closed_form: diff drive start point from ``diffdrive_closed_form``.
+    ±max_latency [s]; closed_form: diff drive start point from ``diffdrive_closed_form``;
+    objective: "segments" (the estimate with standard errors) or "trajectory": then refine it
+    by minimising the RMS position error of the whole aligned trajectory (start pose and latency
+    free), the geometry that reproduces *this* log best; it absorbs the log's random drift, so
+    its values may lie outside the segment fit's standard errors (which are the ones reported).
     """
     from scipy.optimize import least_squares
     d = drive_name(drive)
@@ -445,6 +450,21 @@ def calibrate(drive, counts, aux, t, ground_truth_poses, params, fit=None, *, t_
     if latency and abs(abs(sol.x[-1]) - max_latency) < 1e-6 * max(max_latency, 1.0):
         warnings.append(f"fitted latency {sol.x[-1]:.4g} s sits on its bound ±{max_latency} s")
     pf, tau = with_(sol.x)
+    if _checks.choice("objective", objective, ("segments", "trajectory")) == "trajectory":
+        gi, ti_ = gt[idx], t_truth[idx]
+
+        def traj(x):
+            p, tau_ = with_(x[:-3])
+            q = apply_se2(x[-3:], _interp_poses(ti_ - tau_, t, odo(p)))
+            return (q[:, :2] - gi[:, :2]).ravel()
+
+        T0 = align_se2(_interp_poses(ti_ - tau, t, odo(pf))[:, :2], gi[:, :2])
+        sol2 = least_squares(traj, np.concatenate([sol.x, T0]), bounds=(np.concatenate([lo, [-np.inf] * 3]),
+                             np.concatenate([hi, [np.inf] * 3])), x_scale=np.concatenate([scale, [1.0, 1.0, 0.1]]),
+                             xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=400)
+        if not sol2.success:
+            warnings.append(f"trajectory refinement did not converge: {sol2.message}")
+        pf, tau = with_(sol2.x[:-3])
     fitted = {k_: float(pf[k_]) for k_ in names}
     for k_ in fit:
         n_ = p0[k_]
