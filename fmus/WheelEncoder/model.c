@@ -1,6 +1,15 @@
 /* Incremental wheel encoder (MODELS.md §11, wmr_fmu.models.sensors.WheelEncoder, signed):
- * count = floor(cpr theta/(2 pi)) wrapped to a bits-wide two's-complement counter,
- * ((n + 2^(bits-1)) mod 2^bits) - 2^(bits-1). */
+ * count = floor(cpr theta_e/(2 pi)) wrapped to a bits-wide two's-complement counter,
+ * ((n + 2^(bits-1)) mod 2^bits) - 2^(bits-1).
+ *
+ * Error model (as the Python model): theta_e = theta/(1+radius_bias) without slip, noise or
+ * missing counts (then the count follows theta directly). Otherwise the encoder keeps a
+ * history committed at each step: the angle increment since the last commit is scaled by
+ * (1 + kappa + slip_gain |dtheta|/h_last)/(1 + radius_bias), kappa ~ slip_sigma N(0, 1) drawn
+ * per step; every miss_every-th count edge is lost and each other edge with probability
+ * miss_prob (drawn at the commit); a reading adds round(count_noise N(0, 1)), drawn per step.
+ * Noise generator: xoshiro256** seeded by splitmix64, polar normals (as fmus/Gyro), so the
+ * seeded sequences are not numpy's: the tests check their statistics. */
 #include <math.h>
 #include <stdint.h>
 
@@ -9,7 +18,118 @@
 #define WMR_TWO_PI (2.0 * 3.141592653589793)
 #define LIMIT 4611686018427387904.0 /* 2^62 */
 
+#define TH_PREV (inst->s.z[0])
+#define TH_E (inst->s.z[1])
+#define H_LAST (inst->s.z[2])
+#define KAPPA (inst->s.z[3])
+#define SPARE (inst->s.z[4])
+#define STARTED (inst->s.zi[0])
+#define N_PREV (inst->s.zi[1])
+#define EDGES (inst->s.zi[2])
+#define LOST (inst->s.zi[3])
+#define NOISE (inst->s.zi[4])
+#define HAS_SPARE (inst->s.zi[9])
+
 static double raw(const Instance *inst) { return floor(V(theta) * (I(cpr) / WMR_TWO_PI)); }
+
+static int stateful(const Instance *inst) {
+    return V(slip_sigma) != 0.0 || V(slip_gain) != 0.0 || V(count_noise) != 0.0 || I(miss_every) != 0 ||
+           V(miss_prob) != 0.0;
+}
+
+static int errors_ok(const Instance *inst) {
+    return V(radius_bias) >= -0.5 && V(radius_bias) <= 0.5 && V(slip_sigma) >= 0.0 && V(slip_gain) >= 0.0 &&
+           V(count_noise) >= 0.0 && I(miss_every) >= 0 && V(miss_prob) >= 0.0 && V(miss_prob) <= 1.0 &&
+           I(seed) >= 0;
+}
+
+static uint64_t splitmix64(uint64_t *x) {
+    uint64_t z = (*x += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+}
+
+static uint64_t rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
+
+static uint64_t next_u64(Instance *inst) {
+    uint64_t s[4], result, t;
+    int k;
+    for (k = 0; k < 4; k++) s[k] = (uint64_t)inst->s.zi[5 + k];
+    result = rotl(s[1] * 5, 7) * 9;
+    t = s[1] << 17;
+    s[2] ^= s[0];
+    s[3] ^= s[1];
+    s[1] ^= s[2];
+    s[0] ^= s[3];
+    s[2] ^= t;
+    s[3] = rotl(s[3], 45);
+    for (k = 0; k < 4; k++) inst->s.zi[5 + k] = (int64_t)s[k];
+    return result;
+}
+
+/* uniform in [0, 1) */
+static double uniform01(Instance *inst) { return (next_u64(inst) >> 11) * (1.0 / 9007199254740992.0); }
+
+static double normal(Instance *inst) {
+    double u, v, s, f;
+    if (HAS_SPARE) {
+        HAS_SPARE = 0;
+        return SPARE;
+    }
+    do {
+        u = 2.0 * uniform01(inst) - 1.0;
+        v = 2.0 * uniform01(inst) - 1.0;
+        s = u * u + v * v;
+    } while (s >= 1.0 || s == 0.0);
+    f = sqrt(-2.0 * log(s) / s);
+    SPARE = v * f;
+    HAS_SPARE = 1;
+    return u * f;
+}
+
+/* lost of n edges with probability p: one uniform per edge up to 4096, a normal approximation above */
+static int64_t binomial(Instance *inst, int64_t n, double p) {
+    int64_t k = 0, i;
+    double m;
+    if (n <= 4096) {
+        for (i = 0; i < n; i++) k += uniform01(inst) < p;
+        return k;
+    }
+    m = nearbyint(n * p + sqrt(n * p * (1.0 - p)) * normal(inst));
+    return m < 0 ? 0 : m > (double)n ? n : (int64_t)m;
+}
+
+static int64_t wrap(const Instance *inst, int64_t n) {
+    int64_t mod = (int64_t)1 << I(bits), half = (int64_t)1 << (I(bits) - 1), m = (n + half) % mod;
+    if (m < 0) m += mod;
+    return m - half;
+}
+
+/* the history advanced to the current theta: effective angle, ideal count, edges, lost edges */
+typedef struct {
+    double th_e, c;
+    int64_t n, edges, lost, free_edges, sign;
+} Advance;
+
+static Advance advance(const Instance *inst) {
+    Advance a;
+    double dth = V(theta) - TH_PREV, k = KAPPA + (H_LAST > 0.0 ? V(slip_gain) * fabs(dth) / H_LAST : 0.0);
+    int64_t dn, m = 0, adn;
+    a.th_e = TH_E + dth * (1.0 + k) / (1.0 + V(radius_bias));
+    a.c = floor(a.th_e * (I(cpr) / WMR_TWO_PI));
+    a.n = fabs(a.c) < LIMIT ? (int64_t)a.c : 0;
+    dn = a.n - N_PREV;
+    adn = dn < 0 ? -dn : dn;
+    if (I(miss_every) > 0) m = (EDGES + adn) / I(miss_every) - EDGES / I(miss_every);
+    a.sign = dn > 0 ? 1 : -1;
+    a.edges = EDGES + adn;
+    a.lost = LOST + a.sign * m;
+    a.free_edges = adn - m;
+    return a;
+}
+
+static double ideal(const Instance *inst) { return floor((V(theta) / (1.0 + V(radius_bias))) * (I(cpr) / WMR_TWO_PI)); }
 
 WmrStatus model_check(Instance *inst) {
     if (I(cpr) < 1) return wmr_fail(inst, "cpr must be in 1..inf, got %d", (int)I(cpr));
@@ -17,22 +137,63 @@ WmrStatus model_check(Instance *inst) {
     return WMR_OK;
 }
 
-void model_init(Instance *inst) { (void)inst; }
+void model_init(Instance *inst) {
+    uint64_t x = (uint64_t)(int64_t)I(seed);
+    int k;
+    for (k = 0; k < 4; k++) inst->s.zi[5 + k] = (int64_t)splitmix64(&x);
+    for (k = 0; k < 5; k++) inst->s.z[k] = 0.0;
+    for (k = 0; k < 5; k++) inst->s.zi[k] = 0;
+    HAS_SPARE = 0;
+}
 
 void model_outputs(Instance *inst) {
-    double c = raw(inst);
-    int64_t n, mod = (int64_t)1 << I(bits), half = (int64_t)1 << (I(bits) - 1), m;
-    if (!(fabs(c) < LIMIT)) c = 0.0; /* refused at the step (model_step); keep the cast defined */
-    n = (int64_t)c;
-    m = (n + half) % mod;
-    if (m < 0) m += mod;
-    I(count) = (int32_t)(m - half);
+    double c;
+    int64_t n;
+    if (!errors_ok(inst)) {
+        I(count) = 0; /* refused at the step (model_step) */
+        return;
+    }
+    if (!stateful(inst) || !STARTED) {
+        c = V(radius_bias) == 0.0 ? raw(inst) : ideal(inst);
+        if (!(fabs(c) < LIMIT)) c = 0.0; /* refused at the step (model_step); keep the cast defined */
+        n = (int64_t)c;
+    } else {
+        Advance a = advance(inst);
+        n = a.n - a.lost + NOISE;
+    }
+    I(count) = (int32_t)wrap(inst, n);
 }
 
 WmrStatus model_step(Instance *inst, double h) {
-    double c = raw(inst);
-    (void)h;
+    double c;
+    if (!errors_ok(inst))
+        return wmr_fail(inst, "encoder errors out of range: radius_bias in [-0.5, 0.5], slip_sigma, slip_gain, "
+                              "count_noise >= 0, miss_every >= 0, miss_prob in [0, 1], seed >= 0; got %.17g, %.17g, "
+                              "%.17g, %.17g, %d, %.17g, %d", V(radius_bias), V(slip_sigma), V(slip_gain),
+                        V(count_noise), (int)I(miss_every), V(miss_prob), (int)I(seed));
+    c = V(radius_bias) == 0.0 ? raw(inst) : ideal(inst);
     if (!(fabs(c) < LIMIT))
         return wmr_fail(inst, "theta too large for a count: |cpr·theta/(2 pi)| must be < 2^62, got %.17g", V(theta));
+    if (!stateful(inst)) return WMR_OK;
+    if (!STARTED) {
+        TH_PREV = V(theta);
+        TH_E = V(theta) / (1.0 + V(radius_bias));
+        N_PREV = (int64_t)floor(TH_E * (I(cpr) / WMR_TWO_PI));
+        STARTED = 1;
+    } else {
+        Advance a = advance(inst);
+        if (!(fabs(a.c) < LIMIT))
+            return wmr_fail(inst, "theta too large for a count: |cpr·theta_e/(2 pi)| must be < 2^62, got %.17g",
+                            a.th_e);
+        if (V(miss_prob) > 0.0 && a.free_edges > 0) a.lost += a.sign * binomial(inst, a.free_edges, V(miss_prob));
+        TH_PREV = V(theta);
+        TH_E = a.th_e;
+        N_PREV = a.n;
+        EDGES = a.edges;
+        LOST = a.lost;
+    }
+    H_LAST = h;
+    KAPPA = V(slip_sigma) > 0.0 ? V(slip_sigma) * normal(inst) : 0.0;
+    NOISE = V(count_noise) > 0.0 ? (int64_t)nearbyint(V(count_noise) * normal(inst)) : 0;
     return WMR_OK;
 }

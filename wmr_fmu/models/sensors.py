@@ -71,7 +71,7 @@ class WheelEncoder:
         self.rng = np.random.default_rng(self.seed)
         # theta_prev, theta_e, h_last, kappa; n_prev, edges, lost, noise; started
         self.st = {"theta": 0.0, "theta_e": 0.0, "h": 0.0, "kappa": 0.0, "n": 0, "edges": 0, "lost": 0,
-                   "noise": 0, "started": False}
+                   "noise": 0, "started": 0}
 
     def _ideal(self, theta_e):
         c = math.floor(theta_e * (self.cpr / (2.0 * math.pi)))
@@ -109,7 +109,7 @@ class WheelEncoder:
         st = self.st
         if not st["started"]:
             te = theta / (1.0 + self.radius_bias)
-            st.update(theta=theta, theta_e=te, n=self._ideal(te), started=True)
+            st.update(theta=theta, theta_e=te, n=self._ideal(te), started=1)
         else:
             te, n, edges, lost, free, sgn = self._advance(theta)
             if self.miss_prob > 0 and free > 0:
