@@ -217,3 +217,90 @@ def test_bad_data_is_refused_with_the_row():
         cal.calibrate("diffdrive", counts, aux, t, gt, params("diffdrive"), t_truth=tt)
     with pytest.raises(ValueError, match="counts must have shape"):
         cal.calibrate("diffdrive", counts[:, :1], aux, t, gt, params("diffdrive"), t_truth=tt)
+
+
+def _diffdrive_log(tmp_path, T=25.0):
+    """A robot with the built-in diffdrive mapping's nominal geometry off by 2 % / 3 %, its 16-bit
+    counts as WMR_ENC_01 frames (the project's DBC, CRC and counter) in a BLF log, and the truth CSV."""
+    import can
+
+    from can_bridge import mapping
+    from can_bridge.codec import EncoderFrames
+    bm = mapping.load(mapping.builtin("diffdrive"))
+    prm = bm.params
+    nominal = cal.params_from_odometry("DiffDriveOdometry", **prm)
+    saved = TRUE["diffdrive"]
+    TRUE["diffdrive"] = dict(r_L=prm["r"] * 1.02, r_R=prm["r"], b=prm["L"] * 1.03)
+    try:
+        poses, angles, _, t = plant("diffdrive", TRUE["diffdrive"], T)
+    finally:
+        true, TRUE["diffdrive"] = TRUE["diffdrive"], saved
+    counts = np.stack([WheelEncoder(prm["cpr"], 32).measure_series(angles[:, i], DT) for i in range(2)], -1)
+    enc = EncoderFrames(bm)
+    log = tmp_path / "run.blf"
+    with can.Logger(str(log)) as w:
+        for k in range(len(t)):
+            for m in enc.frames(counts[k], t[k]):
+                w(m)
+    gt = to_truth_frame(poses)
+    truth = tmp_path / "truth.csv"
+    np.savetxt(truth, np.column_stack([t, gt]), delimiter=",", header="t,x,y,phi", comments="", fmt="%.17g")
+    return bm, nominal, true, counts, t, gt, log, truth
+
+
+def test_calibration_over_can_equals_calibration_on_the_counts(tmp_path):
+    from wmr_fmu.apps.calibrate import counts_from_can
+    bm, nominal, true, counts, t, gt, log, _ = _diffdrive_log(tmp_path)
+    t_can, c_can, aux = counts_from_can(log, bm)
+    assert aux == {} and len(t_can) == len(t)
+    np.testing.assert_allclose(t_can, t, atol=1e-9)
+    np.testing.assert_array_equal(c_can % (1 << 16), counts % (1 << 16))  # 16-bit signals on the bus
+    over_can = cal.calibrate("DiffDriveOdometry", c_can, aux, t_can, gt, nominal, t_truth=t)
+    direct = cal.calibrate("diffdrive", counts, {}, t, gt, {**nominal, "bits": 32}, t_truth=t)
+    for k in direct.fit:
+        assert over_can.params[k] == pytest.approx(direct.params[k], rel=1e-9)
+        assert abs(direct.params[k] - true[k]) < 2e-3 * true[k]  # cpr 4096: quantisation limits it
+    assert over_can.rms_after == pytest.approx(direct.rms_after, rel=1e-6)
+
+
+def test_cli_calibrates_a_can_log_and_a_counts_csv(tmp_path, capsys):
+    from wmr_fmu.apps.wmr import main
+    bm, nominal, true, counts, t, gt, log, truth = _diffdrive_log(tmp_path, T=15.0)
+    assert main(["calibrate", str(log), "--map", "diffdrive", "--truth", str(truth), "--fit", "r_L,r_R,b",
+                 "--plot", str(tmp_path / "p.png")]) == 0
+    out = capsys.readouterr().out
+    rows = {ln.split()[0]: ln.split() for ln in out.splitlines() if ln.split() and ln.split()[0] in true}
+    for k, v in true.items():
+        assert abs(float(rows[k][2]) - v) < 3e-3 * v, rows[k]
+    assert (tmp_path / "p.png").stat().st_size > 10000
+    csv_log = tmp_path / "counts.csv"
+    np.savetxt(csv_log, np.column_stack([t, counts]), delimiter=",", header="t,count_L,count_R", comments="",
+               fmt=["%.17g", "%d", "%d"])
+    assert main(["calibrate", str(csv_log), "--map", "diffdrive", "--truth", str(truth)]) == 0
+    out2 = capsys.readouterr().out
+    assert [ln for ln in out2.splitlines() if ln.startswith("r_L")] == [ln for ln in out.splitlines()
+                                                                        if ln.startswith("r_L")]
+    assert (tmp_path / "counts.calibration.png").is_file()
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--fit", "r,l_xy"], "fit: ['r', 'l_xy'] must be distinct parameters of drive 'diffdrive'"),
+    (["--truth", "BAD"], "line 3: column y: expected a number, got 'oops'"),
+    (["--truth", "none.csv"], "none.csv: no such file"),
+])
+def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys, args, needle):
+    from wmr_fmu.apps.wmr import main
+    bm, nominal, true, counts, t, gt, log, truth = _diffdrive_log(tmp_path, T=3.0)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,x,y,phi\n0,0,0,0\n0.01,0,oops,0\n")
+    argv = ["calibrate", str(log), "--map", "diffdrive", "--truth", str(truth)]
+    for i in range(0, len(args), 2):
+        v = str(bad) if args[i + 1] == "BAD" else (str(tmp_path / args[i + 1]) if args[i + 1].endswith(".csv")
+                                                    else args[i + 1])
+        if args[i] in argv:
+            argv[argv.index(args[i]) + 1] = v
+        else:
+            argv += [args[i], v]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err

@@ -11,6 +11,7 @@ COMMANDS = {
     "demo": ("wmr_fmu.apps.demo:main", "run the end-to-end demo"),
     "build": ("wmr_fmu.apps.build:main", "build FMUs into fmus/dist"),
     "list": ("wmr_fmu.apps.build:list_main", "print the FMU catalog with ports, units and defaults"),
+    "calibrate": ("wmr_fmu.apps.calibrate:main", "fit the odometry geometry to ground truth from a CAN or CSV log"),
 }
 
 
