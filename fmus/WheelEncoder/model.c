@@ -89,42 +89,49 @@ static double normal(Instance *inst) {
 }
 
 /* lost of n edges with probability p: one uniform per edge up to 4096, a normal approximation above */
-static int64_t binomial(Instance *inst, int64_t n, double p) {
-    int64_t k = 0, i;
-    double m;
+static uint64_t binomial(Instance *inst, uint64_t n, double p) {
+    uint64_t k = 0, i;
+    double m, dn = (double)n;
     if (n <= 4096) {
         for (i = 0; i < n; i++) k += uniform01(inst) < p;
         return k;
     }
-    m = nearbyint(n * p + sqrt(n * p * (1.0 - p)) * normal(inst));
-    return m < 0 ? 0 : m > (double)n ? n : (int64_t)m;
+    m = nearbyint(dn * p + sqrt(dn * p * (1.0 - p)) * normal(inst));
+    return !(m > 0.0) ? 0 : m >= dn ? n : (uint64_t)m;
 }
 
-static int64_t wrap(const Instance *inst, int64_t n) {
-    int64_t mod = (int64_t)1 << I(bits), half = (int64_t)1 << (I(bits) - 1), m = (n + half) % mod;
-    if (m < 0) m += mod;
-    return m - half;
+/* a count (modulo 2^64) wrapped to the bits-wide two's-complement counter */
+static int32_t wrap(const Instance *inst, uint64_t n) {
+    uint64_t mask = ((uint64_t)1 << I(bits)) - 1, half = (uint64_t)1 << (I(bits) - 1);
+    return (int32_t)((int64_t)((n + half) & mask) - (int64_t)half);
 }
 
-/* the history advanced to the current theta: effective angle, ideal count, edges, lost edges */
+/* the history advanced to the current theta: effective angle, ideal count, edges, lost edges.
+ * Only edges mod miss_every matter, and counts only modulo 2^bits: edges and lost edges are kept
+ * in unsigned (wrapping) arithmetic, so no history length can overflow. */
 typedef struct {
     double th_e, c;
-    int64_t n, edges, lost, free_edges, sign;
+    int64_t n, sign;
+    uint64_t edges, lost, free_edges;
 } Advance;
 
 static Advance advance(const Instance *inst) {
     Advance a;
     double dth = V(theta) - TH_PREV, k = KAPPA + (H_LAST > 0.0 ? V(slip_gain) * fabs(dth) / H_LAST : 0.0);
-    int64_t dn, m = 0, adn;
+    uint64_t adn, m = 0, e = (uint64_t)EDGES;
     a.th_e = TH_E + dth * (1.0 + k) / (1.0 + V(radius_bias));
     a.c = floor(a.th_e * (I(cpr) / WMR_TWO_PI));
     a.n = fabs(a.c) < LIMIT ? (int64_t)a.c : 0;
-    dn = a.n - N_PREV;
-    adn = dn < 0 ? -dn : dn;
-    if (I(miss_every) > 0) m = (EDGES + adn) / I(miss_every) - EDGES / I(miss_every);
-    a.sign = dn > 0 ? 1 : -1;
-    a.edges = EDGES + adn;
-    a.lost = LOST + a.sign * m;
+    a.sign = a.n > N_PREV ? 1 : -1;
+    adn = a.n > N_PREV ? (uint64_t)a.n - (uint64_t)N_PREV : (uint64_t)N_PREV - (uint64_t)a.n; /* < 2^63 */
+    if (I(miss_every) > 0) {
+        uint64_t M = (uint64_t)I(miss_every);
+        m = (e % M + adn % M) / M + adn / M; /* floor((e + adn)/M) - floor(e/M), e < M */
+        a.edges = (e % M + adn % M) % M;
+    } else {
+        a.edges = 0;
+    }
+    a.lost = a.sign > 0 ? (uint64_t)LOST + m : (uint64_t)LOST - m;
     a.free_edges = adn - m;
     return a;
 }
@@ -148,7 +155,7 @@ void model_init(Instance *inst) {
 
 void model_outputs(Instance *inst) {
     double c;
-    int64_t n;
+    uint64_t n;
     if (!errors_ok(inst)) {
         I(count) = 0; /* refused at the step (model_step) */
         return;
@@ -156,12 +163,12 @@ void model_outputs(Instance *inst) {
     if (!stateful(inst) || !STARTED) {
         c = V(radius_bias) == 0.0 ? raw(inst) : ideal(inst);
         if (!(fabs(c) < LIMIT)) c = 0.0; /* refused at the step (model_step); keep the cast defined */
-        n = (int64_t)c;
+        n = (uint64_t)(int64_t)c;
     } else {
         Advance a = advance(inst);
-        n = a.n - a.lost + NOISE;
+        n = (uint64_t)a.n - a.lost + (uint64_t)NOISE;
     }
-    I(count) = (int32_t)wrap(inst, n);
+    I(count) = wrap(inst, n);
 }
 
 WmrStatus model_step(Instance *inst, double h) {
@@ -185,15 +192,23 @@ WmrStatus model_step(Instance *inst, double h) {
         if (!(fabs(a.c) < LIMIT))
             return wmr_fail(inst, "theta too large for a count: |cpr·theta_e/(2 pi)| must be < 2^62, got %.17g",
                             a.th_e);
-        if (V(miss_prob) > 0.0 && a.free_edges > 0) a.lost += a.sign * binomial(inst, a.free_edges, V(miss_prob));
+        if (V(miss_prob) > 0.0 && a.free_edges > 0) {
+            uint64_t k = binomial(inst, a.free_edges, V(miss_prob));
+            a.lost = a.sign > 0 ? a.lost + k : a.lost - k;
+        }
         TH_PREV = V(theta);
         TH_E = a.th_e;
         N_PREV = a.n;
-        EDGES = a.edges;
-        LOST = a.lost;
+        EDGES = (int64_t)a.edges;
+        LOST = (int64_t)a.lost;
     }
     H_LAST = h;
     KAPPA = V(slip_sigma) > 0.0 ? V(slip_sigma) * normal(inst) : 0.0;
-    NOISE = V(count_noise) > 0.0 ? (int64_t)nearbyint(V(count_noise) * normal(inst)) : 0;
+    if (V(count_noise) > 0.0) {
+        double e = nearbyint(V(count_noise) * normal(inst));
+        NOISE = e > LIMIT ? (int64_t)LIMIT : e < -LIMIT ? -(int64_t)LIMIT : (int64_t)e;
+    } else {
+        NOISE = 0;
+    }
     return WMR_OK;
 }
