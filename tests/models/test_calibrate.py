@@ -304,3 +304,16 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys, args, needle):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0], err
+
+
+def test_encoder_radius_bias_and_lost_counts_are_recovered_as_the_wheel_radii():
+    # the plant has the nominal geometry; the encoders see wheels 2 % larger (left) and 1 % smaller
+    # (right), and the right one loses every 50th edge: the odometry needs r(1+b) and r/(1 - 1/50)
+    nom = NOMINAL["diffdrive"]
+    poses, angles, _, t = plant("diffdrive", nom, 40.0)
+    encs = [WheelEncoder(CPR, BITS, radius_bias=0.02), WheelEncoder(CPR, BITS, radius_bias=-0.01, miss_every=50)]
+    counts = np.stack([e.measure_series(angles[:, i], DT) for i, e in enumerate(encs)], -1)
+    res = cal.calibrate("diffdrive", counts, {}, t, to_truth_frame(poses), params("diffdrive"))
+    want = {"r_L": nom["r_L"] * 1.02, "r_R": nom["r_R"] * 0.99 / (1 - 1 / 50), "b": nom["b"]}
+    for k, v in want.items():
+        assert abs(res.params[k] - v) < 1e-3 * v, (k, res.params[k], v)
