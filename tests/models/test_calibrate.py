@@ -87,7 +87,8 @@ def plant(drive, tp, T):
         angles.append(th)
         if a_true is not None:
             alpha_m.append(a_true - tp.get("alpha_0", 0.0))
-    return np.array(poses), np.array(angles), (np.array(alpha_m) if drive in ("bicycle", "tricycle", "ackermann") else None), t
+    steered = drive in ("bicycle", "tricycle", "ackermann")
+    return np.array(poses), np.array(angles), (np.array(alpha_m) if steered else None), t
 
 
 def to_truth_frame(poses):
@@ -164,7 +165,7 @@ def test_closed_form_diff_drive_start_point_is_the_geometry_for_noise_free_data(
     p = params("diffdrive")
     seg = np.arange(0, len(t), 100)
     rel = cal._relative(np.column_stack([gt[:, :2], np.unwrap(gt[:, 2])]), seg[:-1], seg[1:])
-    rL, rR, b = cal.diffdrive_closed_form(cal.wheel_angles(counts, BITS), rel, seg[:-1], seg[1:], None, p["cpr"])
+    rL, rR, b = cal.diffdrive_closed_form(cal.wheel_angles(counts, BITS), rel, seg[:-1], seg[1:], p["cpr"])
     for v, k in ((rL, "r_L"), (rR, "r_R"), (b, "b")):
         assert abs(v - TRUE["diffdrive"][k]) < 2e-3 * TRUE["diffdrive"][k], (k, v)
         assert abs(res.params[k] - TRUE["diffdrive"][k]) < 1e-3 * TRUE["diffdrive"][k]

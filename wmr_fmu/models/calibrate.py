@@ -202,7 +202,8 @@ def align_se2(src, dst):
     """Rigid 2D transform (x0, y0, phi0) minimising Σ|R·src + p − dst|² (Kabsch/Umeyama, no scale)."""
     ms, md = src.mean(0), dst.mean(0)
     a, b = src - ms, dst - md
-    phi0 = math.atan2(float(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])), float(np.sum(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1])))
+    phi0 = math.atan2(float(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])),
+                      float(np.sum(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1])))
     c, s = math.cos(phi0), math.sin(phi0)
     p = md - np.array([c * ms[0] - s * ms[1], s * ms[0] + c * ms[1]])
     return float(p[0]), float(p[1]), phi0
@@ -216,13 +217,13 @@ def apply_se2(T, poses):
                      poses[:, 2] + phi0], -1)
 
 
-def diffdrive_closed_form(dn, truth_rel, seg_a, seg_b, phi_truth, cpr):
+def diffdrive_closed_form(dn, truth_rel, seg_a, seg_b, cpr):
     """Closed-form (r_L, r_R, b) by two linear least squares (Antonelli, Chiaverini & Fusco 2005).
 
     Heading: Δphi_seg = c_R·Σ Δθ_R − c_L·Σ Δθ_L, linear in (c_L, c_R) = (r_L/b, r_R/b). Position:
     with the heading profile this gives, the segment displacement in its start frame is linear
     in (r_L, r_R). dn: count increments (N−1, 2); truth_rel (n_seg, 3) as ``_relative``; seg_a,
-    seg_b: count-sample indices of each segment's ends; phi_truth unused (kept for symmetry)."""
+    seg_b: count-sample indices of each segment's ends."""
     k = 2.0 * math.pi / cpr
     th = np.vstack([np.zeros((1, 2)), np.cumsum(dn * k, 0)])  # wheel angles at each sample [rad]
     A = np.stack([-(th[seg_b, 0] - th[seg_a, 0]), th[seg_b, 1] - th[seg_a, 1]], -1)
@@ -315,9 +316,14 @@ class CalibrationResult:
 
 
 def _as_array(name, a, shape_tail=None, n=None):
-    a = np.asarray(a, dtype=float) if name != "counts" else np.asarray(a)
+    try:
+        a = np.asarray(a, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be numbers, got {type(a).__name__}") from None
+    if a.ndim == 0:
+        raise ValueError(f"{name} must be an array, got the scalar {a!r}")
     if n is not None and len(a) != n:
-        raise ValueError(f"{name} must have {n} rows (one per time in t), got {len(a)}")
+        raise ValueError(f"{name} must have {n} rows (one per time), got {len(a)}")
     if shape_tail is not None and a.shape[1:] != shape_tail:
         raise ValueError(f"{name} must have shape (N, {', '.join(map(str, shape_tail))}), got {a.shape}")
     if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
@@ -409,7 +415,7 @@ def calibrate(drive, counts, aux, t, ground_truth_poses, params, fit=None, *, t_
         ia = np.searchsorted(t, t_truth[sa]).clip(0, N - 1)
         ib = np.searchsorted(t, t_truth[sb]).clip(0, N - 1)
         try:
-            rL, rR, b = diffdrive_closed_form(dn, truth_rel, ia, ib, None, p0["cpr"])
+            rL, rR, b = diffdrive_closed_form(dn, truth_rel, ia, ib, p0["cpr"])
             if all(v > 0 and math.isfinite(v) for v in (rL, rR, b)):
                 start.update(r_L=rL, r_R=rR, b=b)
         except np.linalg.LinAlgError:
