@@ -5,8 +5,7 @@
 #include "twist_drive.h"
 
 static void forward(const Instance *inst, double *v, double *omega) {
-    *v = V(v);
-    *omega = V(v) * tan(saturate(V(alpha), V(alpha_max))) / V(d);
+    wmr_bicycle_rear_forward(V(v), V(alpha), V(alpha_max), V(d), v, omega);
 }
 
 static void twist(const Instance *inst, double *v_x, double *v_y, double *omega) {
@@ -15,11 +14,10 @@ static void twist(const Instance *inst, double *v_x, double *v_y, double *omega)
 }
 
 static void extra_outputs(Instance *inst) {
-    double v, w, ws[4], t = tan(saturate(V(alpha), V(alpha_max))), dt = V(d) * t;
+    double v, w, ws[4];
     forward(inst, &v, &w);
-    V(alpha_L) = atan2(dt, V(d) - V(l) * t / 2.0);
-    V(alpha_R) = atan2(dt, V(d) + V(l) * t / 2.0);
-    ackermann_wheel_speeds(v, w, V(d), V(l), V(r), ws);
+    wmr_ackermann_angles(wmr_saturate(V(alpha), V(alpha_max)), V(d), V(l), &V(alpha_L), &V(alpha_R));
+    wmr_ackermann_wheel_speeds(v, w, V(d), V(l), V(r), ws);
     V(omega_RL) = ws[0];
     V(omega_RR) = ws[1];
     V(omega_FL) = ws[2];

@@ -8,10 +8,8 @@
 static int64_t count_in(const Instance *inst, int i) { return i == 0 ? I(count_RL) : I(count_RR); }
 
 static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, double *dx, double *dy, double *dphi) {
-    double s = 0.5 * (ds[0] + ds[1]);
-    *dx = s;
+    wmr_bicycle_rear_forward(0.5 * (ds[0] + ds[1]), alpha, V(alpha_max), V(d), dx, dphi);
     *dy = 0.0;
-    *dphi = s * tan(saturate(alpha, V(alpha_max))) / V(d);
 }
 
 static WmrStatus check_drive(Instance *inst) {

@@ -6,9 +6,13 @@
 #include <math.h>
 
 #include "steer.h"
-#include "wmr_math.h"
 
 #define ALPHA (inst->s.z[0])
+#define ODE_N 5
+#define ODE_STATE {ODE_REAL(x), ODE_REAL(y), ODE_REAL(phi), ODE_Z(0), ODE_REAL(v)}
+#define ODE_BEFORE_STEP(inst) (ALPHA = wmr_saturate(V(alpha), V(alpha_max)))
+#define ODE_AFTER_STEP(inst) (ALPHA = wmr_saturate(ALPHA, V(alpha_max)))
+#include "ode_model.h"
 
 static void rhs(const double *x, double *dx, const void *ctx) {
     const Instance *inst = (const Instance *)ctx;
@@ -45,15 +49,4 @@ void model_outputs(Instance *inst) {
     V(omega) = V(v) * tan(ALPHA) / V(d);
     V(v_s) = V(v) / cos(ALPHA);
     V(omega_w) = (I(drive) == 1 ? V(v) : V(v_s)) / V(r);
-}
-
-WmrStatus model_step(Instance *inst, double h) {
-    double s[5] = {V(x), V(y), V(phi), saturate(V(alpha), V(alpha_max)), V(v)};
-    wmr_rk4(rhs, s, 5, h, I(n_sub), inst);
-    V(x) = s[0];
-    V(y) = s[1];
-    V(phi) = s[2];
-    ALPHA = saturate(s[3], V(alpha_max));
-    V(v) = s[4];
-    return WMR_OK;
 }

@@ -1,9 +1,9 @@
 /* Front-wheel-driven bicycle (MODELS.md §6): v = v_s cos(alpha), omega = v_s sin(alpha)/d. */
+#include "kinematics.h"
 #include "twist_drive.h"
 
 static void forward(const Instance *inst, double *v, double *omega) {
-    *v = V(v_s) * cos(V(alpha));
-    *omega = V(v_s) * sin(V(alpha)) / V(d);
+    wmr_bicycle_front_forward(V(v_s), V(alpha), V(d), v, omega);
 }
 
 static void twist(const Instance *inst, double *v_x, double *v_y, double *omega) {

@@ -8,13 +8,7 @@
 static int64_t count_in(const Instance *inst, int i) { (void)i; return I(count); }
 
 static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, double *dx, double *dy, double *dphi) {
-    if (I(drive) == 1) {
-        *dx = ds[0] * cos(alpha);
-        *dphi = ds[0] * sin(alpha) / V(d);
-    } else {
-        *dx = ds[0];
-        *dphi = ds[0] * tan(saturate(alpha, V(alpha_max))) / V(d);
-    }
+    wmr_steered_forward(I(drive), ds[0], alpha, V(alpha_max), V(d), dx, dphi);
     *dy = 0.0;
 }
 

@@ -4,8 +4,7 @@
 #include "twist_drive.h"
 
 static void forward(const Instance *inst, double *v, double *omega) {
-    *v = V(v_r);
-    *omega = V(v_r) * tan(saturate(V(alpha), V(alpha_max))) / V(d);
+    wmr_bicycle_rear_forward(V(v_r), V(alpha), V(alpha_max), V(d), v, omega);
 }
 
 static void twist(const Instance *inst, double *v_x, double *v_y, double *omega) {

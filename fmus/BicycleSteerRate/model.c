@@ -4,15 +4,20 @@
 #include <math.h>
 
 #include "steer.h"
-#include "substep.h"
+
+#define ODE_N 4
+#define ODE_STATE {ODE_REAL(x), ODE_REAL(y), ODE_REAL(phi), ODE_REAL(alpha)}
+#define ODE_METHOD(inst) I(integrator)
+#define ODE_AFTER_STEP(inst) (V(alpha) = wmr_saturate(V(alpha), V(alpha_max)))
+#include "ode_model.h"
 
 static void rhs(const double *q, double *dq, const void *ctx) {
     const Instance *inst = (const Instance *)ctx;
-    double alpha = saturate(q[3], V(alpha_max)), gamma = V(gamma);
+    double alpha = wmr_saturate(q[3], V(alpha_max)), gamma = V(gamma), v;
     int at_limit = (alpha >= V(alpha_max) && gamma > 0.0) || (alpha <= -V(alpha_max) && gamma < 0.0);
-    dq[0] = V(v) * cos(q[2]);
-    dq[1] = V(v) * sin(q[2]);
-    dq[2] = V(v) * tan(alpha) / V(d);
+    wmr_bicycle_rear_forward(V(v), alpha, V(alpha_max), V(d), &v, &dq[2]);
+    dq[0] = v * cos(q[2]);
+    dq[1] = v * sin(q[2]);
     dq[3] = at_limit ? 0.0 : gamma;
 }
 
@@ -32,18 +37,3 @@ void model_init(Instance *inst) {
 }
 
 void model_outputs(Instance *inst) { (void)inst; }
-
-WmrStatus model_step(Instance *inst, double h) {
-    double q[4] = {V(x), V(y), V(phi), V(alpha)};
-    sub_step(rhs, q, 4, h, I(n_sub), I(integrator), inst);
-    V(x) = q[0];
-    V(y) = q[1];
-    V(phi) = q[2];
-    V(alpha) = saturate(q[3], V(alpha_max));
-    return WMR_OK;
-}
-
-void model_derivatives(Instance *inst, double dx[]) {
-    double q[4] = {V(x), V(y), V(phi), V(alpha)};
-    rhs(q, dx, inst);
-}

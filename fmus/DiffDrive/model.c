@@ -1,9 +1,9 @@
 /* Differential drive kinematics (MODELS.md §2, §3): wheel speeds to pose. */
+#include "kinematics.h"
 #include "twist_drive.h"
 
 static void forward(const Instance *inst, double *v, double *omega) {
-    *v = V(r) * (V(omega_L) + V(omega_R)) / 2.0;
-    *omega = V(r) * (V(omega_R) - V(omega_L)) / V(L);
+    wmr_diffdrive_forward(V(r), V(L), V(omega_L), V(omega_R), v, omega);
 }
 
 static void twist(const Instance *inst, double *v_x, double *v_y, double *omega) {

@@ -5,12 +5,16 @@
  * n_sub fixed RK4 sub-steps per communication step. */
 #include <math.h>
 
+#include "kinematics.h"
 #include "wmr_fmu.h"
-#include "wmr_math.h"
+
+#define ODE_N 7
+#define ODE_STATE {ODE_REAL(x), ODE_REAL(y), ODE_REAL(phi), ODE_REAL(v), ODE_REAL(omega), ODE_REAL(theta_L), ODE_REAL(theta_R)}
+#include "ode_model.h"
 
 static void rhs(const double *s, double *ds, const void *ctx) {
     const Instance *inst = (const Instance *)ctx;
-    double r = V(r), b = V(b), v = s[3], w = s[4], h = w * b / 2.0;
+    double r = V(r), b = V(b), v = s[3], w = s[4];
     double mass_eff = V(m) + 2.0 * V(I_w) / (r * r);
     double inertia_eff = V(J) + V(I_w) * (b * b) / (2.0 * (r * r));
     ds[0] = v * cos(s[2]);
@@ -18,8 +22,7 @@ static void rhs(const double *s, double *ds, const void *ctx) {
     ds[2] = w;
     ds[3] = ((V(tau_L) + V(tau_R)) / r - 2.0 * V(c_roll) * v) / mass_eff;
     ds[4] = (b * (V(tau_R) - V(tau_L)) / (2.0 * r) - 0.5 * V(c_roll) * (b * b) * w) / inertia_eff;
-    ds[5] = (v - h) / r;
-    ds[6] = (v + h) / r;
+    wmr_diffdrive_inverse(r, b, v, w, &ds[5], &ds[6]);
 }
 
 WmrStatus model_check(Instance *inst) {
@@ -43,26 +46,4 @@ void model_init(Instance *inst) {
     V(theta_R) = 0.0;
 }
 
-void model_outputs(Instance *inst) {
-    double h = V(omega) * V(b) / 2.0;
-    V(omega_L) = (V(v) - h) / V(r);
-    V(omega_R) = (V(v) + h) / V(r);
-}
-
-WmrStatus model_step(Instance *inst, double h) {
-    double s[7] = {V(x), V(y), V(phi), V(v), V(omega), V(theta_L), V(theta_R)};
-    wmr_rk4(rhs, s, 7, h, I(n_sub), inst);
-    V(x) = s[0];
-    V(y) = s[1];
-    V(phi) = s[2];
-    V(v) = s[3];
-    V(omega) = s[4];
-    V(theta_L) = s[5];
-    V(theta_R) = s[6];
-    return WMR_OK;
-}
-
-void model_derivatives(Instance *inst, double dx[]) {
-    double s[7] = {V(x), V(y), V(phi), V(v), V(omega), V(theta_L), V(theta_R)};
-    rhs(s, dx, inst);
-}
+void model_outputs(Instance *inst) { wmr_diffdrive_inverse(V(r), V(b), V(v), V(omega), &V(omega_L), &V(omega_R)); }

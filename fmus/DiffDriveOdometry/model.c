@@ -3,15 +3,14 @@
 #define N_WHEELS 2
 #define HAS_AUX 0
 #include "encoder_odometry.h"
+#include "kinematics.h"
 
 static int64_t count_in(const Instance *inst, int i) { return i == 0 ? I(count_L) : I(count_R); }
 
 static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, double *dx, double *dy, double *dphi) {
-    double wl = ds[0] / V(r), wr = ds[1] / V(r);
     (void)alpha;
-    *dx = V(r) * (wl + wr) / 2.0;
+    wmr_diffdrive_forward(V(r), V(L), ds[0] / V(r), ds[1] / V(r), dx, dphi);
     *dy = 0.0;
-    *dphi = V(r) * (wr - wl) / V(L);
 }
 
 static WmrStatus check_drive(Instance *inst) {

@@ -1,14 +1,11 @@
 /* Tracked (skid-steer) vehicle with slip (MODELS.md §8): track ICRs y_l = -y_r = chi B/2,
  * vehicle ICR x_v; omega = (V_R - V_L)/(y_l - y_r), v_x = (V_R y_l - V_L y_r)/(y_l - y_r),
  * v_y = -x_v omega, V = r omega_sprocket. */
+#include "kinematics.h"
 #include "twist_drive.h"
 
 static void twist(const Instance *inst, double *v_x, double *v_y, double *omega) {
-    double V_L = V(r) * V(omega_L), V_R = V(r) * V(omega_R);
-    double y_l = V(chi) * V(B) / 2.0, y_r = -y_l, span = y_l - y_r, w = (V_R - V_L) / span;
-    *v_x = (V_R * y_l - V_L * y_r) / span;
-    *v_y = -V(x_v) * w;
-    *omega = w;
+    wmr_tracked_forward(V(r), V(B), V(chi), V(x_v), V(omega_L), V(omega_R), v_x, v_y, omega);
 }
 
 static void extra_outputs(Instance *inst) { twist(inst, &V(v_x), &V(v_y), &V(omega)); }

@@ -6,9 +6,15 @@
 #include <math.h>
 
 #include "wmr_fmu.h"
-#include "wmr_math.h"
 
 #define MAX_SUB 1000000.0
+
+static WmrStatus substeps(Instance *inst, double h, int *n_sub);
+#define ODE_N 10
+#define ODE_STATE {ODE_REAL(x), ODE_REAL(y), ODE_REAL(phi), ODE_REAL(v_x), ODE_REAL(v_y), \
+                   ODE_REAL(omega), ODE_REAL(omega_L), ODE_REAL(omega_R), ODE_REAL(theta_L), ODE_REAL(theta_R)}
+#define ODE_SUBSTEPS substeps
+#include "ode_model.h"
 
 static void rhs(const double *s, double *ds, const void *ctx) {
     const Instance *inst = (const Instance *)ctx;
@@ -63,25 +69,12 @@ void model_init(Instance *inst) {
 
 void model_outputs(Instance *inst) { (void)inst; }
 
-static void get_state(Instance *inst, double s[10]) {
-    s[0] = V(x); s[1] = V(y); s[2] = V(phi); s[3] = V(v_x); s[4] = V(v_y);
-    s[5] = V(omega); s[6] = V(omega_L); s[7] = V(omega_R); s[8] = V(theta_L); s[9] = V(theta_R);
-}
-
-WmrStatus model_step(Instance *inst, double h) {
-    double s[10], n = ceil(h / max_substep(inst));
+/* ceil(h/max_substep) RK4 sub-steps, at least 1, at most MAX_SUB */
+static WmrStatus substeps(Instance *inst, double h, int *n_sub) {
+    double n = ceil(h / max_substep(inst));
     if (!(n <= MAX_SUB))
         return wmr_fail(inst, "communicationStepSize %.17g needs %.3g RK4 sub-steps of at most %.3g s (limit %.0f)",
                         h, n, max_substep(inst), MAX_SUB);
-    get_state(inst, s);
-    wmr_rk4(rhs, s, 10, h, n < 1.0 ? 1 : (int)n, inst);
-    V(x) = s[0]; V(y) = s[1]; V(phi) = s[2]; V(v_x) = s[3]; V(v_y) = s[4];
-    V(omega) = s[5]; V(omega_L) = s[6]; V(omega_R) = s[7]; V(theta_L) = s[8]; V(theta_R) = s[9];
+    *n_sub = n < 1.0 ? 1 : (int)n;
     return WMR_OK;
-}
-
-void model_derivatives(Instance *inst, double dx[]) {
-    double s[10];
-    get_state(inst, s);
-    rhs(s, dx, inst);
 }

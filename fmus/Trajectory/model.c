@@ -8,6 +8,7 @@
  * Outputs the chosen drive does not set are 0. */
 #include <math.h>
 
+#include "kinematics.h"
 #include "steer.h"
 #include "wmr_math.h"
 #include "wmr_fmu.h"
@@ -58,54 +59,31 @@ void model_init(Instance *inst) {
     PERIOD = I(shape) == 3 ? lap_length(V(size)) / V(speed) : 0.0;
 }
 
-/* BicycleRear.inverse / Ackermann.inverse steering angle, saturated at +-alpha_max */
-static double rear_steer(double v, double omega, double d, double alpha_max) {
-    double sgn = v < 0 ? -1.0 : 1.0;
-    return saturate(atan2(sgn * d * omega, fabs(v)), alpha_max);
-}
-
-/* BicycleFront.inverse: (v_s, alpha), alpha in [-pi/2, pi/2], v_s with the sign of v */
-static void front_steer(double v, double omega, double d, double *v_s, double *alpha) {
-    double sgn = v < 0 ? -1.0 : 1.0;
-    *v_s = sgn * hypot(v, d * omega);
-    *alpha = atan2(sgn * d * omega, sgn * v);
-}
-
+/* Each drive's inverse kinematics (kinematics.h) of the path's v and omega */
 static void drive_outputs(Instance *inst, double v, double omega, double kappa_dot) {
     V(omega_L_ref) = V(omega_R_ref) = V(v_s_ref) = V(v_r_ref) = V(alpha_ref) = V(gamma_ref) = 0.0;
     V(omega_FL_ref) = V(omega_FR_ref) = V(omega_RL_ref) = V(omega_RR_ref) = 0.0;
     V(omega_1_ref) = V(omega_2_ref) = V(omega_3_ref) = 0.0;
     switch (I(drive)) {
     case 1:
-        wheel_pair(v, omega * V(L) / 2.0, V(r), &V(omega_L_ref), &V(omega_R_ref));
+        wmr_diffdrive_inverse(V(r), V(L), v, omega, &V(omega_L_ref), &V(omega_R_ref));
         break;
     case 3:
-        front_steer(v, omega, V(d), &V(v_s_ref), &V(alpha_ref));
+        wmr_bicycle_front_inverse(V(d), v, omega, &V(v_s_ref), &V(alpha_ref));
         break;
     case 4:
-        V(v_r_ref) = v;
-        V(alpha_ref) = rear_steer(v, omega, V(d), V(alpha_max));
+        wmr_bicycle_rear_inverse(V(d), V(alpha_max), v, omega, &V(v_r_ref), &V(alpha_ref));
         break;
-    case 5: {
-        double dk = V(d) * omega / v;
-        V(gamma_ref) = V(d) * kappa_dot / (1.0 + dk * dk);
-        V(alpha_ref) = atan(V(d) * omega / v);
+    case 5:
+        wmr_bicycle_steer_rate_inverse(V(d), v, omega, kappa_dot, &V(alpha_ref), &V(gamma_ref));
         break;
-    }
     case 6:
-        if (I(tricycle_drive) == 1) {
-            front_steer(v, omega, V(d), &V(v_s_ref), &V(alpha_ref));
-        } else {
-            V(v_s_ref) = v;
-            V(alpha_ref) = rear_steer(v, omega, V(d), V(alpha_max));
-        }
-        wheel_pair(v, omega * V(l) / 2.0, V(r), &V(omega_RL_ref), &V(omega_RR_ref));
+        wmr_steered_inverse(I(tricycle_drive), V(d), V(alpha_max), v, omega, &V(v_s_ref), &V(alpha_ref));
+        wmr_diffdrive_inverse(V(r), V(l), v, omega, &V(omega_RL_ref), &V(omega_RR_ref));
         break;
     case 7: {
-        /* wheel speeds at the saturated angle: yaw rate v tan(alpha)/d */
         double ws[4];
-        V(alpha_ref) = rear_steer(v, omega, V(d), V(alpha_max));
-        ackermann_wheel_speeds(v, v * tan(V(alpha_ref)) / V(d), V(d), V(l), V(r), ws);
+        wmr_ackermann_inverse(V(d), V(l), V(r), V(alpha_max), v, omega, &V(alpha_ref), ws);
         V(omega_RL_ref) = ws[0];
         V(omega_RR_ref) = ws[1];
         V(omega_FL_ref) = ws[2];
@@ -113,25 +91,24 @@ static void drive_outputs(Instance *inst, double v, double omega, double kappa_d
         break;
     }
     case 8: {
-        /* Mecanum.inverse with v_y = 0 */
-        double kw = (V(l_x) + V(l_y)) * omega;
-        V(omega_FL_ref) = (v - 0.0 - kw) / V(r);
-        V(omega_FR_ref) = (v + 0.0 + kw) / V(r);
-        V(omega_RL_ref) = (v + 0.0 - kw) / V(r);
-        V(omega_RR_ref) = (v - 0.0 + kw) / V(r);
+        double ws[4];
+        wmr_mecanum_inverse(V(r), V(l_x), V(l_y), v, 0.0, omega, ws);
+        V(omega_FL_ref) = ws[0];
+        V(omega_FR_ref) = ws[1];
+        V(omega_RL_ref) = ws[2];
+        V(omega_RR_ref) = ws[3];
         break;
     }
     case 9: {
-        /* Omni.inverse with v_y = 0: omega_i = (-sin(theta_i) v + R_b omega)/r, theta_i = theta_0 + 2 pi i/3 */
-        double *out[3] = {&V(omega_1_ref), &V(omega_2_ref), &V(omega_3_ref)}, J[3][3];
-        int i;
-        wmr_omni3_jacobian(V(theta_0), V(R_b), V(r), J);
-        for (i = 0; i < 3; i++) *out[i] = J[i][0] * v + J[i][1] * 0.0 + J[i][2] * omega;
+        double ws[3];
+        wmr_omni3_inverse(V(theta_0), V(R_b), V(r), v, 0.0, omega, ws);
+        V(omega_1_ref) = ws[0];
+        V(omega_2_ref) = ws[1];
+        V(omega_3_ref) = ws[2];
         break;
     }
     case 10:
-        /* Tracked.inverse: track ICRs at y_l = chi B/2, y_r = -y_l */
-        wheel_pair(v, omega * (V(chi) * V(B) / 2.0), V(r), &V(omega_L_ref), &V(omega_R_ref));
+        wmr_tracked_inverse(V(r), V(B), V(chi), v, omega, &V(omega_L_ref), &V(omega_R_ref));
         break;
     default: /* 2 unicycle: its inputs are v_ref, omega_ref */
         break;

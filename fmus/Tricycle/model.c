@@ -5,13 +5,7 @@
 #include "twist_drive.h"
 
 static void forward(const Instance *inst, double *v, double *omega) {
-    if (I(drive) == 1) {
-        *v = V(v_s) * cos(V(alpha));
-        *omega = V(v_s) * sin(V(alpha)) / V(d);
-    } else {
-        *v = V(v_s);
-        *omega = V(v_s) * tan(saturate(V(alpha), V(alpha_max))) / V(d);
-    }
+    wmr_steered_forward(I(drive), V(v_s), V(alpha), V(alpha_max), V(d), v, omega);
 }
 
 static void twist(const Instance *inst, double *v_x, double *v_y, double *omega) {
@@ -21,7 +15,7 @@ static void twist(const Instance *inst, double *v_x, double *v_y, double *omega)
 
 static void extra_outputs(Instance *inst) {
     forward(inst, &V(v), &V(omega));
-    wheel_pair(V(v), V(omega) * V(l) / 2.0, V(r), &V(omega_RL), &V(omega_RR));
+    wmr_diffdrive_inverse(V(r), V(l), V(v), V(omega), &V(omega_RL), &V(omega_RR));
 }
 
 WmrStatus model_check(Instance *inst) {

@@ -3,13 +3,13 @@
 #define N_WHEELS 1
 #define HAS_AUX 1
 #include "encoder_odometry.h"
+#include "kinematics.h"
 
 static int64_t count_in(const Instance *inst, int i) { (void)i; return I(count_S); }
 
 static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, double *dx, double *dy, double *dphi) {
-    *dx = ds[0] * cos(alpha);
+    wmr_bicycle_front_forward(ds[0], alpha, V(d), dx, dphi);
     *dy = 0.0;
-    *dphi = ds[0] * sin(alpha) / V(d);
 }
 
 static WmrStatus check_drive(Instance *inst) {

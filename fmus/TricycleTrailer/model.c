@@ -4,11 +4,17 @@
  * trailer axle x_t = x - e cos(phi) - L_t cos(theta_t) (same for y with sin). */
 #include <math.h>
 
-#include "substep.h"
+#include "kinematics.h"
+
+#define ODE_N 4
+#define ODE_STATE {ODE_REAL(x), ODE_REAL(y), ODE_REAL(phi), ODE_REAL(theta_t)}
+#define ODE_METHOD(inst) I(integrator)
+#include "ode_model.h"
 
 static void rhs(const double *q, double *dq, const void *ctx) {
     const Instance *inst = (const Instance *)ctx;
-    double v = V(v_s) * cos(V(alpha)), w = V(v_s) * sin(V(alpha)) / V(d), b = q[2] - q[3];
+    double v, w, b = q[2] - q[3];
+    wmr_bicycle_front_forward(V(v_s), V(alpha), V(d), &v, &w);
     dq[0] = v * cos(q[2]);
     dq[1] = v * sin(q[2]);
     dq[2] = w;
@@ -32,19 +38,4 @@ void model_outputs(Instance *inst) {
     V(beta) = V(phi) - V(theta_t);
     V(x_t) = V(x) - V(e) * cos(V(phi)) - V(L_t) * cos(V(theta_t));
     V(y_t) = V(y) - V(e) * sin(V(phi)) - V(L_t) * sin(V(theta_t));
-}
-
-WmrStatus model_step(Instance *inst, double h) {
-    double q[4] = {V(x), V(y), V(phi), V(theta_t)};
-    sub_step(rhs, q, 4, h, I(n_sub), I(integrator), inst);
-    V(x) = q[0];
-    V(y) = q[1];
-    V(phi) = q[2];
-    V(theta_t) = q[3];
-    return WMR_OK;
-}
-
-void model_derivatives(Instance *inst, double dx[]) {
-    double q[4] = {V(x), V(y), V(phi), V(theta_t)};
-    rhs(q, dx, inst);
 }

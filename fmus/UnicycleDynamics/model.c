@@ -4,7 +4,10 @@
 #include <math.h>
 
 #include "wmr_fmu.h"
-#include "wmr_math.h"
+
+#define ODE_N 5
+#define ODE_STATE {ODE_REAL(x), ODE_REAL(y), ODE_REAL(phi), ODE_REAL(v), ODE_REAL(omega)}
+#include "ode_model.h"
 
 static void rhs(const double *s, double *ds, const void *ctx) {
     const Instance *inst = (const Instance *)ctx;
@@ -33,19 +36,3 @@ void model_init(Instance *inst) {
 }
 
 void model_outputs(Instance *inst) { (void)inst; }
-
-WmrStatus model_step(Instance *inst, double h) {
-    double s[5] = {V(x), V(y), V(phi), V(v), V(omega)};
-    wmr_rk4(rhs, s, 5, h, I(n_sub), inst);
-    V(x) = s[0];
-    V(y) = s[1];
-    V(phi) = s[2];
-    V(v) = s[3];
-    V(omega) = s[4];
-    return WMR_OK;
-}
-
-void model_derivatives(Instance *inst, double dx[]) {
-    double s[5] = {V(x), V(y), V(phi), V(v), V(omega)};
-    rhs(s, dx, inst);
-}

@@ -1,9 +1,9 @@
-/* Steering and wheel-speed helpers shared by the rear-driven bicycle, tricycle, Ackermann and Trajectory. */
+/* The steering-limit check shared by the rear-driven bicycle, tricycle, Ackermann and Trajectory;
+ * their kinematics are in kinematics.h. */
 #ifndef WMR_STEER_H
 #define WMR_STEER_H
 
-#include <math.h>
-
+#include "kinematics.h"
 #include "wmr_fmu.h"
 
 #define WMR_HALF_PI 1.5707963267948966
@@ -13,28 +13,6 @@ static WmrStatus check_alpha_max(Instance *inst, double alpha_max) {
     if (!(alpha_max > 0.0 && alpha_max < WMR_HALF_PI))
         return wmr_fail(inst, "alpha_max must be in (0.0, %.17g), got %.17g", WMR_HALF_PI, alpha_max);
     return WMR_OK;
-}
-
-/* np.clip(alpha, -alpha_max, alpha_max) */
-static double saturate(double alpha, double alpha_max) {
-    return alpha < -alpha_max ? -alpha_max : alpha > alpha_max ? alpha_max : alpha;
-}
-
-/* wheels at -/+ half-track speed offset: ((v - half)/r, (v + half)/r), half = omega y [m/s] */
-static inline void wheel_pair(double v, double half, double r, double *w_l, double *w_r) {
-    *w_l = (v - half) / r;
-    *w_r = (v + half) / r;
-}
-
-static inline double sign(double x) { return x > 0.0 ? 1.0 : x < 0.0 ? -1.0 : 0.0; }
-
-/* Ackermann.wheel_speeds for speed v and yaw rate w: rear (v -/+ w l/2)/r, front
- * sign(v) hypot(v -/+ w l/2, w d)/r; w[] = RL, RR, FL, FR [rad/s] */
-static inline void ackermann_wheel_speeds(double v, double w, double d, double l, double r, double out[4]) {
-    double half = w * l / 2.0, wd = w * d;
-    wheel_pair(v, half, r, &out[0], &out[1]);
-    out[2] = sign(v) * hypot(v - half, wd) / r;
-    out[3] = sign(v) * hypot(v + half, wd) / r;
 }
 
 #endif

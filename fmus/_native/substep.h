@@ -6,14 +6,14 @@
 #include "wmr_fmu.h"
 #include "wmr_math.h"
 
-static WmrStatus check_substep(Instance *inst, int n_sub, int method) {
+static inline WmrStatus check_substep(Instance *inst, int n_sub, int method) {
     if (n_sub < 1) return wmr_fail(inst, "n_sub must be in 1..inf, got %d", n_sub);
     if (method < 1 || method > 2)
         return wmr_fail(inst, "integrator must be one of 1=rk4, 2=euler, got %d", method);
     return WMR_OK;
 }
 
-static void sub_step(wmr_rhs f, double *x, int n, double T, int n_sub, int method, const void *ctx) {
+static inline void sub_step(wmr_rhs f, double *x, int n, double T, int n_sub, int method, const void *ctx) {
     if (method == 1) {
         wmr_rk4(f, x, n, T, n_sub, ctx);
     } else {

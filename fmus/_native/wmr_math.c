@@ -48,19 +48,7 @@ void wmr_rk4(wmr_rhs f, double *x, int n, double T, int n_sub, const void *ctx) 
     for (k = 0; k < n_sub; k++) wmr_rk4_step(f, x, n, h, ctx);
 }
 
-void wmr_omni3_jacobian(double theta_0, double R_b, double r, double J[3][3]) {
-    int i;
-    for (i = 0; i < 3; i++) {
-        double th = theta_0 + 2.0 * WMR_PI * i / 3;
-        J[i][0] = -sin(th) / r;
-        J[i][1] = cos(th) / r;
-        J[i][2] = R_b / r;
-    }
-}
-
-void wmr_solve3(const double J[3][3], const double b[3], double x[3]) {
-    double A[3][3], det;
-    int i;
+double wmr_adjugate3(const double J[3][3], double A[3][3]) {
     A[0][0] = J[1][1] * J[2][2] - J[1][2] * J[2][1];
     A[0][1] = J[0][2] * J[2][1] - J[0][1] * J[2][2];
     A[0][2] = J[0][1] * J[1][2] - J[0][2] * J[1][1];
@@ -70,6 +58,18 @@ void wmr_solve3(const double J[3][3], const double b[3], double x[3]) {
     A[2][0] = J[1][0] * J[2][1] - J[1][1] * J[2][0];
     A[2][1] = J[0][1] * J[2][0] - J[0][0] * J[2][1];
     A[2][2] = J[0][0] * J[1][1] - J[0][1] * J[1][0];
-    det = J[0][0] * A[0][0] + J[0][1] * A[1][0] + J[0][2] * A[2][0];
+    return J[0][0] * A[0][0] + J[0][1] * A[1][0] + J[0][2] * A[2][0];
+}
+
+void wmr_solve3(const double J[3][3], const double b[3], double x[3]) {
+    double A[3][3], det = wmr_adjugate3(J, A);
+    int i;
     for (i = 0; i < 3; i++) x[i] = (A[i][0] * b[0] + A[i][1] * b[1] + A[i][2] * b[2]) / det;
+}
+
+void wmr_inv3(const double J[3][3], double X[3][3]) {
+    double det = wmr_adjugate3(J, X);
+    int i, j;
+    for (i = 0; i < 3; i++)
+        for (j = 0; j < 3; j++) X[i][j] /= det;
 }

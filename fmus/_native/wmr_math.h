@@ -27,12 +27,13 @@ void wmr_rk4_step(wmr_rhs f, double *x, int n, double h, const void *ctx);
 /* n_sub equal RK4 sub-steps over [0, T] (integrate.rk4). */
 void wmr_rk4(wmr_rhs f, double *x, int n, double T, int n_sub, const void *ctx);
 
-/* Three omni wheels (MODELS.md §8, omni.Omni.J): row i of the inverse-kinematics matrix J,
- * (-sin th_i, cos th_i, R_b)/r with th_i = theta_0 + 2 pi i/3, maps the body twist
- * (v_x, v_y, omega) to the wheel speeds [rad/s]. */
-void wmr_omni3_jacobian(double theta_0, double R_b, double r, double J[3][3]);
+/* adj(J) into A; returns det(J) (first row of J times first column of A). */
+double wmr_adjugate3(const double J[3][3], double A[3][3]);
 
 /* x = J^-1 b for a 3x3 J, as adj(J) b / det(J) (each component divided once). */
 void wmr_solve3(const double J[3][3], const double b[3], double x[3]);
+
+/* X = J^-1 as adj(J) with every entry divided by det(J). */
+void wmr_inv3(const double J[3][3], double X[3][3]);
 
 #endif

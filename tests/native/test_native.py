@@ -95,7 +95,7 @@ def test_sources_listed_for_the_importing_tool(native_fmus, fmi):
     path = native_fmus["DiffDrive", fmi]
     md = read_model_description(str(path))
     srcs = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
-    assert set(srcs) == {f"fmi{fmi}_layer.c", "wmr_math.c", "model.c"}
+    assert set(srcs) == {f"fmi{fmi}_layer.c", "kinematics.c", "wmr_math.c", "model.c"}
     with zipfile.ZipFile(path) as zf:
         names = set(zf.namelist())
     assert {f"sources/{s}" for s in srcs} <= names
