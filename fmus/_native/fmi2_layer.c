@@ -6,6 +6,7 @@
 
 #define CORE_OK fmi2OK
 #define CORE_ERROR fmi2Error
+#define FMI2_STATUS(st) ((st) == WMR_OK ? fmi2OK : fmi2Error)
 
 typedef struct {
     Instance inst;
@@ -174,52 +175,26 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     return fmi2Error;
 }
 
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    CoreState *cs;
-    if (!c || !FMUstate) return fmi2Error;
-    cs = core_get_state(INST, (CoreState *)*FMUstate);
-    if (!cs) return fmi2Error;
-    *FMUstate = cs;
-    return fmi2OK;
-}
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) { return FMI2_STATUS(core_fmu_state_get(INST, FMUstate)); }
 
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
-    if (!c) return fmi2Error;
-    return core_set_state(INST, (const CoreState *)FMUstate) == WMR_OK ? fmi2OK : fmi2Error;
-}
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) { return FMI2_STATUS(core_fmu_state_set(INST, FMUstate)); }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     (void)c;
-    if (!FMUstate) return fmi2Error;
-    free(*FMUstate);
-    *FMUstate = NULL;
-    return fmi2OK;
+    return FMI2_STATUS(core_fmu_state_free(FMUstate));
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
     (void)c; (void)FMUstate;
-    if (!size) return fmi2Error;
-    *size = sizeof(CoreState);
-    return fmi2OK;
+    return FMI2_STATUS(core_serialized_size(size));
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
-    if (!c || !FMUstate || !serializedState) return fmi2Error;
-    if (size < sizeof(CoreState)) {
-        core_log(INST, WMR_ERROR, "logStatusError", "fmi2SerializeFMUstate: buffer of %lu bytes, need %u",
-                 (unsigned long)size, (unsigned)sizeof(CoreState));
-        return fmi2Error;
-    }
-    memcpy(serializedState, FMUstate, sizeof(CoreState));
-    return fmi2OK;
+    return FMI2_STATUS(core_serialize(INST, FMUstate, serializedState, size, "fmi2SerializeFMUstate"));
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size, fmi2FMUstate *FMUstate) {
-    CoreState *cs = NULL;
-    if (!c || !serializedState || !FMUstate) return fmi2Error;
-    if (core_deserialize(INST, (const unsigned char *)serializedState, size, &cs) != WMR_OK) return fmi2Error;
-    *FMUstate = cs;
-    return fmi2OK;
+    return FMI2_STATUS(core_deserialize(INST, serializedState, size, FMUstate));
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
@@ -331,35 +306,13 @@ fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
 }
 
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
-    size_t k;
     CHECK_ME("fmi2SetContinuousStates");
-    if (nx != (size_t)N_X || (nx && !x)) {
-        core_log(INST, WMR_ERROR, "logStatusError", "fmi2SetContinuousStates: expected %d states, got %lu", N_X, (unsigned long)nx);
-        return fmi2Error;
-    }
-#if N_X > 0
-    for (k = 0; k < nx; k++) INST->s.real[X_RI[k]] = x[k];
-#else
-    (void)k;
-#endif
-    INST->isDirty = 1;
-    return fmi2OK;
+    return FMI2_STATUS(core_set_continuous_states(INST, x, nx, "fmi2SetContinuousStates"));
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
-    size_t k;
     CHECK_ME("fmi2GetDerivatives");
-    if (nx != (size_t)N_X || (nx && !derivatives)) {
-        core_log(INST, WMR_ERROR, "logStatusError", "fmi2GetDerivatives: expected %d states, got %lu", N_X, (unsigned long)nx);
-        return fmi2Error;
-    }
-    if (core_refresh(INST, 1) != WMR_OK) return fmi2Error;
-#if N_X > 0
-    for (k = 0; k < nx; k++) derivatives[k] = INST->s.real[DX_RI[k]];
-#else
-    (void)k;
-#endif
-    return fmi2OK;
+    return FMI2_STATUS(core_get_derivatives(INST, derivatives, nx, "fmi2GetDerivatives"));
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
@@ -369,21 +322,11 @@ fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], s
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
-    size_t k;
     CHECK_ME("fmi2GetContinuousStates");
-    if (nx != (size_t)N_X || (nx && !x)) return fmi2Error;
-#if N_X > 0
-    for (k = 0; k < nx; k++) x[k] = INST->s.real[X_RI[k]];
-#else
-    (void)k;
-#endif
-    return fmi2OK;
+    return FMI2_STATUS(core_get_continuous_states(INST, x, nx));
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
-    size_t k;
     CHECK_ME("fmi2GetNominalsOfContinuousStates");
-    if (nx != (size_t)N_X || (nx && !x_nominal)) return fmi2Error;
-    for (k = 0; k < nx; k++) x_nominal[k] = 1.0;
-    return fmi2OK;
+    return FMI2_STATUS(core_get_nominals(x_nominal, nx));
 }

@@ -6,6 +6,7 @@
 
 #define CORE_OK fmi3OK
 #define CORE_ERROR fmi3Error
+#define FMI3_STATUS(st) ((st) == WMR_OK ? fmi3OK : fmi3Error)
 
 /* Enumerations are Int64 in FMI 3 (values 1..n, range-checked by model_check) */
 #define IS_INT32(k) (!ENUM_INT[k])
@@ -291,51 +292,29 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
 }
 
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    CoreState *cs;
-    if (!instance || !FMUState) return fmi3Error;
-    cs = core_get_state(INST, (CoreState *)*FMUState);
-    if (!cs) return fmi3Error;
-    *FMUState = cs;
-    return fmi3OK;
+    return FMI3_STATUS(core_fmu_state_get(INST, FMUState));
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
-    if (!instance) return fmi3Error;
-    return core_set_state(INST, (const CoreState *)FMUState) == WMR_OK ? fmi3OK : fmi3Error;
+    return FMI3_STATUS(core_fmu_state_set(INST, FMUState));
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     (void)instance;
-    if (!FMUState) return fmi3Error;
-    free(*FMUState);
-    *FMUState = NULL;
-    return fmi3OK;
+    return FMI3_STATUS(core_fmu_state_free(FMUState));
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
     (void)instance; (void)FMUState;
-    if (!size) return fmi3Error;
-    *size = sizeof(CoreState);
-    return fmi3OK;
+    return FMI3_STATUS(core_serialized_size(size));
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[], size_t size) {
-    if (!instance || !FMUState || !serializedState) return fmi3Error;
-    if (size < sizeof(CoreState)) {
-        core_log(INST, WMR_ERROR, "logStatusError", "fmi3SerializeFMUState: buffer of %lu bytes, need %u",
-                 (unsigned long)size, (unsigned)sizeof(CoreState));
-        return fmi3Error;
-    }
-    memcpy(serializedState, FMUState, sizeof(CoreState));
-    return fmi3OK;
+    return FMI3_STATUS(core_serialize(INST, FMUState, serializedState, size, "fmi3SerializeFMUState"));
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size, fmi3FMUState *FMUState) {
-    CoreState *cs = NULL;
-    if (!instance || !serializedState || !FMUState) return fmi3Error;
-    if (core_deserialize(INST, (const unsigned char *)serializedState, size, &cs) != WMR_OK) return fmi3Error;
-    *FMUState = cs;
-    return fmi3OK;
+    return FMI3_STATUS(core_deserialize(INST, serializedState, size, FMUState));
 }
 
 static fmi3Status not_provided(fmi3Instance instance, const char *what) {
@@ -449,35 +428,13 @@ fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
 }
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 x[], size_t nx) {
-    size_t k;
     CHECK_ME("fmi3SetContinuousStates");
-    if (nx != (size_t)N_X || (nx && !x)) {
-        core_log(INST, WMR_ERROR, "logStatusError", "fmi3SetContinuousStates: expected %d states, got %lu", N_X, (unsigned long)nx);
-        return fmi3Error;
-    }
-#if N_X > 0
-    for (k = 0; k < nx; k++) INST->s.real[X_RI[k]] = x[k];
-#else
-    (void)k;
-#endif
-    INST->isDirty = 1;
-    return fmi3OK;
+    return FMI3_STATUS(core_set_continuous_states(INST, x, nx, "fmi3SetContinuousStates"));
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[], size_t nx) {
-    size_t k;
     CHECK_ME("fmi3GetContinuousStateDerivatives");
-    if (nx != (size_t)N_X || (nx && !derivatives)) {
-        core_log(INST, WMR_ERROR, "logStatusError", "fmi3GetContinuousStateDerivatives: expected %d states, got %lu", N_X, (unsigned long)nx);
-        return fmi3Error;
-    }
-    if (core_refresh(INST, 1) != WMR_OK) return fmi3Error;
-#if N_X > 0
-    for (k = 0; k < nx; k++) derivatives[k] = INST->s.real[DX_RI[k]];
-#else
-    (void)k;
-#endif
-    return fmi3OK;
+    return FMI3_STATUS(core_get_derivatives(INST, derivatives, nx, "fmi3GetContinuousStateDerivatives"));
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t ni) {
@@ -487,23 +444,13 @@ fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndica
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 x[], size_t nx) {
-    size_t k;
     CHECK_ME("fmi3GetContinuousStates");
-    if (nx != (size_t)N_X || (nx && !x)) return fmi3Error;
-#if N_X > 0
-    for (k = 0; k < nx; k++) x[k] = INST->s.real[X_RI[k]];
-#else
-    (void)k;
-#endif
-    return fmi3OK;
+    return FMI3_STATUS(core_get_continuous_states(INST, x, nx));
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[], size_t nx) {
-    size_t k;
     CHECK_ME("fmi3GetNominalsOfContinuousStates");
-    if (nx != (size_t)N_X || (nx && !nominals)) return fmi3Error;
-    for (k = 0; k < nx; k++) nominals[k] = 1.0;
-    return fmi3OK;
+    return FMI3_STATUS(core_get_nominals(nominals, nx));
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {

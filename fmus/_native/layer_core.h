@@ -248,8 +248,50 @@ static WmrStatus core_set_state(Instance *inst, const CoreState *cs) {
     return WMR_OK;
 }
 
-static WmrStatus core_deserialize(Instance *inst, const unsigned char *bytes, size_t size, CoreState **out) {
-    CoreState tmp;
+/* The FMU-state entry points of both versions (fmi*GetFMUstate ... DeSerializeFMUstate);
+ * fn names the caller in error messages. */
+
+static WmrStatus core_fmu_state_get(Instance *inst, void **state) {
+    CoreState *cs;
+    if (!inst || !state) return WMR_ERROR;
+    cs = core_get_state(inst, (CoreState *)*state);
+    if (!cs) return WMR_ERROR;
+    *state = cs;
+    return WMR_OK;
+}
+
+static WmrStatus core_fmu_state_set(Instance *inst, const void *state) {
+    if (!inst) return WMR_ERROR;
+    return core_set_state(inst, (const CoreState *)state);
+}
+
+static WmrStatus core_fmu_state_free(void **state) {
+    if (!state) return WMR_ERROR;
+    free(*state);
+    *state = NULL;
+    return WMR_OK;
+}
+
+static WmrStatus core_serialized_size(size_t *size) {
+    if (!size) return WMR_ERROR;
+    *size = sizeof(CoreState);
+    return WMR_OK;
+}
+
+static WmrStatus core_serialize(Instance *inst, const void *state, void *bytes, size_t size, const char *fn) {
+    if (!inst || !state || !bytes) return WMR_ERROR;
+    if (size < sizeof(CoreState)) {
+        core_log(inst, WMR_ERROR, "logStatusError", "%s: buffer of %lu bytes, need %u", fn,
+                 (unsigned long)size, (unsigned)sizeof(CoreState));
+        return WMR_ERROR;
+    }
+    memcpy(bytes, state, sizeof(CoreState));
+    return WMR_OK;
+}
+
+static WmrStatus core_deserialize(Instance *inst, const void *bytes, size_t size, void **state) {
+    CoreState tmp, *cs;
+    if (!inst || !bytes || !state) return WMR_ERROR;
     if (size != sizeof(CoreState)) {
         core_log(inst, WMR_ERROR, "logStatusError",
                  "deSerializeFMUState: expected %u bytes for model %s, got %lu",
@@ -261,9 +303,62 @@ static WmrStatus core_deserialize(Instance *inst, const unsigned char *bytes, si
         core_log(inst, WMR_ERROR, "logStatusError", "deSerializeFMUState: not a state of model %s", MODEL_NAME);
         return WMR_ERROR;
     }
-    if (!*out) *out = (CoreState *)calloc(1, sizeof(CoreState));
-    if (!*out) return WMR_ERROR;
-    **out = tmp;
+    cs = (CoreState *)calloc(1, sizeof(CoreState));
+    if (!cs) return WMR_ERROR;
+    *cs = tmp;
+    *state = cs;
+    return WMR_OK;
+}
+
+/* Model Exchange: the continuous states are the real variables X_RI[0..N_X-1], their
+ * derivatives DX_RI[]; nx must be N_X (the caller has checked it is an ME instance). */
+
+static WmrStatus core_set_continuous_states(Instance *inst, const double x[], size_t nx, const char *fn) {
+    size_t k;
+    if (nx != (size_t)N_X || (nx && !x)) {
+        core_log(inst, WMR_ERROR, "logStatusError", "%s: expected %d states, got %lu", fn, N_X, (unsigned long)nx);
+        return WMR_ERROR;
+    }
+#if N_X > 0
+    for (k = 0; k < nx; k++) inst->s.real[X_RI[k]] = x[k];
+#else
+    (void)k;
+#endif
+    inst->isDirty = 1;
+    return WMR_OK;
+}
+
+static WmrStatus core_get_derivatives(Instance *inst, double dx[], size_t nx, const char *fn) {
+    size_t k;
+    if (nx != (size_t)N_X || (nx && !dx)) {
+        core_log(inst, WMR_ERROR, "logStatusError", "%s: expected %d states, got %lu", fn, N_X, (unsigned long)nx);
+        return WMR_ERROR;
+    }
+    if (core_refresh(inst, 1) != WMR_OK) return WMR_ERROR;
+#if N_X > 0
+    for (k = 0; k < nx; k++) dx[k] = inst->s.real[DX_RI[k]];
+#else
+    (void)k;
+#endif
+    return WMR_OK;
+}
+
+static WmrStatus core_get_continuous_states(Instance *inst, double x[], size_t nx) {
+    size_t k;
+    if (nx != (size_t)N_X || (nx && !x)) return WMR_ERROR;
+#if N_X > 0
+    for (k = 0; k < nx; k++) x[k] = inst->s.real[X_RI[k]];
+#else
+    (void)k;
+    (void)inst;
+#endif
+    return WMR_OK;
+}
+
+static WmrStatus core_get_nominals(double x_nominal[], size_t nx) {
+    size_t k;
+    if (nx != (size_t)N_X || (nx && !x_nominal)) return WMR_ERROR;
+    for (k = 0; k < nx; k++) x_nominal[k] = 1.0;
     return WMR_OK;
 }
 
