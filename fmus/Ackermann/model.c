@@ -2,15 +2,11 @@
  * omega = v tan(alpha)/d; front angles atan2(d t, d ∓ l t/2); rear wheel speeds
  * (v ∓ omega l/2)/r; front sign(v) hypot(v ∓ omega l/2, omega d)/r (front radius = r). */
 #include "steer.h"
+#define TWIST_FORWARD
 #include "twist_drive.h"
 
 static void forward(const Instance *inst, double *v, double *omega) {
     wmr_bicycle_rear_forward(V(v), V(alpha), V(alpha_max), V(d), v, omega);
-}
-
-static void twist(const Instance *inst, double *v_x, double *v_y, double *omega) {
-    forward(inst, v_x, omega);
-    *v_y = 0.0;
 }
 
 static void extra_outputs(Instance *inst) {

@@ -1,14 +1,10 @@
 /* Front-wheel-driven bicycle (MODELS.md §6): v = v_s cos(alpha), omega = v_s sin(alpha)/d. */
 #include "kinematics.h"
+#define TWIST_FORWARD
 #include "twist_drive.h"
 
 static void forward(const Instance *inst, double *v, double *omega) {
     wmr_bicycle_front_forward(V(v_s), V(alpha), V(d), v, omega);
-}
-
-static void twist(const Instance *inst, double *v_x, double *v_y, double *omega) {
-    forward(inst, v_x, omega);
-    *v_y = 0.0;
 }
 
 static void extra_outputs(Instance *inst) { forward(inst, &V(v), &V(omega)); }

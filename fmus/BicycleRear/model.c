@@ -1,15 +1,11 @@
 /* Rear-wheel-driven bicycle (MODELS.md §6): v = v_r, omega = v_r tan(alpha)/d,
  * alpha saturated to ±alpha_max. */
 #include "steer.h"
+#define TWIST_FORWARD
 #include "twist_drive.h"
 
 static void forward(const Instance *inst, double *v, double *omega) {
     wmr_bicycle_rear_forward(V(v_r), V(alpha), V(alpha_max), V(d), v, omega);
-}
-
-static void twist(const Instance *inst, double *v_x, double *v_y, double *omega) {
-    forward(inst, v_x, omega);
-    *v_y = 0.0;
 }
 
 static void extra_outputs(Instance *inst) { forward(inst, &V(v), &V(omega)); }

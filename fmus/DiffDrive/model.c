@@ -1,14 +1,10 @@
 /* Differential drive kinematics (MODELS.md §2, §3): wheel speeds to pose. */
 #include "kinematics.h"
+#define TWIST_FORWARD
 #include "twist_drive.h"
 
 static void forward(const Instance *inst, double *v, double *omega) {
     wmr_diffdrive_forward(V(r), V(L), V(omega_L), V(omega_R), v, omega);
-}
-
-static void twist(const Instance *inst, double *v_x, double *v_y, double *omega) {
-    forward(inst, v_x, omega);
-    *v_y = 0.0;
 }
 
 static void extra_outputs(Instance *inst) { forward(inst, &V(v), &V(omega)); }

@@ -2,15 +2,11 @@
  * wheel; rear: v_s at the rear-axle midpoint, alpha saturated) plus the rear
  * wheel speeds (v ∓ omega l/2)/r. drive: 1 = front, 2 = rear. */
 #include "steer.h"
+#define TWIST_FORWARD
 #include "twist_drive.h"
 
 static void forward(const Instance *inst, double *v, double *omega) {
     wmr_steered_forward(I(drive), V(v_s), V(alpha), V(alpha_max), V(d), v, omega);
-}
-
-static void twist(const Instance *inst, double *v_x, double *v_y, double *omega) {
-    forward(inst, v_x, omega);
-    *v_y = 0.0;
 }
 
 static void extra_outputs(Instance *inst) {

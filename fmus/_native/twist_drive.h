@@ -2,7 +2,8 @@
  * step (wmr_fmu.models._base.TwistDrive): the pose lives in the outputs
  * x, y, phi, starts at x0, y0, phi0 and is stepped by wmr_body_step with the
  * integrator enumeration (1 euler, 2 rk2, 3 exact). The including model.c
- * defines twist(inst, &v_x, &v_y, &omega), extra_outputs(inst) and
+ * defines twist(inst, &v_x, &v_y, &omega) (or, with TWIST_FORWARD defined, a drive with
+ * no lateral velocity: forward(inst, &v, &omega)), extra_outputs(inst) and
  * model_check; this header gives model_init, model_outputs, model_step and
  * the Model Exchange derivatives. */
 #ifndef WMR_TWIST_DRIVE_H
@@ -15,6 +16,15 @@
 
 static void twist(const Instance *inst, double *v_x, double *v_y, double *omega);
 static void extra_outputs(Instance *inst);
+
+#ifdef TWIST_FORWARD
+static void forward(const Instance *inst, double *v, double *omega);
+
+static void twist(const Instance *inst, double *v_x, double *v_y, double *omega) {
+    forward(inst, v_x, omega);
+    *v_y = 0.0;
+}
+#endif
 
 static WmrStatus check_integrator(Instance *inst) {
     if (I(integrator) < 1 || I(integrator) > 3)
