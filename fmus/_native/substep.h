@@ -6,7 +6,7 @@
 #include "wmr_fmu.h"
 #include "wmr_math.h"
 
-static void sub_step(wmr_rhs f, double *x, int n, double T, int n_sub, int method, const void *ctx) {
+static inline void sub_step(wmr_rhs f, double *x, int n, double T, int n_sub, int method, const void *ctx) {
     if (method == 1) {
         wmr_rk4(f, x, n, T, n_sub, ctx);
     } else {
