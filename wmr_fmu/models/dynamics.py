@@ -595,7 +595,8 @@ class TrackedDynamics(LagrangeModel):
 
     The slip law is stiff (slope mu N/v_eps): explicit RK4 is stable only for
     sub-steps of a few 1/lambda; ``max_substep()`` is 1/lambda. With n_sub=None (default) ``step`` takes
-    ceil(T/max_substep()) sub-steps; an integer n_sub is used as given.
+    ceil(T/max_substep()) sub-steps, at most ``MAX_SUBSTEPS`` (ValueError beyond, as the native FMU);
+    an integer n_sub is used as given.
     q = [x, y, phi, theta_L, theta_R] (sprocket angles), nu = [v_x, v_y, omega,
     omega_L, omega_R] with no constraint (S square), dissipation
     F_L s_L + F_R s_R + F_y v_y + M_r omega >= 0. State [x, y, phi, v_x, v_y,
@@ -636,10 +637,18 @@ class TrackedDynamics(LagrangeModel):
         lam = np.maximum(np.maximum(lam_track, lam_lat), lam_yaw)
         return float(np.min(1.0 / lam))
 
+    MAX_SUBSTEPS = 10 ** 6   # MAX_SUB of fmus/TrackedDynamics/model.c
+
     def substeps(self, T):
+        """RK4 sub-steps for a step of T [s]; ValueError when more than ``MAX_SUBSTEPS`` are needed."""
         if not self.auto_sub:
             return self.n_sub
-        return max(1, int(math.ceil(float(np.max(T)) / self.max_substep())))
+        h_max = self.max_substep()
+        n = math.ceil(float(np.max(T)) / h_max)
+        if not n <= self.MAX_SUBSTEPS:
+            raise ValueError(f"step size T={float(np.max(T))!r} s needs {n:.3g} RK4 sub-steps of at most "
+                             f"{h_max:.3g} s (limit {self.MAX_SUBSTEPS})")
+        return max(1, int(n))
 
     def S(self, q):
         phi = np.asarray(q, dtype=float)[..., 2]
