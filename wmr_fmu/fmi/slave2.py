@@ -35,8 +35,14 @@ class WmrSlave2(SlaveCore):
 
     _status_error = Fmi2Status.error
 
+    def enter_initialization_mode(self):
+        self._core_enter_init()
+
     def exit_initialization_mode(self):
         self._core_exit_init(Fmi2Status.error)
+
+    def terminate(self):
+        self._core_terminate()
 
     def do_step(self, current_time, step_size):
         return self._core_do_step(current_time, step_size, Fmi2Status.error)

@@ -55,8 +55,14 @@ class WmrSlave3(SlaveCore):
 
     _status_error = Fmi3Status.error
 
+    def enter_initialization_mode(self):
+        self._core_enter_init()
+
     def exit_initialization_mode(self):
         self._core_exit_init(Fmi3Status.error)
+
+    def terminate(self):
+        self._core_terminate()
 
     def do_step(self, current_time, step_size):
         # pythonfmu3 returns the status of a result object to the host: a clean fmi3Error
