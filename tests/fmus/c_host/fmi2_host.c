@@ -10,11 +10,14 @@
  * Environment:
  *   FMI2_HOST_LIBPYTHON=path  dlopen this libpython with RTLD_GLOBAL and start the interpreter
  *                             before loading the FMU (instead of LD_PRELOAD=libpython...).
- *   FMI2_HOST_QUICK_EXIT=1    leave with _exit() (after fmi2FreeInstance, or on a failed call):
- *                             at exit, pythonfmu 0.7's library destructor writes to its static
- *                             PyState pointer after the C++ exit handlers destroyed it (valgrind:
- *                             invalid access in finalizePythonInterpreter); the corrupted heap
- *                             can abort the process after all results are out.
+ *   FMI2_HOST_QUICK_EXIT=1    leave with _exit() (after fmi2FreeInstance, or on a failed call)
+ *                             instead of exit(): no exit handlers run.
+ *   FMI2_HOST_NO_FREE=1       exit without fmi2Terminate and fmi2FreeInstance (a host that
+ *                             leaves the instance to the process exit).
+ *   FMI2_HOST_FREE_TWICE=1    call fmi2FreeInstance twice, then fmi2DoStep with the freed
+ *                             instance (prints "after free: <status>").
+ * pythonfmu 0.7's library destructor assigns to its static shared_ptr after the C++ exit
+ * handlers destroyed it; the FMU's status shim makes that harmless (wmr_fmu/fmi/shim/shim.h).
  */
 #include <dlfcn.h>
 #include <stdarg.h>
@@ -124,7 +127,12 @@ int main(int argc, char **argv) {
         for (size_t i = 0; i < n_get; i++) printf(" %.17g", get_v[i]);
         printf("\n");
     }
+    if (getenv("FMI2_HOST_NO_FREE")) return finish(0);
     CHECK(((Simple)sym(lib, "fmi2Terminate"))(c), "fmi2Terminate");
     ((FreeInstance)sym(lib, "fmi2FreeInstance"))(c);
+    if (getenv("FMI2_HOST_FREE_TWICE")) {
+        ((FreeInstance)sym(lib, "fmi2FreeInstance"))(c);
+        fprintf(stderr, "after free: %d\n", (int)step(c, t, h, 1));
+    }
     return finish(0);
 }

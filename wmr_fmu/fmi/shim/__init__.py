@@ -36,7 +36,8 @@ SOURCES = ("shim.h", "shim2.c", "shim3.c", "forward.py", "__init__.py")
 PLATFORM = {2: "linux64", 3: "x86_64-linux"}       # the FMU binary folder the shim goes into
 INNER_NAME = "libpythonfmu-export.so"             # SHIM_INNER_NAME in shim.h
 LIBPYTHON_FILE = "wmr-fmu-libpython.txt"          # SHIM_LIBPYTHON_FILE in shim.h, in resources/
-CFLAGS = ("-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-std=c99", "-Wall", "-Wextra", "-Werror")
+CFLAGS = ("-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-std=c99", "-Wall", "-Wextra", "-Werror",
+          "-pthread", "-Wl,-z,nodelete")
 
 _warned = False
 
@@ -118,7 +119,8 @@ def library(fmi: int, inner: Path) -> Path | None:
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="wmrshim_", dir=out.parent) as tmp:
         tmp = Path(tmp)
-        (tmp / f"forward{fmi}.inc").write_text(forward.generate(fmi, forward.exported_functions(inner)))
+        (tmp / f"forward{fmi}.inc").write_text(forward.generate(fmi, forward.exported_functions(inner),
+                                                                 pystate=forward.pystate_offset(inner)))
         so = tmp / out.name
         p = subprocess.run([*cc, *CFLAGS, f"-I{tmp}", f"-I{HERE}", f"-I{forward.INCLUDE}", "-o", str(so),
                             str(HERE / f"shim{fmi}.c"), "-ldl"], capture_output=True, text=True)

@@ -2,8 +2,8 @@
  * shim3.c share.
  *
  * The FMU's binary <modelIdentifier>.so is this library; pythonfmu's export library lies beside
- * it as SHIM_INNER_NAME and is loaded with RTLD_LOCAL when this one is loaded (and closed when
- * this one is). Every FMI function is forwarded to it (forward<N>.inc, generated from the
+ * it as SHIM_INNER_NAME and is loaded with RTLD_LOCAL when this one is loaded (and never unloaded,
+ * see below). Every FMI function is forwarded to it (forward<N>.inc, generated from the
  * standard header by forward.py) with one change: a call that returns Fatal after the model
  * refused a value during that same call returns Error. A refusal is a log message with status
  * Error and category SHIM_REFUSAL_CATEGORY, which the wmr-fmu slaves write just before they raise
@@ -16,11 +16,27 @@
  * To see every message the shim gives the inner library logging on for all categories and
  * applies the host's logging settings itself, with the inner library's own rule (see
  * shim_log_passes).
+ *
+ * Host misuse and exit (shim_live, shim_forget_pystate): a call with an instance the shim did not
+ * create or has freed (fmiNFreeInstance twice, a call after it) returns Error without touching
+ * it. The shim is linked -z nodelete and loads the inner library RTLD_NODELETE, so a host that
+ * unloads the FMU binary keeps valid function pointers and nothing is destroyed before exit.
+ * At exit, pythonfmu's library destroys its static std::shared_ptr<PyState> pyState (a C++
+ * exit handler) and then its ELF destructor assigns nullptr to the destroyed object, releasing
+ * the control block a second time (heap corruption: "free(): corrupted unsorted chunks" or
+ * "corrupted double-linked list" after all results are out). The shim registers an exit
+ * handler before it loads the inner library, so it runs just after that C++ handler and empties
+ * the destroyed shared_ptr (located through the library's symbol table at build time,
+ * shim_pystate_offset), which makes the destructor's assignment a no-op. Calls made after exit
+ * started (a host freeing instances from its own exit handlers) return Error, and
+ * fmiNFreeInstance then leaves the inner instance alone (its interpreter may be finalised).
  */
 #ifndef WMR_SHIM_H
 #define WMR_SHIM_H
 
 #include <dlfcn.h>
+#include <link.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -41,7 +57,11 @@ typedef struct {
 static void *shim_lib;                 /* the inner library */
 static char shim_load_error[12500];     /* why it could not be loaded */
 
+static void **shim_pystate;            /* the inner library's pyState: {PyState *, control block *} */
+static volatile int shim_exiting;      /* the process is running its exit handlers */
+
 static void shim_resolve(void);        /* generated: fills the table of inner functions */
+static const unsigned long shim_pystate_offset;   /* generated: 0 when unknown */
 static int shim_missing(shim_core *s, const char *name);   /* per FMI version */
 
 /* When Python's C API is not global in the process yet (a host without Python and without
@@ -65,6 +85,59 @@ static void shim_load_python(const char *dir, int dir_len)
                  dlerror());
 }
 
+/* Exit handler registered before the inner library is loaded: runs after its C++ handler has
+ * destroyed pyState, before its ELF destructor assigns to it (see the top of this file). */
+static void shim_forget_pystate(void)
+{
+    shim_exiting = 1;
+    if (shim_pystate)
+        shim_pystate[0] = shim_pystate[1] = NULL;
+}
+
+/* The instances this library created and has not freed: a handle is used only if it is here. */
+static pthread_mutex_t shim_live_lock = PTHREAD_MUTEX_INITIALIZER;
+static void **shim_live_set;
+static size_t shim_live_n, shim_live_cap;
+
+static int shim_live_add(void *instance)
+{
+    int ok = 1;
+    pthread_mutex_lock(&shim_live_lock);
+    if (shim_live_n == shim_live_cap) {
+        size_t cap = shim_live_cap ? 2 * shim_live_cap : 16;
+        void **grown = realloc(shim_live_set, cap * sizeof *grown);
+        if (grown) {
+            shim_live_set = grown;
+            shim_live_cap = cap;
+        } else {
+            ok = 0;
+        }
+    }
+    if (ok)
+        shim_live_set[shim_live_n++] = instance;
+    pthread_mutex_unlock(&shim_live_lock);
+    return ok;
+}
+
+/* 1 when the instance is live; with remove, it is no longer afterwards */
+static int shim_live(const void *instance, int remove)
+{
+    int found = 0;
+    if (!instance)
+        return 0;
+    pthread_mutex_lock(&shim_live_lock);
+    for (size_t i = 0; i < shim_live_n; i++) {
+        if (shim_live_set[i] == instance) {
+            found = 1;
+            if (remove)
+                shim_live_set[i] = shim_live_set[--shim_live_n];
+            break;
+        }
+    }
+    pthread_mutex_unlock(&shim_live_lock);
+    return found;
+}
+
 __attribute__((constructor)) static void shim_load(void)
 {
     Dl_info self;
@@ -78,19 +151,17 @@ __attribute__((constructor)) static void shim_load(void)
     int dir_len = slash ? (int)(slash - self.dli_fname) : 1;
     shim_load_python(dir, dir_len);
     snprintf(path, sizeof path, "%.*s/%s", dir_len, dir, SHIM_INNER_NAME);
-    shim_lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    atexit(shim_forget_pystate);
+    shim_lib = dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);
     if (!shim_lib) {
         size_t n = strlen(shim_load_error);
         snprintf(shim_load_error + n, sizeof shim_load_error - n, "status shim: cannot load %s: %s", path, dlerror());
         return;
     }
+    struct link_map *map = NULL;
+    if (shim_pystate_offset && dlinfo(shim_lib, RTLD_DI_LINKMAP, &map) == 0 && map)
+        shim_pystate = (void **)(map->l_addr + shim_pystate_offset);
     shim_resolve();
-}
-
-__attribute__((destructor)) static void shim_unload(void)
-{
-    if (shim_lib)
-        dlclose(shim_lib);
 }
 
 static void shim_enter(shim_core *s)
@@ -106,9 +177,11 @@ static int shim_leave(const shim_core *s, int status)
 
 #define SHIM_INNER(instance) ((instance) ? ((shim_core *)(instance))->inner : NULL)
 
-/* body of a generated forwarder */
+/* body of a generated forwarder: Error for a handle that is not a live instance */
 #define SHIM_CALL(name, instance, args) do {                                          \
         shim_core *s_ = (shim_core *)(instance);                                      \
+        if (shim_exiting || !shim_live(s_, 0))                                        \
+            return SHIM_ERROR;                                                        \
         shim_enter(s_);                                                               \
         return shim_leave(s_, inner.name ? (int)inner.name args : shim_missing(s_, #name)); \
     } while (0)
@@ -168,6 +241,87 @@ static int shim_set_logging(shim_core *s, int on, size_t n, const char *const ca
     }
     s->n_categories = n;
     return 1;
+}
+
+/* Imports the FMU's slave module (resources/slavemodule.txt) in the process's interpreter, as
+ * pythonfmu's findClass is about to, and writes why that fails (numpy missing, ...) to msg:
+ * pythonfmu3 0.3.4 dereferences the NULL class it gets then (a segfault in PySlaveInstance);
+ * pythonfmu 0.7 fails without telling the host why.
+ * The module stays imported for pythonfmu. Starts the interpreter when nothing has (a C host);
+ * returns 1 when the import works or cannot be tried here. */
+static const char shim_import_check[] =
+    "def _wmr_check(res):\n"
+    "    import importlib, os, sys\n"
+    "    try:\n"
+    "        with open(os.path.join(res, 'slavemodule.txt')) as f:\n"
+    "            name = f.readline().strip()\n"
+    "    except OSError:\n"
+    "        return ''\n"
+    "    sys.path.insert(0, res)\n"
+    "    try:\n"
+    "        importlib.import_module(name)\n"
+    "    except BaseException as e:\n"
+    "        return ('the FMU\\'s Python code cannot be imported by the interpreter in this process ('\n"
+    "                + type(e).__name__ + ': ' + str(e) + '); Python ' + sys.version.split()[0]\n"
+    "                + ' with sys.prefix ' + sys.prefix + ': make the model\\'s packages (numpy) importable '\n"
+    "                '(a virtual environment: PYTHONPATH=<venv>/lib/python' + '%d.%d' % sys.version_info[:2]\n"
+    "                + '/site-packages)')\n"
+    "    finally:\n"
+    "        if res in sys.path:\n"
+    "            sys.path.remove(res)\n"
+    "    return ''\n"
+    "_wmr_result = _wmr_check(_wmr_resources)\n";
+
+static int shim_check_imports(const char *resources, char *msg, size_t n)
+{
+#define SHIM_PY(ret, name, params) ret(*name) params = (ret(*) params)dlsym(RTLD_DEFAULT, #name)
+    SHIM_PY(int, Py_IsInitialized, (void));
+    SHIM_PY(void, Py_InitializeEx, (int));
+    SHIM_PY(void *, PyEval_SaveThread, (void));
+    SHIM_PY(int, PyGILState_Ensure, (void));
+    SHIM_PY(void, PyGILState_Release, (int));
+    SHIM_PY(void *, PyDict_New, (void));
+    SHIM_PY(int, PyDict_SetItemString, (void *, const char *, void *));
+    SHIM_PY(void *, PyDict_GetItemString, (void *, const char *));
+    SHIM_PY(void *, PyEval_GetBuiltins, (void));
+    SHIM_PY(void *, PyUnicode_FromString, (const char *));
+    SHIM_PY(const char *, PyUnicode_AsUTF8, (void *));
+    SHIM_PY(void *, PyRun_StringFlags, (const char *, int, void *, void *, void *));
+    SHIM_PY(void, PyErr_Clear, (void));
+    SHIM_PY(void, Py_DecRef, (void *));
+#undef SHIM_PY
+    if (!resources || !Py_IsInitialized || !Py_InitializeEx || !PyEval_SaveThread || !PyGILState_Ensure ||
+        !PyGILState_Release || !PyDict_New || !PyDict_SetItemString || !PyDict_GetItemString ||
+        !PyEval_GetBuiltins || !PyUnicode_FromString || !PyUnicode_AsUTF8 || !PyRun_StringFlags || !PyErr_Clear ||
+        !Py_DecRef)
+        return 1;
+    if (!Py_IsInitialized()) {      /* as pythonfmu would: never finalised, so nobody else must */
+        Py_InitializeEx(0);
+        PyEval_SaveThread();
+    }
+    int ok = 1;
+    int gil = PyGILState_Ensure();
+    void *globals = PyDict_New();
+    void *path = PyUnicode_FromString(resources);
+    if (globals && path && PyDict_SetItemString(globals, "__builtins__", PyEval_GetBuiltins()) == 0 &&
+        PyDict_SetItemString(globals, "_wmr_resources", path) == 0) {
+        void *done = PyRun_StringFlags(shim_import_check, 257 /* Py_file_input */, globals, globals, NULL);
+        void *result = done ? PyDict_GetItemString(globals, "_wmr_result") : NULL;
+        const char *text = result ? PyUnicode_AsUTF8(result) : NULL;
+        if (text && text[0]) {
+            snprintf(msg, n, "%s", text);
+            ok = 0;
+        }
+        if (done)
+            Py_DecRef(done);
+    }
+    PyErr_Clear();
+    if (path)
+        Py_DecRef(path);
+    if (globals)
+        Py_DecRef(globals);
+    PyGILState_Release(gil);
+    return ok;
 }
 
 #endif

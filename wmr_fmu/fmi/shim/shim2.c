@@ -49,6 +49,34 @@ SHIM_EXPORT const char *fmi2GetVersion(void)
     return inner.fmi2GetVersion ? inner.fmi2GetVersion() : fmi2Version;
 }
 
+/* The local path of a file: URI (file:///p, file://localhost/p, file:/p), percent-decoded;
+ * 0 when it is not one. */
+static int shim2_uri_path(const char *uri, char *path, size_t n)
+{
+    const char *p;
+    if (!uri || strncmp(uri, "file:", 5) != 0)
+        return 0;
+    p = uri + 5;
+    if (strncmp(p, "//localhost/", 12) == 0)
+        p += 11;
+    else if (strncmp(p, "///", 3) == 0)
+        p += 2;
+    else if (strncmp(p, "//", 2) == 0)
+        return 0;
+    size_t k = 0;
+    for (; *p && k + 1 < n; p++) {
+        unsigned hex;
+        if (p[0] == '%' && p[1] && p[2] && sscanf(p + 1, "%2x", &hex) == 1) {
+            path[k++] = (char)hex;
+            p += 2;
+        } else {
+            path[k++] = *p;
+        }
+    }
+    path[k] = 0;
+    return !*p;
+}
+
 SHIM_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                                           fmi2String fmuResourceLocation,
                                           const fmi2CallbackFunctions *functions,
@@ -60,6 +88,14 @@ SHIM_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
         if (functions->logger)
             functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal, "logStatusFatal",
                               "%s", shim_lib ? "pythonfmu's library has no fmi2Instantiate" : shim_load_error);
+        return NULL;
+    }
+    static char path[4096], message[4096];
+    if (shim2_uri_path(fmuResourceLocation, path, sizeof path) &&
+        !shim_check_imports(path, message, sizeof message)) {
+        if (functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError", "%s",
+                              message);
         return NULL;
     }
     shim2 *s = calloc(1, sizeof *s);
@@ -76,6 +112,11 @@ SHIM_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     shim_enter(&s->core);
     s->core.inner = inner.fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->mine,
                                           visible, fmi2True);
+    if (s->core.inner && !shim_live_add(s)) {
+        if (inner.fmi2FreeInstance)
+            inner.fmi2FreeInstance(s->core.inner);
+        s->core.inner = NULL;
+    }
     if (!s->core.inner) {
         free(s->name);
         free(s);
@@ -87,10 +128,10 @@ SHIM_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
 SHIM_EXPORT void fmi2FreeInstance(fmi2Component c)
 {
     shim2 *s = c;
-    if (!s)
+    if (!shim_live(s, 1))
         return;
     shim_enter(&s->core);
-    if (inner.fmi2FreeInstance)
+    if (inner.fmi2FreeInstance && !shim_exiting)
         inner.fmi2FreeInstance(s->core.inner);
     shim_free_categories(&s->core);
     free(s->name);
@@ -101,7 +142,7 @@ SHIM_EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingO
                                            const fmi2String categories[])
 {
     shim2 *s = c;
-    if (!s)
+    if (shim_exiting || !shim_live(s, 0))
         return fmi2Error;
     return shim_set_logging(&s->core, loggingOn == fmi2True, nCategories, categories) ? fmi2OK : fmi2Error;
 }

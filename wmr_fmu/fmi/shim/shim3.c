@@ -56,13 +56,19 @@ SHIM_EXPORT const char *fmi3GetVersion(void)
 
 /* A shim instance for the host's environment and callbacks; NULL (reported) when the inner
  * library or its instantiate function is missing. */
-static shim3 *shim3_new(void *function, fmi3Boolean loggingOn, fmi3InstanceEnvironment env,
-                        fmi3LogMessageCallback log)
+static shim3 *shim3_new(void *function, fmi3String resourcePath, fmi3Boolean loggingOn,
+                        fmi3InstanceEnvironment env, fmi3LogMessageCallback log)
 {
+    static char message[4096];
     if (!function) {
         if (log)
             log(env, fmi3Fatal, "logStatusFatal",
                 shim_lib ? "pythonfmu3's library has no such instantiate function" : shim_load_error);
+        return NULL;
+    }
+    if (!shim_check_imports(resourcePath, message, sizeof message)) {
+        if (log)
+            log(env, fmi3Error, "logStatusError", message);
         return NULL;
     }
     shim3 *s = calloc(1, sizeof *s);
@@ -77,6 +83,11 @@ static shim3 *shim3_new(void *function, fmi3Boolean loggingOn, fmi3InstanceEnvir
 
 static fmi3Instance shim3_done(shim3 *s, fmi3Instance inner_instance)
 {
+    if (inner_instance && !shim_live_add(s)) {
+        if (inner.fmi3FreeInstance)
+            inner.fmi3FreeInstance(inner_instance);
+        inner_instance = NULL;
+    }
     if (!inner_instance) {
         free(s);
         return NULL;
@@ -90,7 +101,7 @@ SHIM_EXPORT fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, f
                                                       fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
                                                       fmi3LogMessageCallback logMessage)
 {
-    shim3 *s = shim3_new(inner.fmi3InstantiateModelExchange, loggingOn, instanceEnvironment, logMessage);
+    shim3 *s = shim3_new(inner.fmi3InstantiateModelExchange, resourcePath, loggingOn, instanceEnvironment, logMessage);
     if (!s)
         return NULL;
     return shim3_done(s, inner.fmi3InstantiateModelExchange(instanceName, instantiationToken, resourcePath,
@@ -107,7 +118,7 @@ SHIM_EXPORT fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fm
                                                      fmi3LogMessageCallback logMessage,
                                                      fmi3IntermediateUpdateCallback intermediateUpdate)
 {
-    shim3 *s = shim3_new(inner.fmi3InstantiateCoSimulation, loggingOn, instanceEnvironment, logMessage);
+    shim3 *s = shim3_new(inner.fmi3InstantiateCoSimulation, resourcePath, loggingOn, instanceEnvironment, logMessage);
     if (!s)
         return NULL;
     s->intermediate_update = intermediateUpdate;
@@ -126,7 +137,7 @@ SHIM_EXPORT fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceNa
                                                            fmi3LockPreemptionCallback lockPreemption,
                                                            fmi3UnlockPreemptionCallback unlockPreemption)
 {
-    shim3 *s = shim3_new(inner.fmi3InstantiateScheduledExecution, loggingOn, instanceEnvironment, logMessage);
+    shim3 *s = shim3_new(inner.fmi3InstantiateScheduledExecution, resourcePath, loggingOn, instanceEnvironment, logMessage);
     if (!s)
         return NULL;
     s->clock_update = clockUpdate;
@@ -138,10 +149,10 @@ SHIM_EXPORT fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceNa
 SHIM_EXPORT void fmi3FreeInstance(fmi3Instance instance)
 {
     shim3 *s = instance;
-    if (!s)
+    if (!shim_live(s, 1))
         return;
     shim_enter(&s->core);
-    if (inner.fmi3FreeInstance)
+    if (inner.fmi3FreeInstance && !shim_exiting)
         inner.fmi3FreeInstance(s->core.inner);
     shim_free_categories(&s->core);
     free(s);
@@ -151,7 +162,7 @@ SHIM_EXPORT fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean lo
                                            const fmi3String categories[])
 {
     shim3 *s = instance;
-    if (!s)
+    if (shim_exiting || !shim_live(s, 0))
         return fmi3Error;
     return shim_set_logging(&s->core, loggingOn == fmi3True, nCategories, categories) ? fmi3OK : fmi3Error;
 }
