@@ -114,7 +114,8 @@ static WmrStatus core_refresh(Instance *inst, int check_inputs);
 #define CORE_GET(TABLE_VR, N, FIELD, CAST, FILTER)                                            \
     {                                                                                         \
         size_t j;                                                                             \
-        if (inst->isDirty && inst->initialized) core_refresh(inst, 0);                        \
+        if (inst->isDirty && inst->initialized && core_refresh(inst, 0) != WMR_OK)           \
+            return CORE_ERROR;                                                                 \
         for (j = 0; j < nvr; j++) {                                                           \
             int k = core_find(TABLE_VR, N, vr[j]);                                            \
             if (k < 0 || !FILTER(k)) {                                                                      \
@@ -145,6 +146,17 @@ static WmrStatus core_check_all(Instance *inst) {
     return model_check(inst);
 }
 
+/* every real output and local (ME derivatives) must be finite: a model fed extreme but accepted
+ * values (r = 1e308, inputs of 1e308) can overflow. On failure the message names the variable. */
+static WmrStatus core_check_outputs(Instance *inst) {
+    int k;
+    for (k = 0; k < N_REAL; k++)
+        if ((KIND_REAL[k] == 'o' || KIND_REAL[k] == 'l') && !isfinite(inst->s.real[k]))
+            return wmr_fail(inst, "output %s is not finite (%g) at t=%.17g: the parameters or inputs are too "
+                            "extreme for the model", NAME_REAL[k], inst->s.real[k], inst->s.time);
+    return WMR_OK;
+}
+
 static void core_store_derivatives(Instance *inst) {
 #if N_X > 0
     double dx[N_X];
@@ -166,6 +178,10 @@ static WmrStatus core_refresh(Instance *inst, int check_inputs) {
     model_outputs(inst);
     core_store_derivatives(inst);
     inst->isDirty = 0;
+    if (core_check_outputs(inst) != WMR_OK) {
+        core_log(inst, WMR_ERROR, "logStatusError", "%s", inst->message);
+        return WMR_ERROR;
+    }
     return WMR_OK;
 }
 
@@ -180,6 +196,11 @@ static WmrStatus core_exit_init(Instance *inst) {
     core_store_derivatives(inst);
     inst->isDirty = 0;
     inst->initialized = 1;
+    if (core_check_outputs(inst) != WMR_OK) {
+        core_log(inst, WMR_ERROR, "logStatusError", "%s", inst->message);
+        inst->state = MODE_ERROR;
+        return WMR_ERROR;
+    }
     return WMR_OK;
 }
 
@@ -210,6 +231,11 @@ static WmrStatus core_do_step(Instance *inst, double t, double h) {
     core_set_time(inst, t + h);
     model_outputs(inst);
     inst->isDirty = 0;
+    if (core_check_outputs(inst) != WMR_OK) {
+        core_log(inst, WMR_ERROR, "logStatusError", "%s", inst->message);
+        inst->state = MODE_ERROR;
+        return WMR_ERROR;
+    }
     return WMR_OK;
 }
 
