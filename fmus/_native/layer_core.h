@@ -82,6 +82,7 @@ static int core_settable(const Instance *inst, char kind) {
 }
 
 static WmrStatus core_refresh(Instance *inst, int check_inputs);
+static WmrStatus core_check_got(Instance *inst, const unsigned int *table, int k);
 
 /* CORE_GET / CORE_SET expand inside an fmi2/fmi3 function: CORE_OK and
  * CORE_ERROR are that version's status values.
@@ -114,8 +115,7 @@ static WmrStatus core_refresh(Instance *inst, int check_inputs);
 #define CORE_GET(TABLE_VR, N, FIELD, CAST, FILTER)                                            \
     {                                                                                         \
         size_t j;                                                                             \
-        if (inst->isDirty && inst->initialized && core_refresh(inst, 0) != WMR_OK)           \
-            return CORE_ERROR;                                                                 \
+        if (inst->isDirty && inst->initialized) core_refresh(inst, 0);                        \
         for (j = 0; j < nvr; j++) {                                                           \
             int k = core_find(TABLE_VR, N, vr[j]);                                            \
             if (k < 0 || !FILTER(k)) {                                                                      \
@@ -124,6 +124,7 @@ static WmrStatus core_refresh(Instance *inst, int check_inputs);
                 return CORE_ERROR;                                                             \
             }                                                                                 \
             value[j] = CAST(inst->s.FIELD[k]);                                                \
+            if (core_check_got(inst, TABLE_VR, k) != WMR_OK) return CORE_ERROR;                \
         }                                                                                     \
         return CORE_OK;                                                                        \
     }
@@ -157,6 +158,16 @@ static WmrStatus core_check_outputs(Instance *inst) {
     return WMR_OK;
 }
 
+/* a getter must not hand out a non-finite output with OK: table entry k of the table of value
+ * references `table` (only VR_REAL holds reals) */
+static WmrStatus core_check_got(Instance *inst, const unsigned int *table, int k) {
+    if (table != VR_REAL || (KIND_REAL[k] != 'o' && KIND_REAL[k] != 'l') || isfinite(inst->s.real[k]))
+        return WMR_OK;
+    core_log(inst, WMR_ERROR, "logStatusError", "output %s is not finite (%g) at t=%.17g: the parameters or "
+             "inputs are too extreme for the model", NAME_REAL[k], inst->s.real[k], inst->s.time);
+    return WMR_ERROR;
+}
+
 static void core_store_derivatives(Instance *inst) {
 #if N_X > 0
     double dx[N_X];
@@ -178,7 +189,7 @@ static WmrStatus core_refresh(Instance *inst, int check_inputs) {
     model_outputs(inst);
     core_store_derivatives(inst);
     inst->isDirty = 0;
-    if (core_check_outputs(inst) != WMR_OK) {
+    if (check_inputs && core_check_outputs(inst) != WMR_OK) {
         core_log(inst, WMR_ERROR, "logStatusError", "%s", inst->message);
         return WMR_ERROR;
     }

@@ -132,6 +132,7 @@ def test_non_finite_feedthrough_output_is_an_error_at_get(built_fmus, fmi):
         assert e.value.status == ERROR
         name, value = expected
         assert (ERROR, f"DiffDrive: output {name} is not finite ({value!r}) at t=0.0{TOO_EXTREME}") in i.messages
+        assert i.get("x", "y", "phi") == [0.0, 0.0, 0.0]   # the finite outputs still read with OK
         i.set(omega_L=1.0, omega_R=3.0)               # finite inputs: the outputs are back
         assert i.get("omega")[0] == pytest.approx(GOOD["r"] * 2.0 / GOOD["L"], abs=1e-15)
     finally:

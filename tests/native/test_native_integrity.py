@@ -94,6 +94,7 @@ def test_non_finite_feedthrough_output_is_an_error_at_get(diffdrive, fmi):
             i.get(name)
         assert e.value.status == ERROR
         assert (ERROR, f"output {name} is not finite ({_c(value)}) at t=0{TOO_EXTREME}") in i.messages, i.messages
+        assert i.get("x", "y", "phi") == [0.0, 0.0, 0.0]   # the finite outputs still read with OK
         i.set(omega_L=1.0, omega_R=3.0)
         assert i.get("omega")[0] == pytest.approx(0.1 * 2.0 / 0.4, abs=1e-15)
     finally:

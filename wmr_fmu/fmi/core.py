@@ -94,12 +94,14 @@ class SlaveCore:
                                     f"(reset the instance)"), self._status_error)
         if self._cache is None:
             try:
-                y = self._adapter.outputs(self._inputs())
-                self._check_outputs(y, f"at t={self._time!r}")
+                self._cache = self._adapter.outputs(self._inputs())
             except (ValueError, ArithmeticError) as e:
                 self._fail(self._numerical(e, f"the outputs at t={self._time!r}"), self._status_error)
-            self._cache = y
-        return var.to_raw(self._cache[var.name])
+        value = self._cache[var.name]
+        if isinstance(value, float) and not math.isfinite(value):
+            self._fail(ValueError(f"output {var.name} is not finite ({value!r}) at t={self._time!r}: "
+                                  f"the parameters or inputs are too extreme for the model"), self._status_error)
+        return var.to_raw(value)
 
     def _set(self, var, value):
         if var.causality == "parameter" and self._mode not in ("instantiated", "init"):

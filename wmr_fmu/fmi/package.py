@@ -4,7 +4,8 @@ The FMU's resources get the slave script, a copy of ``wmr_fmu/models`` and of th
 runtime part of ``wmr_fmu/fmi``, and the definition, so it runs with only numpy;
 then modelDescription.xml is replaced by the complete one from ``xml``, and the Linux
 binary by the status shim (``wmr_fmu/fmi/shim``) with pythonfmu's library beside it and
-the path of this interpreter's libpython in the resources.
+the paths of this interpreter's libpython and of the site-packages it imports numpy from in
+the resources.
 
 Every Python file in the resources also gets its bytecode for this interpreter
 (``__pycache__/<name>.<cache tag>.pyc``, PEP 552 unchecked-hash pycs, so the files'
@@ -236,6 +237,8 @@ def build_fmu(defn: Definition, fmi: int, dest: Path, shim="auto", pyc: bool = T
                         zout.writestr(name, data)
                 if shim is not None and _shim.libpython() is not None:
                     zout.writestr(f"resources/{_shim.LIBPYTHON_FILE}", f"{_shim.libpython()}\n")
+                if shim is not None:
+                    zout.writestr(f"resources/{_shim.SITE_FILE}", f"{_shim.site_packages()}\n")
                 zout.writestr("modelDescription.xml", xml)
     part.replace(dest)
     return dest

@@ -8,6 +8,8 @@ beside it and returns Error instead of Fatal for such refusals.
     library(fmi, inner) -> Path | None   compiled shim for the export library ``inner``, cached
     libpython() -> Path | None           this interpreter's shared libpython, recorded in the FMU
                                          (resources/LIBPYTHON_FILE) for hosts without Python
+    site_packages() -> Path              where this interpreter finds numpy, recorded in the FMU
+                                         (resources/SITE_FILE) for the interpreter a C host starts
     fingerprint(fmi) -> str              what of the shim goes into an FMU's build hash
 
 Without a C compiler (``$CC``, ``cc`` or ``gcc``), or on a host other than x86_64 Linux, there
@@ -36,6 +38,7 @@ SOURCES = ("shim.h", "shim2.c", "shim3.c", "forward.py", "__init__.py")
 PLATFORM = {2: "linux64", 3: "x86_64-linux"}       # the FMU binary folder the shim goes into
 INNER_NAME = "libpythonfmu-export.so"             # SHIM_INNER_NAME in shim.h
 LIBPYTHON_FILE = "wmr-fmu-libpython.txt"          # SHIM_LIBPYTHON_FILE in shim.h, in resources/
+SITE_FILE = "wmr-fmu-site-packages.txt"           # SHIM_SITE_FILE in shim.h, in resources/
 CFLAGS = ("-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-std=c99", "-Wall", "-Wextra", "-Werror",
           "-pthread", "-Wl,-z,nodelete")
 
@@ -83,9 +86,20 @@ def libpython() -> Path | None:
     return path if ".so" in name and path.is_file() else None
 
 
+def site_packages() -> Path:
+    """The folder this interpreter imports numpy from (a virtual environment's site-packages when
+    it runs in one): recorded in the FMU for an interpreter started by a C host, which does not
+    see a virtual environment."""
+    import numpy
+    return Path(numpy.__file__).resolve().parent.parent
+
+
 def fingerprint(fmi: int) -> str:
-    """``shim <digest> libpython <path>`` when the shim will be built into the FMUs, else ``no shim``."""
-    return "no shim" if _unavailable() else f"shim {source_digest(fmi)} libpython {libpython()}"
+    """``shim <digest> libpython <path> site <path>`` when the shim will be built into the FMUs,
+    else ``no shim``."""
+    if _unavailable():
+        return "no shim"
+    return f"shim {source_digest(fmi)} libpython {libpython()} site {site_packages()}"
 
 
 def _warn_once(reason: str):

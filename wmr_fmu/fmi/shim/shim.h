@@ -44,6 +44,7 @@
 #define SHIM_INNER_NAME "libpythonfmu-export.so"
 #define SHIM_REFUSAL_CATEGORY "logStatusError"
 #define SHIM_LIBPYTHON_FILE "wmr-fmu-libpython.txt"
+#define SHIM_SITE_FILE "wmr-fmu-site-packages.txt"
 
 /* first member of every instance struct */
 typedef struct {
@@ -247,19 +248,31 @@ static int shim_set_logging(shim_core *s, int on, size_t n, const char *const ca
  * pythonfmu's findClass is about to, and writes why that fails (numpy missing, ...) to msg:
  * pythonfmu3 0.3.4 dereferences the NULL class it gets then (a segfault in PySlaveInstance);
  * pythonfmu 0.7 fails without telling the host why.
- * The module stays imported for pythonfmu. Starts the interpreter when nothing has (a C host);
+ * The module stays imported for pythonfmu. When a module is missing, the site-packages folder
+ * that held numpy at build time (resources/SHIM_SITE_FILE, e.g. a virtual environment's) is
+ * added with site.addsitedir and the import tried again. Starts the interpreter when nothing has (a C host);
  * returns 1 when the import works or cannot be tried here. */
 static const char shim_import_check[] =
     "def _wmr_check(res):\n"
-    "    import importlib, os, sys\n"
-    "    try:\n"
-    "        with open(os.path.join(res, 'slavemodule.txt')) as f:\n"
-    "            name = f.readline().strip()\n"
-    "    except OSError:\n"
+    "    import importlib, os, site, sys\n"
+    "    def line(f):\n"
+    "        try:\n"
+    "            with open(os.path.join(res, f)) as h:\n"
+    "                return h.readline().strip()\n"
+    "        except OSError:\n"
+    "            return ''\n"
+    "    name, extra = line('slavemodule.txt'), line('" SHIM_SITE_FILE "')\n"
+    "    if not name:\n"
     "        return ''\n"
     "    sys.path.insert(0, res)\n"
     "    try:\n"
-    "        importlib.import_module(name)\n"
+    "        try:\n"
+    "            importlib.import_module(name)\n"
+    "        except ModuleNotFoundError:\n"
+    "            if not extra or extra in sys.path or not os.path.isdir(extra):\n"
+    "                raise\n"
+    "            site.addsitedir(extra)\n"
+    "            importlib.import_module(name)\n"
     "    except BaseException as e:\n"
     "        return ('the FMU\\'s Python code cannot be imported by the interpreter in this process ('\n"
     "                + type(e).__name__ + ': ' + str(e) + '); Python ' + sys.version.split()[0]\n"
