@@ -5,10 +5,9 @@ symbols — by the FMU binary (the status shim loads the libpython recorded at b
 Python's symbols are not global yet), LD_PRELOAD or dlopen RTLD_GLOBAL by the host; without
 it pythonfmu's library does not load (undefined symbol _Py_NoneStruct, reported at
 fmi2Instantiate); PYTHONHOME when the environment does not lead the
-interpreter to its prefix; numpy importable by that interpreter. At exit, pythonfmu 0.7's
-library destructor writes to a static it has already destroyed (valgrind: invalid access in
-finalizePythonInterpreter) and the process may abort after all results are out, whoever
-started the interpreter: the host leaves with _exit() after freeing the instance.
+interpreter to its prefix; numpy importable by that interpreter (an FMU built in a virtual
+environment records its site-packages for this, docs/fmu_integrity.md). The exit of such a host,
+with and without freeing the instance, is tested in test_fmus_integrity.py.
 """
 
 from __future__ import annotations

@@ -459,3 +459,35 @@ def test_model_imports_failing_in_the_embedded_interpreter_fail_instantiation(ex
     assert p.returncode == 1, (p.returncode, p.stderr[-2000:])
     assert "ImportError: numpy is hidden from this interpreter by the test" in p.stderr
     assert f"fmi{fmi}Instantiate" in p.stderr and "failed" in p.stderr
+
+
+# --- a build in a virtual environment, run by a C host -----------------------------------------
+def _base_python_has_numpy():
+    base = Path(sys.base_prefix) / "bin" / f"python{sys.version_info[0]}.{sys.version_info[1]}"
+    p = subprocess.run([str(base), "-s", "-c", "import numpy"], capture_output=True,
+                       env={"PATH": "/usr/bin:/bin"})
+    return p.returncode == 0
+
+
+def test_the_fmu_records_the_site_packages_numpy_comes_from(built_fmus):
+    for fmi in (2, 3):
+        recorded = zipfile.ZipFile(built_fmus["DiffDrive", fmi]).read(f"resources/{shim.SITE_FILE}").decode()
+        assert recorded == f"{Path(np.__file__).resolve().parent.parent}\n"
+
+
+@needs_shim
+@pytest.mark.skipif(sys.prefix == sys.base_prefix or _base_python_has_numpy(),
+                    reason="needs a virtual environment whose base Python has no numpy")
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_c_host_of_a_venv_build_finds_numpy_through_the_recorded_site_packages(extracted, wmr_host, fmi,
+                                                                              tmp_path):
+    d = extracted("DiffDrive", fmi)
+    p = _wmr_host(wmr_host, d, fmi, 3, _c_env())
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert p.stdout.startswith("steps=3 ")
+    bare = tmp_path / "fmu"                          # the same FMU without the record: numpy is missing
+    subprocess.run(["cp", "-r", str(d), str(bare)], check=True)
+    (bare / "resources" / shim.SITE_FILE).unlink()
+    p = _wmr_host(wmr_host, bare, fmi, 1, _c_env())
+    assert p.returncode == 1, p.stderr[-2000:]
+    assert "ModuleNotFoundError: No module named 'numpy'" in p.stderr
