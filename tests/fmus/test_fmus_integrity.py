@@ -491,3 +491,16 @@ def test_c_host_of_a_venv_build_finds_numpy_through_the_recorded_site_packages(e
     p = _wmr_host(wmr_host, bare, fmi, 1, _c_env())
     assert p.returncode == 1, p.stderr[-2000:]
     assert "ModuleNotFoundError: No module named 'numpy'" in p.stderr
+
+
+@needs_shim
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_non_finite_input_at_initialisation_is_refused_naming_the_input(built_fmus, fmi):
+    i = Instance(built_fmus["DiffDrive", fmi])
+    try:
+        with pytest.raises(FMICallException, match="ExitInitializationMode") as e:
+            i.initialize(GOOD, {"omega_L": 1.0, "omega_R": math.nan})
+        assert e.value.status == ERROR
+        assert (ERROR, "DiffDrive: input omega_R is not finite (nan) at t=0.0") in i.messages, i.messages
+    finally:
+        i.close(terminate=False)

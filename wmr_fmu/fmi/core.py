@@ -164,7 +164,11 @@ class SlaveCore:
             params = {v.name: v.to_value(self._raw[v.name]) for v in self._def.parameters}
             a = self._def.adapter()
             a.setup(params)
-            y = a.outputs(self._inputs())
+            u = self._inputs()
+            bad = next((k for k, v in u.items() if isinstance(v, float) and not math.isfinite(v)), None)
+            if bad is not None:
+                raise ValueError(f"input {bad} is not finite ({u[bad]!r}) at t={self._time!r}")
+            y = a.outputs(u)
             self._check_outputs(y, "at the end of initialisation")
         except (ValueError, ArithmeticError) as e:
             self._fail(self._numerical(e, "initialisation"), status_error)
