@@ -504,3 +504,26 @@ def test_non_finite_input_at_initialisation_is_refused_naming_the_input(built_fm
         assert (ERROR, "DiffDrive: input omega_R is not finite (nan) at t=0.0") in i.messages, i.messages
     finally:
         i.close(terminate=False)
+
+
+_LIBCOSIM_SCRIPT = textwrap.dedent("""
+    import sys
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimSlave import CosimLocalSlave
+    log_output_level(CosimLogLevel.WARNING)
+    ex = CosimExecution.from_step_size(50_000_000)
+    ex.add_local_slave(CosimLocalSlave(fmu_path=sys.argv[1], instance_name="g"))
+    print(all(ex.step(1) for _ in range(5)), flush=True)
+    # exits without deleting the execution: the FMU is freed (or not) by the process exit
+""")
+
+
+@needs_shim
+def test_libcosim_process_with_the_gyro_fmu_exits_cleanly_10_times(built_fmus):
+    pytest.importorskip("libcosimpy.CosimExecution")
+    for run in range(10):
+        p = subprocess.run([sys.executable, "-c", _LIBCOSIM_SCRIPT, str(built_fmus["Gyro", 2])],
+                           capture_output=True, text=True, timeout=120)
+        assert p.returncode == 0, (run, p.returncode, p.stderr[-2000:])
+        assert "True" in p.stdout.splitlines()
