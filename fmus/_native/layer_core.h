@@ -83,6 +83,7 @@ static int core_settable(const Instance *inst, char kind) {
 }
 
 static WmrStatus core_refresh(Instance *inst, int check_inputs);
+static WmrStatus core_check_got(Instance *inst, const unsigned int *table, int k);
 
 /* CORE_GET / CORE_SET expand inside an fmi2/fmi3 function: CORE_OK and
  * CORE_ERROR are that version's status values.
@@ -124,6 +125,7 @@ static WmrStatus core_refresh(Instance *inst, int check_inputs);
                 return CORE_ERROR;                                                             \
             }                                                                                 \
             value[j] = CAST(inst->s.FIELD[k]);                                                \
+            if (core_check_got(inst, TABLE_VR, k) != WMR_OK) return CORE_ERROR;                \
         }                                                                                     \
         return CORE_OK;                                                                        \
     }
@@ -142,6 +144,27 @@ static WmrStatus core_check_all(Instance *inst) {
     if (wmr_check_declared(inst) != WMR_OK) return WMR_ERROR;
     if (core_check_inputs(inst) != WMR_OK) return WMR_ERROR;
     return model_check(inst);
+}
+
+/* every real output and local (ME derivatives) must be finite: a model fed extreme but accepted
+ * values (r = 1e308, inputs of 1e308) can overflow. On failure the message names the variable. */
+static WmrStatus core_check_outputs(Instance *inst) {
+    int k;
+    for (k = 0; k < N_REAL; k++)
+        if ((KIND_REAL[k] == 'o' || KIND_REAL[k] == 'l') && !isfinite(inst->s.real[k]))
+            return wmr_fail(inst, "output %s is not finite (%g) at t=%.17g: the parameters or inputs are too "
+                            "extreme for the model", NAME_REAL[k], inst->s.real[k], inst->s.time);
+    return WMR_OK;
+}
+
+/* a getter must not hand out a non-finite output with OK: table entry k of the table of value
+ * references `table` (only VR_REAL holds reals) */
+static WmrStatus core_check_got(Instance *inst, const unsigned int *table, int k) {
+    if (table != VR_REAL || (KIND_REAL[k] != 'o' && KIND_REAL[k] != 'l') || isfinite(inst->s.real[k]))
+        return WMR_OK;
+    core_log(inst, WMR_ERROR, "logStatusError", "output %s is not finite (%g) at t=%.17g: the parameters or "
+             "inputs are too extreme for the model", NAME_REAL[k], inst->s.real[k], inst->s.time);
+    return WMR_ERROR;
 }
 
 static void core_store_derivatives(Instance *inst) {
@@ -165,6 +188,10 @@ static WmrStatus core_refresh(Instance *inst, int check_inputs) {
     model_outputs(inst);
     core_store_derivatives(inst);
     inst->isDirty = 0;
+    if (check_inputs && core_check_outputs(inst) != WMR_OK) {
+        core_log(inst, WMR_ERROR, "logStatusError", "%s", inst->message);
+        return WMR_ERROR;
+    }
     return WMR_OK;
 }
 
@@ -179,6 +206,11 @@ static WmrStatus core_exit_init(Instance *inst) {
     core_store_derivatives(inst);
     inst->isDirty = 0;
     inst->initialized = 1;
+    if (core_check_outputs(inst) != WMR_OK) {
+        core_log(inst, WMR_ERROR, "logStatusError", "%s", inst->message);
+        inst->state = MODE_ERROR;
+        return WMR_ERROR;
+    }
     return WMR_OK;
 }
 
@@ -209,6 +241,11 @@ static WmrStatus core_do_step(Instance *inst, double t, double h) {
     core_set_time(inst, t + h);
     model_outputs(inst);
     inst->isDirty = 0;
+    if (core_check_outputs(inst) != WMR_OK) {
+        core_log(inst, WMR_ERROR, "logStatusError", "%s", inst->message);
+        inst->state = MODE_ERROR;
+        return WMR_ERROR;
+    }
     return WMR_OK;
 }
 
