@@ -1,4 +1,4 @@
-"""The estimator on a bus: frames in, checked, grouped into samples, odometry out.
+"""The estimator on a bus: frames in, checked, gated, grouped into samples, odometry out.
 
 ``OdometryBridge`` is a python-can ``Listener``: attach it to a ``can.Notifier``
 (or call it with each frame of a log). Per frame, in order:
@@ -6,14 +6,29 @@
 1. error frames are counted (bus-off separately); unknown ids are ignored;
 2. a wrong length or a bad checksum rejects the frame;
 3. the same rolling counter as the last accepted frame of that message, at a
-   sensor time no newer than it, is a duplicate; a jump counts the frames missed;
+   sensor time no newer than it, is a duplicate;
 4. a sensor time no newer than the last one used (per message, and for wheel
    frames the last sample) is a late frame and is dropped: counts are
-   cumulative, so dropping loses no distance;
-5. wheel frames are grouped by sensor time; when every wheel message of a
+   cumulative, so dropping loses no distance while the gap stays short;
+5. the plausibility gate (``[gate]`` of the mapping): a sensor time more than
+   ``max_time_step`` cycle times ahead of the last accepted frame, or a tick
+   increment larger than the wheel's ``max_speed`` allows over the sensor-time
+   step (+ ``tick_margin`` counts), rejects the frame as ``implausible``: it
+   moves neither the clock nor the counts. Rejected (late or implausible) frames
+   that agree with each other are kept; after ``resync_frames`` of them in a row
+   (a real sensor clock jump, a counter reset, or the end of a long outage) the
+   clock is resynchronised to them (``clock_resync``) and they are applied;
+6. wheel frames are grouped by sensor time; when every wheel message of a
    sensor time is in, that sample goes to the drive's odometry
    (``wmr_fmu.models.odometry``), with aux signals (e.g. steering angle)
-   sampled and held.
+   sampled and held, and with the time since the previous sample (the larger
+   of the sensor-time and reception-time gaps; across a resync the reception
+   gap) so the estimator can flag a gap its counters cannot span
+   (``wrap_ambiguous``, ``distance_uncertain``).
+
+``counter_gap`` counts missing frames from the sensor-time step and the DBC
+cycle time (the rolling counter only without either); ``counter_stuck`` counts
+frames whose rolling counter did not advance although their sensor time did.
 
 With ``coalesce=False`` every sample is one update, in the caller's thread.
 With ``coalesce=True`` samples wait until ``drain()``, which folds all waiting
@@ -36,9 +51,10 @@ import can
 import numpy as np
 
 from wmr_fmu.models.integrate import wrap_angle
+from wmr_fmu.models.odometry import tick_bound, wrap_delta
 
 from .codec import Codec
-from .mapping import BridgeMap
+from .mapping import DEFAULT_RIM_SPEED, BridgeMap
 
 CAN_ERR_BUSOFF = 0x00000040  # linux/can/error.h: error class of a bus-off error frame
 _MAX_PENDING = 64
@@ -54,12 +70,18 @@ class Counters:
     bad_checksum: int = 0
     duplicate: int = 0
     late: int = 0
-    counter_gap: int = 0      # frames missed according to rolling-counter jumps
+    counter_gap: int = 0      # frames missed according to sensor-time steps (rolling counter without)
+    counter_stuck: int = 0    # frames whose rolling counter repeated at a newer sensor time
+    implausible: int = 0      # frames the plausibility gate rejected (time step or tick increment)
+    clock_resync: int = 0     # sensor clock resynchronised to agreeing rejected frames
+    wrap_ambiguous: int = 0   # samples after a gap the counters cannot span (distance uncertain)
     incomplete: int = 0       # sensor times whose wheel frames never all arrived
     waiting_aux: int = 0      # samples before every aux signal had a value
     error_frames: int = 0
     bus_off: int = 0
     bus_errors: int = 0       # exceptions raised by the bus
+    bad_datagrams: int = 0    # frames the interface could not decode (e.g. garbage UDP datagrams)
+    bad_log_lines: int = 0    # replay: unreadable lines/records of the log, skipped
     reconnects: int = 0
     stale: int = 0            # transitions of a message into the stale state
     samples: int = 0
@@ -78,19 +100,23 @@ class Sample:
     counts: tuple
     aux: dict
     rx_time: float            # reception timestamp of the frame that completed it
+    gap: float | None = None  # [s] since the previous sample (None: first)
 
 
 class _Rule:
     __slots__ = ("name", "codec", "p", "wheels", "aux", "is_wheel", "last_counter", "last_t",
-                 "last_rx", "stale", "clock", "timeout")
+                 "last_rx", "last_seen", "stale", "clock", "timeout", "cycle", "max_step", "candidates")
 
-    def __init__(self, name, codec, wheels, aux, is_wheel):
+    def __init__(self, name, codec, wheels, aux, is_wheel, cycle, max_step):
         self.name, self.codec, self.p = name, codec, codec.p
         self.wheels, self.aux, self.is_wheel = wheels, aux, is_wheel
-        self.last_counter = self.last_t = self.last_rx = None
+        self.last_counter = self.last_t = self.last_rx = self.last_seen = None
         self.stale = False
         self.clock = (self.p.timestamp_bits, self.p.timestamp_scale) if self.p.timestamp else None
         self.timeout = self.p.timeout
+        self.cycle = cycle          # [s] DBC cycle time (None: unknown)
+        self.max_step = max_step    # largest plausible sensor-time step, in the rule's time unit
+        self.candidates = []        # rejected frames that agree with each other: (t, raw, rx, counter)
 
 
 class OdometryBridge(can.Listener):
@@ -111,6 +137,11 @@ class OdometryBridge(can.Listener):
         self.counters = Counters()
         self.coalesce = coalesce
         self._rules: dict[tuple[int, bool], _Rule] = {}
+        self.gate = bmap.gate
+        r_enc = float(getattr(self.estimator, "r", 1.0))
+        self.max_speed = [w.max_speed if w.max_speed is not None else DEFAULT_RIM_SPEED / r_enc
+                          for w in bmap.wheels]  # [rad/s] per wheel
+        self.estimator.max_wheel_speed = np.array(self.max_speed)
         wheel_msgs = bmap.wheel_messages
         for m in bmap.input_messages:
             msg = bmap.message(m)
@@ -118,7 +149,14 @@ class OdometryBridge(can.Listener):
                       for i, w in enumerate(bmap.wheels) if w.message == m]
             aux = [(a.name, a.signal, a.scale) for a in bmap.aux if a.message == m]
             codec = Codec(msg, bmap.protection[m])
-            self._rules[(msg.frame_id, msg.is_extended_frame)] = _Rule(m, codec, wheels, aux, m in wheel_msgs)
+            cycle = msg.cycle_time / 1000.0 if msg.cycle_time else None
+            max_step = math.inf
+            if cycle is not None:
+                max_step = self.gate.max_time_step * cycle
+                if codec.p.timestamp:
+                    max_step /= codec.p.timestamp_scale
+            self._rules[(msg.frame_id, msg.is_extended_frame)] = _Rule(m, codec, wheels, aux, m in wheel_msgs,
+                                                                       cycle, max_step)
         self._wheel_rules = [r for r in self._rules.values() if r.is_wheel]
         self._n_wheel_msgs = len(self._wheel_rules)
         self._clocks: dict = {}
@@ -130,6 +168,8 @@ class OdometryBridge(can.Listener):
         timed = [r.p.timestamp_scale for r in self._wheel_rules if r.p.timestamp]
         self._tick = timed[0] if timed else None  # seconds per sensor-clock tick of the wheel frames
         self._t_update = None
+        self._last_offer = None     # (frame timestamp, bridge clock) of the newest frame offered
+        self._gap_override = None   # [s] gap of the next sample after a resync
         self._out = {k: Codec(bmap.message(v)) for k, v in bmap.output.items()}
         self._pose_period = self._period("pose")
         self._next_pose_t = -math.inf
@@ -154,6 +194,7 @@ class OdometryBridge(can.Listener):
     def on_message_received(self, msg: can.Message) -> None:
         c = self.counters
         c.frames_rx += 1
+        self._last_offer = (msg.timestamp, self.clock())
         if msg.is_error_frame:
             c.error_frames += 1
             if msg.arbitration_id & CAN_ERR_BUSOFF:
@@ -177,28 +218,136 @@ class OdometryBridge(can.Listener):
         else:
             t = float(msg.timestamp)
         newer = rule.last_t is None or t > rule.last_t
-        if p.counter:
-            k = raw[p.counter]
-            if k == rule.last_counter and (not newer or not p.timestamp):
-                c.duplicate += 1
-                return
+        k = raw[p.counter] if p.counter else None
+        if p.counter and k == rule.last_counter and (not newer or not p.timestamp):
+            c.duplicate += 1
+            return
         if not newer or (rule.is_wheel and t <= self._t_sample):
             c.late += 1
+            self._candidate(rule, t, raw, msg.timestamp, k, "late")
             return
+        if not self._plausible(rule, raw, t, msg.timestamp):
+            c.implausible += 1
+            self._candidate(rule, t, raw, msg.timestamp, k, "implausible")
+            return
+        rule.candidates = []
+        self._accept(rule, raw, t, msg.timestamp, k)
+
+    def _step_seconds(self, rule, t, rx):
+        """[s] from the rule's last accepted frame to sensor time t (reception time if untimed)."""
+        if rule.last_t is None:
+            return None
+        if rule.p.timestamp:
+            return (t - rule.last_t) * rule.p.timestamp_scale
+        return t - rule.last_t
+
+    def _plausible(self, rule, raw, t, rx, ref=None) -> bool:
+        """The gate: time step within ``max_step`` and tick increments within the speed bound.
+
+        ref: (t, raw) of the frame to compare with (default: the last accepted frame and sample).
+        """
+        if ref is None:
+            if rule.last_t is None:
+                return self._speeds_ok(rule, raw)
+            step_t, dt = t - rule.last_t, self._step_seconds(rule, t, rx)
+        else:
+            step_t = t - ref[0]
+            dt = step_t * rule.p.timestamp_scale if rule.p.timestamp else step_t
+        if step_t <= 0 or (rule.p.timestamp and step_t > rule.max_step):
+            return False
+        if not self._speeds_ok(rule, raw):
+            return False
+        if ref is None and (self._t_sample == -math.inf or self._gap_override is not None):
+            return True
+        if not rule.p.timestamp and rule.cycle:
+            dt = max(dt, rule.cycle)
+        bits = self.estimator.bits
+        for i, sig, speed in rule.wheels:
+            if speed is not None:
+                continue
+            prev = self._counts[i] if ref is None else ref[1][sig]
+            if ref is None and rule.is_wheel and self._tick is not None:
+                dt = max(dt, (t - self._t_sample) * self._tick)
+            dn = int(wrap_delta(raw[sig], prev, bits))
+            if abs(dn) > tick_bound(self.max_speed[i], self.estimator.cpr, dt) + self.gate.tick_margin:
+                return False
+        return True
+
+    def _speeds_ok(self, rule, raw) -> bool:
+        for i, sig, speed in rule.wheels:
+            if speed is not None:
+                s = rule.codec.message.get_signal_by_name(sig)
+                if abs(raw_phys(rule.codec.message, sig, raw[sig]) * speed) > self.max_speed[i] + abs(s.scale * speed):
+                    return False
+        return True
+
+    def _candidate(self, rule, t, raw, rx, k, why):
+        """Keep a rejected frame; ``resync_frames`` agreeing ones in a row resynchronise the rule
+        (they are then applied, and no longer counted as rejected)."""
+        cand = rule.candidates
+        if cand and not self._plausible(rule, raw, t, rx, ref=cand[-1]):
+            cand.clear()
+        cand.append((t, raw, rx, k, why))
+        if len(cand) >= self.gate.resync_frames:
+            self._resync(rule)
+
+    def _resync(self, rule):
+        cand, rule.candidates = rule.candidates, []
+        self.counters.clock_resync += 1
+        for *_, why in cand:
+            setattr(self.counters, why, getattr(self.counters, why) - 1)
+        cand = [x[:4] for x in cand]
+        rx0 = cand[0][2]
+        elapsed = rx0 - rule.last_rx if rule.last_rx is not None and rx0 > rule.last_rx else math.inf
+        if rule.p.timestamp:
+            unit = rule.p.timestamp_scale
+            ahead = rule.last_t is not None and cand[0][0] > rule.last_t
+            if ahead:  # a long outage or a forward jump: the sensor time stands; the gap is the longer
+                step = (cand[0][0] - rule.last_t) * unit
+                elapsed = step if not math.isfinite(elapsed) else max(elapsed, step)
+            else:      # behind the last accepted time: continue the time line by the reception gap
+                step = round(elapsed / unit) if math.isfinite(elapsed) else round((rule.cycle or unit) / unit)
+                base = (rule.last_t if rule.last_t is not None else 0) + max(1, step)
+                shift = base - cand[0][0]
+                cand = [(t + shift, raw, rx, k) for t, raw, rx, k in cand]
+            for r in self._rules.values():
+                if r.clock == rule.clock and r is not rule:
+                    r.last_t = r.last_counter = None
+                    r.candidates = []
+            last_raw = cand[-1][1][rule.p.timestamp]
+            self._clocks[rule.clock] = (last_raw, cand[-1][0])
+        if rule.is_wheel:
+            self._t_sample = -math.inf
+            self._pending.clear()
+            self._gap_override = elapsed
+        rule.last_t = rule.last_counter = None
+        for t, raw, rx, k in cand:
+            self._accept(rule, raw, t, rx, k, resync=True)
+
+    def _accept(self, rule, raw, t, rx, k, resync=False):
+        c, p = self.counters, rule.p
         if p.counter:
             if rule.last_counter is not None:
-                c.counter_gap += (k - rule.last_counter - 1) % (1 << p.counter_bits)
+                dt = self._step_seconds(rule, t, rx)
+                if rule.cycle and dt is not None and p.timestamp:
+                    c.counter_gap += max(0, round(dt / rule.cycle) - 1)
+                else:
+                    c.counter_gap += (k - rule.last_counter - 1) % (1 << p.counter_bits)
+                if k == rule.last_counter:
+                    c.counter_stuck += 1
             rule.last_counter = k
+        gap_rx = rx - rule.last_rx if rule.last_rx is not None else None
         rule.last_t = t
-        rule.last_rx = msg.timestamp
+        rule.last_rx = rx
+        rule.last_seen = self._last_offer[1] if self._last_offer else None
         if rule.stale:
             rule.stale = False
-        if p.timestamp:
+        if p.timestamp and not resync:
             self._clocks[rule.clock] = (raw[p.timestamp], t)
         for name, sig, scale in rule.aux:
             self._hold[name] = raw_phys(rule.codec.message, sig, raw[sig]) * scale
         if rule.is_wheel:
-            self._wheel_frame(rule, raw, t, msg.timestamp)
+            self._wheel_frame(rule, raw, t, rx, gap_rx)
         c.accepted += 1
 
     def _sensor_time(self, clock, raw_t):
@@ -223,10 +372,10 @@ class OdometryBridge(can.Listener):
             self._speed[i] = (ts, w, angle)
             self._counts[i] = math.floor(angle * self.estimator.cpr / (2.0 * math.pi))
 
-    def _wheel_frame(self, rule, raw, t, rx):
+    def _wheel_frame(self, rule, raw, t, rx, gap_rx=None):
         if self._n_wheel_msgs == 1:
             self._set_counts(rule, raw, t)
-            self._sample(t, rx)
+            self._sample(t, rx, gap_rx)
             return
         got = self._pending.setdefault(t, {})
         got[rule.name] = raw
@@ -241,17 +390,24 @@ class OdometryBridge(can.Listener):
             del self._pending[tp]
         for r in self._wheel_rules:
             self._set_counts(r, got[r.name], t)
-        self._sample(t, rx)
+        self._sample(t, rx, gap_rx)
 
-    def _sample(self, t, rx):
+    def _sample(self, t, rx, gap_rx=None):
+        prev = self._t_sample
         self._t_sample = t
         if self._tick is not None:
             t = t * self._tick
+            prev = prev * self._tick
+        gap = None if prev == -math.inf else t - prev
+        if gap_rx is not None and gap_rx > 0:
+            gap = gap_rx if gap is None else max(gap, gap_rx)
+        if self._gap_override is not None:
+            gap, self._gap_override = self._gap_override, None
         if len(self._hold) < len(self.map.aux):
             self.counters.waiting_aux += 1
             return
         self.counters.samples += 1
-        s = Sample(t, tuple(self._counts), dict(self._hold), rx)
+        s = Sample(t, tuple(self._counts), dict(self._hold), rx, gap)
         if self.coalesce:
             self._queue.append(s)
         else:
@@ -270,14 +426,23 @@ class OdometryBridge(can.Listener):
                 if not batch:
                     return 1
             self.counters.coalesced += len(batch) - 1
-            self._update(batch[-1], [x.rx_time for x in batch])
+            gaps = [x.gap for x in batch if x.gap is not None]
+            last = batch[-1]
+            if gaps:
+                last = Sample(last.t, last.counts, last.aux, last.rx_time, max(gaps))
+            self._update(last, [x.rx_time for x in batch])
             return len(batch)
 
     def _update(self, s: Sample, rx_times=None):
         dt = None if self._t_update is None else s.t - self._t_update
-        pose = self.estimator.update(np.asarray(s.counts, dtype=np.int64), dt=dt, **s.aux)
+        if dt is not None and not dt > 0:
+            dt = None
+        est = self.estimator
+        gap = s.gap if s.gap is None or math.isfinite(s.gap) else 1e300
+        pose = est.update(np.asarray(s.counts, dtype=np.int64), dt=dt, gap=gap, **s.aux)
         self._t_update = s.t
         self.counters.updates += 1
+        self.counters.wrap_ambiguous = getattr(est, "wrap_ambiguous", 0)
         now = self.clock()
         for rx in (rx_times or (s.rx_time,)):
             self.latencies.append(now - rx)
@@ -336,8 +501,15 @@ class OdometryBridge(can.Listener):
 
     # ------------------------------------------------------------------ health
     def check_stale(self, now: float | None = None) -> list[str]:
-        """Names of input messages with no accepted frame within their timeout at ``now``."""
-        now = self.clock() if now is None else now
+        """Names of input messages with no accepted frame within their timeout at ``now``.
+
+        now: on the frames' clock; default the newest frame's timestamp plus the time since it
+        was offered, so a receive thread that lags behind the bus does not read as stale.
+        """
+        if now is None:
+            now = self.clock()
+            if self._last_offer is not None:
+                now = self._last_offer[0] + (now - self._last_offer[1])
         out = []
         for r in self._rules.values():
             if r.last_rx is None or now - r.last_rx <= r.timeout:
@@ -376,6 +548,11 @@ class OdometryBridge(can.Listener):
         if self._tick is None or self._t_sample == -math.inf:
             return self._t_sample
         return self._t_sample * self._tick
+
+    @property
+    def distance_uncertain(self) -> bool:
+        """True once a gap exceeded what the counters can span at the wheels' maximum speed."""
+        return bool(getattr(self.estimator, "distance_uncertain", False))
 
     @property
     def pose(self):

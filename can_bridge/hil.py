@@ -16,7 +16,6 @@ gives the misses, the lateness and the command frame-to-apply latency.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import threading
 import time
@@ -181,56 +180,40 @@ class CanHil(Component):
             self.bus = None
 
 
-def main(argv=None) -> int:
-    """`can-bridge hil SYSTEM.ssp --channel vcan0 --encoder enc_L.count ... --command pi_L.omega_ref ...`"""
-    p = argparse.ArgumentParser(prog="can-bridge hil", description=__doc__.split("\n\n")[0])
-    p.add_argument("ssp", help="system (SSP archive) to co-simulate")
-    p.add_argument("--interface", help="python-can interface (default: python-can's config, else socketcan)")
-    p.add_argument("--channel", help="bus channel, e.g. vcan0")
-    p.add_argument("--map", help="mapping file or built-in name (default: diffdrive)")
-    p.add_argument("--encoder", action="append", default=[], metavar="INST.VAR",
-                   help="encoder output feeding wheel i of the mapping, in wheel order (repeatable)")
-    p.add_argument("--command", action="append", default=[], metavar="INST.VAR",
-                   help="input set from wheel i's motor set-point, in wheel order (repeatable)")
-    p.add_argument("--stop", type=float, help="stop time [s] (default: the SSP's)")
-    p.add_argument("--step", type=float, help="base step [s] (default: the SSP's)")
-    p.add_argument("--rt-factor", type=float, default=1.0)
-    p.add_argument("--out", help="result CSV")
-    a = p.parse_args(argv)
+def run(ssp_path, bmap, config: dict, encoders=(), commands=(), *, stop=None, step=None,
+        rt_factor: float = 1.0, out=None):
+    """Co-simulate the SSP at ``ssp_path`` with a ``CanHil`` on the bus ``config``; returns
+    (report, result). ``encoders``/``commands``: "inst.var" per wheel of ``bmap``, in order.
+    Bad input raises ValueError naming it."""
     from co_sim.ssp import import_ssp
 
-    from .mapping import bus_config, load_map
+    if not rt_factor > 0:
+        raise ValueError(f"--rt-factor must be > 0, got {rt_factor!r}")
+    if len(encoders) > len(bmap.wheels) or len(commands) > len(bmap.wheels):
+        raise ValueError(f"at most {len(bmap.wheels)} --encoder/--command "
+                         f"(wheels {', '.join(w.name for w in bmap.wheels)})")
+    ssp = import_ssp(ssp_path)
     try:
-        bmap = load_map(a.map)
-        cfg = bus_config(a.interface, a.channel)
-    except ValueError as e:
-        p.error(str(e))
-    if len(a.encoder) > len(bmap.wheels) or len(a.command) > len(bmap.wheels):
-        p.error(f"at most {len(bmap.wheels)} --encoder/--command (wheels {', '.join(w.name for w in bmap.wheels)})")
-    ssp = import_ssp(a.ssp)
-    try:
-        stop = a.stop if a.stop is not None else ssp.stop
-        step = a.step if a.step is not None else ssp.step
+        stop = stop if stop is not None else ssp.stop
+        step = step if step is not None else ssp.step
         if stop is None or step is None:
-            p.error("the SSP gives no stop time or step: pass --stop and --step")
-        hil = CanHil("can", bmap, config=cfg, rt_factor=a.rt_factor)
+            raise ValueError("the SSP gives no stop time or step: pass --stop and --step")
+        hil = CanHil("can", bmap, config=config, rt_factor=rt_factor)
         ssp.system.add_component(hil)
-        for w, src in zip(bmap.wheels, a.encoder):
+        for w, src in zip(bmap.wheels, encoders):
             ssp.system.connect(src, f"can.count_{w.name}")
-        for w, dst in zip(bmap.wheels, a.command):
+        for w, dst in zip(bmap.wheels, commands):
             ssp.system.connect(f"can.setpoint_{w.name}", dst)
-        res = ssp.system.run(stop, step, algorithm=ssp.algorithm or "jacobi", start=ssp.start or 0.0,
-                             out=a.out)
-        rep = hil.report()
-        print(f"hil: {rep['frames_sent']} encoder frames, {rep['command_frames']} command frames, "
-              f"{rep['deadline_misses']} deadline misses; lateness p50 {rep['lateness']['p50'] * 1e3:.3f} ms "
-              f"p99 {rep['lateness']['p99'] * 1e3:.3f} ms; command latency p50 "
-              f"{rep['command_latency']['p50'] * 1e3:.3f} ms p99 {rep['command_latency']['p99'] * 1e3:.3f} ms")
-        if getattr(res, "realtime", None):
-            print(f"master: {res.realtime}")
+        res = ssp.system.run(stop, step, algorithm=ssp.algorithm or "jacobi", start=ssp.start or 0.0, out=out)
+        return hil.report(), res
     finally:
         ssp.close()
-    return 0
+
+
+def main(argv=None) -> int:
+    """The ``can-bridge hil`` command line (parsed in ``wmr_fmu.apps.canbridge``)."""
+    from wmr_fmu.apps.canbridge import hil_main
+    return hil_main(argv)
 
 
 if __name__ == "__main__":

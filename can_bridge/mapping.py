@@ -6,7 +6,9 @@ A mapping is a TOML file (paths inside it are relative to the file)::
 
     [drive]
     odometry = "DiffDriveOdometry"           # a class of wmr_fmu.models.odometry
-    params = { r = 0.05, L = 0.3, cpr = 4096, bits = 16 }
+    params = { r = 0.05, L = 0.3, cpr = 4096, bits = 16 }   # checked against the class
+    max_wheel_speed = 40.0                   # [rad/s] plausibility bound (default 60 m/s / r);
+                                             # [[wheel]] max_speed overrides it per wheel
 
     [[wheel]]                                # estimator counts, in this order
     name = "L"
@@ -30,10 +32,20 @@ A mapping is a TOML file (paths inside it are relative to the file)::
     timestamp = "SensorTime"                 # sensor clock; wraps at 2^length raw units
     timeout = 0.03                           # [s] stale after this; default 3 DBC cycle times
 
-    [output]                                 # frames the bridge sends (optional)
+    [output]                                 # frames the bridge sends (optional; never an input)
     pose = "WMR_ODOM_POSE"
     twist = "WMR_ODOM_TWIST"
     status = "WMR_STATUS"
+
+    [gate]                                   # plausibility gate (all optional, see bridge.py)
+    max_time_step = 10                       # [cycle times] largest sensor-time step per frame
+    resync_frames = 5                        # agreeing rejected frames that resynchronise
+    tick_margin = 2                          # [counts] on top of the speed bound
+    bus_off_timeout = 0.5                    # [s] live: reopen after bus-off this long
+
+Every key is checked (type, range, unknown keys with the closest name
+suggested); one signal feeds one input; no input reads a message's counter,
+checksum or timestamp signal.
 
 Wheel messages without a ``timestamp`` use the frame's reception time; then all
 wheels must sit in one message (nothing else could group them into one sample).
@@ -41,6 +53,7 @@ wheels must sit in one message (nothing else could group them into one sample).
 
 from __future__ import annotations
 
+import difflib
 import json
 import math
 import tomllib
@@ -65,6 +78,19 @@ class Source:
     signal: str
     scale: float = 1.0
     kind: str = "ticks"       # wheels: "ticks" (wrapped counts) or "speed" (rad/s after scale)
+    max_speed: float | None = None  # wheels: plausible |wheel speed| bound [rad/s] (None: the drive's)
+
+
+@dataclass(frozen=True)
+class Gate:
+    """Plausibility gate of the bridge (mapping table ``[gate]``)."""
+    max_time_step: float = 10.0   # a frame's sensor time may advance by at most this many cycle times
+    resync_frames: int = 5        # consecutive agreeing frames that resynchronise the sensor clock
+    tick_margin: int = 2          # [counts] added to the speed bound (quantisation, sampling jitter)
+    bus_off_timeout: float = 0.5  # [s] live: reopen the bus after bus-off lasting this long
+
+
+DEFAULT_RIM_SPEED = 60.0  # [m/s] default wheel-rim speed bound: max_wheel_speed = this / r
 
 
 @dataclass
@@ -92,6 +118,7 @@ class BridgeMap:
     aux: list[Source] = field(default_factory=list)
     protection: dict[str, Protection] = field(default_factory=dict)
     output: dict[str, str] = field(default_factory=dict)
+    gate: Gate = field(default_factory=Gate)
 
     @property
     def wheel_messages(self) -> list[str]:
@@ -107,11 +134,11 @@ class BridgeMap:
 
     def estimator(self):
         """A fresh estimator: ``wmr_fmu.models.odometry.<odometry>(**params)``."""
-        from wmr_fmu.models import odometry
-        cls = getattr(odometry, self.odometry, None)
+        from wmr_fmu.models.odometry import ESTIMATORS
+        cls = ESTIMATORS.get(self.odometry)
         if cls is None:
-            raise ValueError(f"{self._where()}: drive.odometry names no class of "
-                             f"wmr_fmu.models.odometry: {self.odometry!r}")
+            raise ValueError(f"{self._where()}: drive.odometry must be one of {', '.join(ESTIMATORS)}, "
+                             f"got {self.odometry!r}")
         return cls(**self.params)
 
     def _where(self) -> str:
@@ -134,14 +161,89 @@ def load(path) -> BridgeMap:
     return from_dict(raw, path)
 
 
+_TOP = ("dbc", "drive", "wheel", "aux", "message", "output", "gate")
+_DRIVE = ("odometry", "params", "max_wheel_speed")
+_WHEEL = ("name", "message", "signal", "kind", "scale", "max_speed")
+_AUX = ("name", "message", "signal", "scale")
+_OUTPUT = ("pose", "twist", "status")
+_GATE = {"max_time_step": (float, 1.0), "resync_frames": (int, 2), "tick_margin": (int, 0),
+         "bus_off_timeout": (float, 0.0)}
+
+
+def _suggest(key, known) -> str:
+    close = difflib.get_close_matches(str(key), list(known), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _keys(where, table, d, known):
+    """Refuse keys of ``d`` not in ``known``, suggesting the closest."""
+    for k in d:
+        if k not in known:
+            _fail(where, f"{table}: unknown key {k!r}{_suggest(k, known)}; known: {', '.join(known)}")
+
+
+def _table(where, name, v):
+    if not isinstance(v, dict):
+        _fail(where, f"{name} must be a table, got {type(v).__name__} {v!r}")
+    return v
+
+
+def _number(where, key, v, *, positive=False, minimum=None, integer=False):
+    """A TOML number (never a bool or a string) within the given range."""
+    ok = isinstance(v, int) if integer else isinstance(v, (int, float))
+    if isinstance(v, bool) or not ok or (not integer and not math.isfinite(v)):
+        what = "an integer" if integer else "a finite number"
+        _fail(where, f"{key} must be {what}, got {type(v).__name__} {v!r}")
+    if positive and not v > 0:
+        _fail(where, f"{key} must be > 0, got {v!r}")
+    if minimum is not None and v < minimum:
+        _fail(where, f"{key} must be >= {minimum}, got {v!r}")
+    return v
+
+
+def _string(where, key, v):
+    if not isinstance(v, str) or not v:
+        _fail(where, f"{key} must be a non-empty string, got {type(v).__name__} {v!r}")
+    return v
+
+
+def _estimator_params(where, name, params):
+    """Check ``drive.params`` against the estimator class's signature and build it once."""
+    import inspect
+
+    from wmr_fmu.models.odometry import ESTIMATORS
+    if not isinstance(name, str) or name not in ESTIMATORS:
+        _fail(where, f"drive.odometry must be one of {', '.join(ESTIMATORS)}, got {name!r}"
+                     f"{_suggest(name, ESTIMATORS) if isinstance(name, str) else ''}")
+    cls = ESTIMATORS[name]
+    sig = {k: v for k, v in inspect.signature(cls.__init__).parameters.items() if k != "self"}
+    _keys(where, f"drive.params of {name}", params, tuple(sig))
+    missing = [k for k, v in sig.items() if v.default is inspect.Parameter.empty and k not in params]
+    if missing:
+        _fail(where, f"drive.params of {name} lacks {', '.join(missing)} (takes {', '.join(sig)})")
+    for k, v in params.items():
+        default = sig[k].default
+        if k in ("bits", "cpr", "n"):
+            _number(where, f"drive.params.{k}", v, positive=True, integer=True)
+        elif isinstance(default, str):
+            _string(where, f"drive.params.{k}", v)
+        elif default is None or isinstance(default, (int, float)) or default is inspect.Parameter.empty:
+            _number(where, f"drive.params.{k}", v)
+    try:
+        return cls(**params)
+    except (ValueError, TypeError) as e:
+        _fail(where, f"drive.params of {name}: {e}")
+
+
 def from_dict(raw: dict, path: Path | None = None) -> BridgeMap:
     where = f"mapping file {path}" if path else "mapping"
     base = path.parent if path else Path.cwd()
+    _keys(where, "top level", raw, _TOP)
     dbc = raw.get("dbc")
     if dbc is None:
         dbc_path = DEFAULT_DBC
     else:
-        dbc_path = (base / dbc).resolve()
+        dbc_path = (base / _string(where, "dbc", dbc)).resolve()
     try:
         db = cantools.database.load_file(str(dbc_path))
     except FileNotFoundError:
@@ -152,31 +254,51 @@ def from_dict(raw: dict, path: Path | None = None) -> BridgeMap:
     drive = raw.get("drive")
     if not isinstance(drive, dict) or "odometry" not in drive:
         _fail(where, "needs a [drive] table with odometry = \"<class in wmr_fmu.models.odometry>\"")
-    params = dict(drive.get("params", {}))
+    _keys(where, "[drive]", drive, _DRIVE)
+    params = dict(_table(where, "drive.params", drive.get("params", {})))
+    est = _estimator_params(where, drive["odometry"], params)
+    drive_speed = drive.get("max_wheel_speed")
+    if drive_speed is not None:
+        drive_speed = float(_number(where, "drive.max_wheel_speed [rad/s]", drive_speed, positive=True))
 
     def sources(key, need):
         items = raw.get(key, [])
+        if not isinstance(items, list) or not all(isinstance(s, dict) for s in items):
+            _fail(where, f"{key} must be an array of tables [[{key}]], got {items!r}")
         if need and not items:
             _fail(where, f"needs at least one [[{key}]] entry")
         out = []
         for i, s in enumerate(items):
+            _keys(where, f"[[{key}]] entry {i + 1}", s, _WHEEL if key == "wheel" else _AUX)
             missing = [k for k in ("name", "message", "signal") if k not in s]
             if missing:
                 _fail(where, f"[[{key}]] entry {i + 1} lacks {', '.join(missing)}")
+            for k in ("name", "message", "signal"):
+                _string(where, f"[[{key}]] entry {i + 1} {k}", s[k])
             try:
                 msg = db.get_message_by_name(s["message"])
             except KeyError:
-                _fail(where, f"[[{key}]] {s['name']!r}: message {s['message']!r} is not in {dbc_path.name}")
+                _fail(where, f"[[{key}]] {s['name']!r}: message {s['message']!r} is not in {dbc_path.name}"
+                             f"{_suggest(s['message'], [m.name for m in db.messages])}")
             if s["signal"] not in [g.name for g in msg.signals]:
                 _fail(where, f"[[{key}]] {s['name']!r}: message {s['message']!r} has no signal "
                              f"{s['signal']!r} (it has {', '.join(g.name for g in msg.signals)})")
             scale = s.get("scale", 1.0)
-            if not isinstance(scale, (int, float)) or not math.isfinite(scale) or scale == 0:
+            if not isinstance(scale, (int, float)) or isinstance(scale, bool) or not math.isfinite(scale) \
+                    or scale == 0:
                 _fail(where, f"[[{key}]] {s['name']!r}: scale must be a finite non-zero number, got {scale!r}")
             kind = s.get("kind", "ticks")
             if key == "wheel" and kind not in ("ticks", "speed"):
                 _fail(where, f"[[wheel]] {s['name']!r}: kind must be 'ticks' or 'speed', got {kind!r}")
-            out.append(Source(s["name"], s["message"], s["signal"], float(scale), kind))
+            if kind == "speed" and scale < 0:
+                _fail(where, f"[[wheel]] {s['name']!r}: scale of a speed signal must be > 0 "
+                             f"(rad/s per DBC unit), got {scale!r}")
+            speed = s.get("max_speed", drive_speed)
+            if "max_speed" in s:
+                speed = float(_number(where, f"[[wheel]] {s['name']!r}: max_speed [rad/s]", s["max_speed"],
+                                      positive=True))
+            out.append(Source(s["name"], s["message"], s["signal"], float(scale), kind,
+                              speed if key == "wheel" else None))
         return out
 
     wheels = sources("wheel", True)
@@ -191,19 +313,35 @@ def from_dict(raw: dict, path: Path | None = None) -> BridgeMap:
                          f"{sig.length}-bit signal {w.message}.{w.signal}")
         if w.scale != 1.0:
             _fail(where, f"[[wheel]] {w.name!r}: tick signals are raw integer counts, scale must be 1")
+    if len(wheels) != est.n_wheels:
+        _fail(where, f"{type(est).__name__} takes {est.n_wheels} wheel counts [{', '.join(est.wheels)}], "
+                     f"the mapping gives {len(wheels)} [[wheel]]")
 
     names = [w.name for w in wheels] + [a.name for a in aux]
     dup = {n for n in names if names.count(n) > 1}
     if dup:
         _fail(where, f"input names must be unique, repeated: {', '.join(sorted(dup))}")
+    used = {}
+    for src in wheels + aux:
+        key = (src.message, src.signal)
+        if key in used:
+            _fail(where, f"{src.name!r} and {used[key]!r} both read {src.message}.{src.signal}: "
+                         f"one signal per input")
+        used[key] = src.name
 
     prot = {}
-    tables = raw.get("message", {})
+    tables = _table(where, "[message]", raw.get("message", {}))
     for name in tables:
         if name not in [w.message for w in wheels] + [a.message for a in aux]:
             _fail(where, f"[message.{name}] protects a message no [[wheel]] or [[aux]] uses")
     for name in dict.fromkeys([w.message for w in wheels] + [a.message for a in aux]):
-        prot[name] = _protection(where, db.get_message_by_name(name), tables.get(name, {}))
+        prot[name] = _protection(where, db.get_message_by_name(name),
+                                 _table(where, f"[message.{name}]", tables.get(name, {})))
+    for src in wheels + aux:
+        p = prot[src.message]
+        role = {p.counter: "rolling counter", p.checksum: "checksum", p.timestamp: "timestamp"}.get(src.signal)
+        if role:
+            _fail(where, f"{src.name!r} reads {src.message}.{src.signal}, the message's {role} signal")
 
     wheel_msgs = list(dict.fromkeys(w.message for w in wheels))
     if len(wheel_msgs) > 1:
@@ -216,28 +354,44 @@ def from_dict(raw: dict, path: Path | None = None) -> BridgeMap:
             _fail(where, f"timestamps of {', '.join(wheel_msgs)} must share one sensor clock "
                          f"(same length and scale)")
 
-    output = dict(raw.get("output", {}))
+    output = dict(_table(where, "[output]", raw.get("output", {})))
+    inputs = set(prot)
     for key, msg in output.items():
-        if key not in ("pose", "twist", "status"):
-            _fail(where, f"[output] key must be pose, twist or status, got {key!r}")
+        if key not in _OUTPUT:
+            _fail(where, f"[output] key must be pose, twist or status, got {key!r}{_suggest(key, _OUTPUT)}")
+        _string(where, f"[output] {key}", msg)
         try:
             db.get_message_by_name(msg)
         except KeyError:
             _fail(where, f"[output] {key} = {msg!r} is not a message of {dbc_path.name}")
-    return BridgeMap(path, db, drive["odometry"], params, wheels, aux, prot, output)
+        if msg in inputs:
+            _fail(where, f"[output] {key} = {msg!r} is an input message of this mapping "
+                         f"(the bridge would skip its own input)")
+    if len(set(output.values())) < len(output):
+        _fail(where, "[output] names one message for two roles")
+
+    g = _table(where, "[gate]", raw.get("gate", {}))
+    _keys(where, "[gate]", g, tuple(_GATE))
+    gate = {}
+    for k, v in g.items():
+        typ, lo = _GATE[k]
+        _number(where, f"gate.{k}", v, integer=typ is int, minimum=lo)
+        if typ is float and not v > 0:
+            _fail(where, f"gate.{k} must be > 0, got {v!r}")
+        gate[k] = typ(v)
+    return BridgeMap(path, db, drive["odometry"], params, wheels, aux, prot, output, Gate(**gate))
 
 
 def _protection(where: str, msg, t: dict) -> Protection:
     known = {"counter", "checksum", "checksum_algorithm", "data_id", "timestamp", "timeout"}
-    extra = set(t) - known
-    if extra:
-        _fail(where, f"[message.{msg.name}] unknown keys {', '.join(sorted(extra))} "
-                     f"(known: {', '.join(sorted(known))})")
+    _keys(where, f"[message.{msg.name}]", t, tuple(sorted(known)))
     p = Protection()
     sigs = {s.name: s for s in msg.signals}
 
     def signal(key):
         name = t.get(key)
+        if name is not None:
+            _string(where, f"[message.{msg.name}] {key}", name)
         if name is not None and name not in sigs:
             _fail(where, f"[message.{msg.name}] {key} = {name!r} is not a signal of {msg.name}")
         return name
@@ -251,12 +405,16 @@ def _protection(where: str, msg, t: dict) -> Protection:
         if s.length != 8 or s.start % 8 or s.byte_order != "little_endian":
             _fail(where, f"[message.{msg.name}] checksum {s.name!r} must be one whole byte")
         p.checksum_byte = s.start // 8
-        p.checksum_algorithm = t.get("checksum_algorithm", "crc8_sae_j1850")
+        p.checksum_algorithm = _string(where, f"[message.{msg.name}] checksum_algorithm",
+                                       t.get("checksum_algorithm", "crc8_sae_j1850"))
         try:
             _crc.algorithm(p.checksum_algorithm)
         except ValueError as e:
             _fail(where, f"[message.{msg.name}] {e}")
-        p.data_id = bool(t.get("data_id", True))
+        p.data_id = t.get("data_id", True)
+        if not isinstance(p.data_id, bool):
+            _fail(where, f"[message.{msg.name}] data_id must be true or false, got "
+                         f"{type(p.data_id).__name__} {p.data_id!r}")
     p.timestamp = signal("timestamp")
     if p.timestamp:
         s = sigs[p.timestamp]
@@ -266,7 +424,7 @@ def _protection(where: str, msg, t: dict) -> Protection:
     timeout = t.get("timeout")
     if timeout is None:
         timeout = 3 * msg.cycle_time / 1000.0 if msg.cycle_time else math.inf
-    if not isinstance(timeout, (int, float)) or not timeout > 0:
+    if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not timeout > 0:
         _fail(where, f"[message.{msg.name}] timeout must be > 0 s, got {timeout!r}")
     p.timeout = float(timeout)
     return p

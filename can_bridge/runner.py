@@ -4,8 +4,12 @@
 configuration files and environment apply to whatever is not given), feeds
 every frame to the recorder (``can.Logger``: .blf, .asc, .log candump, ...) and
 the bridge, sends the status heartbeat at its DBC cycle time, and when the bus
-raises or reports bus-off it closes the bus and opens it again after an
-exponential back-off (``backoff`` = (first, max) [s]).
+really fails (``recv`` raises, or bus-off lasts longer than the mapping's
+``gate.bus_off_timeout`` with no valid frame in between) it closes the bus and
+opens it again after an exponential back-off (``backoff`` = (first, max) [s]).
+Error frames are counted and dropped; a frame the interface cannot decode (a
+garbage UDP datagram on ``udp_multicast``) is counted as ``bad_datagrams`` and
+dropped: neither is a reason to reconnect.
 
 Its receive thread works like ``can.Notifier`` (``bus.recv``, listener callbacks,
 ``on_error``) and in addition, whenever the bus has no frame waiting, lets the
@@ -25,6 +29,14 @@ from .bridge import CAN_ERR_BUSOFF, OdometryBridge
 from .mapping import BridgeMap
 
 
+def _undecodable(exc) -> bool:
+    """An exception of ``recv`` that is about one received frame, not the bus (python-can's
+    udp_multicast wraps its unpacking error in CanOperationError)."""
+    cause = exc.__cause__
+    return isinstance(exc, can.CanOperationError) and cause is not None and not isinstance(cause, OSError) \
+        and "unpack" in str(exc)
+
+
 class _Tap:
     """Notifier callback: records, then feeds the bridge; no ``stop`` so reconnects keep both."""
 
@@ -36,8 +48,11 @@ class _Tap:
         if r.recorder is not None:
             r.bridge.record(msg)
         r.bridge.on_message_received(msg)
-        if msg.is_error_frame and msg.arbitration_id & CAN_ERR_BUSOFF:
-            r._broken.set()
+        if msg.is_error_frame:
+            if msg.arbitration_id & CAN_ERR_BUSOFF and r._bus_off_since is None:
+                r._bus_off_since = time.monotonic()
+        else:
+            r._bus_off_since = None
 
     def on_error(self, exc):
         self.runner.bridge.on_error(exc)
@@ -65,8 +80,11 @@ class BridgeRunner:
         self.log = log or (lambda text: None)  # called with one line per bus state change
         self.max_wait = max_wait  # [s] within a burst, apply waiting samples at least this often
         self.bus = self.notifier = None
+        self.opens = 0  # successful bus opens
         self.last_error = None
         self._broken = threading.Event()
+        self._bus_off_since = None
+        self.bus_off_timeout = bmap.gate.bus_off_timeout
         self._stop = threading.Event()
         self._thread = None
 
@@ -79,6 +97,7 @@ class BridgeRunner:
             self.bus = None
             return False
         self.bridge.bus = self.bus
+        self.opens += 1
         self._rx_stop = threading.Event()
         self.notifier = threading.Thread(target=self._rx, args=(self.bus, self._rx_stop, _Tap(self)),
                                          name="can-bridge-rx", daemon=True)
@@ -99,6 +118,9 @@ class BridgeRunner:
                         last = time.perf_counter()
                     msg = bus.recv(0.0)
             except Exception as exc:  # as can.Notifier: hand it to on_error, then let the supervisor act
+                if _undecodable(exc):
+                    self.bridge.counters.bad_datagrams += 1
+                    continue
                 tap.on_error(exc)
                 stop.wait(self.poll)
                 continue
@@ -141,6 +163,7 @@ class BridgeRunner:
                     break
                 self._broken.clear()
                 if self._open():
+                    self._bus_off_since = None
                     self.bridge.counters.reconnects += 1
                     self.log("can-bridge: bus reopened")
                     delay = self.backoff[0]
@@ -149,6 +172,12 @@ class BridgeRunner:
                     delay = min(2 * delay, self.backoff[1])
                 continue
             now = time.monotonic()
+            since = self._bus_off_since
+            if since is not None and now - since > self.bus_off_timeout:
+                self._bus_off_since = None
+                self.last_error = f"bus-off for {now - since:.2f} s"
+                self._broken.set()
+                continue
             if now >= next_beat:
                 next_beat = now + period
                 self.bridge.check_stale()

@@ -1,4 +1,11 @@
-"""`can-bridge` command line: odometry on a live bus, replay of a log, hardware in the loop."""
+"""`can-bridge` command line: odometry on a live bus, replay of a log, hardware in the loop.
+
+Exit status: 0 ok; 1 the bus never opened (live) or the co-simulation failed (hil);
+2 bad input (arguments, mapping, files), one line on stderr; 3 the distance is
+uncertain (an outage longer than the counters can span: ``distance_uncertain``);
+4 the log is damaged (lines skipped or reading stopped early), the result covers
+what could be read. 3 wins over 4. The summary (JSON on stdout) is printed for 0, 1, 3, 4.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +17,8 @@ from can_bridge.mapping import bus_config, load_map
 
 from .dispatch import dispatch
 
+EXIT_OK, EXIT_BUS, EXIT_USAGE, EXIT_UNCERTAIN, EXIT_LOG_DAMAGED = 0, 1, 2, 3, 4
+
 
 def _add_map_args(p):
     p.add_argument("--map", help="mapping file (TOML) or built-in name (default: diffdrive)")
@@ -17,10 +26,39 @@ def _add_map_args(p):
     p.add_argument("--out", help="pose CSV to write")
 
 
-def _print_counters(bridge, file=None):
-    print(json.dumps({"pose": [float(v) for v in bridge.pose] if bridge.pose is not None else None,
-                      "distance": [float(v) for v in bridge.distance] if bridge.distance is not None else None,
-                      "counters": bridge.counters.as_dict()}, indent=1), file=file or sys.stdout)
+def _floats(a):
+    import numpy as np
+    return None if a is None else np.asarray(a, dtype=float).tolist()
+
+
+def summary(bridge, **extra) -> dict:
+    """Pose [m, m, rad], its covariance P, wheel distances [m], flags and counters."""
+    est = bridge.estimator
+    return {"pose": _floats(bridge.pose), "P": _floats(getattr(est, "P", None)),
+            "distance": _floats(bridge.distance), "distance_uncertain": bridge.distance_uncertain,
+            **extra, "counters": bridge.counters.as_dict()}
+
+
+def _print_counters(bridge, file=None, **extra):
+    print(json.dumps(summary(bridge, **extra), indent=1), file=file or sys.stdout)
+
+
+def _status(bridge, damaged=False) -> int:
+    if bridge.distance_uncertain:
+        print(f"can-bridge: distance uncertain: {bridge.counters.wrap_ambiguous} gap(s) longer than the "
+              f"wheel counters can span at max_wheel_speed (see wrap_ambiguous, P)", file=sys.stderr)
+        return EXIT_UNCERTAIN
+    return EXIT_LOG_DAMAGED if damaged else EXIT_OK
+
+
+def _interface_ok(p, cfg):
+    from can.interfaces import VALID_INTERFACES
+    name = cfg.get("interface")
+    if name is not None and name not in VALID_INTERFACES:
+        import difflib
+        close = difflib.get_close_matches(str(name), sorted(VALID_INTERFACES), n=1)
+        p.error(f"--interface {name!r} is not a python-can interface"
+                f"{f' (did you mean {close[0]!r}?)' if close else ''}")
 
 
 def odometry_main(argv) -> int:
@@ -38,19 +76,29 @@ def odometry_main(argv) -> int:
                         "that arrive while the estimator is busy into one update)")
     _add_map_args(p)
     a = p.parse_args(argv)
+    if a.duration is not None and not a.duration > 0:
+        p.error(f"--duration must be > 0 s, got {a.duration!r}")
     try:
         bmap = load_map(a.map, a.dbc)
         cfg = bus_config(a.interface, a.channel, a.bitrate, a.bus_option)
     except ValueError as e:
         p.error(str(e))
+    _interface_ok(p, cfg)
     from can_bridge.runner import BridgeRunner
-    runner = BridgeRunner(bmap, cfg, record=a.record, csv_path=a.out, coalesce=not a.every_sample,
-                          log=lambda text: print(text, file=sys.stderr, flush=True))
+    try:
+        runner = BridgeRunner(bmap, cfg, record=a.record, csv_path=a.out, coalesce=not a.every_sample,
+                              log=lambda text: print(text, file=sys.stderr, flush=True))
+    except (OSError, ValueError) as e:
+        p.error(f"cannot write {a.record if a.record else a.out}: {e}")
     runner.run(a.duration)
     if runner.last_error is not None:
         print(f"last bus error: {runner.last_error}", file=sys.stderr)
     _print_counters(runner.bridge)
-    return 0
+    if runner.opens == 0:
+        print(f"can-bridge: the bus {cfg.get('interface', '?')}:{cfg.get('channel', '?')} never opened "
+              f"({runner.last_error})", file=sys.stderr)
+        return EXIT_BUS
+    return _status(runner.bridge)
 
 
 def replay_main(argv) -> int:
@@ -59,19 +107,73 @@ def replay_main(argv) -> int:
     p.add_argument("--realtime", action="store_true", help="pace frames at their recorded times")
     _add_map_args(p)
     a = p.parse_args(argv)
+    import can.io.player
+
     from can_bridge.replay import replay
+    suffix = a.log.lower().rsplit(".", 1)[-1] if "." in a.log else ""
+    if f".{suffix}" not in can.io.player.MESSAGE_READERS:
+        p.error(f"log file {a.log}: unknown format .{suffix} (readable: "
+                f"{', '.join(sorted(can.io.player.MESSAGE_READERS))})")
     try:
         bmap = load_map(a.map, a.dbc)
         bridge = replay(a.log, bmap, realtime=a.realtime, csv_path=a.out)
     except ValueError as e:
         p.error(str(e))
-    _print_counters(bridge)
-    return 0
+    except OSError as e:
+        p.error(f"{e.filename or a.log}: {e.strerror or e}")
+    d = bridge.log_damage
+    _print_counters(bridge, bad_log_lines_at=d.lines, log_error=d.error)
+    if d.lines:
+        print(f"can-bridge: {a.log}: {bridge.counters.bad_log_lines} unreadable line(s) skipped, first at "
+              f"line {', '.join(map(str, d.lines))}", file=sys.stderr)
+    if d.error:
+        print(f"can-bridge: {d.error}", file=sys.stderr)
+    return _status(bridge, d.damaged)
 
 
 def hil_main(argv) -> int:
-    from can_bridge.hil import main
-    return main(argv)
+    """`can-bridge hil SYSTEM.ssp --channel vcan0 --encoder enc_L.count ... --command pi_L.omega_ref ...`"""
+    from can_bridge import hil
+    p = argparse.ArgumentParser(prog="can-bridge hil", description=hil.__doc__.split("\n\n")[0])
+    p.add_argument("ssp", help="system (SSP archive) to co-simulate")
+    p.add_argument("--interface", help="python-can interface (default: python-can's config, else socketcan)")
+    p.add_argument("--channel", help="bus channel, e.g. vcan0")
+    p.add_argument("--map", help="mapping file or built-in name (default: diffdrive)")
+    p.add_argument("--encoder", action="append", default=[], metavar="INST.VAR",
+                   help="encoder output feeding wheel i of the mapping, in wheel order (repeatable)")
+    p.add_argument("--command", action="append", default=[], metavar="INST.VAR",
+                   help="input set from wheel i's motor set-point, in wheel order (repeatable)")
+    p.add_argument("--stop", type=float, help="stop time [s] (default: the SSP's)")
+    p.add_argument("--step", type=float, help="base step [s] (default: the SSP's)")
+    p.add_argument("--rt-factor", type=float, default=1.0)
+    p.add_argument("--out", help="result CSV")
+    a = p.parse_args(argv)
+    import can
+
+    from co_sim.component import StepFailed
+    try:
+        bmap = load_map(a.map)
+        cfg = bus_config(a.interface, a.channel)
+    except ValueError as e:
+        p.error(str(e))
+    _interface_ok(p, cfg)
+    try:
+        rep, res = hil.run(a.ssp, bmap, cfg, a.encoder, a.command, stop=a.stop, step=a.step,
+                           rt_factor=a.rt_factor, out=a.out)
+    except (ValueError, FileNotFoundError, KeyError) as e:
+        p.error(str(e).strip("'\""))
+    except (can.CanError, OSError) as e:
+        p.error(f"bus {cfg.get('interface', '?')}:{cfg.get('channel', '?')}: {e}")
+    except StepFailed as e:
+        print(f"can-bridge hil: {e}", file=sys.stderr)
+        return EXIT_BUS
+    print(f"hil: {rep['frames_sent']} encoder frames, {rep['command_frames']} command frames, "
+          f"{rep['deadline_misses']} deadline misses; lateness p50 {rep['lateness']['p50'] * 1e3:.3f} ms "
+          f"p99 {rep['lateness']['p99'] * 1e3:.3f} ms; command latency p50 "
+          f"{rep['command_latency']['p50'] * 1e3:.3f} ms p99 {rep['command_latency']['p99'] * 1e3:.3f} ms")
+    if getattr(res, "realtime", None):
+        print(f"master: {res.realtime}")
+    return EXIT_OK
 
 
 COMMANDS = {

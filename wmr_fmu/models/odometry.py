@@ -14,6 +14,14 @@ wheels and steps (k [m] is the slip variance per metre of wheel travel). P is
 propagated through the step's Jacobians, P⁺ = F_q P F_qᵀ + G diag(k|Δs|) Gᵀ,
 so it grows with travelled distance.
 
+Outages: a wrapping counter read after a gap of ``gap`` seconds can only be
+unwrapped if the wheel cannot have turned by half the counter range since the
+last reading: |ω|max·gap·cpr/2π < 2^(bits−1). ``update(..., gap=...)`` checks this
+against ``max_wheel_speed`` [rad/s, per wheel]; when it fails the step is still
+applied with the shortest-way increment, but ``wrap_ambiguous`` counts it,
+``distance_uncertain`` is set, and P grows by one full counter range of wheel
+travel per ambiguous wheel (σ = r·2π·2^bits/cpr) mapped through the step.
+
 Counter arithmetic is integer (uint64 modulo 2^bits) for every width up to
 64 bits; ``total_counts`` accumulates the increments as int64 and
 ``distance`` is computed from it, so no distance is lost to float rounding.
@@ -90,6 +98,16 @@ def wrap_delta(n, n_prev, bits):
     with np.errstate(over="ignore"):
         d = np.asarray(_wrap(u, u_prev, bits, _U64)).astype(np.int64)
     return d[()] if d.ndim == 0 else d
+
+
+def tick_bound(max_wheel_speed, cpr, dt):
+    """Largest |Δn| [counts] a wheel turning at most ``max_wheel_speed`` [rad/s] makes in ``dt`` [s]."""
+    return np.asarray(max_wheel_speed, dtype=float) * cpr / (2.0 * math.pi) * dt
+
+
+def gap_ambiguous(gap, max_wheel_speed, cpr, bits):
+    """True (per wheel) where a counter read ``gap`` [s] after the last reading may have wrapped unseen."""
+    return tick_bound(max_wheel_speed, cpr, gap) >= float(1 << (bits - 1))
 
 
 def _jacobian_rows(phi, dx, dy, dphi, method, xp):
@@ -171,6 +189,9 @@ class EncoderOdometry:
         self.total_counts = None
         self.path_length = None
         self.v = self.v_y = self.omega = None
+        self.max_wheel_speed = None  # [rad/s], scalar or per wheel: enables the gap check of update
+        self.wrap_ambiguous = 0
+        self.distance_uncertain = False
 
     @property
     def n_wheels(self) -> int:
@@ -230,12 +251,22 @@ class EncoderOdometry:
     def _body(self, ds, **aux):
         raise NotImplementedError
 
-    def update(self, counts, dt=None, **aux):
+    def increments(self, counts):
+        """Signed increments Δn (n_wheels,) [counts] from the latched counts to ``counts``, without
+        applying them (None before the first update); for plausibility checks."""
+        if self._last is None:
+            return None
+        u = self._counts(counts)
+        return np.asarray(wrap_delta(u, self._last, self.bits))
+
+    def update(self, counts, dt=None, gap=None, **aux):
         """Advance by the encoder increments since the last call; returns the pose (..., 3).
 
         counts: raw counter values (..., n_wheels) in the order ``wheels``; dt [s]
-        (optional) gives v, v_y, omega; aux: the estimator's extra signals over
-        the step (e.g. alpha [rad]).
+        (optional) gives v, v_y, omega; gap [s] (optional, default dt): time since
+        the previous reading, checked against ``max_wheel_speed`` for unseen
+        wraps (module docstring); aux: the estimator's extra signals over the step
+        (e.g. alpha [rad]).
         """
         aux = self._aux(aux)
         if dt is not None:
@@ -274,6 +305,13 @@ class EncoderOdometry:
             B = self._wheel_jacobian(ds.shape, aux)
         G = F_d @ B
         Q = self.k * np.abs(ds)
+        gap = dt if gap is None else gap
+        if gap is not None and self.max_wheel_speed is not None:
+            amb = np.broadcast_to(gap_ambiguous(gap, self.max_wheel_speed, self.cpr, self.bits), ds.shape)
+            if np.any(amb):
+                self.wrap_ambiguous += 1
+                self.distance_uncertain = True
+                Q = Q + np.where(amb, (self.r * 2.0 * math.pi * float(1 << self.bits) / self.cpr) ** 2, 0.0)
         self.P = F_q @ self.P @ np.swapaxes(F_q, -1, -2) + (G * Q[..., None, :]) @ np.swapaxes(G, -1, -2)
         self.pose = body_step(self.pose, dx, dy, dphi, self.method)
         if dt is not None:
@@ -441,3 +479,8 @@ class OmniOdometry(EncoderOdometry):
 
     def _body(self, ds):
         return self.drive.twist(ds / self.r)
+
+
+ESTIMATORS = {c.__name__: c for c in (DiffDriveOdometry, TrackedOdometry, BicycleOdometry, TricycleOdometry,
+                                      AckermannOdometry, MecanumOdometry, OmniOdometry)}
+"""The estimator classes by name: what a mapping file's ``drive.odometry`` may name."""
