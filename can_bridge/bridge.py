@@ -5,15 +5,17 @@
 
 1. error frames are counted (bus-off separately); unknown ids are ignored;
 2. a wrong length or a bad checksum rejects the frame;
-3. the same rolling counter as the last accepted frame of that message, at a
-   sensor time no newer than it, is a duplicate;
+3. the same rolling counter as the last accepted frame of that message, at the
+   same sensor time (any time if the message has none), is a duplicate;
 4. a sensor time no newer than the last one used (per message, and for wheel
    frames the last sample) is a late frame and is dropped: counts are
    cumulative, so dropping loses no distance while the gap stays short;
 5. the plausibility gate (``[gate]`` of the mapping): a sensor time more than
    ``max_time_step`` cycle times ahead of the last accepted frame, or a tick
    increment larger than the wheel's ``max_speed`` allows over the sensor-time
-   step (+ ``tick_margin`` counts), rejects the frame as ``implausible``: it
+   step (+ ``tick_margin`` counts), or a reception-time gap longer than half
+   the sensor clock's range and than the sensor-time step (+ ``max_time_step``
+   cycle times: the sensor clock wrapped unseen), rejects the frame as ``implausible``: it
    moves neither the clock nor the counts. Rejected (late or implausible) frames
    that agree with each other are kept; after ``resync_frames`` of them in a row
    (a real sensor clock jump, a counter reset, or the end of a long outage) the
@@ -219,7 +221,7 @@ class OdometryBridge(can.Listener):
             t = float(msg.timestamp)
         newer = rule.last_t is None or t > rule.last_t
         k = raw[p.counter] if p.counter else None
-        if p.counter and k == rule.last_counter and (not newer or not p.timestamp):
+        if p.counter and k == rule.last_counter and (t == rule.last_t or not p.timestamp):
             c.duplicate += 1
             return
         if not newer or (rule.is_wheel and t <= self._t_sample):
@@ -255,6 +257,11 @@ class OdometryBridge(can.Listener):
             dt = step_t * rule.p.timestamp_scale if rule.p.timestamp else step_t
         if step_t <= 0 or (rule.p.timestamp and step_t > rule.max_step):
             return False
+        if rule.p.timestamp and math.isfinite(rule.max_step):  # the reception clock saw a gap the sensor
+            rx_ref = rule.last_rx if ref is None else ref[2]     # clock cannot span: it wrapped unseen
+            half = (1 << (rule.p.timestamp_bits - 1)) * rule.p.timestamp_scale
+            if rx_ref is not None and rx - rx_ref > max(half, dt + rule.max_step * rule.p.timestamp_scale):
+                return False
         if not self._speeds_ok(rule, raw):
             return False
         if ref is None and (self._t_sample == -math.inf or self._gap_override is not None):
@@ -316,6 +323,8 @@ class OdometryBridge(can.Listener):
                     r.candidates = []
             last_raw = cand[-1][1][rule.p.timestamp]
             self._clocks[rule.clock] = (last_raw, cand[-1][0])
+        if rule.cycle and math.isfinite(elapsed) and rule.p.timestamp and rule.p.counter:
+            self.counters.counter_gap += max(0, round(elapsed / rule.cycle) - 1)
         if rule.is_wheel:
             self._t_sample = -math.inf
             self._pending.clear()
@@ -512,7 +521,7 @@ class OdometryBridge(can.Listener):
                 now = self._last_offer[0] + (now - self._last_offer[1])
         out = []
         for r in self._rules.values():
-            if r.last_rx is None or now - r.last_rx <= r.timeout:
+            if r.last_rx is None or now - r.last_rx <= r.timeout + 1e-6:  # 1 us: timestamps' rounding
                 continue
             if not r.stale:
                 r.stale = True

@@ -122,6 +122,11 @@ def read_log(log, damage: LogDamage, on_bad_line=None):
                         f"frames up to there were used")
     finally:
         reader.stop()
+    want = getattr(reader, "file_size", None)  # BLF: the header says how long the file is
+    have = log.stat().st_size
+    if damage.error is None and isinstance(want, int) and 0 < have < want:
+        damage.error = (f"log file {log}: truncated at byte offset {have} of {want} (BLF header); "
+                        f"frames up to there were used")
 
 
 def replay(log, bmap: BridgeMap, *, realtime: bool = False, csv_path=None, keep_poses: bool = False,
