@@ -107,7 +107,8 @@ class Sample:
 
 class _Rule:
     __slots__ = ("name", "codec", "p", "wheels", "aux", "is_wheel", "last_counter", "last_t",
-                 "last_rx", "last_seen", "stale", "clock", "timeout", "cycle", "max_step", "candidates")
+                 "last_rx", "last_seen", "stale", "clock", "timeout", "cycle", "max_step", "candidates",
+                 "before", "last_raw")
 
     def __init__(self, name, codec, wheels, aux, is_wheel, cycle, max_step):
         self.name, self.codec, self.p = name, codec, codec.p
@@ -119,6 +120,8 @@ class _Rule:
         self.cycle = cycle          # [s] DBC cycle time (None: unknown)
         self.max_step = max_step    # largest plausible sensor-time step, in the rule's time unit
         self.candidates = []        # rejected frames that agree with each other: (t, raw, rx, counter)
+        self.before = None          # (t, raw, rx) of the accepted frame before the last one
+        self.last_raw = None
 
 
 class OdometryBridge(can.Listener):
@@ -295,8 +298,18 @@ class OdometryBridge(can.Listener):
         if cand and not self._plausible(rule, raw, t, rx, ref=cand[-1]):
             cand.clear()
         cand.append((t, raw, rx, k, why))
-        if len(cand) >= self.gate.resync_frames:
+        if len(cand) >= self.gate.resync_frames or self._undoes_last(rule, cand):
             self._resync(rule)
+
+    def _undoes_last(self, rule, cand) -> bool:
+        """Two late frames in a row that fit between the last two accepted frames: the last one
+        was ahead of the stream (a forged or misdated frame), the stream goes on without it."""
+        b = rule.before
+        if len(cand) < 2 or b is None or not rule.p.timestamp or any(x[4] != "late" for x in cand):
+            return False
+        if not all(b[0] < x[0] <= rule.last_t for x in cand):
+            return False
+        return self._plausible(rule, cand[0][1], cand[0][0], cand[0][2], ref=b)
 
     def _resync(self, rule):
         cand, rule.candidates = rule.candidates, []
@@ -306,10 +319,15 @@ class OdometryBridge(can.Listener):
         cand = [x[:4] for x in cand]
         rx0 = cand[0][2]
         elapsed = rx0 - rule.last_rx if rule.last_rx is not None and rx0 > rule.last_rx else math.inf
+        undo = rule.p.timestamp and rule.before is not None and rule.before[0] < cand[0][0] <= rule.last_t
+        if undo:
+            elapsed = cand[0][2] - rule.before[2] if cand[0][2] > rule.before[2] else math.inf
         if rule.p.timestamp:
             unit = rule.p.timestamp_scale
             ahead = rule.last_t is not None and cand[0][0] > rule.last_t
-            if ahead:  # a long outage or a forward jump: the sensor time stands; the gap is the longer
+            if undo:   # the time line before the last accepted frame goes on
+                pass
+            elif ahead:  # a long outage or a forward jump: the sensor time stands; the gap is the longer
                 step = (cand[0][0] - rule.last_t) * unit
                 elapsed = step if not math.isfinite(elapsed) else max(elapsed, step)
             else:      # behind the last accepted time: continue the time line by the reception gap
@@ -346,6 +364,8 @@ class OdometryBridge(can.Listener):
                     c.counter_stuck += 1
             rule.last_counter = k
         gap_rx = rx - rule.last_rx if rule.last_rx is not None else None
+        rule.before = None if rule.last_t is None or rule.last_rx is None else (rule.last_t, rule.last_raw, rule.last_rx)
+        rule.last_raw = raw
         rule.last_t = t
         rule.last_rx = rx
         rule.last_seen = self._last_offer[1] if self._last_offer else None

@@ -91,25 +91,25 @@ def test_forged_crc_valid_frames_cost_at_most_their_own_sample(seed):
             off = rng.uniform(-5, 5) if rng.random() < 0.8 else rng.uniform(0, 10 * T)
             out.append(forged(bm, rng, s.t[k] + off, float(s.t[k]) + 0.0001))
             where.add(k)
-    b = run(out)
+    b = run(out, keep_poses=True)
+    clean = run(s.frames(), keep_poses=True)
     n_forged = len(where)
     assert n_forged > 150
     # the distance is the clean run's to 1e-9 m (exactly, here) and the hand value
     np.testing.assert_allclose(b.distance, clean.distance, rtol=0, atol=1e-9)
     np.testing.assert_allclose(b.distance, hand_distance(s.counts), rtol=1e-14)
     c = b.counters
-    # every valid frame is used: nothing the forger sent moved the clock for good
-    assert c.accepted - (c.accepted - 3000) >= 3000 - c.late
-    assert c.implausible + c.late + c.duplicate >= n_forged - (c.accepted - 3000)
+    # random ticks never pass the speed bound: every forged frame is rejected, every valid one used
+    assert c.implausible + c.late == n_forged and c.accepted == 3000 and c.duplicate == 0
+    assert used_samples(b, clean) == 3000
     assert not b.distance_uncertain and c.wrap_ambiguous == 0
-    # a forged frame that passed the gate costs at most its own sample: the pose differs from the
-    # clean one by no more than one frame's maximum travel (max_time_step cycles at W_MAX) per
-    # forged frame accepted
-    passed = c.accepted - 3000 + c.late
-    one = W_MAX * R * 10 * T
-    assert np.hypot(*(b.pose[:2] - clean.pose[:2])) <= passed * one + 1e-12
-    if passed == 0:
-        np.testing.assert_allclose(b.pose, clean.pose, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(b.pose, clean.pose)
+
+
+def used_samples(b, clean):
+    """How many of the clean run's sample times [s] are among ``b``'s (0.5 ms)."""
+    bt = np.array([p[0] for p in b.poses])
+    return sum(bool(np.min(np.abs(bt - p[0])) < 5e-4) for p in clean.poses)
 
 
 def test_forged_frame_seconds_ahead_rejects_nothing_valid():
@@ -125,21 +125,25 @@ def test_forged_frame_seconds_ahead_rejects_nothing_valid():
     np.testing.assert_allclose(b.pose, clean.pose, rtol=0, atol=1e-12)
 
 
-def test_forged_frame_just_ahead_is_undone_by_the_valid_frames():
-    """The worst forgery: 5 cycles ahead, ticks within the speed bound. It is applied, the valid
-    frames after it are late, agree with each other and resynchronise: all are used."""
+@pytest.mark.parametrize("ahead", [2, 3, 4, 5, 9])
+def test_forged_frame_just_ahead_is_undone_by_the_valid_frames(ahead):
+    """The worst forgery: a few cycles ahead, ticks within the speed bound. It is applied; the
+    valid frames after it are late, fit between the two frames before, and undo it: every valid
+    frame is used, the time line stays the sensor's, the pose moves by at most the forged sample."""
     s = Stream(600)
     k0 = 300
-    f = EncoderFrames(s.bm).frames(s.counts[k0] + 500, s.t[k0] + 5 * T, timestamp=float(s.t[k0]) + 1e-4)[0]
+    f = EncoderFrames(s.bm).frames(s.counts[k0] + 300, s.t[k0] + ahead * T, timestamp=float(s.t[k0]) + 1e-4)[0]
     out = s.frames()
     out.insert(k0 + 1, f)
     b, clean = run(out, keep_poses=True), run(s.frames(), keep_poses=True)
     c = b.counters
-    assert c.accepted == 601 and c.clock_resync == 1 and c.late == 0
+    assert (c.accepted, c.clock_resync, c.late, c.implausible) == (601, 1, 0, 0)
+    assert used_samples(b, clean) == 600
     np.testing.assert_array_equal(b.distance, clean.distance)
-    # the forged sample moved the pose by at most its own travel (500 counts of both wheels)
-    travel = R * 2 * math.pi * 500 / CPR
-    assert np.hypot(*(b.pose[:2] - clean.pose[:2])) <= 2 * travel
+    travel = R * 2 * math.pi * 300 / CPR  # [m] the forged sample's wheel travel (both wheels)
+    d = np.hypot(*(b.pose[:2] - clean.pose[:2]))
+    assert d <= 0.01 * travel  # forward and back on the same arc: second order
+    assert abs(b.pose[2] - clean.pose[2]) < 1e-12
     assert not b.distance_uncertain
 
 
