@@ -343,10 +343,17 @@ class OdometryBridge(can.Listener):
             self._clocks[rule.clock] = (last_raw, cand[-1][0])
         if rule.cycle and math.isfinite(elapsed) and rule.p.timestamp and rule.p.counter:
             self.counters.counter_gap += max(0, round(elapsed / rule.cycle) - 1)
+        jump = False  # the counts jumped further than the wheels can turn in the gap (a counter reset)
+        if rule.is_wheel and not undo and self._t_sample != -math.inf and math.isfinite(elapsed):
+            for i, sig, speed in rule.wheels:
+                if speed is None:
+                    dn = int(wrap_delta(cand[0][1][sig], self._counts[i], self.estimator.bits))
+                    jump |= abs(dn) > tick_bound(self.max_speed[i], self.estimator.cpr, elapsed) \
+                        + self.gate.tick_margin
         if rule.is_wheel:
             self._t_sample = -math.inf
             self._pending.clear()
-            self._gap_override = elapsed
+            self._gap_override = math.inf if jump else elapsed
         rule.last_t = rule.last_counter = None
         for t, raw, rx, k in cand:
             self._accept(rule, raw, t, rx, k, resync=True)

@@ -323,3 +323,31 @@ def test_cli_replay_exit_status_flags_an_outage(tmp_path, capsys):
     write(log, s.frames())
     assert cli.main(["replay", str(log)]) == 0
     assert json.loads(capsys.readouterr().out)["distance_uncertain"] is False
+
+
+def test_stale_is_not_raised_by_a_receive_thread_that_lags():
+    """Frames processed 200 ms after their reception stamp keep arriving: not stale; when they
+    stop, stale after 3 cycles of the bridge's clock."""
+    wall = [1000.0]
+    s = Stream(100, t0=1000.0)
+    b = OdometryBridge(bmap(), clock=lambda: wall[0])
+    for k in range(100):
+        wall[0] = s.t[k] + 0.2  # the thread handles each frame 200 ms late
+        b.on_message_received(s.frame(k))
+        assert b.check_stale() == []
+    wall[0] += 0.025
+    assert b.check_stale() == []
+    wall[0] += 0.010  # 35 ms without a frame
+    assert b.check_stale() == ["WMR_ENC_01"] and b.counters.stale == 1
+
+
+def test_encoder_counter_reset_is_resynchronised_and_flagged():
+    """A sensor that restarts its counters mid-run: the jump is no motion the wheels could make in
+    the gap, so after the resync the distance is flagged, never silently wrong."""
+    s = Stream(400)
+    out = s.frames(range(200)) + [s.enc.frames(s.counts[k] - s.counts[200] + 5, s.t[k], timestamp=float(s.t[k]))[0]
+                                  for k in range(200, 400)]
+    b = run(out)
+    c = b.counters
+    assert c.clock_resync == 1 and c.accepted == 400 and c.implausible == 0
+    assert b.distance_uncertain and c.wrap_ambiguous == 1
