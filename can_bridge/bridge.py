@@ -107,13 +107,13 @@ class Sample:
 
 class _Rule:
     __slots__ = ("name", "codec", "p", "wheels", "aux", "is_wheel", "last_counter", "last_t",
-                 "last_rx", "last_seen", "stale", "clock", "timeout", "cycle", "max_step", "candidates",
+                 "last_rx", "stale", "clock", "timeout", "cycle", "max_step", "candidates",
                  "before", "last_raw")
 
     def __init__(self, name, codec, wheels, aux, is_wheel, cycle, max_step):
         self.name, self.codec, self.p = name, codec, codec.p
         self.wheels, self.aux, self.is_wheel = wheels, aux, is_wheel
-        self.last_counter = self.last_t = self.last_rx = self.last_seen = None
+        self.last_counter = self.last_t = self.last_rx = None
         self.stale = False
         self.clock = (self.p.timestamp_bits, self.p.timestamp_scale) if self.p.timestamp else None
         self.timeout = self.p.timeout
@@ -249,7 +249,7 @@ class OdometryBridge(can.Listener):
     def _plausible(self, rule, raw, t, rx, ref=None) -> bool:
         """The gate: time step within ``max_step`` and tick increments within the speed bound.
 
-        ref: (t, raw) of the frame to compare with (default: the last accepted frame and sample).
+        ref: (t, raw, rx) of the frame to compare with (default: the last accepted frame and sample).
         """
         if ref is None:
             if rule.last_t is None:
@@ -375,7 +375,6 @@ class OdometryBridge(can.Listener):
         rule.last_raw = raw
         rule.last_t = t
         rule.last_rx = rx
-        rule.last_seen = self._last_offer[1] if self._last_offer else None
         if rule.stale:
             rule.stale = False
         if p.timestamp and not resync:

@@ -251,14 +251,6 @@ class EncoderOdometry:
     def _body(self, ds, **aux):
         raise NotImplementedError
 
-    def increments(self, counts):
-        """Signed increments Δn (n_wheels,) [counts] from the latched counts to ``counts``, without
-        applying them (None before the first update); for plausibility checks."""
-        if self._last is None:
-            return None
-        u = self._counts(counts)
-        return np.asarray(wrap_delta(u, self._last, self.bits))
-
     def update(self, counts, dt=None, gap=None, **aux):
         """Advance by the encoder increments since the last call; returns the pose (..., 3).
 
