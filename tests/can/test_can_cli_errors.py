@@ -69,3 +69,23 @@ def test_replay_unknown_format_exits_2(capsys, tmp_path):
     p = tmp_path / "x.txt"
     p.write_text("hello")
     fails(capsys, ["replay", str(p)], "unknown format .txt")
+
+
+def test_hil_bad_parameter_exits_2(capsys, tmp_path):
+    from wmr_fmu.apps.demo import ENCODER
+    from wmr_fmu.build import build
+    s = System("x")
+    s.add_fmu("enc", build(["WheelEncoder"], fmi=(2,))[0], parameters=ENCODER)
+    good = export_ssp(s, tmp_path / "x.ssp", step=0.01, stop=0.05)
+    args = ["--interface", "virtual", "--channel", "hil-param", "--encoder", "enc.count"]
+    for tag, old, new, needles in [("name", 'name="cpr"', 'name="cprr"', ("no parameter 'cprr'", "closest: cpr")),
+                                   ("value", 'value="2048"', 'value="-5"', ("enc", "cpr must be in 1..inf, got -5"))]:
+        bad = tmp_path / f"{tag}.ssp"
+        with zipfile.ZipFile(good) as src, zipfile.ZipFile(bad, "w") as z:
+            for n in src.namelist():
+                d = src.read(n)
+                if n.endswith(".ssv"):
+                    assert old.encode() in d
+                    d = d.replace(old.encode(), new.encode())
+                z.writestr(n, d)
+        fails(capsys, ["hil", str(bad), *args], *needles)

@@ -1,7 +1,7 @@
 """`can-bridge` command line: odometry on a live bus, replay of a log, hardware in the loop.
 
 Exit status: 0 ok; 1 the bus never opened (live) or the co-simulation failed (hil);
-2 bad input (arguments, mapping, files), one line on stderr; 3 the distance is
+2 bad input (arguments, mapping, files, parameters a component refuses), one line on stderr; 3 the distance is
 uncertain (an outage longer than the counters can span: ``distance_uncertain``);
 4 the log is damaged (lines skipped or reading stopped early), the result covers
 what could be read. 3 wins over 4. The summary (JSON on stdout) is printed for 0, 1, 3, 4.
@@ -164,8 +164,13 @@ def hil_main(argv) -> int:
         p.error(str(e).strip("'\""))
     except (can.CanError, OSError) as e:
         p.error(f"bus {cfg.get('interface', '?')}:{cfg.get('channel', '?')}: {e}")
-    except StepFailed as e:
-        print(f"can-bridge hil: {e}", file=sys.stderr)
+    except StepFailed as e:  # one line: the failure and the component's error log lines
+        lines = str(e).splitlines()
+        errors = [ln.strip() for ln in lines[1:] if "ERROR" in ln]
+        text = "; ".join(lines[:1] + errors)
+        if "Initialization" in lines[0]:  # a component refused its parameters: bad input
+            p.error(text)
+        print(f"can-bridge hil: {text}", file=sys.stderr)
         return EXIT_BUS
     print(f"hil: {rep['frames_sent']} encoder frames, {rep['command_frames']} command frames, "
           f"{rep['deadline_misses']} deadline misses; lateness p50 {rep['lateness']['p50'] * 1e3:.3f} ms "
