@@ -473,8 +473,7 @@ class OdometryBridge(can.Listener):
         if dt is not None and not dt > 0:
             dt = None
         est = self.estimator
-        gap = s.gap if s.gap is None or math.isfinite(s.gap) else 1e300
-        pose = est.update(np.asarray(s.counts, dtype=np.int64), dt=dt, gap=gap, **s.aux)
+        pose = est.update(np.asarray(s.counts, dtype=np.int64), dt=dt, gap=s.gap, **s.aux)
         self._t_update = s.t
         self.counters.updates += 1
         self.counters.wrap_ambiguous = getattr(est, "wrap_ambiguous", 0)

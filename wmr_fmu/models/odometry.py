@@ -19,8 +19,10 @@ unwrapped if the wheel cannot have turned by half the counter range since the
 last reading: |ω|max·gap·cpr/2π < 2^(bits−1). ``update(..., gap=...)`` checks this
 against ``max_wheel_speed`` [rad/s, per wheel]; when it fails the step is still
 applied with the shortest-way increment, but ``wrap_ambiguous`` counts it,
-``distance_uncertain`` is set, and P grows by one full counter range of wheel
-travel per ambiguous wheel (σ = r·2π·2^bits/cpr) mapped through the step.
+``distance_uncertain`` is set, and P grows per ambiguous wheel by the wheel
+travel of the counter ranges the wheel may have turned through unseen
+(σ = max(1, |ω|max·gap·cpr/2π / 2^bits)·r·2π·2^bits/cpr; one range when the gap
+is unknown) mapped through the step.
 
 Counter arithmetic is integer (uint64 modulo 2^bits) for every width up to
 64 bits; ``total_counts`` accumulates the increments as int64 and
@@ -303,7 +305,10 @@ class EncoderOdometry:
             if np.any(amb):
                 self.wrap_ambiguous += 1
                 self.distance_uncertain = True
-                Q = Q + np.where(amb, (self.r * 2.0 * math.pi * float(1 << self.bits) / self.cpr) ** 2, 0.0)
+                reach = tick_bound(self.max_wheel_speed, self.cpr, gap) / float(1 << self.bits)
+                wraps = np.where(np.isfinite(reach), np.maximum(reach, 1.0), 1.0)  # counter ranges possible
+                span = self.r * 2.0 * math.pi * float(1 << self.bits) / self.cpr
+                Q = Q + np.where(amb, (wraps * span) ** 2, 0.0)
         self.P = F_q @ self.P @ np.swapaxes(F_q, -1, -2) + (G * Q[..., None, :]) @ np.swapaxes(G, -1, -2)
         self.pose = body_step(self.pose, dx, dy, dphi, self.method)
         if dt is not None:
