@@ -16,7 +16,6 @@ gives the misses, the lateness and the command frame-to-apply latency.
 
 from __future__ import annotations
 
-import sys
 import threading
 import time
 
@@ -208,13 +207,3 @@ def run(ssp_path, bmap, config: dict, encoders=(), commands=(), *, stop=None, st
         return hil.report(), res
     finally:
         ssp.close()
-
-
-def main(argv=None) -> int:
-    """The ``can-bridge hil`` command line (parsed in ``wmr_fmu.apps.canbridge``)."""
-    from wmr_fmu.apps.canbridge import hil_main
-    return hil_main(argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
