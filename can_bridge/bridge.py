@@ -53,7 +53,7 @@ import can
 import numpy as np
 
 from wmr_fmu.models.integrate import wrap_angle
-from wmr_fmu.models.odometry import tick_bound, wrap_delta
+from wmr_fmu.models.odometry import EncoderOdometry, tick_bound, wrap_delta
 
 from .codec import Codec
 from .mapping import DEFAULT_RIM_SPEED, BridgeMap
@@ -146,7 +146,10 @@ class OdometryBridge(can.Listener):
         r_enc = float(getattr(self.estimator, "r", 1.0))
         self.max_speed = [w.max_speed if w.max_speed is not None else DEFAULT_RIM_SPEED / r_enc
                           for w in bmap.wheels]  # [rad/s] per wheel
-        self.estimator.max_wheel_speed = np.array(self.max_speed)
+        # the tick gate and the outage check need an encoder estimator (counter width, cpr)
+        self._ticks_gate = isinstance(self.estimator, EncoderOdometry)
+        if self._ticks_gate:
+            self.estimator.max_wheel_speed = np.array(self.max_speed)
         wheel_msgs = bmap.wheel_messages
         for m in bmap.input_messages:
             msg = bmap.message(m)
@@ -269,6 +272,8 @@ class OdometryBridge(can.Listener):
             return False
         if ref is None and (self._t_sample == -math.inf or self._gap_override is not None):
             return True
+        if not self._ticks_gate:
+            return True
         if not rule.p.timestamp and rule.cycle:
             dt = max(dt, rule.cycle)
         bits = self.estimator.bits
@@ -344,7 +349,8 @@ class OdometryBridge(can.Listener):
         if rule.cycle and math.isfinite(elapsed) and rule.p.timestamp and rule.p.counter:
             self.counters.counter_gap += max(0, round(elapsed / rule.cycle) - 1)
         jump = False  # the counts jumped further than the wheels can turn in the gap (a counter reset)
-        if rule.is_wheel and not undo and self._t_sample != -math.inf and math.isfinite(elapsed):
+        if rule.is_wheel and self._ticks_gate and not undo and self._t_sample != -math.inf \
+                and math.isfinite(elapsed):
             for i, sig, speed in rule.wheels:
                 if speed is None:
                     dn = int(wrap_delta(cand[0][1][sig], self._counts[i], self.estimator.bits))
@@ -473,7 +479,8 @@ class OdometryBridge(can.Listener):
         if dt is not None and not dt > 0:
             dt = None
         est = self.estimator
-        pose = est.update(np.asarray(s.counts, dtype=np.int64), dt=dt, gap=s.gap, **s.aux)
+        gap = {"gap": s.gap} if self._ticks_gate else {}
+        pose = est.update(np.asarray(s.counts, dtype=np.int64), dt=dt, **gap, **s.aux)
         self._t_update = s.t
         self.counters.updates += 1
         self.counters.wrap_ambiguous = getattr(est, "wrap_ambiguous", 0)
