@@ -16,7 +16,7 @@ import pytest
 
 from co_sim.batch import (Normal, SweepError, Uniform, main as sweep_main, parse_grid, parse_sample, plan,
                           run_id, sweep)
-from co_sim.batch_worker import Metric
+from co_sim.batch import Metric
 from co_sim.results import Result
 from co_sim.ssp import export_ssp, import_ssp
 from co_sim.system import System

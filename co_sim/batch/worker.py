@@ -14,7 +14,6 @@ the same. A task is one run (``run_task``) or a chunk of runs (``run_chunk``); w
 from __future__ import annotations
 
 import atexit
-import math
 import os
 import shutil
 import socket
@@ -22,18 +21,20 @@ import tempfile
 import threading
 import time
 import traceback
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from .fmu import FmuComponent
+from ..fmu import FmuComponent
+from .metrics import RunData
 
 _local = threading.local()
 _all_runners: list = []   # (key, the thread's cache, runner) of every thread
 _copies: list = []
 _lock = threading.Lock()
+_STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 
 
 # -- what a run is -----------------------------------------------------------------------------
@@ -65,123 +66,6 @@ class Task:
     fmu_seed: dict = field(default_factory=dict)
 
 
-class RunData:
-    """Recorded signals of one run: ``data["robot.x"]``, ``data.time``; also what metrics see."""
-
-    def __init__(self, time, names, units, types, values):
-        self.time = np.asarray(time, dtype=float)
-        self.names, self.units, self.types = list(names), list(units), list(types)
-        self.values = np.asarray(values, dtype=float).reshape(len(self.time), len(self.names))
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        if name == "time":
-            return self.time
-        try:
-            return self.values[:, self.names.index(name)]
-        except ValueError:
-            import difflib
-            m = difflib.get_close_matches(name, self.names, n=3)
-            raise KeyError(f"no recorded signal {name!r}" + (f" (closest: {', '.join(m)})" if m else "")) from None
-
-    def to_result(self):
-        from .results import Result
-        r = Result(self.time.copy(), self.names, self.units, self.types, self.values.copy())
-        r.n_rows = len(self.time)
-        return r
-
-
-# -- metrics -----------------------------------------------------------------------------------
-def _wrap(a):
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
-def _trapz(y, t):
-    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t))) if len(t) > 1 else 0.0
-
-
-# name -> (number of signal arguments, number of numeric arguments, function)
-METRIC_FUNCS: dict[str, tuple[int, int, Callable]] = {
-    "final": (1, 0, lambda d, s: float(d[s[0]][-1])),
-    "initial": (1, 0, lambda d, s: float(d[s[0]][0])),
-    "min": (1, 0, lambda d, s: float(np.min(d[s[0]]))),
-    "max": (1, 0, lambda d, s: float(np.max(d[s[0]]))),
-    "absmax": (1, 0, lambda d, s: float(np.max(np.abs(d[s[0]])))),
-    "mean": (1, 0, lambda d, s: float(np.mean(d[s[0]]))),
-    "rms": (1, 0, lambda d, s: float(np.sqrt(np.mean(d[s[0]] ** 2)))),
-    "integral": (1, 0, lambda d, s: _trapz(d[s[0]], d.time)),
-    "path_length": (2, 0, lambda d, s: float(np.sum(np.hypot(np.diff(d[s[0]]), np.diff(d[s[1]]))))),
-    "distance": (2, 2, lambda d, s, x, y: float(math.hypot(d[s[0]][-1] - x, d[s[1]][-1] - y))),
-    "angle_error": (1, 1, lambda d, s, a: float(abs(_wrap(d[s[0]][-1] - a)))),
-    "pose_error": (4, 0, lambda d, s: float(math.hypot(d[s[0]][-1] - d[s[2]][-1], d[s[1]][-1] - d[s[3]][-1]))),
-}
-METRIC_HELP = {
-    "final": "final(SIG): value at the stop time",
-    "initial": "initial(SIG): value at the start time",
-    "min": "min(SIG)", "max": "max(SIG)", "absmax": "absmax(SIG): peak |value| (e.g. peak current)",
-    "mean": "mean(SIG): mean over the samples", "rms": "rms(SIG)",
-    "integral": "integral(SIG): trapezoidal integral over time",
-    "path_length": "path_length(X,Y): length of the sampled x-y path [m]",
-    "distance": "distance(X,Y,x_goal,y_goal): final distance to a point [m] (final position error)",
-    "angle_error": "angle_error(PHI,phi_goal): |final heading - goal| wrapped to [0, pi] [rad]",
-    "pose_error": "pose_error(X,Y,X_REF,Y_REF): final distance between two positions, e.g. odometry "
-                  "and truth [m]",
-}
-
-
-class Metric:
-    """A number per run: a built-in ``func(signal, ..., number, ...)`` or a callable(data, params).
-
-    A callable must be importable by the workers (a module-level function).
-    """
-
-    def __init__(self, name: str, func: str | Callable, signals=(), numbers=()):
-        if not name or not isinstance(name, str):
-            raise ValueError(f"metric name must be a non-empty string, got {name!r}")
-        self.name, self.signals, self.numbers = name, tuple(signals), tuple(float(x) for x in numbers)
-        if callable(func):
-            self.func, self.spec = func, f"{getattr(func, '__module__', '?')}.{getattr(func, '__qualname__', func)}"
-            return
-        if func not in METRIC_FUNCS:
-            raise ValueError(f"metric {name!r}: unknown function {func!r}; choose from {', '.join(METRIC_FUNCS)}")
-        n_sig, n_num, _ = METRIC_FUNCS[func]
-        if len(self.signals) != n_sig or len(self.numbers) != n_num:
-            raise ValueError(f"metric {name!r}: {METRIC_HELP[func]} takes {n_sig} signal(s) and {n_num} "
-                             f"number(s), got {len(self.signals)} and {len(self.numbers)}")
-        self.func = func
-        self.spec = f"{func}({','.join(list(self.signals) + [repr(x) for x in self.numbers])})"
-
-    @classmethod
-    def parse(cls, text: str) -> "Metric":
-        """``NAME=func(arg, ...)`` or ``func(arg, ...)`` (the name is then the text itself)."""
-        s = text.strip()
-        name, _, expr = s.partition("=") if "=" in s.split("(", 1)[0] else ("", "", s)
-        expr = expr.strip()
-        if "(" not in expr or not expr.endswith(")"):
-            raise ValueError(f"metric {text!r}: expected NAME=FUNC(ARG,...), e.g. "
-                             f"err=distance(robot.x,robot.y,1.0,0.5); functions: {', '.join(METRIC_FUNCS)}")
-        func, args = expr[:-1].split("(", 1)
-        func = func.strip()
-        sig, num = [], []
-        for a in (x.strip() for x in args.split(",")):
-            if not a:
-                raise ValueError(f"metric {text!r}: empty argument")
-            try:
-                num.append(float(a))
-            except ValueError:
-                if num:
-                    raise ValueError(f"metric {text!r}: signal {a!r} after a number; signals come first") from None
-                sig.append(a)
-        return cls(name.strip() or expr.replace(" ", ""), func, sig, num)
-
-    def __call__(self, data: RunData, params: dict) -> float:
-        if callable(self.func):
-            return float(self.func(data, params))
-        return METRIC_FUNCS[self.func][2](data, self.signals, *self.numbers)
-
-    def __repr__(self):
-        return f"Metric({self.name!r}, {self.spec})"
-
-
 # -- a system loaded once per worker -------------------------------------------------------------
 class SystemRunner:
     """An SSP system loaded once; runs it with per-run parameter overrides.
@@ -192,7 +76,7 @@ class SystemRunner:
     """
 
     def __init__(self, archive: Path):
-        from .ssp import import_ssp
+        from ..ssp import import_ssp
         self.ssp = import_ssp(archive)
         self.fmus: list[FmuComponent] = []
         self.base = {}
@@ -249,31 +133,52 @@ def _data(res) -> RunData:
 
 
 class FmuRunner:
-    """A single FMU run with ``fmpy.simulate_fmu`` on one extracted copy and one reused instance."""
+    """A single FMU run with ``fmpy.simulate_fmu`` on one extracted copy and one reused instance.
+
+    The FMU logs (with logging on) into a buffer cleared at the start of each run; an error
+    of the run quotes it.
+    """
 
     def __init__(self, archive: Path):
         from fmpy import read_model_description
-        from .archive import safe_extract
+        from ..archive import safe_extract
         self.unzipdir = safe_extract(archive)
         self.stats = {"extractions": 1, "instantiations": 0, "resets": 0}
         self.md = read_model_description(str(self.unzipdir), validate=False)
         self.fmu = None
         self._vars = {v.name: v for v in self.md.modelVariables}
+        self._log: deque = deque(maxlen=200)
+        self._logger = self._logger2 if self.md.fmiVersion.startswith(("1", "2")) else self._logger3
+
+    def _logger2(self, env, instance, status, category, message):
+        text = lambda b: (b or b"").decode(errors="replace") if isinstance(b, (bytes, type(None))) else str(b)
+        self._log.append(f"[{_STATUS.get(status, status)}] {text(category)}: {text(message)}")
+
+    def _logger3(self, env, status, category, message):
+        self._logger2(env, None, status, category, message)
 
     def run(self, job: Job, params: dict) -> RunData:
         from fmpy import simulate_fmu
         from fmpy.simulation import instantiate_fmu
-        if self.fmu is None:
-            self.fmu = instantiate_fmu(str(self.unzipdir), self.md, "CoSimulation")
-            self.stats["instantiations"] += 1
-        else:
-            self.fmu.reset()
-            self.stats["resets"] += 1
+        self._log.clear()
         try:
+            if self.fmu is None:
+                self.fmu = instantiate_fmu(str(self.unzipdir), self.md, "CoSimulation", debug_logging=True,
+                                           logger=self._logger)
+                self.stats["instantiations"] += 1
+            else:
+                self.fmu.reset()
+                self.stats["resets"] += 1
             res = simulate_fmu(str(self.unzipdir), model_description=self.md, fmu_instance=self.fmu,
                                start_time=job.start, stop_time=job.stop, output_interval=job.step,
                                start_values=dict(params), output=list(job.record) if job.record else None,
                                fmi_type="CoSimulation")
+        except Exception as e:
+            self._free()
+            log = "\n".join(self._log).rstrip()
+            raise RuntimeError(f"{job.name}: {type(e).__name__}: {e}"
+                               + (f"\n--- log of {job.name} ---\n{log}" if log else " (the FMU logged nothing)")) \
+                from e
         except BaseException:
             self._free()
             raise
@@ -327,19 +232,41 @@ def runner_for(job: Job, data: bytes | None = None):
     return r
 
 
-def init_worker(job: Job, data: bytes | None = None, scratch: str | None = None) -> None:
+def init_worker(job: Job, data: bytes | None = None, scratch: str | None = None,
+                main_pid: int | None = None) -> None:
     """Process-pool initializer: extract and load the target once in this worker.
 
     scratch: a folder of the sweep for this process's temporary files (extractions), which
-    the sweep removes at the end even if this process is killed. A load error is not raised
-    here (it would break the pool): the first run reports it.
+    the sweep removes at the end even if this process is killed. main_pid: the sweep's
+    process; this worker is killed when its parent (that process or the forkserver, which
+    dies with it) dies. A load error is not raised here (it would break the pool): the first
+    run reports it.
     """
+    if main_pid is not None:
+        die_with_parent()
     if scratch is not None:
         use_scratch(scratch)
     try:
         runner_for(job, data)
     except Exception:
         pass
+
+
+def die_with_parent(sig: int = 9) -> None:
+    """Linux: have the kernel send sig to this process when its parent dies (PR_SET_PDEATHSIG);
+    exit at once if the parent is already gone. Elsewhere nothing."""
+    import sys
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    parent = os.getppid()
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, sig, 0, 0, 0)   # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent or parent == 1:
+        os._exit(1)
 
 
 def use_scratch(scratch: str) -> None:

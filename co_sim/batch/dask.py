@@ -3,7 +3,7 @@ do not import distributed)."""
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from .batch_worker import use_scratch
+from .worker import use_scratch
 
 
 class ScratchPlugin(WorkerPlugin):

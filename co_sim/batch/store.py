@@ -1,0 +1,316 @@
+"""The output folder of a sweep: manifest (``sweep.json``), journal (``runs.jsonl``), signals,
+table (``runs.csv``, ``runs.parquet``), plots; a lock, and the scratch folder of its workers.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+
+from .metrics import RunData
+from .plan import _canon
+from .spec import SweepError
+
+
+class SweepAborted(RuntimeError):
+    """The sweep stopped because its results could not be kept (disk full, folder gone, ...);
+    what was journalled before is kept and a restart on the folder runs the rest."""
+
+
+class Store:
+    """The output folder of a sweep: manifest, journal, signals, table, plots.
+
+    Held by one sweep at a time (``.lock``, an flock); its workers' temporary files go to
+    ``.scratch``, which the next sweep on the folder removes if a killed sweep left it. The
+    journal gets each record whole or not at all; a torn last line (a crash or a full disk
+    in the middle of a write by an older version) is cut off when the folder is opened.
+    """
+
+    def __init__(self, out: str | Path, manifest: dict):
+        self.out = Path(out)
+        self.signals = self.out / "signals"
+        self.journal = self.out / "runs.jsonl"
+        self.scratch = self.out / ".scratch"
+        self.repaired: list[str] = []   # what was cleaned up on opening (journal, stale scratch)
+        self._fd = self._lock = None
+        try:
+            self.out.mkdir(parents=True, exist_ok=True)
+            self._take_lock()
+            mf = self.out / "sweep.json"
+            if mf.is_file():
+                try:
+                    old = json.loads(mf.read_text())
+                except ValueError as e:
+                    raise SweepError(f"out: {mf} is not a sweep manifest ({e}); use another folder", "out") from None
+                diff = [k for k in sorted(set(old) | set(manifest)) if old.get(k) != manifest.get(k)]
+                if diff:
+                    k = diff[0]
+                    raise SweepError(f"out: folder {self.out} holds a different sweep ({k}: "
+                                     f"{old.get(k)!r} there, {manifest.get(k)!r} now); use another folder",
+                                     "out")
+            else:
+                _write_whole(mf, (json.dumps(manifest, indent=1) + "\n").encode())
+            self._clean_stale()
+            self._repair_journal()
+            self._fd = os.open(self.journal, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        except OSError as e:
+            self.close()
+            raise SweepError(f"out: cannot use {self.out} as the output folder "
+                             f"({e.strerror or e}{f': {e.filename}' if e.filename else ''})", "out") from None
+        except BaseException:
+            self.close()
+            raise
+
+    def _take_lock(self) -> None:
+        import fcntl
+        self._lock = os.open(self.out / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            other = os.pread(self._lock, 32, 0).decode(errors="replace").strip() or "?"
+            os.close(self._lock)
+            self._lock = None
+            raise SweepError(f"out: folder {self.out} is in use by another sweep (process {other})", "out") \
+                from None
+        os.ftruncate(self._lock, 0)
+        os.pwrite(self._lock, f"{os.getpid()}\n".encode(), 0)
+
+    def _clean_stale(self) -> None:
+        """Remove what a sweep killed before its end left behind: its workers' scratch folder
+        and half-written signal files (this sweep holds the lock: none of it is in use)."""
+        import shutil
+        if self.scratch.exists():
+            size = sum(p.stat().st_size for p in self.scratch.rglob("*") if p.is_file() and not p.is_symlink())
+            shutil.rmtree(self.scratch, ignore_errors=True)
+            self.repaired.append(f"removed the scratch folder a stopped sweep left ({size} bytes)")
+        if self.signals.is_dir():
+            for p in self.signals.glob(".*.tmp"):
+                p.unlink(missing_ok=True)
+
+    def _repair_journal(self) -> None:
+        """Cut a torn last line off the journal (the run it held is run again)."""
+        if not self.journal.is_file():
+            return
+        with open(self.journal, "r+b") as f:
+            size = f.seek(0, os.SEEK_END)
+            if size == 0:
+                return
+            f.seek(size - 1)
+            if f.read(1) == b"\n":
+                return
+            pos = size
+            while pos > 0:   # back to the last newline
+                step = min(pos, 1 << 16)
+                f.seek(pos - step)
+                i = f.read(step).rfind(b"\n")
+                if i >= 0:
+                    pos = pos - step + i + 1
+                    break
+                pos -= step
+            f.truncate(pos)
+            os.fsync(f.fileno())
+        self.repaired.append(f"cut a torn last record ({size - pos} bytes) off {self.journal}")
+
+    def make_scratch(self) -> Path:
+        self.scratch.mkdir(exist_ok=True)
+        return self.scratch
+
+    def close(self) -> None:
+        """Release the journal and the lock (and the scratch folder, when the workers are gone)."""
+        import shutil
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+        if self._lock is not None:
+            shutil.rmtree(self.scratch, ignore_errors=True)
+            os.close(self._lock)
+            self._lock = None
+
+    def done(self) -> dict[str, dict]:
+        """Records already in the folder, by run_id (the last one wins); lines that are not a
+        record (glued by a crash of an older version) are skipped, and their runs run again."""
+        out = {}
+        if self.journal.is_file():
+            with open(self.journal, "rb") as f:
+                for line in f:
+                    line = line.strip()
+                    if not line:
+                        continue
+                    try:
+                        rec = json.loads(line)
+                        out[rec["run_id"]] = rec
+                    except (ValueError, KeyError, TypeError):
+                        continue
+        return out
+
+    def signal_path(self, rid: str) -> Path:
+        return self.signals / f"{rid}.csv"
+
+    def add(self, rec: dict) -> dict:
+        """Journal a finished run; write its signals file unless the worker wrote it.
+
+        The record's line is written with one ``write`` to the end of the journal; if it does
+        not all go (disk full), what went is cut off again and :class:`SweepAborted` raised.
+        """
+        sig = rec.pop("signals", None)
+        try:
+            if sig is not None:
+                self.signals.mkdir(exist_ok=True)
+                path = self.signal_path(rec["run_id"])
+                tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+                try:
+                    RunData(sig["time"], sig["names"], sig["units"], sig["types"], sig["values"]).to_result() \
+                        .to_csv(tmp)
+                    os.replace(tmp, path)
+                finally:
+                    tmp.unlink(missing_ok=True)
+                rec["signals_file"] = str(path)
+        except OSError as e:
+            raise SweepAborted(f"signals file of run {rec['run']} ({rec['run_id']}): {e.strerror or e}; "
+                               f"{self._kept()}") from None
+        if rec.get("signals_file"):
+            rec["signals_file"] = os.path.relpath(rec["signals_file"], self.out)
+        line = (json.dumps(rec, default=_json_default) + "\n").encode()
+        end = os.fstat(self._fd).st_size
+        try:
+            n = os.write(self._fd, line)
+            if n != len(line):
+                raise OSError(28, f"only {n} of {len(line)} bytes written (No space left on device?)")
+        except OSError as e:
+            try:
+                os.ftruncate(self._fd, end)
+            except OSError:
+                pass
+            raise SweepAborted(f"journal {self.journal}: {e.strerror or e}; {self._kept()}") from None
+        return rec
+
+    def _kept(self) -> str:
+        return (f"the runs journalled before are kept in {self.journal}; start the sweep again on "
+                f"{self.out} to run the rest")
+
+    def write_table(self, rows: list[dict], param_cols: list[str], metric_cols: list[str]) -> list[Path]:
+        cols = ["run", "run_id", "status", "error", *param_cols, "sample", *metric_cols, "wall_time_s",
+                "cpu_time_s", "worker"]
+        table = {c: [] for c in cols}
+        for r in rows:
+            for c in cols:
+                if c in param_cols:
+                    table[c].append(r["params"].get(c))
+                elif c in metric_cols:
+                    table[c].append(r["metrics"].get(c))
+                else:
+                    table[c].append(r.get(c))
+        written = []
+        p = self.out / "runs.csv"
+        with open(p, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(cols)
+            for i in range(len(rows)):
+                w.writerow(["" if table[c][i] is None else repr(table[c][i]) if isinstance(table[c][i], float)
+                            else table[c][i] for c in cols])
+        written.append(p)
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError:
+            return written
+        arrays = {}
+        for c in cols:
+            vals = table[c]
+            if c in param_cols or c in metric_cols or c in ("wall_time_s", "cpu_time_s"):
+                arrays[c] = pa.array([None if v is None else float(v) for v in vals], pa.float64())
+            elif c in ("run", "sample"):
+                arrays[c] = pa.array(vals, pa.int64())
+            else:
+                arrays[c] = pa.array(["" if v is None else str(v) for v in vals], pa.string())
+        p = self.out / "runs.parquet"
+        pq.write_table(pa.table(arrays), p)
+        written.append(p)
+        return written
+
+    def plot(self, rows: list[dict], param_cols: list[str], metric_cols: list[str]) -> list[Path]:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        folder = self.out / "plots"
+        written = []
+        varied = [c for c in param_cols if len({_canon(r["params"].get(c)) for r in rows}) > 1]
+        if not varied or not rows:
+            return written
+        folder.mkdir(exist_ok=True)
+        ok = [r for r in rows if r["status"] == "ok"]
+        bad = [r for r in rows if r["status"] != "ok"]
+        for m in metric_cols:
+            y = np.array([r["metrics"].get(m, np.nan) for r in ok], dtype=float)
+            grid2 = None
+            if len(varied) == 2 and all(r.get("sample") in (None, 0) for r in rows):
+                xs = sorted({r["params"][varied[0]] for r in rows})
+                ys = sorted({r["params"][varied[1]] for r in rows})
+                if len(xs) * len(ys) == len(rows):
+                    grid2 = (xs, ys)
+            if grid2:
+                xs, ys = grid2
+                z = np.full((len(ys), len(xs)), np.nan)
+                for r, val in zip(ok, y):
+                    z[ys.index(r["params"][varied[1]]), xs.index(r["params"][varied[0]])] = val
+                fig, ax = plt.subplots(figsize=(6.5, 5))
+                pc = ax.pcolormesh(_edges(xs), _edges(ys), np.ma.masked_invalid(z), shading="flat")
+                fig.colorbar(pc, ax=ax, label=m)
+                for r in bad:
+                    ax.text(r["params"][varied[0]], r["params"][varied[1]], "failed", ha="center",
+                            va="center", color="red", fontsize=8)
+                ax.set_xlabel(varied[0]); ax.set_ylabel(varied[1])
+            else:
+                fig, axes = plt.subplots(1, len(varied), figsize=(5 * len(varied), 4), squeeze=False)
+                for ax, c in zip(axes[0], varied):
+                    x = np.array([r["params"][c] for r in ok], dtype=float)
+                    if len(varied) == 1 and all(r.get("sample") in (None, 0) for r in rows):
+                        o = np.argsort(x)
+                        ax.plot(x[o], y[o], "o-")
+                    else:
+                        ax.plot(x, y, "o", ms=4, alpha=0.7)
+                    if bad:
+                        xb = [r["params"][c] for r in bad]
+                        ax.plot(xb, [np.nanmin(y) if np.isfinite(y).any() else 0.0] * len(xb), "rx",
+                                label="failed")
+                        ax.legend(fontsize=8)
+                    ax.set_xlabel(c); ax.set_ylabel(m); ax.grid(True)
+            fig.suptitle(f"{m} ({len(ok)} ok, {len(bad)} failed)", fontsize=10)
+            fig.tight_layout()
+            p = folder / f"{re.sub(r'[^A-Za-z0-9_.-]+', '_', m)}.png"
+            fig.savefig(p, dpi=100)
+            plt.close(fig)
+            written.append(p)
+        return written
+
+
+def _edges(v):
+    v = np.asarray(v, dtype=float)
+    if len(v) == 1:
+        return np.array([v[0] - 0.5, v[0] + 0.5])
+    mid = (v[1:] + v[:-1]) / 2
+    return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
+
+
+def _json_default(o):
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+
+def _write_whole(path: Path, data: bytes) -> None:
+    """path holds data, or is untouched (written beside it, then renamed)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
