@@ -64,4 +64,6 @@ from .worker import Job, Task
 
 __all__ = ["sweep", "SweepSpec", "SweepResult", "SweepError", "SweepAborted", "Normal", "Uniform", "LogNormal",
            "Metric", "RunData", "plan", "Plan", "run_id", "parse_grid", "parse_sample", "main", "load_target",
-           "MAX_RUNS", "MAX_STEPS", "EXECUTORS", "TASK_SECONDS", "cores"]
+           "MAX_RUNS", "MAX_STEPS", "EXECUTORS", "TASK_SECONDS", "MAX_CHUNK", "RUNNERS", "_Chunker", "cores",
+           "METRIC_FUNCS", "METRIC_HELP", "fmu_seed", "sample_params", "DISTRIBUTIONS", "Store", "Target",
+           "Job", "Task"]
