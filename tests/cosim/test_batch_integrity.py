@@ -18,6 +18,7 @@ import time
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from co_sim.batch import MAX_STEPS, SweepError, SweepSpec, main as sweep_main, plan, sweep
@@ -234,7 +235,7 @@ def test_a_full_disk_stops_the_sweep_with_whole_records_and_the_restart_finishes
 def test_kill_9_of_the_sweep_leaves_no_process_and_the_restart_cleans_its_scratch(ref_ssp, tmp_path):
     psutil = pytest.importorskip("psutil")
     out = tmp_path / "out"
-    grid = ["--param", "robot.r=0.04:0.06:8"]
+    grid = ["--param", "robot.r=0.04:0.06:12"]
     args = [str(ref_ssp), *grid, "--metric", "x=final(robot.x)", "--stop", "20", "--step", "0.01",
             "--workers", "2", "--chunk", "1", "--no-plots", "--no-progress", "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -270,13 +271,14 @@ def test_kill_9_of_the_sweep_leaves_no_process_and_the_restart_cleans_its_scratc
             main.kill()
         main.stderr.close()
     done = {json.loads(x)["run_id"] for x in journal.read_bytes().splitlines()}
-    assert (out / ".scratch").exists() and 2 <= len(done) < 8
+    assert (out / ".scratch").exists() and 2 <= len(done) < 12
     # the restart removes the scratch the killed sweep left and runs only the missing runs
-    again = sweep(ref_ssp, grid={"robot.r": [0.04 + 0.02 * i / 7 for i in range(8)]}, metrics=["x=final(robot.x)"],
+    again = sweep(ref_ssp, grid={"robot.r": np.linspace(0.04, 0.06, 12).tolist()}, metrics=["x=final(robot.x)"],
                   stop=20, step=0.01, out=out, executor="serial", progress=False, plots=False)
     assert any("removed the scratch folder" in n for n in again.repaired)
     assert not (out / ".scratch").exists()
-    assert set(again.skipped) == done and len(again.ran) == 8 - len(done) and again.n_failed == 0
+    assert set(again.skipped) == done and len(again.ran) == 12 - len(done) and again.n_failed == 0
+    print(f"kill -9 after {len(done)} of 12 runs")
     assert not [p for p in (out / "signals").iterdir() if p.name.startswith(".")]
 
 
