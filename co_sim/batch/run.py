@@ -43,19 +43,22 @@ class SweepResult:
         return np.array([np.nan if v is None else v for v in vals], dtype=float)
 
 
-def sweep(target: str | Path | SweepSpec, **fields) -> SweepResult:
+def sweep(target: str | Path | SweepSpec, *args, **fields) -> SweepResult:
     """Run a grid sweep and/or seeded Monte Carlo of an SSP system or a single FMU.
 
     target: a :class:`SweepSpec`, or the target's path with the other fields of SweepSpec as
-    keywords (``sweep(spec, **fields)`` replaces those fields of spec). Raises
+    keywords, or positional in the order of SweepSpec (``sweep(spec, **fields)`` replaces those
+    fields of spec). Raises
     :class:`SweepError` (a ValueError) for a sweep that cannot be run as asked, before any run;
     :class:`SweepAborted` if results could no longer be kept (what was kept stays).
     """
     t0 = time.perf_counter()
     if isinstance(target, SweepSpec):
+        if args:
+            raise TypeError("sweep(spec, ...) takes the fields to replace as keywords")
         spec = dataclasses.replace(target, **fields) if fields else target
     else:
-        spec = SweepSpec(target, **fields)
+        spec = SweepSpec(target, *args, **fields)
     context = executors.mp_context(spec.mp_context) if spec.executor == "processes" else None
     tgt = load_target(spec.target)
     grid = {ref: check_param(tgt, ref, vals, "grid") for ref, vals in spec.grid.items()}

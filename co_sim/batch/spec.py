@@ -83,11 +83,14 @@ def _int(name, v, low=1, optional=True):
     return int(v)
 
 
-def _positive_int(name, v):
+def _positive_int(name, v, spec=None):
     return _int(name, v)
 
 
-def _seed(name, v):
+FIRST = ("runs", "max_runs")   # checked before the others, which may use them
+
+
+def _seed(name, v, spec=None):
     if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) or int(v) != v:
         raise SweepError(f"{name} must be an integer, got {v!r}", name)
     return int(v)
@@ -115,15 +118,22 @@ def _ref(name, ref):
     return ref
 
 
-def _grid(name, v):
-    return {_ref(name, ref): _values(name, ref, vals) for ref, vals in dict(v or {}).items()}
+def _grid(name, v, spec=None):
+    out = {}
+    for ref, vals in dict(v or {}).items():
+        n = len(vals) if hasattr(vals, "__len__") and not isinstance(vals, (str, bytes)) else 1
+        if spec is not None and n > spec.max_runs:   # before the values are copied
+            raise SweepError(f"{name} {_ref(name, ref)!r}: {n} values, more than max_runs = {spec.max_runs} "
+                             f"runs; raise it to run them", name, ("max_runs",))
+        out[_ref(name, ref)] = _values(name, ref, vals)
+    return out
 
 
-def _constants(name, v):
+def _constants(name, v, spec=None):
     return {_ref(name, ref): _values(name, ref, [x])[0] for ref, x in dict(v or {}).items()}
 
 
-def _samples(name, v):
+def _samples(name, v, spec=None):
     out = {}
     for ref, dist in dict(v or {}).items():
         if not callable(getattr(dist, "draw", None)):
@@ -133,19 +143,19 @@ def _samples(name, v):
     return out
 
 
-def _target(name, v):
+def _target(name, v, spec=None):
     if not isinstance(v, (str, Path)) or not str(v):
         raise SweepError(f"{name}: expected the path of an .ssp or .fmu, got {v!r}", name)
     return Path(v)
 
 
-def _out(name, v):
+def _out(name, v, spec=None):
     if not isinstance(v, (str, Path)) or not str(v):
         raise SweepError(f"{name}: expected a folder path, got {v!r}", name)
     return Path(v)
 
 
-def _time(name, v):
+def _time(name, v, spec=None):
     if v is None:
         return None
     if not _number(v) or isinstance(v, bool) or not math.isfinite(v):
@@ -153,19 +163,19 @@ def _time(name, v):
     return float(v)
 
 
-def _executor(name, v):
+def _executor(name, v, spec=None):
     if v not in EXECUTORS:
         raise SweepError(f"{name} must be one of {', '.join(EXECUTORS)}, got {v!r}", name)
     return v
 
 
-def _opt_str(name, v):
+def _opt_str(name, v, spec=None):
     if v is not None and (not isinstance(v, str) or not v):
         raise SweepError(f"{name} must be a non-empty string, got {v!r}", name)
     return v
 
 
-def _record(name, v):
+def _record(name, v, spec=None):
     if v is None:
         return None
     if isinstance(v, str):
@@ -176,7 +186,7 @@ def _record(name, v):
     return out or None
 
 
-def _metrics(name, v):
+def _metrics(name, v, spec=None):
     from .metrics import Metric
     if isinstance(v, (str, Metric)):
         v = [v]
@@ -193,11 +203,11 @@ def _metrics(name, v):
     return out
 
 
-def _flag(name, v):
+def _flag(name, v, spec=None):
     return bool(v)
 
 
-def _any(name, v):
+def _any(name, v, spec=None):
     return v
 
 
@@ -246,8 +256,8 @@ class SweepSpec:
     max_runs: int = _spec(_positive_int, MAX_RUNS)
 
     def __post_init__(self):
-        for f in fields(self):
-            setattr(self, f.name, f.metadata["check"](f.name, getattr(self, f.name)))
+        for f in sorted(fields(self), key=lambda f: f.name not in FIRST):
+            setattr(self, f.name, f.metadata["check"](f.name, getattr(self, f.name), self))
         if self.scheduler and self.executor != "dask":
             raise SweepError("scheduler needs executor 'dask'", "scheduler")
         given = [(ref, "grid") for ref in self.grid] + [(ref, "samples") for ref in self.samples] + \

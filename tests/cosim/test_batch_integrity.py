@@ -69,6 +69,10 @@ def test_huge_grids_and_run_counts_are_refused_at_once(ref_ssp, tmp_path, capsys
     with pytest.raises(SweepError) as e:
         SweepSpec(ref_ssp, grid={"robot.r": range(30000), "robot.L": range(30000)})
     assert "max_runs = 100000" in str(e.value) and "--" not in str(e.value)
+    t0 = time.perf_counter()   # one parameter's values are counted before they are copied
+    with pytest.raises(SweepError, match=r"^grid 'robot.r': 1000000000 values, more than max_runs = 100000 runs"):
+        sweep(ref_ssp, grid={"robot.r": range(10**9)}, out=out)
+    assert time.perf_counter() - t0 < 1
     # the plan is lazy: its size without its runs, any run by index equal to the one iterated to
     p = plan(grid={"a.x": range(30000), "b.y": range(30000)}, runs=7)
     assert len(p) == 30000 * 30000 * 7
