@@ -101,7 +101,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(
         prog="co-sim sweep", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Grid sweep or seeded Monte Carlo over the parameters of an SSP system or one FMU.",
-        epilog=f"metric functions: {funcs}.\n\nExit status: 0 all runs ok, 1 some runs failed, 2 bad input.")
+        epilog=f"metric functions: {funcs}.\n\nExit status: 0 all runs ok, 1 some runs failed or the sweep "
+               "stopped (what it ran is kept in --out), 2 bad input (nothing run).")
     p.add_argument("target", help="SYSTEM.ssp, or MODEL.fmu (a single co-simulation FMU)")
     p.add_argument("--param", action="append", default=[], metavar="REF=START:STOP:COUNT",
                    help="grid over a parameter (also REF=V1,V2,... or REF=VALUE); REF is instance.variable "
