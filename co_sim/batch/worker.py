@@ -265,7 +265,7 @@ def die_with_parent(sig: int = 9) -> None:
         libc.prctl(1, sig, 0, 0, 0)   # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         return
-    if os.getppid() != parent or parent == 1:
+    if os.getppid() != parent:   # the parent died before the request took hold
         os._exit(1)
 
 
