@@ -333,8 +333,9 @@ def test_a_bare_fmu_goes_through_the_archive_checks(built_fmus, tmp_path, capsys
     assert not (tmp_path / "escaped.txt").exists() and not (tmp_path / "out" / "escaped.txt").exists()
 
 
-def test_a_failing_fmu_run_quotes_the_fmu_log(built_fmus, tmp_path):
-    fmu = built_fmus[("DiffDrive", 2)]
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_a_failing_fmu_run_quotes_the_fmu_log(built_fmus, tmp_path, fmi):
+    fmu = built_fmus[("DiffDrive", fmi)]
     res = sweep(fmu, grid={"r": [-0.05, 0.05]}, stop=0.1, step=0.01, metrics=["x=final(x)"], out=tmp_path,
                 executor="serial", progress=False, plots=False)
     bad, ok = res.rows
