@@ -123,5 +123,13 @@ class Metric:
             return float(self.func(data, params))
         return METRIC_FUNCS[self.func][2](data, self.signals, *self.numbers)
 
+    def unit(self, units: dict) -> str | None:
+        """The metric's unit from its signals' units ({ref: unit}); None for a callable or an
+        unknown signal."""
+        if callable(self.func) or not self.signals or self.signals[0] not in units:
+            return None
+        u = units[self.signals[0]] or "1"
+        return f"{u}.s" if self.func == "integral" and u != "1" else "s" if self.func == "integral" else u
+
     def __repr__(self):
         return f"Metric({self.name!r}, {self.spec})"

@@ -165,7 +165,9 @@ def _run(spec, tgt, tasks, store, ms, names, param_cols, start, stop, step, algo
     try:
         files = store.write_table(rows, param_cols, names)
         if spec.plots:
-            files += store.plot(rows, param_cols, names)
+            units = {ref: (v[2] or "") for ref, v in tgt.variables.items()}
+            units = {**{c: units.get(c) for c in param_cols}, **{m.name: m.unit(units) for m in ms}}
+            files += store.plot(rows, param_cols, names, units)
     except OSError as e:
         raise SweepAborted(f"{e.filename or store.out}: {e.strerror or e}; every run is journalled in "
                            f"{store.journal}") from None

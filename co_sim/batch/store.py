@@ -233,7 +233,13 @@ class Store:
         written.append(p)
         return written
 
-    def plot(self, rows: list[dict], param_cols: list[str], metric_cols: list[str]) -> list[Path]:
+    def plot(self, rows: list[dict], param_cols: list[str], metric_cols: list[str], units: dict | None = None) -> list[Path]:
+        """PNG per metric over the varied parameters; axes labelled ``name [unit]`` from ``units``
+        ({parameter or metric: unit}, the modelDescription's; '1' for a dimensionless one)."""
+        units = units or {}
+
+        def label(n):
+            return axis_label(n, units)
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
@@ -260,11 +266,11 @@ class Store:
                     z[ys.index(r["params"][varied[1]]), xs.index(r["params"][varied[0]])] = val
                 fig, ax = plt.subplots(figsize=(6.5, 5))
                 pc = ax.pcolormesh(_edges(xs), _edges(ys), np.ma.masked_invalid(z), shading="flat")
-                fig.colorbar(pc, ax=ax, label=m)
+                fig.colorbar(pc, ax=ax, label=label(m))
                 for r in bad:
                     ax.text(r["params"][varied[0]], r["params"][varied[1]], "failed", ha="center",
                             va="center", color="red", fontsize=8)
-                ax.set_xlabel(varied[0]); ax.set_ylabel(varied[1])
+                ax.set_xlabel(label(varied[0])); ax.set_ylabel(label(varied[1]))
             else:
                 fig, axes = plt.subplots(1, len(varied), figsize=(5 * len(varied), 4), squeeze=False)
                 for ax, c in zip(axes[0], varied):
@@ -279,7 +285,7 @@ class Store:
                         ax.plot(xb, [np.nanmin(y) if np.isfinite(y).any() else 0.0] * len(xb), "rx",
                                 label="failed")
                         ax.legend(fontsize=8)
-                    ax.set_xlabel(c); ax.set_ylabel(m); ax.grid(True)
+                    ax.set_xlabel(label(c)); ax.set_ylabel(label(m)); ax.grid(True)
             fig.suptitle(f"{m} ({len(ok)} ok, {len(bad)} failed)", fontsize=10)
             fig.tight_layout()
             p = folder / f"{re.sub(r'[^A-Za-z0-9_.-]+', '_', m)}.png"
@@ -287,6 +293,12 @@ class Store:
             plt.close(fig)
             written.append(p)
         return written
+
+
+def axis_label(name: str, units: dict) -> str:
+    """``name [unit]`` ('1' for a dimensionless quantity); the bare name when the unit is unknown."""
+    u = units.get(name)
+    return name if u is None else f"{name} [{u or '1'}]"
 
 
 def _edges(v):
