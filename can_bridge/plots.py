@@ -99,7 +99,7 @@ def draw(trace: Trace, path: str | Path, title: str = "", every: float | None = 
     gs = fig.add_gridspec(2, 2, width_ratios=(1, 1.3))
     ax_p = fig.add_subplot(gs[:, 0])
     ax_w = fig.add_subplot(gs[0, 1])
-    ax_c = fig.add_subplot(gs[1, 1], sharex=ax_w)
+    ax_c = fig.add_subplot(gs[1, 1])
     pose = np.asarray(trace.pose, dtype=float)
     if len(pose):
         ax_p.plot(pose[:, 0], pose[:, 1], lw=1.2, label="estimate")
@@ -115,7 +115,7 @@ def draw(trace: Trace, path: str | Path, title: str = "", every: float | None = 
     tw, w = trace.wheel_speeds()
     for k, name in enumerate(trace.wheels):
         ax_w.plot(tw, w[:, k], lw=1, label=name)
-    ax_w.set_ylabel("wheel speed [rad/s]"); ax_w.grid(True, alpha=0.4)
+    ax_w.set_xlabel("sensor time [s]"); ax_w.set_ylabel("wheel speed [rad/s]"); ax_w.grid(True, alpha=0.4)
     ax_w.set_title("wheel speeds from the ticks", fontsize=10)
     if trace.wheels:
         ax_w.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
@@ -124,7 +124,7 @@ def draw(trace: Trace, path: str | Path, title: str = "", every: float | None = 
         for n in names:
             ax_c.step(trace.counter_t, trace.counters[n], where="post", linestyle=styles[group], label=f"{n} ({group})")
     ax_c.set_yscale("symlog", linthresh=1.0)
-    ax_c.set_xlabel("sensor time [s]"); ax_c.set_ylabel("count [1]"); ax_c.grid(True, alpha=0.4)
+    ax_c.set_xlabel("log time [s]"); ax_c.set_ylabel("count [1]"); ax_c.grid(True, alpha=0.4)
     ax_c.set_title("frames accepted and faults, cumulative", fontsize=10)
     if ax_c.lines:
         ax_c.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
@@ -135,3 +135,50 @@ def draw(trace: Trace, path: str | Path, title: str = "", every: float | None = 
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
+
+
+class TraceRecorder:
+    """Collects a :class:`Trace` from a bridge while frames go through it: call it with each
+    frame after the bridge (``recorder(msg)``). Poses and wheel counts at every estimator update
+    (sensor time), counter snapshots every ``every`` seconds of log time and at the end."""
+
+    def __init__(self, bridge, every: float = 0.05):
+        self.bridge, self.every = bridge, float(every)
+        self._updates = -1
+        self._t_c = -math.inf
+        self.t, self.pose, self.ticks = [], [], []
+        self.counter_t, self.snaps = [], []
+        self.names = list(bridge.counters.as_dict())
+        self.t0 = None
+
+    def __call__(self, msg) -> None:
+        self.snap(msg.timestamp)
+
+    on_message_received = __call__
+
+    def snap(self, t_log: float, force: bool = False) -> None:
+        b = self.bridge
+        if self.t0 is None:
+            self.t0 = t_log
+        c = b.counters
+        if c.updates != self._updates and b.estimator.pose is not None:
+            self._updates = c.updates
+            self.t.append(b.last_sample_time)
+            self.pose.append(np.asarray(b.pose, dtype=float).ravel()[:3].copy())
+            self.ticks.append(np.asarray(b.estimator.total_counts, dtype=float).ravel().copy())
+        if force or t_log - self._t_c >= self.every:
+            self._t_c = t_log
+            self.counter_t.append(t_log - self.t0)
+            self.snaps.append(list(c.as_dict().values()))
+
+    def trace(self) -> Trace:
+        if self.t0 is not None and self.counter_t and self.counter_t[-1] != self._t_c - self.t0:
+            self.snap(self._t_c, force=True)
+        est = self.bridge.estimator
+        wheels = [w.name for w in self.bridge.map.wheels]
+        snaps = np.array(self.snaps, dtype=float).reshape(len(self.snaps), len(self.names))
+        t = np.array(self.t, dtype=float)
+        return Trace(t, np.array(self.pose, dtype=float).reshape(len(self.pose), 3), wheels, t,
+                     np.array(self.ticks, dtype=float).reshape(len(self.ticks), len(wheels)),
+                     float(getattr(est, "cpr", 1.0)), np.array(self.counter_t, dtype=float),
+                     {n: snaps[:, k] for k, n in enumerate(self.names)})

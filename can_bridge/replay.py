@@ -130,10 +130,12 @@ def read_log(log, damage: LogDamage, on_bad_line=None):
 
 
 def replay(log, bmap: BridgeMap, *, realtime: bool = False, csv_path=None, keep_poses: bool = False,
-           limit: int | None = None) -> OdometryBridge:
+           limit: int | None = None, observers=(), on_bridge=None) -> OdometryBridge:
     """The bridge after every input frame of ``log`` (pose, counters, distance); ``limit`` caps frames.
 
-    The bridge's ``log_damage`` (a ``LogDamage``) says what could not be read.
+    The bridge's ``log_damage`` (a ``LogDamage``) says what could not be read. ``observers``
+    are called with each input frame after the bridge (e.g. a ``plots.TraceRecorder``);
+    ``on_bridge(bridge)`` is called once the bridge exists, before the first frame.
     """
     log = Path(log)
     if not log.exists():
@@ -144,6 +146,8 @@ def replay(log, bmap: BridgeMap, *, realtime: bool = False, csv_path=None, keep_
     now = [0.0]
     bridge = OdometryBridge(bmap, csv_path=csv_path, keep_poses=keep_poses, clock=lambda: now[0])
     damage = bridge.log_damage = LogDamage()
+    if on_bridge is not None:
+        on_bridge(bridge)
 
     def counted(_n):
         bridge.counters.bad_log_lines += 1
@@ -159,6 +163,8 @@ def replay(log, bmap: BridgeMap, *, realtime: bool = False, csv_path=None, keep_
             now[0] = msg.timestamp
             bridge.check_stale(msg.timestamp)
             bridge.on_message_received(msg)
+            for observe in observers:
+                observe(msg)
             n += 1
             if limit is not None and n >= limit:
                 break

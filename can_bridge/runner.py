@@ -48,6 +48,8 @@ class _Tap:
         if r.recorder is not None:
             r.bridge.record(msg)
         r.bridge.on_message_received(msg)
+        for observe in r.observers:
+            observe(msg)
         if msg.is_error_frame:
             if msg.arbitration_id & CAN_ERR_BUSOFF and r._bus_off_since is None:
                 r._bus_off_since = time.monotonic()
@@ -82,6 +84,7 @@ class BridgeRunner:
         self.bus = self.notifier = None
         self.opens = 0  # successful bus opens
         self.last_error = None
+        self.observers = []  # callables given each frame after the bridge (e.g. a plots.TraceRecorder)
         self._broken = threading.Event()
         self._bus_off_since = None
         self.bus_off_timeout = bmap.gate.bus_off_timeout

@@ -42,3 +42,40 @@ def test_the_figure_has_the_documented_size(tmp_path):
                      {"accepted": np.arange(51), "late": (t > 2).astype(int)})
     png = plots.draw(tr, tmp_path / "replay.png", title="test")
     assert imread(png).shape[:2] == (800, 1200)
+
+
+def test_replay_plot_records_the_run_and_writes_the_documented_size(tmp_path, capsys):
+    """`can-bridge replay --plot`: the trace holds every update's pose and counts (their last pose
+    is the printed estimate), one corrupted frame shows up as bad_checksum, the PNG is 1200x800."""
+    import json
+
+    import can
+
+    from can_bridge import mapping
+    from can_bridge.codec import EncoderFrames
+    from can_bridge.plots import TraceRecorder
+    from can_bridge.replay import replay
+    from wmr_fmu.apps import canbridge as cli
+
+    bm = mapping.load(mapping.builtin("diffdrive"))
+    enc = EncoderFrames(bm)
+    log = tmp_path / "run.log"
+    with can.Logger(str(log)) as w:
+        for k in range(200):
+            f = enc.frames((30 * k, 36 * k), 0.01 * k, timestamp=1.0 + 0.01 * k)[0]
+            if k == 50:
+                f.data[0] ^= 0xFF  # breaks the CRC
+            w.on_message_received(f)
+    assert cli.main(["replay", str(log), "--out", str(tmp_path / "pose.csv"), "--plot"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert imread(tmp_path / "pose.png").shape[:2] == (800, 1200)
+    recs = []
+    replay(log, bm, observers=[lambda m: recs[0](m)], on_bridge=lambda b: recs.append(TraceRecorder(b)))
+    tr = recs[0].trace()
+    assert len(tr.t) == rep["counters"]["updates"] == 199 and tr.wheels == ["L", "R"]
+    np.testing.assert_allclose(tr.pose[-1], rep["pose"], rtol=0, atol=0)
+    assert tr.ticks[-1].tolist() == [30 * 199, 36 * 199]
+    assert tr.counters["bad_checksum"][-1] == 1  # the corrupted frame, and the counter gap it leaves
+    assert plots.counter_groups(tr.counters)["rejected"] == ["bad_checksum", "counter_gap"]
+    _, w = tr.wheel_speeds()
+    np.testing.assert_allclose(np.median(w, axis=0), [30, 36] * np.array(2 * math.pi / 4096 / 0.01), rtol=1e-12)

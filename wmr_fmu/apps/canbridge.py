@@ -12,12 +12,25 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from can_bridge.mapping import bus_config, load_map
 
 from .dispatch import dispatch
 
 EXIT_OK, EXIT_BUS, EXIT_USAGE, EXIT_UNCERTAIN, EXIT_LOG_DAMAGED = 0, 1, 2, 3, 4
+
+
+def _add_plot_arg(p):
+    p.add_argument("--plot", nargs="?", const="", metavar="PNG",
+                   help="write the figure (path, wheel speeds, fault counters; 1200x800 px) to PNG "
+                        "(default: next to --out, else <log or odometry>.png here)")
+
+
+def _write_plot(recorder, where: str, fallback: str, title: str) -> None:
+    from can_bridge import plots
+    path = Path(where) if where else Path(fallback)
+    print(f"wrote {plots.draw(recorder.trace(), path, title=title)}", file=sys.stderr)
 
 
 def _add_map_args(p):
@@ -75,6 +88,7 @@ def odometry_main(argv) -> int:
                    help="one estimator update per sample, in the receive thread (default: fold samples "
                         "that arrive while the estimator is busy into one update)")
     _add_map_args(p)
+    _add_plot_arg(p)
     a = p.parse_args(argv)
     if a.duration is not None and not a.duration > 0:
         p.error(f"--duration must be > 0 s, got {a.duration!r}")
@@ -90,7 +104,15 @@ def odometry_main(argv) -> int:
                               log=lambda text: print(text, file=sys.stderr, flush=True))
     except (OSError, ValueError) as e:
         p.error(f"cannot write {a.record if a.record else a.out}: {e}")
+    rec = None
+    if a.plot is not None:
+        from can_bridge.plots import TraceRecorder
+        rec = TraceRecorder(runner.bridge)
+        runner.observers.append(rec)
     runner.run(a.duration)
+    if rec is not None:
+        _write_plot(rec, a.plot, str(Path(a.out).with_suffix(".png")) if a.out else "odometry.png",
+                    f"odometry on {cfg.get('interface', '?')}:{cfg.get('channel', '?')}")
     if runner.last_error is not None:
         print(f"last bus error: {runner.last_error}", file=sys.stderr)
     _print_counters(runner.bridge)
@@ -106,6 +128,7 @@ def replay_main(argv) -> int:
     p.add_argument("log", help="log file readable by can.LogReader (.blf, .asc, .log, .trc, ...)")
     p.add_argument("--realtime", action="store_true", help="pace frames at their recorded times")
     _add_map_args(p)
+    _add_plot_arg(p)
     a = p.parse_args(argv)
     import can.io.player
 
@@ -114,14 +137,24 @@ def replay_main(argv) -> int:
     if f".{suffix}" not in can.io.player.MESSAGE_READERS:
         p.error(f"log file {a.log}: unknown format .{suffix} (readable: "
                 f"{', '.join(sorted(can.io.player.MESSAGE_READERS))})")
+    from can_bridge.plots import TraceRecorder
+    recorder = []  # the TraceRecorder of the replay's bridge, with --plot
+
+    def observe(msg):
+        recorder[0](msg)
     try:
         bmap = load_map(a.map, a.dbc)
-        bridge = replay(a.log, bmap, realtime=a.realtime, csv_path=a.out)
+        bridge = replay(a.log, bmap, realtime=a.realtime, csv_path=a.out,
+                        observers=[observe] if a.plot is not None else (),
+                        on_bridge=(lambda b: recorder.append(TraceRecorder(b))) if a.plot is not None else None)
     except ValueError as e:
         p.error(str(e))
     except OSError as e:
         p.error(f"{e.filename or a.log}: {e.strerror or e}")
     d = bridge.log_damage
+    if recorder:
+        _write_plot(recorder[0], a.plot, str(Path(a.out).with_suffix(".png")) if a.out else Path(a.log).stem + ".png",
+                    f"replay of {Path(a.log).name}")
     _print_counters(bridge, bad_log_lines_at=d.lines, log_error=d.error)
     if d.lines:
         print(f"can-bridge: {a.log}: {bridge.counters.bad_log_lines} unreadable line(s) skipped, first at "
