@@ -21,11 +21,17 @@ def main(argv=None) -> int:
     p.add_argument("-j", "--jobs", type=int, default=None, help="parallel build processes")
     p.add_argument("--backend", choices=("python", "native"), default="python",
                    help="python: pythonfmu/pythonfmu3 (default); native: C (wmr_fmu.native, fmus/dist/native)")
+    p.add_argument("--platforms", default=None,
+                   help="native backend: comma list of linux64, win64, linux-aarch64, darwin64, darwin-aarch64 "
+                        "(default: every platform whose toolchain is installed, always the host's)")
     a = p.parse_args(argv)
+    if a.platforms is not None and a.backend != "native":
+        p.error("--platforms is for --backend native (the python backend builds for the host)")
     if a.backend == "native":
         from wmr_fmu.native.build import main as native_main
         return native_main([*a.names, *(["--fmi", str(a.fmi[0])] if a.fmi and len(a.fmi) == 1 else []),
-                            *(["--out", str(a.out)] if a.out else []), *(["--force"] if a.force else [])])
+                            *(["--out", str(a.out)] if a.out else []), *(["--force"] if a.force else []),
+                            *(["--platforms", a.platforms] if a.platforms is not None else [])])
     try:
         paths = build(a.names or None, tuple(a.fmi or (2, 3)), a.out, a.jobs, a.force, log=print)
     except ValueError as e:

@@ -20,6 +20,7 @@ import argparse
 import hashlib
 import os
 import re
+import shlex
 import shutil
 import subprocess
 import sys
@@ -312,65 +313,127 @@ def stage(name, fmi: int, root: Path, defn=None) -> Path:
     return root
 
 
-def compile_binary(root: Path, name: str, fmi: int, cc: str | None = None, extra_flags=(), out: Path | None = None):
-    """Compile sources/ into binaries/<platform>/<name>.so with the system C compiler."""
-    cc = cc or os.environ.get("CC", "cc")
-    out = out or root / "binaries" / BINARY_DIR[fmi] / f"{name}.so"
+def compile_binary(root: Path, name: str, fmi: int, cc: str | None = None, extra_flags=(), out: Path | None = None,
+                   platform: str | None = None):
+    """Compile sources/ into binaries/<folder>/<name><ext> for ``platform`` (a key of
+    ``platforms.PLATFORMS``; default the host's, with ``cc`` or $CC). The binary must export
+    exactly the FMI functions of the standard header; returns its path."""
+    from . import platforms as _pl
+
+    plat = _pl.PLATFORMS[platform or _pl.host_key() or "linux64"]
+    argv = shlex.split(cc) if cc else plat.compiler()
+    if not argv:
+        raise RuntimeError(f"no toolchain for {plat.key} (install {plat.debian})")
+    out = Path(out) if out else root / "binaries" / plat.folder(fmi) / f"{name}{plat.ext}"
     out.parent.mkdir(parents=True, exist_ok=True)
     src = root / "sources"
-    cmd = [cc, *CFLAGS, *extra_flags, "-shared", f"-I{src}", "-o", str(out),
-           *[str(src / f) for f in c_sources(name, fmi)], "-lm"]
-    r = subprocess.run(cmd, capture_output=True, text=True)
+    # relative source names from inside sources/: no build path ends up in the binary
+    cmd = [*argv, *plat.flags, *extra_flags, "-shared", "-I.", "-o", str(out.resolve()),
+           *c_sources(name, fmi), *plat.ldflags, "-lm"]
+    if plat.ext == ".dylib":  # not the build path
+        cmd[-1:-1] = [f"-Wl,-install_name,@rpath/{name}.dylib"]
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=src)
     if r.returncode != 0 or r.stderr.strip():
-        msg = f"compiling native FMU {name} (FMI {fmi}) failed" if r.returncode else \
-            f"compiling native FMU {name} (FMI {fmi}) gave warnings"
+        msg = f"compiling native FMU {name} (FMI {fmi}) for {plat.key} failed" if r.returncode else \
+            f"compiling native FMU {name} (FMI {fmi}) for {plat.key} gave warnings"
         raise RuntimeError(f"{msg}:\n{' '.join(cmd)}\n{r.stderr}")
+    if plat.ext == ".dylib" or shutil.which("objdump"):
+        got, want = _pl.exported_symbols(out) - _pl.MACHO_IMAGE_SYMBOLS, _pl.fmi_functions(fmi)
+        if got != want:
+            raise RuntimeError(f"native FMU {name} (FMI {fmi}) for {plat.key} exports "
+                               f"{sorted(got - want)} extra, {sorted(want - got)} missing")
     return out
 
 
+ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+
+
 def _zip(root: Path, fmu: Path):
+    """Zip ``root`` reproducibly: sorted entries, fixed timestamps and permissions, deflate level 9."""
     fmu.parent.mkdir(parents=True, exist_ok=True)
     tmp = fmu.with_suffix(".fmu.tmp")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-        for p in sorted(root.rglob("*")):
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED, compresslevel=9) as zf:
+        for p in sorted(root.rglob("*"), key=lambda q: q.relative_to(root).as_posix()):
             if p.is_file():
-                zf.write(p, p.relative_to(root).as_posix())
+                info = zipfile.ZipInfo(p.relative_to(root).as_posix(), ZIP_TIME)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                info.external_attr = 0o644 << 16
+                info.create_system = 3
+                zf.writestr(info, p.read_bytes(), compresslevel=9)
     os.replace(tmp, fmu)
 
 
-def _stamp_of(name, fmi, cc, defn=None) -> str:
+def _stamp_of(name, fmi, cc, defn=None, plats=()) -> str:
     """Hash of everything an FMU is made from: definition and sources (the token), the
-    generators (this module, wmr_fmu/fmi/xml.py), compiler and flags."""
+    generators (this module, platforms.py, wmr_fmu/fmi/xml.py), compilers, their versions and flags."""
     from wmr_fmu.fmi import xml as _xml
+
+    from . import platforms as _pl
 
     defn = defn or load(name)
     h = hashlib.sha256(_token(name, fmi, defn, source_files(name, fmi)).encode())
-    for p in (Path(__file__), Path(_xml.__file__)):
+    for p in (Path(__file__), Path(_pl.__file__), Path(_xml.__file__)):
         h.update(p.read_bytes())
     h.update(repr((cc or os.environ.get("CC", "cc"), CFLAGS)).encode())
+    for k in plats:
+        h.update(repr((k, _compiler_version(k))).encode())
     return h.hexdigest()
 
 
-def build_one(name, fmi: int, out: Path | None = None, cc=None, force=False, defn=None) -> Path:
-    """Build one FMU unless ``out/.<name>.sha256`` says the same inputs already made it."""
+_versions: dict = {}
+
+
+def _compiler_version(key) -> str:
+    from . import platforms as _pl
+
+    if key not in _versions:
+        _versions[key] = _pl.PLATFORMS[key].compiler_version()
+    return _versions[key]
+
+
+def _platform_keys(platforms) -> list[str]:
+    from . import platforms as _pl
+
+    return [p.key for p in _pl.resolve(platforms)]
+
+
+def build_one(name, fmi: int, out: Path | None = None, cc=None, force=False, defn=None, platforms=None) -> Path:
+    """Build one FMU with a binary per platform (``platforms``: keys or a comma list, default every
+    one with a toolchain here) unless ``out/.<name>.sha256`` says the same inputs already made it."""
+    from . import platforms as _pl
+
+    keys = _platform_keys(platforms)
     out = Path(out) if out else DIST / f"fmi{fmi}"
     out.mkdir(parents=True, exist_ok=True)
     fmu = out / f"{name}.fmu"
     stamp = out / f".{name}.sha256"
     defn = defn or load(name)
-    key = _stamp_of(name, fmi, cc, defn)
+    key = _stamp_of(name, fmi, cc, defn, keys)
     if not force and fmu.is_file() and stamp.is_file() and stamp.read_text().strip() == key:
         return fmu
     with tempfile.TemporaryDirectory(prefix=f"wmr_native_{name}_") as d:
         root = stage(name, fmi, Path(d), defn)
-        compile_binary(root, name, fmi, cc=cc)
+        darwin = []
+        for k in keys:
+            plat = _pl.PLATFORMS[k]
+            if fmi == 2 and plat.fmi2 == "darwin64":  # one universal darwin64 binary, slices built aside
+                darwin.append(compile_binary(root, name, fmi, platform=k,
+                                             out=Path(d) / "darwin" / k / f"{name}.dylib"))
+            else:
+                compile_binary(root, name, fmi, cc=cc if k == _pl.host_key() else None, platform=k)
+        if darwin:
+            (root / "binaries" / "darwin64").mkdir(parents=True)
+            _pl.lipo(darwin, root / "binaries" / "darwin64" / f"{name}.dylib")
+            shutil.rmtree(Path(d) / "darwin")
         _zip(root, fmu)
     stamp.write_text(key + "\n")
     return fmu
 
 
-def build_native(names=None, fmi=(2, 3), out=None, cc=None, force=False):
-    """Build the native FMUs ``names`` (default: all) for the FMI versions ``fmi``.
+def build_native(names=None, fmi=(2, 3), out=None, cc=None, force=False, platforms=None):
+    """Build the native FMUs ``names`` (default: all) for the FMI versions ``fmi``, each with a
+    binary for every platform of ``platforms`` (keys or a comma list; default: every platform
+    whose toolchain is here, see ``wmr_fmu.native.platforms``).
 
     ``out`` is the folder that receives ``fmi2/`` and ``fmi3/`` (default
     ``fmus/dist/native``); an FMU whose inputs did not change is kept (``force``
@@ -385,12 +448,16 @@ def build_native(names=None, fmi=(2, 3), out=None, cc=None, force=False):
     for v in versions:
         if v not in (2, 3):
             raise ValueError(f"fmi must be 2 or 3, got {v!r}")
+    keys = _platform_keys(platforms)
+    for k in keys:
+        _compiler_version(k)  # once, before the threads
     base = Path(out) if out else DIST
     defs = {n: load(n) for n in names}  # imports stay in this thread
     jobs = [(n, v) for n in names for v in versions]
     with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as ex:  # gcc runs in subprocesses
         return list(ex.map(lambda job: build_one(job[0], job[1], base / f"fmi{job[1]}", cc=cc,
-                                                    force=force, defn=defs[job[0]]), jobs))
+                                                    force=force, defn=defs[job[0]], platforms=keys),
+                               jobs))
 
 
 def main(argv=None) -> int:
@@ -399,12 +466,15 @@ def main(argv=None) -> int:
     p.add_argument("--fmi", choices=("2", "3"), help="FMI version (default: both)")
     p.add_argument("--out", help="output folder for fmi2/ and fmi3/ (default fmus/dist/native)")
     p.add_argument("--force", action="store_true", help="rebuild even if nothing changed")
+    p.add_argument("--platforms", help="comma list of linux64, win64, linux-aarch64, darwin64, darwin-aarch64 "
+                                       "(default: every platform whose toolchain is installed)")
     a = p.parse_args(argv)
     try:
-        paths = build_native(a.names, (int(a.fmi),) if a.fmi else (2, 3), a.out, force=a.force)
+        paths = build_native(a.names, (int(a.fmi),) if a.fmi else (2, 3), a.out, force=a.force,
+                             platforms=a.platforms)
     except (ValueError, RuntimeError, FileNotFoundError) as e:
         print(f"wmr-fmu build --backend native: {e}", file=sys.stderr)
-        return 1
+        return 2 if isinstance(e, ValueError) else 1
     for path in paths:
         print(path)
     return 0
