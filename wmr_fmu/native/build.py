@@ -11,7 +11,12 @@ reference), the source-code description and ``needsExecutionTool="false"``.
 The C code reads its variables by name through ``model_vars.h``, generated here
 from the same list, so a renamed or missing variable is a compile error.
 
-    build_native(names=None, fmi=(2, 3), out=None) -> [Path of each .fmu]
+    build_native(names=None, fmi=(2, 3), out=None, platforms=None) -> [Path of each .fmu]
+
+One archive carries a binary per platform (``wmr_fmu.native.platforms``: linux64, win64,
+linux-aarch64, darwin64, darwin-aarch64; default every one whose toolchain is installed), all
+compiled from its sources/. Archives are reproducible: sorted entries, fixed timestamps,
+GUID/instantiationToken a hash of definition and sources, binaries without build paths.
 """
 
 from __future__ import annotations
@@ -375,7 +380,7 @@ def _stamp_of(name, fmi, cc, defn=None, plats=()) -> str:
     for p in (Path(__file__), Path(_pl.__file__), Path(_xml.__file__)):
         h.update(p.read_bytes())
     h.update(repr((cc or os.environ.get("CC", "cc"), CFLAGS)).encode())
-    for k in plats:
+    for k in sorted(plats):
         h.update(repr((k, _compiler_version(k))).encode())
     return h.hexdigest()
 
