@@ -52,16 +52,18 @@ def unzipped(fmus, tmp_path_factory):
 @pytest.fixture(scope="session")
 def wine_env():
     """Environment for wine runs: the project's own prefix, its server started once and kept for the session."""
-    prefix, reason = host.runner("win64")
+    prefix, extra = host.runner("win64")
     if prefix is None:
-        pytest.skip(reason)
-    env = {"WINEPREFIX": str(user_cache() / "wine"), "WINEDEBUG": "-all"}
+        pytest.skip(extra)
+    env = {**extra, "WINEPREFIX": str(user_cache() / "wine")}
     Path(env["WINEPREFIX"]).mkdir(parents=True, exist_ok=True)
     server = shutil.which("wineserver") or next(
         (s for s in ("/usr/lib/wine/wineserver64", "/usr/lib/wine/wineserver") if os.path.isfile(s)), None)
     full = {**os.environ, **env}
     if server:
-        subprocess.run([server, "-p300"], env=full, capture_output=True, timeout=60)
+        # persistent (300 s after the last client): later wine starts skip the server start-up
+        subprocess.run([server, "-p300"], env=full, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                       timeout=60)
     try:  # the first start of a new prefix sets it up (seconds)
         r = subprocess.run([*prefix, "cmd", "/c", "exit", "0"], env=full, capture_output=True, timeout=300)
     except subprocess.TimeoutExpired:
@@ -70,7 +72,7 @@ def wine_env():
         pytest.skip(f"wine64 cannot start here (status {r.returncode}): {r.stderr.decode(errors='replace')[-300:]}")
     yield env
     if server:
-        subprocess.run([server, "-k"], env=full, capture_output=True, timeout=60)
+        subprocess.run([server, "-k"], env=full, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=60)
 
 
 @pytest.fixture(scope="session")
@@ -254,3 +256,117 @@ def test_cli_builds_the_platforms_asked_for(tmp_path, capsys):
     assert main(["DiffDrive", "--backend", "native", "--platforms", "win32", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "unknown platform 'win32'" in err[0]
+
+
+# --- the pythonfmu FMUs' status shim for win64 ---------------------------------------------------
+
+# A stand-in for pythonfmu's export library: a refused value is logged as the wmr-fmu slaves log it
+# (Error, logStatusError) followed by pythonfmu's Fatal; doStep fails Fatal without a refusal.
+FAKE_INNER = {2: r'''
+#include "fmi2Functions.h"
+static fmi2CallbackFunctions cb; static int inst = 1;
+FMI2_Export fmi2Component fmi2Instantiate(fmi2String n, fmi2Type t, fmi2String g, fmi2String r,
+    const fmi2CallbackFunctions *f, fmi2Boolean v, fmi2Boolean l) { (void)n; (void)t; (void)g; (void)r; (void)v; (void)l; cb = *f; return &inst; }
+FMI2_Export void fmi2FreeInstance(fmi2Component c) { (void)c; }
+FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean a, fmi2Real b, fmi2Real d, fmi2Boolean e, fmi2Real f) { (void)c; (void)a; (void)b; (void)d; (void)e; (void)f; return fmi2OK; }
+FMI2_Export fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
+FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
+FMI2_Export fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
+FMI2_Export fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) { size_t k; (void)c; for (k = 0; k < n; k++) v[k] = 0.5 * vr[k]; return fmi2OK; }
+FMI2_Export fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) {
+    (void)c; (void)vr; (void)n; (void)v;
+    cb.logger(cb.componentEnvironment, "fake", fmi2Error, "logStatusError", "parameter r must be positive, got -1");
+    cb.logger(cb.componentEnvironment, "fake", fmi2Fatal, "logStatusFatal", "Fatal py exception encountered");
+    return fmi2Fatal; }
+FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean b) {
+    (void)c; (void)t; (void)h; (void)b;
+    cb.logger(cb.componentEnvironment, "fake", fmi2Fatal, "logStatusFatal", "unexpected exception");
+    return fmi2Fatal; }
+''', 3: r'''
+#include "fmi3Functions.h"
+static fmi3LogMessageCallback logm; static fmi3InstanceEnvironment env; static int inst = 1;
+FMI3_Export fmi3Instance fmi3InstantiateCoSimulation(fmi3String n, fmi3String t, fmi3String r, fmi3Boolean v,
+    fmi3Boolean l, fmi3Boolean e, fmi3Boolean a, const fmi3ValueReference q[], size_t nq, fmi3InstanceEnvironment ie,
+    fmi3LogMessageCallback lm, fmi3IntermediateUpdateCallback iu) {
+    (void)n; (void)t; (void)r; (void)v; (void)l; (void)e; (void)a; (void)q; (void)nq; (void)iu; env = ie; logm = lm; return &inst; }
+FMI3_Export void fmi3FreeInstance(fmi3Instance c) { (void)c; }
+FMI3_Export fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean a, fmi3Float64 b, fmi3Float64 d, fmi3Boolean e, fmi3Float64 f) { (void)c; (void)a; (void)b; (void)d; (void)e; (void)f; return fmi3OK; }
+FMI3_Export fmi3Status fmi3ExitInitializationMode(fmi3Instance c) { (void)c; return fmi3OK; }
+FMI3_Export fmi3Status fmi3Terminate(fmi3Instance c) { (void)c; return fmi3OK; }
+FMI3_Export fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3Float64 v[], size_t nv) { size_t k; (void)c; (void)nv; for (k = 0; k < n; k++) v[k] = 0.5 * vr[k]; return fmi3OK; }
+FMI3_Export fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t n, const fmi3Float64 v[], size_t nv) {
+    (void)c; (void)vr; (void)n; (void)v; (void)nv;
+    logm(env, fmi3Error, "logStatusError", "parameter r must be positive, got -1");
+    logm(env, fmi3Fatal, "logStatusFatal", "Fatal py exception encountered");
+    return fmi3Fatal; }
+FMI3_Export fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean b, fmi3Boolean *e,
+    fmi3Boolean *x, fmi3Boolean *y, fmi3Float64 *z) {
+    (void)c; (void)t; (void)h; (void)b; (void)e; (void)x; (void)y; (void)z;
+    logm(env, fmi3Fatal, "logStatusFatal", "unexpected exception");
+    return fmi3Fatal; }
+'''}
+
+SHIM_SCRIPT = ["inst", "init 0.0", "set r1=-1.0", "exit", "get r4", "step 0.0 0.1", "free"]
+
+
+def _shim_fmu(root, fmi, platform):
+    """An extracted-FMU folder with the shim as binary <id> and the stand-in as pythonfmu's library."""
+    from wmr_fmu.fmi import shim as linux_shim
+    from wmr_fmu.fmi.shim import win64
+
+    plat = platforms.PLATFORMS[platform]
+    folder = root / "binaries" / plat.folder(fmi)
+    folder.mkdir(parents=True)
+    (root / "resources").mkdir()
+    (root / "fake.c").write_text(FAKE_INNER[fmi])
+    inner = folder / (win64.INNER_NAME if platform == "win64" else linux_shim.INNER_NAME)
+    # same bytes every run (relative source, no timestamp): the shim cache keyed by them is reused
+    subprocess.run([*plat.compiler(), *plat.flags, "-Werror", "-shared", *plat.ldflags, f"-I{build.INCLUDE}",
+                    "-o", str(inner), "fake.c"], check=True, capture_output=True, cwd=root)
+    shim = win64.library(fmi, inner) if platform == "win64" else linux_shim.library(fmi, inner)
+    if shim is None:
+        pytest.skip(f"no status shim for {platform}")
+    shutil.copyfile(shim, folder / f"Fake{plat.ext}")
+    return [f"load {fmi} {host.host_path(root, platform)} Fake tok", *SHIM_SCRIPT]
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_win64_shim_turns_a_refusal_into_error_as_on_linux(hosts, wine_env, tmp_path, fmi):
+    """The cross-compiled shim under wine: a refusal is Error (its Fatal follow-up dropped), any other
+    Fatal stays Fatal, values pass through; line for line what the Linux shim gives."""
+    got = {}
+    for plat, env in (("linux64", None), ("win64", wine_env)):
+        got[plat] = host.run_script(hosts[plat], plat, _shim_fmu(tmp_path / plat, fmi, plat), env=env)
+    fn = "fmi2" if fmi == 2 else "fmi3"
+    set_fn, get_fn = ("fmi2SetReal", "fmi2GetReal") if fmi == 2 else ("fmi3SetFloat64", "fmi3GetFloat64")
+    assert got["linux64"] == ["M 3 parameter r must be positive, got -1", f"S {set_fn} 3", "G 2",
+                              "M 4 unexpected exception", f"S {fn}DoStep 4"], get_fn
+    assert got["win64"] == got["linux64"]
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_win64_shim_exports_the_fmi_functions_of_pythonfmus_dll_and_needs_no_mingw_dll(fmi):
+    from wmr_fmu.fmi.shim import win64
+
+    lib = win64.library(fmi)
+    if lib is None:
+        pytest.skip("mingw-w64 missing (Debian gcc-mingw-w64-x86-64)")
+    inner = win64.inner_library(fmi)
+    want = platforms.exported_symbols(inner) & platforms.fmi_functions(fmi)   # objdump's reading
+    assert len(want) >= (34 if fmi == 2 else 75)
+    assert win64.pe_exports(lib) == want == platforms.exported_symbols(lib)
+    assert {d.lower() for d in platforms.pe_imports(lib)} <= SYSTEM_DLLS
+
+
+def test_win64_shim_without_python_fails_instantiate_with_a_message(hosts, wine_env, tmp_path):
+    """pythonfmu's real DLL needs python3.dll: without a Windows Python the shim says so, no crash."""
+    from wmr_fmu.fmi.shim import win64
+
+    lib = win64.library(2)
+    folder = tmp_path / "binaries" / "win64"
+    folder.mkdir(parents=True)
+    shutil.copyfile(win64.inner_library(2), folder / win64.INNER_NAME)
+    shutil.copyfile(lib, folder / "Fake.dll")
+    with pytest.raises(RuntimeError, match="instantiate returned NULL"):
+        host.run_script(hosts["win64"], "win64", [f"load 2 {host.host_path(tmp_path, 'win64')} Fake tok", "inst"],
+                        env=wine_env)

@@ -20,12 +20,23 @@
 #ifndef WMR_SHIM_H
 #define WMR_SHIM_H
 
+#ifdef _WIN32
+/* Windows: LoadLibrary/GetProcAddress; pythonfmu's export library is "pythonfmu-export.dll" and
+ * needs python3.dll (stable ABI) and the MSVC runtime: see shim_load below. */
+#include <windows.h>
+#define dlsym(lib, name) ((void *)GetProcAddress((HMODULE)(lib), (name)))
+#else
 #include <dlfcn.h>
+#endif
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
+#ifdef _WIN32
+#define SHIM_INNER_NAME "pythonfmu-export.dll"
+#else
 #define SHIM_INNER_NAME "libpythonfmu-export.so"
+#endif
 #define SHIM_REFUSAL_CATEGORY "logStatusError"
 #define SHIM_LIBPYTHON_FILE "wmr-fmu-libpython.txt"
 
@@ -44,6 +55,73 @@ static char shim_load_error[12500];     /* why it could not be loaded */
 static void shim_resolve(void);        /* generated: fills the table of inner functions */
 static int shim_missing(shim_core *s, const char *name);   /* per FMI version */
 
+#ifdef _WIN32
+/* Windows Python layout: python3.dll and python3X.dll in the installation folder. Unless a
+ * python3.dll is loaded already (a host with Python), load it from %WMR_FMU_PYTHON% or
+ * %PYTHONHOME% (the folder), else from the file resources/SHIM_LIBPYTHON_FILE names when that is
+ * a .dll; otherwise pythonfmu's library finds python3.dll on the DLL search path (PATH). Loading
+ * it by full path with LOAD_WITH_ALTERED_SEARCH_PATH finds python3X.dll beside it. */
+static int shim_try_python_dir(const char *dir)
+{
+    char lib[4096];
+    if (!dir || !dir[0])
+        return 0;
+    snprintf(lib, sizeof lib, "%s\\python3.dll", dir);
+    return LoadLibraryExA(lib, NULL, LOAD_WITH_ALTERED_SEARCH_PATH) != NULL;
+}
+
+static void shim_load_python(const char *dir, int dir_len)
+{
+    char file[4096], lib[4096];
+    size_t n;
+    FILE *f;
+    if (GetModuleHandleA("python3.dll"))
+        return;
+    if (shim_try_python_dir(getenv("WMR_FMU_PYTHON")) || shim_try_python_dir(getenv("PYTHONHOME")))
+        return;
+    snprintf(file, sizeof file, "%.*s\\..\\..\\resources\\%s", dir_len, dir, SHIM_LIBPYTHON_FILE);
+    f = fopen(file, "r");
+    if (!f)
+        return;
+    n = fgets(lib, sizeof lib, f) ? strcspn(lib, "\r\n") : 0;
+    fclose(f);
+    lib[n] = 0;
+    if (n > 4 && _stricmp(lib + n - 4, ".dll") == 0 && !LoadLibraryExA(lib, NULL, LOAD_WITH_ALTERED_SEARCH_PATH))
+        snprintf(shim_load_error, sizeof shim_load_error,
+                 "cannot load the Python DLL recorded at build time (%s, Windows error %lu); ", lib,
+                 (unsigned long)GetLastError());
+}
+
+/* Runs from the DLL's initialisation, as the ELF constructor below; the inner library stays loaded
+ * until the process ends (no FreeLibrary while the loader lock is held). */
+__attribute__((constructor)) static void shim_load(void)
+{
+    HMODULE self;
+    char path[4096], inner_path[4200];
+    if (!GetModuleHandleExA(GET_MODULE_HANDLE_EX_FLAG_FROM_ADDRESS | GET_MODULE_HANDLE_EX_FLAG_UNCHANGED_REFCOUNT,
+                            (LPCSTR)(void *)&shim_load, &self) || !GetModuleFileNameA(self, path, sizeof path)) {
+        snprintf(shim_load_error, sizeof shim_load_error, "the status shim cannot find its own file");
+        return;
+    }
+    char *slash = strrchr(path, '\\');
+    if (!slash)
+        slash = strrchr(path, '/');
+    int dir_len = slash ? (int)(slash - path) : 1;
+    const char *dir = slash ? path : ".";
+    shim_load_python(dir, dir_len);
+    snprintf(inner_path, sizeof inner_path, "%.*s\\%s", dir_len, dir, SHIM_INNER_NAME);
+    shim_lib = LoadLibraryExA(inner_path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH);
+    if (!shim_lib) {
+        size_t n = strlen(shim_load_error);
+        DWORD err = GetLastError();
+        snprintf(shim_load_error + n, sizeof shim_load_error - n,
+                 "status shim: cannot load %s (Windows error %lu%s)", inner_path, (unsigned long)err,
+                 err == ERROR_MOD_NOT_FOUND ? ": it or a DLL it needs, python3.dll or the MSVC runtime, is missing" : "");
+        return;
+    }
+    shim_resolve();
+}
+#else
 /* When Python's C API is not global in the process yet (a host without Python and without
  * LD_PRELOAD), load the libpython the FMU was built with, whose path the build wrote to
  * resources/SHIM_LIBPYTHON_FILE, with RTLD_GLOBAL: pythonfmu's library needs its symbols.
@@ -92,6 +170,7 @@ __attribute__((destructor)) static void shim_unload(void)
     if (shim_lib)
         dlclose(shim_lib);
 }
+#endif
 
 static void shim_enter(shim_core *s)
 {
