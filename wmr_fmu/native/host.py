@@ -147,14 +147,19 @@ def run_script(exe, platform: str | None, lines, timeout=600.0, env=None) -> lis
         raise RuntimeError(extra)
     with tempfile.NamedTemporaryFile("w", suffix=".txt", prefix="wmr_script_", delete=False) as f:
         f.write("\n".join(lines) + "\n")
+    # output into files, not pipes: wine's services started by the first run inherit the handles
+    # and would hold a pipe open long after the host exits
     try:
-        r = subprocess.run([*prefix, str(exe), "script", host_path(f.name, platform)], capture_output=True,
-                           text=True, timeout=timeout, env={**os.environ, **extra, **(env or {})})
+        with tempfile.TemporaryFile("w+") as so, tempfile.TemporaryFile("w+") as se:
+            r = subprocess.run([*prefix, str(exe), "script", host_path(f.name, platform)], stdout=so, stderr=se,
+                               stdin=subprocess.DEVNULL, timeout=timeout, env={**os.environ, **extra, **(env or {})})
+            so.seek(0)
+            se.seek(0)
+            out, err = so.read().splitlines(), se.read()
     finally:
         os.unlink(f.name)
-    out = r.stdout.splitlines()
     if r.returncode != 0:
-        reason = next((ln[2:] for ln in out if ln.startswith("X ")), r.stderr.strip()[-2000:])
+        reason = next((ln[2:] for ln in out if ln.startswith("X ")), err.strip()[-2000:])
         raise RuntimeError(f"C host ({platform or 'native'}) failed with status {r.returncode}: {reason}")
     return out
 
