@@ -25,6 +25,7 @@ import shutil
 import struct
 import subprocess
 import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -65,7 +66,8 @@ class Platform:
         cc = self.compiler()
         if not cc:
             return "none"
-        r = subprocess.run([*cc, "--version"], capture_output=True, text=True)
+        with tempfile.TemporaryDirectory(prefix="wmr_ccv_") as d:  # zig cc --version leaves an a.o behind
+            r = subprocess.run([*cc, "--version"], capture_output=True, text=True, cwd=d)
         return (r.stdout or r.stderr).strip()
 
 
