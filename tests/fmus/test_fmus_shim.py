@@ -37,9 +37,16 @@ def test_linux_binary_is_the_shim_with_pythonfmus_library_beside_it(built_fmus, 
     assert sorted(n for n in z.namelist() if n.startswith(linux)) == [linux + "DiffDrive.so", linux + shim.INNER_NAME]
     assert z.read(linux + shim.INNER_NAME) == package.inner_library(fmi).read_bytes()
     assert z.read(linux + "DiffDrive.so") == package.shim_library(fmi).read_bytes()
-    # the Windows binary stays pythonfmu's, unwrapped
+    # the Windows binary is the win64 shim, with pythonfmu's DLL beside it (where mingw-w64 is installed)
+    from wmr_fmu.fmi.shim import win64
     folder, dll = WINDOWS[fmi]
-    assert z.read(f"binaries/{folder}/DiffDrive.dll") == (package.inner_library(fmi).parents[1] / folder / dll).read_bytes()
+    theirs = (package.inner_library(fmi).parents[1] / folder / dll).read_bytes()
+    if shutil.which(win64.CC) is None:
+        assert z.read(f"binaries/{folder}/DiffDrive.dll") == theirs
+    else:
+        assert z.read(f"binaries/{folder}/{win64.INNER_NAME}") == theirs
+        assert z.read(f"binaries/{folder}/DiffDrive.dll") == win64.library(fmi).read_bytes()
+        assert win64.pe_exports(win64.library(fmi)) == win64.pe_exports(win64.inner_library(fmi))
 
 
 @needs_shim

@@ -129,13 +129,20 @@ def shim_library(fmi: int) -> Path | None:
     return _shim.library(fmi, inner_library(fmi))
 
 
+def _win64_fingerprint() -> str:
+    import shutil
+
+    from .shim import win64
+    return "mingw" if shutil.which(win64.CC) else "none"
+
+
 def source_hash(defn: Definition, fmi: int) -> str:
     """Hash of everything that goes into the FMU: definition, models, glue, library version, shim
     and the bytecode tag of this interpreter."""
     mod = _lib(fmi)[0]
     h = hashlib.sha256(f"fmi{fmi} {mod.__name__} {getattr(mod, '__version__', '?')} "
                        f"{sys.implementation.cache_tag}\n"
-                       f"{_shim.fingerprint(fmi)}\n".encode())
+                       f"{_shim.fingerprint(fmi)} win64 {_win64_fingerprint()}\n".encode())
     files = [Path(defn.path)] + sorted((PKG / "models").glob("*.py")) + [PKG / "fmi" / f for f in GLUE]
     for f in files:
         h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
@@ -241,4 +248,7 @@ def build_fmu(defn: Definition, fmi: int, dest: Path, shim="auto", pyc: bool = T
                     zout.writestr(f"resources/{_shim.SITE_FILE}", f"{_shim.site_packages()}\n")
                 zout.writestr("modelDescription.xml", xml)
     part.replace(dest)
+    if shim is not None:  # the win64 binary gets its status shim too, where mingw-w64 is installed
+        from .shim import win64
+        win64.add_to_archive(dest, fmi)
     return dest
