@@ -17,77 +17,132 @@ from pathlib import Path, PurePosixPath
 from lxml import etree
 
 MAX_ENTRIES = 10_000
-MAX_TOTAL_BYTES = 2 * 1024 ** 3
-MAX_RATIO = 1000  # uncompressed / compressed of one entry (zip bombs)
+MAX_TOTAL_BYTES = 1024 ** 3  # written bytes per SSP, its inner FMUs included
+MAX_RATIO = 100  # uncompressed / compressed, of every entry and of the whole archive (zip bombs)
+SMALL_ENTRY = 64 * 1024  # entries up to this size are exempt from the per-entry ratio
+MAX_NAME = 255  # bytes of one path component
+MAX_PATH = 1024  # characters of an entry name
+_METHODS = {zipfile.ZIP_STORED: "stored", zipfile.ZIP_DEFLATED: "deflate", zipfile.ZIP_BZIP2: "bzip2",
+            zipfile.ZIP_LZMA: "lzma"}
 
 
 class UnsafeArchive(ValueError):
     """An archive entry or XML document was refused."""
 
 
-def check_entries(archive: str | Path, max_total: int = MAX_TOTAL_BYTES) -> list[zipfile.ZipInfo]:
+class Budget:
+    """Bytes that may still be written by the extractions sharing it (one SSP and its FMUs)."""
+
+    def __init__(self, total: int = MAX_TOTAL_BYTES):
+        self.total = self.left = int(total)
+
+    def take(self, n: int, archive, name: str) -> None:
+        self.left -= n
+        if self.left < 0:
+            raise UnsafeArchive(f"{archive}: extraction exceeds {self.total} bytes in total "
+                                f"(at entry {name!r})")
+
+
+def check_entries(archive: str | Path, max_total: int = MAX_TOTAL_BYTES,
+                  budget: Budget | None = None) -> list[zipfile.ZipInfo]:
     """The entries of archive, refusing any that would escape or blow up on extraction."""
+    budget = budget or Budget(max_total)
     try:
         zf = zipfile.ZipFile(archive)
-    except (zipfile.BadZipFile, OSError) as e:
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
         raise UnsafeArchive(f"{archive}: not a readable zip archive ({e})") from None
     with zf:
         infos = zf.infolist()
     if len(infos) > MAX_ENTRIES:
         raise UnsafeArchive(f"{archive}: {len(infos)} entries, more than the limit {MAX_ENTRIES}")
-    total = 0
+    total = packed = 0
+    files, dirs = set(), set()
     for info in infos:
         name = info.filename
         p = PurePosixPath(name)
         if ("\\" in name or name.startswith("/") or ":" in name or ".." in p.parts
                 or "\x00" in name):
             raise UnsafeArchive(f"{archive}: entry {name!r} escapes the extraction folder")
+        if not p.parts or "." in name.split("/"):
+            raise UnsafeArchive(f"{archive}: entry {name!r} is not a file or folder name")
+        if len(name) > MAX_PATH or any(len(part.encode()) > MAX_NAME for part in p.parts):
+            raise UnsafeArchive(f"{archive}: entry name {name[:60]!r}... is longer than "
+                                f"{MAX_NAME} bytes per component / {MAX_PATH} in all")
         if stat.S_ISLNK(info.external_attr >> 16):
             raise UnsafeArchive(f"{archive}: entry {name!r} is a symbolic link")
+        if info.compress_type not in _METHODS:
+            raise UnsafeArchive(f"{archive}: entry {name!r} uses compression method {info.compress_type} "
+                                f"(supported: {', '.join(_METHODS.values())})")
+        key = "/".join(p.parts)
+        parents = {"/".join(p.parts[:i]) for i in range(1, len(p.parts))}
+        if key in files or (not info.is_dir() and key in dirs) or parents & files:
+            raise UnsafeArchive(f"{archive}: entry {name!r} clashes with another entry "
+                                f"(duplicate, or both a file and a folder)")
+        dirs |= parents
+        (dirs if info.is_dir() else files).add(key)
         total += info.file_size
-        if total > max_total:
-            raise UnsafeArchive(f"{archive}: uncompressed size exceeds {max_total} bytes "
+        packed += info.compress_size
+        if total > budget.left:
+            raise UnsafeArchive(f"{archive}: uncompressed size exceeds {budget.total} bytes "
                                 f"(at entry {name!r})")
-        if info.compress_size and info.file_size / info.compress_size > MAX_RATIO and info.file_size > 1 << 20:
+        if info.file_size > SMALL_ENTRY and info.file_size > MAX_RATIO * max(info.compress_size, 1):
             raise UnsafeArchive(f"{archive}: entry {name!r} expands {info.file_size} bytes from "
                                 f"{info.compress_size} (ratio above {MAX_RATIO})")
+    if total > 16 * SMALL_ENTRY and total > MAX_RATIO * max(packed, 1):
+        raise UnsafeArchive(f"{archive}: expands {total} bytes from {packed} (ratio above {MAX_RATIO})")
     return infos
 
 
 def safe_extract(archive: str | Path, dest: str | Path | None = None,
-                 max_total: int = MAX_TOTAL_BYTES) -> Path:
-    """Extract archive into dest (a new temporary folder by default) after check_entries."""
-    infos = check_entries(archive, max_total)
+                 max_total: int = MAX_TOTAL_BYTES, budget: Budget | None = None) -> Path:
+    """Extract archive into dest (a new temporary folder by default) after check_entries.
+
+    budget: shared by the extractions of one SSP (the archive and each FMU in it); bytes
+    actually written are taken from it, so the cap holds however the sizes are stated.
+    """
+    budget = budget or Budget(max_total)
+    infos = check_entries(archive, budget=budget)
     if dest is None:
         dest = Path(tempfile.mkdtemp(prefix="co_sim_")).resolve()
         try:
-            return _extract(archive, infos, dest)
+            return _extract(archive, infos, dest, budget)
         except BaseException:
             shutil.rmtree(dest, ignore_errors=True)
             raise
     dest = Path(dest).resolve()
     dest.mkdir(parents=True, exist_ok=True)
-    return _extract(archive, infos, dest)
+    return _extract(archive, infos, dest, budget)
 
 
-def _extract(archive, infos, dest: Path) -> Path:
+def _extract(archive, infos, dest: Path, budget: Budget) -> Path:
     with zipfile.ZipFile(archive) as zf:
         for info in infos:
             target = (dest / info.filename).resolve()
-            if dest != target and dest not in target.parents:
+            if dest == target or dest not in target.parents:
                 raise UnsafeArchive(f"{archive}: entry {info.filename!r} escapes the extraction folder")
-            if info.is_dir():
-                target.mkdir(parents=True, exist_ok=True)
-                continue
-            target.parent.mkdir(parents=True, exist_ok=True)
-            written = 0
-            with zf.open(info) as src, open(target, "wb") as out:
-                while chunk := src.read(1 << 20):
-                    written += len(chunk)
-                    if written > info.file_size:
-                        raise UnsafeArchive(f"{archive}: entry {info.filename!r} is larger than "
-                                            f"its stated size {info.file_size}")
-                    out.write(chunk)
+            try:
+                if info.is_dir():
+                    target.mkdir(parents=True, exist_ok=True)
+                    continue
+                target.parent.mkdir(parents=True, exist_ok=True)
+                written = 0
+                with zf.open(info) as src, open(target, "wb") as out:
+                    while chunk := src.read(1 << 20):
+                        written += len(chunk)
+                        if written > info.file_size:
+                            raise UnsafeArchive(f"{archive}: entry {info.filename!r} is larger than "
+                                                f"its stated size {info.file_size}")
+                        budget.take(len(chunk), archive, info.filename)
+                        out.write(chunk)
+                if written != info.file_size:
+                    raise UnsafeArchive(f"{archive}: entry {info.filename!r} has {written} bytes, "
+                                        f"not its stated size {info.file_size}")
+            except UnsafeArchive:
+                raise
+            except (zipfile.BadZipFile, OSError, EOFError, NotImplementedError, ValueError,
+                    RuntimeError) as e:
+                raise UnsafeArchive(f"{archive}: entry {info.filename!r} cannot be extracted "
+                                    f"({type(e).__name__}: {e})") from None
     return dest
 
 
@@ -96,11 +151,13 @@ _PARSER = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=Fals
 
 
 def parse_xml(data: bytes, what: str):
-    """Parse an XML document, refusing DOCTYPE declarations (entity expansion tricks)."""
-    head = data[:4096].lower()
-    if b"<!doctype" in head or b"<!entity" in data.lower():
-        raise UnsafeArchive(f"{what}: DOCTYPE/ENTITY declarations are not allowed")
+    """Parse an XML document (any encoding it declares), refusing any DTD: a DOCTYPE, entity
+    declarations or references to external ones, wherever they stand in the document."""
     try:
-        return etree.fromstring(data, _PARSER)
+        root = etree.fromstring(data, _PARSER)
     except etree.XMLSyntaxError as e:
         raise ValueError(f"{what}: malformed XML ({e})") from None
+    info = root.getroottree().docinfo
+    if info.doctype or info.internalDTD is not None or info.externalDTD is not None or info.system_url:
+        raise UnsafeArchive(f"{what}: DOCTYPE/ENTITY declarations are not allowed")
+    return root

@@ -9,6 +9,8 @@ set per type, one doStep and one batched get per type, each a single C call.
 from __future__ import annotations
 
 import ctypes
+import math
+import re
 import shutil
 from collections import deque
 from ctypes import POINTER, byref, c_bool, c_double, c_int, c_int32, c_uint32
@@ -37,18 +39,50 @@ _FMI3 = {"Float64": (np.float64, c_double), "Float32": (np.float32, ctypes.c_flo
 _REAL = ("Real", "Float64")
 
 
-class FmuError(RuntimeError):
-    pass
+class FmuError(ValueError, RuntimeError):
+    """An FMU file cannot be used (version, co-simulation interface, binary, a refused value)."""
+
+
+# FMI integer types -> (min, max); FMI 2 Integer and Enumeration are fmi2Integer (int32)
+_INT_RANGE = {"Integer": (-2 ** 31, 2 ** 31 - 1), "Int32": (-2 ** 31, 2 ** 31 - 1),
+              "Int8": (-2 ** 7, 2 ** 7 - 1), "Int16": (-2 ** 15, 2 ** 15 - 1), "Int64": (-2 ** 63, 2 ** 63 - 1),
+              "UInt8": (0, 2 ** 8 - 1), "UInt16": (0, 2 ** 16 - 1), "UInt32": (0, 2 ** 32 - 1),
+              "UInt64": (0, 2 ** 64 - 1)}
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]*")
 
 
 def load_model_description(path: Path, unzipdir: Path, instance: str):
+    """The FMU's model description, after checking that it is FMI 2 or 3 co-simulation with a
+    modelIdentifier that is a plain file name whose shared library for this platform is in the
+    archive (so nothing outside the extraction folder is ever loaded)."""
     md_file = unzipdir / "modelDescription.xml"
+    what = f"instance {instance!r}: {path}"
     if not md_file.is_file():
-        raise FmuError(f"instance {instance!r}: {path} has no modelDescription.xml")
-    parse_xml(md_file.read_bytes(), f"{path}:modelDescription.xml")
-    md = read_model_description(str(unzipdir), validate=False)
+        raise FmuError(f"{what} has no modelDescription.xml")
+    root = parse_xml(md_file.read_bytes(), f"{path}:modelDescription.xml")
+    version = root.get("fmiVersion") or ""
+    if root.tag != "fmiModelDescription" or not re.fullmatch(r"(2\.0|3\.\d+)(\.\d+)*(-\S+)?", version):
+        raise FmuError(f"{what}: modelDescription.xml fmiVersion {version!r} is not supported "
+                       f"(FMI 2.0 or 3.x co-simulation)")
+    cs = root.find("CoSimulation")
+    if cs is None:
+        raise FmuError(f"{what}: modelDescription.xml has no CoSimulation element "
+                       f"(the FMU does not support co-simulation)")
+    mi = cs.get("modelIdentifier") or ""
+    if not _PLAIN_NAME.fullmatch(mi) or ".." in mi:
+        raise FmuError(f"{what}: CoSimulation modelIdentifier {mi!r} is not a plain file name")
+    import fmpy
+    plat = fmpy.platform if version.startswith("2") else fmpy.platform_tuple
+    lib = unzipdir / "binaries" / plat / (mi + fmpy.sharedLibraryExtension)
+    if not lib.is_file() or lib.is_symlink():
+        raise FmuError(f"{what}: no binary binaries/{plat}/{mi}{fmpy.sharedLibraryExtension} "
+                       f"for this platform in the archive")
+    try:
+        md = read_model_description(str(unzipdir), validate=False)
+    except Exception as e:
+        raise FmuError(f"{what}: modelDescription.xml cannot be read ({type(e).__name__}: {e})") from None
     if md.coSimulation is None:
-        raise FmuError(f"instance {instance!r}: {path} does not support co-simulation")
+        raise FmuError(f"{what} does not support co-simulation")
     return md
 
 
@@ -109,6 +143,7 @@ class FmuComponent(Component):
             if v.causality not in ("parameter", "input", "structuralParameter"):
                 raise ValueError(f"{self.name}.{n} is a {v.causality}; only parameters and inputs "
                                  f"take a value")
+            self._value(n, val)
             self._params[n] = val
 
     def clear_parameters(self) -> None:
@@ -371,20 +406,51 @@ class FmuComponent(Component):
             raise ValueError(f"{self.name}.{n} must be one of {', '.join(names) or 'an integer'}, "
                              f"got {val!r}") from None
 
+    def _value(self, n, val):
+        """val converted to the FMI type of variable n; a value the FMI call would not carry
+        exactly (an integer outside the type's range, a fraction, text for a number) is refused
+        with FmuError naming the parameter, instead of wrapping or truncating."""
+        t = self.variables[n].type
+        what = f"{self.name}.{n}"
+        if t == "Integer":
+            if isinstance(val, str):
+                val = self._enum_value(n, val)
+            if isinstance(val, bool):
+                val = int(val)
+            if isinstance(val, float) or isinstance(val, np.floating):
+                if not (math.isfinite(val) and float(val).is_integer()):
+                    raise FmuError(f"{what} = {val!r} is not an integer")
+            try:
+                iv = int(val)
+            except (TypeError, ValueError, OverflowError):
+                raise FmuError(f"{what} = {val!r} is not an integer") from None
+            ft = self._mv[n].type
+            key = "Integer" if self.fmi == 2 else ("Int64" if ft == "Enumeration" else ft)
+            lo, hi = _INT_RANGE.get(key, _INT_RANGE["Int32"])
+            if not lo <= iv <= hi:
+                label = f"FMI 2 Integer (int32)" if self.fmi == 2 else f"FMI 3 {key}"
+                raise FmuError(f"{what} = {iv} is outside the {label} range [{lo}, {hi}]")
+            return iv
+        if t == "Boolean":
+            if isinstance(val, (bool, np.bool_)):
+                return bool(val)
+            if str(val).lower() in ("1", "true", "1.0"):
+                return True
+            if str(val).lower() in ("0", "false", "0.0"):
+                return False
+            raise FmuError(f"{what} = {val!r} is not a Boolean (true/false/1/0)")
+        if t == "Real":
+            try:
+                return float(val)
+            except (TypeError, ValueError, OverflowError):
+                raise FmuError(f"{what} = {val!r} is not a number") from None
+        return str(val)
+
     def _set_named(self, values):
         for n, val in values.items():
             t = self.variables[n].type
-            if t == "Integer" and isinstance(val, str):
-                val = self._enum_value(n, val)
+            val = self._value(n, val)
             vr = [self._mv[n].valueReference]
-            if t == "Boolean":
-                val = val if isinstance(val, bool) else str(val).lower() in ("1", "true", "1.0")
-            elif t == "Integer":
-                val = int(val)
-            elif t == "Real":
-                val = float(val)
-            else:
-                val = str(val)
             if self.fmi == 2:
                 setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
                           "Boolean": self.fmu.setBoolean}.get(t, self.fmu.setString)

@@ -3,11 +3,64 @@
 from __future__ import annotations
 
 import csv
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
 _DTYPE = {"Real": np.float64, "Integer": np.int64, "Boolean": np.bool_}
+CHUNK_BYTES = 32 * 1024 ** 2  # recording buffer; fuller runs spool to a temporary file
+CSV_ROWS = 20_000  # rows formatted at a time by to_csv
+
+
+class Recorder:
+    """Rows (time, signals) appended into one buffer of at most CHUNK_BYTES; a full buffer goes
+    to an anonymous temporary file. ``finish`` gives the result its arrays: the buffer itself if
+    it never filled, else a memmap of the file (memory bounded by the buffer, not the run)."""
+
+    def __init__(self, result: "Result", max_rows: int, chunk_bytes: int = CHUNK_BYTES):
+        self.result = result
+        width = len(result.names) + 1
+        self.chunk = int(max(1, min(max_rows, chunk_bytes // (8 * width))))
+        self.buf = np.full((self.chunk, width), np.nan)
+        self.i = 0
+        self.file = None
+        self.rows_on_disk = 0
+        self.nonfinite = 0
+
+    def add(self, t: float, values) -> None:
+        self.buf[self.i, 0] = t
+        self.buf[self.i, 1:] = values
+        self.i += 1
+        if self.i == self.chunk:
+            self.flush()
+
+    def flush(self) -> None:
+        rows = self.buf[:self.i]
+        self.nonfinite += int(np.count_nonzero(~np.isfinite(rows[:, 1:])))
+        if self.file is None:
+            self.file = tempfile.TemporaryFile(prefix="co_sim_rec_")
+        self.file.write(rows.tobytes())
+        self.rows_on_disk += self.i
+        self.i = 0
+
+    def finish(self) -> None:
+        r = self.result
+        if self.file is None:
+            rows = self.buf[:self.i]
+            self.nonfinite += int(np.count_nonzero(~np.isfinite(rows[:, 1:])))
+            n = self.i
+        else:
+            if self.i:
+                self.flush()
+            self.file.flush()
+            n = self.rows_on_disk
+            rows = np.memmap(self.file, dtype=np.float64, mode="r+", shape=(n, self.buf.shape[1])) \
+                if n else np.zeros((0, self.buf.shape[1]))
+            self.buf = rows
+        r.time, r.values, r.n_rows = rows[:, 0], rows[:, 1:], n
+        if self.nonfinite and not any(f.startswith("non-finite") for f in r.flags):
+            r.flags.append(f"non-finite values: {self.nonfinite} recorded NaN/inf value(s)")
 
 
 class Result:
@@ -21,6 +74,7 @@ class Result:
         self.wall_time = float("nan")
         self.realtime: dict | None = None
         self.profile: dict | None = None
+        self.flags: list[str] = []  # reasons the result may be wrong (empty: none found)
 
     @property
     def data(self) -> np.ndarray:
@@ -51,19 +105,22 @@ class Result:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         n = self.n_rows
-        times = np.asarray(self.time[:n], dtype=float).tolist()
-        rows = np.asarray(self.values[:n], dtype=float).reshape(n, len(self.names)).tolist()
         real = [t == "Real" for t in self.types]
         with open(path, "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(self.header())
-            # numbers never need csv quoting: one join per row, the csv module's line ends
-            if all(real):
-                lines = (",".join(map(repr, [t, *row])) for t, row in zip(times, rows))
-            else:
-                lines = (",".join([repr(t), *(repr(v) if r else str(int(round(v))) for v, r in zip(row, real))])
-                         for t, row in zip(times, rows))
-            f.writelines(line + "\r\n" for line in lines)
+            # numbers never need csv quoting: one join per row, the csv module's line ends;
+            # CSV_ROWS rows at a time, so memory stays bounded however long the run
+            for a in range(0, n, CSV_ROWS):
+                b = min(n, a + CSV_ROWS)
+                times = np.asarray(self.time[a:b], dtype=float).tolist()
+                rows = np.asarray(self.values[a:b], dtype=float).reshape(b - a, len(self.names)).tolist()
+                if all(real):
+                    lines = (",".join(map(repr, [t, *row])) for t, row in zip(times, rows))
+                else:
+                    lines = (",".join([repr(t), *(repr(v) if r else str(int(round(v))) for v, r in zip(row, real))])
+                             for t, row in zip(times, rows))
+                f.writelines(line + "\r\n" for line in lines)
         return path
 
     @staticmethod

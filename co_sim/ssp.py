@@ -1,22 +1,27 @@
 """SSP 1.0 import and export (``.ssp``: ``SystemStructure.ssd``, FMUs, ``.ssv`` parameter sets).
 
-Export writes what libcosim and fmpy read: typed connectors with units, one ``.ssv``
-parameter set per instance (``resources/<instance>.ssv``, variable names unprefixed), the
-default experiment with the OSP fixed-step annotation (base step) and, per instance, an
-OSP step-size hint (its rate times the base step). Import reads inline or external
-parameter sets, connections (with LinearTransformation), the default experiment and
-the hints. The archive is extracted with :func:`co_sim.archive.safe_extract`.
+Export writes what libcosim, ecos and fmpy read alike: typed connectors with units, one
+``.ssv`` file per instance (``resources/<instance>.ssv``, variable names unprefixed) whose
+ParameterSet is named :data:`PARAMETER_SET` in every instance, so engines that apply one
+named set to the whole system (ecos) apply all of them; connections with their
+``ssc:LinearTransformation``; the default experiment with the OSP fixed-step annotation
+(base step) and, per instance, an OSP step-size hint (its rate times the base step).
+Import reads inline or external parameter sets (values with a unit are converted to the
+FMU variable's unit, or refused), connections (with LinearTransformation), the default
+experiment and the hints. The SSP and every FMU in it are extracted with one
+:class:`co_sim.archive.Budget`.
 """
 
 from __future__ import annotations
 
+import math
 import shutil
 import zipfile
 from pathlib import Path, PurePosixPath
 
 from lxml import etree
 
-from .archive import UnsafeArchive, parse_xml, safe_extract
+from .archive import MAX_TOTAL_BYTES, Budget, UnsafeArchive, parse_xml, safe_extract
 from .system import System, SystemDefinitionError
 
 NS = {
@@ -28,6 +33,7 @@ NS = {
 }
 OSP = "com.opensimulationplatform"
 CO_SIM = "org.wmr-fmu.co_sim"
+PARAMETER_SET = "initialValues"  # the one set name of an exported system (every instance's .ssv)
 
 
 def _q(prefix: str, tag: str) -> str:
@@ -107,7 +113,7 @@ def export_ssp(system: System, path: str | Path, step: float, stop: float | None
             values = {k: (inst.component._enum_value(k, v) if isinstance(v, str) and variables[k].type == "Integer"
                           and hasattr(inst.component, "_enum_value") else v)
                       for k, v in inst.parameters.items()}
-            ssv_files[ssv] = etree.tostring(_param_set(f"{name}_parameters", values, variables),
+            ssv_files[ssv] = etree.tostring(_param_set(PARAMETER_SET, values, variables),
                                             xml_declaration=True, encoding="UTF-8", pretty_print=True)
             pbs = etree.SubElement(comp, _q("ssd", "ParameterBindings"))
             etree.SubElement(pbs, _q("ssd", "ParameterBinding"), source=ssv,
@@ -121,8 +127,12 @@ def export_ssp(system: System, path: str | Path, step: float, stop: float | None
         for src, dst in system.connections:
             a, av = src.split(".", 1)
             b, bv = dst.split(".", 1)
-            etree.SubElement(cs, _q("ssd", "Connection"), startElement=a, startConnector=av,
-                             endElement=b, endConnector=bv)
+            ce = etree.SubElement(cs, _q("ssd", "Connection"), startElement=a, startConnector=av,
+                                  endElement=b, endConnector=bv)
+            if dst in system.transforms:
+                f, o = system.transforms[dst]
+                etree.SubElement(ce, _q("ssc", "LinearTransformation"), factor=repr(float(f)),
+                                 offset=repr(float(o)))
     if used_units:
         units = etree.SubElement(root, _q("ssd", "Units"))
         for u in used_units:
@@ -164,6 +174,84 @@ def _base_unit(u: str) -> dict:
     return {k: str(v) for k, v in _SI.get(u, {}).items()}
 
 
+_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+# common scalings of the units above: name -> (base of _SI, factor); value_base = factor * value
+_SCALED = {"mm": ("m", 1e-3), "cm": ("m", 1e-2), "km": ("m", 1e3), "ms": ("s", 1e-3),
+           "min": ("s", 60.0), "h": ("s", 3600.0), "deg": ("rad", math.pi / 180), "g": ("kg", 1e-3),
+           "mm/s": ("m/s", 1e-3), "km/h": ("m/s", 1 / 3.6), "deg/s": ("rad/s", math.pi / 180),
+           "rpm": ("rad/s", math.pi / 30), "mA": ("A", 1e-3), "mV": ("V", 1e-3), "kHz": ("Hz", 1e3),
+           "g.cm2": ("kg.m2", 1e-7), "mN.m": ("N.m", 1e-3), "mH": ("H", 1e-3), "mOhm": ("Ohm", 1e-3)}
+
+
+def _unit_defs(el) -> dict:
+    """{name: (exponents, factor, offset)} of the ssc:Unit definitions under el (ssd:Units, ssv:Units)."""
+    out = {}
+    if el is None:
+        return out
+    for u in el.iter(_q("ssc", "Unit")):
+        bu = u.find("ssc:BaseUnit", NS)
+        if u.get("name") is None or bu is None:
+            continue
+        exps = tuple(int(bu.get(k, 0)) for k in _BASE)
+        out[u.get("name")] = (exps, float(bu.get("factor", 1.0)), float(bu.get("offset", 0.0)))
+    return out
+
+
+def _builtin(u: str):
+    if u in _SI:
+        return tuple(_SI[u].get(k, 0) for k in _BASE), 1.0, 0.0
+    if u in _SCALED:
+        base, f = _SCALED[u]
+        return tuple(_SI[base].get(k, 0) for k in _BASE), f, 0.0
+    return None
+
+
+def _fmu_unit(md, u: str):
+    for ud in getattr(md, "unitDefinitions", None) or []:
+        if ud.name == u and ud.baseUnit is not None:
+            b = ud.baseUnit
+            return (tuple(int(getattr(b, k, 0) or 0) for k in _BASE), float(b.factor or 1.0),
+                    float(b.offset or 0.0))
+    return None
+
+
+def _convert(value: float, unit: str, target: str | None, defs: dict, md, what: str) -> float:
+    """value [unit] in the FMU variable's unit target, or SystemDefinitionError naming what."""
+    if unit == (target or unit):
+        return value
+    if not target:
+        raise SystemDefinitionError(f"{what}: value has unit {unit!r} but the FMU variable declares "
+                                    f"no unit, so it cannot be converted")
+
+    def look(u):
+        d = defs.get(u) or _fmu_unit(md, u) or _builtin(u)
+        if d is None:
+            raise SystemDefinitionError(f"{what}: unit {unit!r} is not defined (no ssc:Unit in the SSP, "
+                                        f"not a unit of the FMU or a known scaling of SI units)"
+                                        if u == unit else f"{what}: the FMU variable's unit {u!r} is not defined")
+        return d
+    (e1, f1, o1), (e2, f2, o2) = look(unit), look(target)
+    if e1 != e2:
+        raise SystemDefinitionError(f"{what}: unit {unit!r} is not a scaling of the FMU variable's unit "
+                                    f"{target!r} (different base units)")
+    return (f1 * value + o1 - o2) / f2
+
+
+def _float(el, attr: str, what: str, default=None, positive: bool = False):
+    """A finite float attribute, or SystemDefinitionError naming file, element and attribute."""
+    raw = el.get(attr) if el is not None else None
+    if raw is None:
+        return default
+    try:
+        v = float(raw)
+    except ValueError:
+        v = float("nan")
+    if not math.isfinite(v) or (positive and v <= 0):
+        raise SystemDefinitionError(f"{what}: {etree.QName(el).localname} {attr}={raw!r} is not a finite "
+                                    f"number{' > 0' if positive else ''}")
+    return v
+
+
 class SspSystem:
     """A system read from an SSP archive, with the experiment it asks for."""
 
@@ -200,18 +288,42 @@ def _inside(folder: Path, rel: str, what: str) -> Path:
 
 
 def _read_params(ps, what: str) -> dict:
+    """{name: (value, unit or None)} of an ssv:ParameterSet; refuses missing or malformed values."""
     if ps is None or ps.tag != _q("ssv", "ParameterSet"):
         raise SystemDefinitionError(f"{what}: expected an ssv:ParameterSet")
     out = {}
     for p in ps.findall("ssv:Parameters/ssv:Parameter", NS):
         name = p.get("name")
-        for t in ("Real", "Integer", "Boolean", "String"):
+        if not name:
+            raise SystemDefinitionError(f"{what}: an ssv:Parameter has no name")
+        for t in ("Real", "Integer", "Boolean", "String", "Enumeration"):
             e = p.find(f"ssv:{t}", NS)
-            if e is not None:
-                val = e.get("value")
-                out[name] = (float(val) if t == "Real" else int(val) if t == "Integer"
-                             else val.lower() == "true" if t == "Boolean" else val)
-                break
+            if e is None:
+                continue
+            val = e.get("value")
+            if val is None:
+                raise SystemDefinitionError(f"{what}: parameter {name!r} has no value attribute")
+            try:
+                if t == "Real":
+                    v = float(val)
+                    if not math.isfinite(v):
+                        raise ValueError
+                elif t == "Integer":
+                    v = int(val)
+                elif t == "Boolean":
+                    if val.lower() not in ("true", "false", "1", "0"):
+                        raise ValueError
+                    v = val.lower() in ("true", "1")
+                else:
+                    v = val
+            except ValueError:
+                raise SystemDefinitionError(f"{what}: parameter {name!r} value {val!r} is not a valid "
+                                            f"{t}") from None
+            out[name] = (v, e.get("unit") if t == "Real" else None)
+            break
+        else:
+            raise SystemDefinitionError(f"{what}: parameter {name!r} has no ssv:Real, Integer, Boolean "
+                                        f"or String value")
     return out
 
 
@@ -220,15 +332,16 @@ def import_ssp(path: str | Path, max_total: int | None = None) -> SspSystem:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"SSP file {path} does not exist")
-    folder = safe_extract(path, **({"max_total": max_total} if max_total else {}))
+    budget = Budget(max_total or MAX_TOTAL_BYTES)
+    folder = safe_extract(path, budget=budget)
     try:
-        return _import(path, folder)
+        return _import(path, folder, budget)
     except BaseException:
         shutil.rmtree(folder, ignore_errors=True)
         raise
 
 
-def _import(path: Path, folder: Path) -> SspSystem:
+def _import(path: Path, folder: Path, budget: Budget) -> SspSystem:
     ssd_file = folder / "SystemStructure.ssd"
     if not ssd_file.is_file():
         raise SystemDefinitionError(f"{path}: no SystemStructure.ssd in the archive")
@@ -242,6 +355,7 @@ def _import(path: Path, folder: Path) -> SspSystem:
     if sysel.find("ssd:Elements/ssd:System", NS) is not None:
         raise SystemDefinitionError(f"{path}: nested systems are not supported")
     system = System(sysel.get("name") or root.get("name") or path.stem)
+    system.extract_budget = budget
     try:
         return _fill(system, root, sysel, path, folder)
     except BaseException:
@@ -250,16 +364,20 @@ def _import(path: Path, folder: Path) -> SspSystem:
 
 
 def _fill(system: System, root, sysel, path: Path, folder: Path) -> SspSystem:
-    step = start = stop = algorithm = None
+    step = stop = algorithm = None
+    ssd = f"{path}: SystemStructure.ssd"
     de = root.find("ssd:DefaultExperiment", NS)
-    start = float(de.get("startTime", 0.0)) if de is not None else 0.0
-    if de is not None and de.get("stopTime") is not None:
-        stop = float(de.get("stopTime"))
+    start = _float(de, "startTime", ssd, 0.0)
+    stop = _float(de, "stopTime", ssd)
+    if stop is not None and not stop > start:
+        raise SystemDefinitionError(f"{ssd}: DefaultExperiment stopTime={stop!r} is not after "
+                                    f"startTime={start!r}")
     if de is not None:
         for fs in de.iterfind(".//osp:FixedStepAlgorithm", NS):
-            step = float(fs.get("baseStepSize"))
+            step = _float(fs, "baseStepSize", ssd, positive=True)
         for m in de.iterfind(".//cosim:Master", NS):
             algorithm = m.get("algorithm")
+    units = _unit_defs(root.find("ssd:Units", NS))
     hints = {}
     for comp in sysel.findall("ssd:Elements/ssd:Component", NS):
         name = comp.get("name")
@@ -267,26 +385,40 @@ def _fill(system: System, root, sysel, path: Path, folder: Path) -> SspSystem:
         fmu = _inside(folder, comp.get("source") or "", what)
         if not fmu.is_file():
             raise SystemDefinitionError(f"{what}: FMU {comp.get('source')!r} is missing from the archive")
-        params = {}
+        raw = {}
         for pb in comp.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
             prefix = pb.get("prefix") or ""
             if pb.get("source"):
                 ssv = _inside(folder, pb.get("source"), what)
                 if not ssv.is_file():
                     raise SystemDefinitionError(f"{what}: parameter set {pb.get('source')!r} is missing")
-                vals = _read_params(parse_xml(ssv.read_bytes(), str(ssv.relative_to(folder))), what)
+                ps_what = f"{path}: {ssv.relative_to(folder)}"
+                ps = parse_xml(ssv.read_bytes(), ps_what)
             else:
-                vals = _read_params(pb.find("ssd:ParameterValues/ssv:ParameterSet", NS), what)
-            for k, v in vals.items():
+                ps_what = f"{what} (inline parameter set)"
+                ps = pb.find("ssd:ParameterValues/ssv:ParameterSet", NS)
+            vals = _read_params(ps, ps_what)
+            defs = {**units, **_unit_defs(ps.find("ssv:Units", NS) if ps is not None else None)}
+            for k, (v, u) in vals.items():
                 if prefix and k.startswith(prefix):
                     k = k[len(prefix):]
                 elif k.startswith(name + "."):
                     k = k[len(name) + 1:]
-                params[k] = v
+                raw[k] = (v, u, defs, f"{ps_what}: parameter {k!r} of {name!r}")
         hint = comp.find(".//osp:StepSizeHint", NS)
         if hint is not None:
-            hints[name] = float(hint.get("value"))
-        system.add_fmu(name, fmu, parameters=params)
+            hints[name] = _float(hint, "value", what, positive=True)
+        comp_ = system.add_fmu(name, fmu)
+        params = {}
+        for k, (v, u, defs, pwhat) in raw.items():
+            var = comp_.variables.get(k)
+            if u is not None and var is not None and var.type == "Real":
+                v = _convert(v, u, var.unit, defs, getattr(comp_, "md", None), pwhat)
+            params[k] = v
+        try:
+            system.set_parameters(name, params)
+        except SystemDefinitionError as e:
+            raise SystemDefinitionError(f"{path}: {e}") from None
     for c in sysel.findall("ssd:Connections/ssd:Connection", NS):
         src = f"{c.get('startElement')}.{c.get('startConnector')}"
         dst = f"{c.get('endElement')}.{c.get('endConnector')}"
@@ -297,7 +429,8 @@ def _fill(system: System, root, sysel, path: Path, folder: Path) -> SspSystem:
         if lt is None:
             lt = c.find("ssd:LinearTransformation", NS)
         if lt is not None:
-            system.connect(src, dst, factor=float(lt.get("factor", 1.0)), offset=float(lt.get("offset", 0.0)))
+            cw = f"{ssd}: connection {src} -> {dst}"
+            system.connect(src, dst, factor=_float(lt, "factor", cw, 1.0), offset=_float(lt, "offset", cw, 0.0))
         else:
             system.connect(src, dst)
     if step is not None:
@@ -306,6 +439,13 @@ def _fill(system: System, root, sysel, path: Path, folder: Path) -> SspSystem:
             if abs(r - round(r)) > 1e-9 * r or round(r) < 1:
                 raise SystemDefinitionError(f"{path}: step-size hint {h} of {name!r} is not a whole "
                                             f"multiple of the base step {step}")
+            if stop is not None and h > (stop - start) * (1 + 1e-12):
+                raise SystemDefinitionError(f"{path}: component {name!r}: StepSizeHint value={h!r} is longer "
+                                            f"than the experiment ({stop - start!r} s): it would never "
+                                            f"publish outputs")
+            if round(r) > 2 ** 31:
+                raise SystemDefinitionError(f"{path}: component {name!r}: StepSizeHint value={h!r} is "
+                                            f"{round(r)} base steps (at most 2^31)")
             system.instances[name].rate = int(round(r))
     system.check()
     return SspSystem(system, start, stop, step, algorithm, folder)

@@ -39,7 +39,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .component import Component, StepFailed, Variable
-from .results import Result
+from .results import Recorder, Result
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
 _WIDENS = {("Boolean", "Integer"), ("Boolean", "Real"), ("Integer", "Real")}
@@ -57,7 +57,14 @@ class AlgebraicLoopError(SystemDefinitionError):
 
 
 class LoopNotConverged(RuntimeError):
-    pass
+    """Gauss–Seidel could not solve an algebraic loop at one step (results so far are kept)."""
+
+    def __init__(self, message: str, time: float = float("nan")):
+        self.time = time
+        super().__init__(message)
+
+
+DIVERGENCE = 1e6  # a Jacobi-delayed algebraic loop growing this much over its start is flagged
 
 
 @dataclass
@@ -90,6 +97,7 @@ class System:
         self.recorded: list[str] | None = None
         self.transforms: dict[str, tuple[float, float]] = {}
         self._unzip_cache: dict[Path, tuple[Path, Any]] = {}
+        self.extract_budget = None  # an archive.Budget shared by the FMUs of one SSP
 
     # -- definition ------------------------------------------------------------------------
     def add_fmu(self, name: str, path: str | Path, parameters: Mapping[str, Any] | None = None,
@@ -102,7 +110,7 @@ class System:
             raise SystemDefinitionError(f"instance {name!r}: FMU file {path} does not exist")
         key = path.resolve()
         if key not in self._unzip_cache:
-            d = safe_extract(path)
+            d = safe_extract(path, budget=self.extract_budget)
             try:
                 md = load_model_description(path, d, name)
             except BaseException:
@@ -131,6 +139,21 @@ class System:
         component.set_parameters(params)
         self.instances[name] = Instance(component, int(rate), source, params)
         return component
+
+    def set_parameters(self, name: str, values: Mapping[str, Any]) -> None:
+        """Give instance name more parameter/input start values (checked like add_fmu's)."""
+        if name not in self.instances:
+            raise SystemDefinitionError(f"unknown instance {name!r}{_closest(name, self.instances)}")
+        comp = self.instances[name].component
+        for p in values:
+            if p not in comp.variables:
+                raise SystemDefinitionError(f"instance {name!r} has no parameter {p!r}"
+                                            f"{_closest(p, comp.variables)}")
+        try:
+            comp.set_parameters(dict(values))
+        except (KeyError, ValueError) as e:
+            raise SystemDefinitionError(str(e).strip("'\"")) from None
+        self.instances[name].parameters.update(values)
 
     def connect(self, src: str, dst: str, factor: float = 1.0, offset: float = 0.0) -> None:
         """Connect output 'instance.variable' to input 'instance.variable' (checked at build).
@@ -369,26 +392,41 @@ class Simulation:
     # -- run -----------------------------------------------------------------------------------
     def run(self, stop: float, step: float, start: float = 0.0, realtime: bool = False,
             rt_factor: float = 1.0, out: str | Path | None = None, profile: bool = False,
-            init_exchange: bool = True) -> Result:
+            init_exchange: bool = True, record_every: int = 1) -> Result:
         """Run from start to stop [s] with base step [s]; stop - start must be a whole number of steps.
 
         realtime: pace each step to the wall clock (rt_factor times faster); the result's
         ``realtime`` reports deadline misses. profile: the result's ``profile`` gives each
         instance's own doStep time [s] and step count. init_exchange: the first step's inputs
         are the outputs after initialisation (as libcosim); False starts every connection at 0
-        (as fmpy.ssp.simulate_ssp).
+        (as fmpy.ssp.simulate_ssp). record_every: keep every n-th step (and the last).
+
+        Recording streams: rows go to a bounded buffer, full buffers to a temporary file that
+        the result maps (``Result.values`` is then a numpy memmap). The result's ``flags`` list
+        what may make it wrong (non-finite values, a diverging Jacobi-delayed algebraic loop).
         """
         sysm = self.system
         if not (step > 0 and math.isfinite(step)):
             raise ValueError(f"step must be a finite number > 0, got {step!r}")
+        if not (math.isfinite(start) and math.isfinite(stop)):
+            raise ValueError(f"start ({start!r}) and stop ({stop!r}) must be finite")
         if not stop > start:
             raise ValueError(f"stop ({stop!r}) must be after start ({start!r})")
+        if realtime and not (rt_factor > 0 and math.isfinite(rt_factor)):
+            raise ValueError(f"rt_factor must be a finite number > 0, got {rt_factor!r}")
+        if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 1:
+            raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
+        record_every = int(record_every)
         n_steps = int(round((stop - start) / step))
         if abs(n_steps * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
             raise ValueError(f"stop - start = {stop - start!r} s is not a whole number of steps of {step!r} s")
         inst = sysm.instances
         comps = {n: inst[n].component for n in self.names}
         rates = {n: inst[n].rate for n in self.names}
+        for n, r in rates.items():
+            if r > n_steps:
+                raise ValueError(f"instance {n!r} steps every {r} base steps ({r * step!r} s), longer than "
+                                 f"the run ({n_steps} steps): it would never publish outputs")
 
         # the read vector z: every connected output and every recorded variable
         fed = {dst: src for src, dst in sysm.connections}
@@ -422,8 +460,9 @@ class Simulation:
         types = [sysm.variable(r).type for r in recorded]
 
         z = np.zeros(len(z_names))
-        rec = np.full((n_steps + 1, len(recorded)), np.nan)
-        result = Result(np.zeros(n_steps + 1), recorded, units, types, rec)
+        result = Result(np.zeros(0), recorded, units, types, np.zeros((0, len(recorded))))
+        recorder = Recorder(result, n_steps // record_every + 2)
+        loop_idx = np.array(sorted({z_index[r] for c in self.loops for r in c if r in z_index}), dtype=np.intp)
         started = []
         try:
             for n in self.names:
@@ -434,19 +473,22 @@ class Simulation:
             for n in self.names:
                 z[out_slice[n]] = comps[n].get_outputs()
             self._plan(comps, rates, gather, out_slice, profile)
-            rec[0] = z[rec_idx]
+            recorder.add(start, z[rec_idx])
             if not init_exchange:
                 for src, _ in sysm.connections:
                     z[z_index[src]] = 0.0
-            result.time[0] = start
-            result.n_rows = 1
-            self._loop(comps, z, rec, rec_idx, result, start, step, n_steps, realtime, rt_factor)
+            self._loop(comps, z, recorder, rec_idx, result, start, step, n_steps, realtime, rt_factor,
+                       record_every, loop_idx)
+            recorder.finish()
         except BaseException as e:
+            recorder.finish()
             if out is not None:
                 result.to_csv(out)
             result.error = e
-            if isinstance(e, StepFailed):
+            try:
                 e.result = result
+            except AttributeError:
+                pass
             raise
         finally:
             for c in started:
@@ -510,8 +552,16 @@ class Simulation:
                 raise StepFailed(n, t, f"{type(e).__name__}: {e}", c.log()) from e
         return pull, step, push
 
-    def _loop(self, comps, z, rec, rec_idx, result, t0, h, n_steps, realtime, rt_factor):
+    def _loop(self, comps, z, recorder, rec_idx, result, t0, h, n_steps, realtime, rt_factor,
+              every=1, loop_idx=None):
         jacobi = self.algorithm == "jacobi"
+        watch = jacobi and loop_idx is not None and len(loop_idx) > 0
+        if watch:
+            start_mag = float(np.max(np.abs(z[loop_idx]))) if len(loop_idx) else 0.0
+            peak = start_mag
+        rbuf, chunk = recorder.buf, recorder.chunk
+        vals = rbuf[:, 1:]
+        i = recorder.i
         flat = [m for g in self._steps for m in g]
         wall0 = _time.perf_counter()
         misses, late_max = 0, 0.0
@@ -586,12 +636,22 @@ class Simulation:
                             push()
                     else:
                         self._iterate(g, z, k, t, h, u_bufs)
-            if rec_all:
-                rec[k + 1] = z
-            else:
-                rec[k + 1] = z[rec_idx]
-            result.time[k + 1] = t0 + (k + 1) * h
-            result.n_rows = k + 2
+            if watch:
+                m = np.max(np.abs(z[loop_idx]))
+                if not m <= peak:
+                    peak = m if m == m else float("inf")
+            if (k + 1) % every == 0 or k + 1 == n_steps:
+                if rec_all:
+                    vals[i] = z
+                else:
+                    vals[i] = z[rec_idx]
+                rbuf[i, 0] = t0 + (k + 1) * h
+                i += 1
+                if i == chunk:
+                    recorder.i = i
+                    recorder.flush()
+                    i = 0
+                recorder.i = i
             if realtime:
                 target = wall0 + (k + 1) * h / rt_factor
                 now = _time.perf_counter()
@@ -602,6 +662,11 @@ class Simulation:
                     while (now := _time.perf_counter()) < target:
                         _time.sleep(min(target - now, 1e-3) if target - now > 2e-4 else 0)
         result.wall_time = _time.perf_counter() - wall0
+        if watch and not peak <= DIVERGENCE * (1.0 + start_mag):
+            loops = "; ".join(" -> ".join(c + [c[0]]) for c in self.loops)
+            result.flags.append(f"Jacobi run of algebraic loop {loops} diverged: |value| grew from "
+                                f"{start_mag:.6g} to {peak:.6g} (Jacobi delays the loop by one step and "
+                                f"does not iterate it; Gauss-Seidel reports whether it converges)")
         if realtime:
             result.realtime = {"steps": n_steps, "deadline_misses": misses, "max_lateness_s": late_max}
 
@@ -630,7 +695,7 @@ class Simulation:
                     c[0].set_state(s)
             raise LoopNotConverged(
                 f"algebraic loop {' -> '.join(m[4] for m in members)} did not converge at t = {t:.9g} s "
-                f"within {self.loop_max_iter} iterations (tolerance {self.loop_tol:g})")
+                f"within {self.loop_max_iter} iterations (tolerance {self.loop_tol:g})", t)
         finally:
             for (c, *_), s in zip(members, states):
                 if hasattr(c, "free_state"):

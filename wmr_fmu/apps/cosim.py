@@ -3,26 +3,53 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
 from co_sim.archive import UnsafeArchive
 from co_sim.component import StepFailed
-from co_sim.system import ALGORITHMS, SystemDefinitionError
+from co_sim.system import ALGORITHMS, LoopNotConverged, SystemDefinitionError
 
 from .dispatch import dispatch
 
 
+def _positive_int(text):
+    try:
+        v = int(text)
+    except ValueError:
+        v = 0
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return v
+
+
+def _finite(text):
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return v
+
+
 def run_main(argv) -> int:
+    """Exit status: 0 done, 1 a step failed or a loop did not converge (results so far kept),
+    2 refused input (archive, SSP, parameter, options), 3 done but the result is flagged."""
     p = argparse.ArgumentParser(prog="co-sim run", description="run an SSP system and write the recorded signals")
     p.add_argument("ssp", help="SSP archive (.ssp)")
-    p.add_argument("--stop", type=float, help="stop time [s] (default: the SSP's default experiment)")
-    p.add_argument("--step", type=float, help="base step [s] (default: the SSP's base step)")
-    p.add_argument("--start", type=float, help="start time [s] (default: the SSP's, else 0)")
+    p.add_argument("--stop", type=_finite, help="stop time [s] (default: the SSP's default experiment)")
+    p.add_argument("--step", type=_finite, help="base step [s] (default: the SSP's base step)")
+    p.add_argument("--start", type=_finite, help="start time [s] (default: the SSP's, else 0)")
     p.add_argument("--algorithm", choices=ALGORITHMS, help="default: the SSP's, else jacobi")
     p.add_argument("--out", default="results.csv", help="CSV file (default: %(default)s)")
+    p.add_argument("--record-every", type=_positive_int, default=1, metavar="N",
+                   help="record every N-th step and the last (default: every step)")
     p.add_argument("--plot", action="store_true", help="write PNG figures next to the CSV")
     p.add_argument("--realtime", action="store_true", help="pace steps to the wall clock")
+    p.add_argument("--rt-factor", type=_finite, default=1.0, help="with --realtime: run this many times "
+                   "faster than the wall clock (> 0, default 1)")
     a = p.parse_args(argv)
 
     from co_sim.ssp import import_ssp
@@ -30,6 +57,9 @@ def run_main(argv) -> int:
         ssp = import_ssp(a.ssp)
     except (SystemDefinitionError, UnsafeArchive, FileNotFoundError, ValueError) as e:
         print(f"co-sim: {e}", file=sys.stderr)
+        return 2
+    except (OSError, RuntimeError) as e:
+        print(f"co-sim: {a.ssp}: {type(e).__name__}: {e}", file=sys.stderr)
         return 2
     try:
         stop = a.stop if a.stop is not None else ssp.stop
@@ -39,30 +69,48 @@ def run_main(argv) -> int:
             print("co-sim: give --stop and --step (the SSP does not define them)", file=sys.stderr)
             return 2
         algorithm = a.algorithm or ssp.algorithm or "jacobi"
+        if algorithm not in ALGORITHMS:
+            print(f"co-sim: {a.ssp}: algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}",
+                  file=sys.stderr)
+            return 2
         out = Path(a.out)
         try:
             res = ssp.system.run(stop=stop, step=step, start=start, algorithm=algorithm,
-                                 realtime=a.realtime, out=out)
-        except StepFailed as e:
-            print(f"co-sim: {e}\nco-sim: results up to t = {e.result['time'][-1]:.9g} s kept in {out}",
+                                 realtime=a.realtime, rt_factor=a.rt_factor, out=out,
+                                 record_every=a.record_every)
+        except (StepFailed, LoopNotConverged) as e:
+            r = getattr(e, "result", None)
+            if isinstance(e, StepFailed) and (r is None or r.n_rows == 0):
+                print(f"co-sim: {a.ssp}: {e}", file=sys.stderr)  # refused while instantiating/initialising
+                return 2
+            print(f"co-sim: {e}\nco-sim: results up to t = {r.time[r.n_rows - 1]:.9g} s kept in {out}",
                   file=sys.stderr)
             if a.plot:
-                e.result.plot(out.parent, prefix=out.stem + "_")
+                r.plot(out.parent, prefix=out.stem + "_")
             return 1
         except (SystemDefinitionError, ValueError) as e:
-            print(f"co-sim: {e}", file=sys.stderr)
+            print(f"co-sim: {a.ssp}: {e}", file=sys.stderr)
             return 2
-        print(f"{ssp.system.name}: {res.n_rows - 1} steps of {step} s ({algorithm}) in "
-              f"{res.wall_time:.3f} s wall, {len(res.names)} signals -> {out}")
+        except (OSError, RuntimeError) as e:
+            print(f"co-sim: {a.ssp}: {type(e).__name__}: {e}", file=sys.stderr)
+            return 1
+        print(f"{ssp.system.name}: {n_steps(stop, start, step)} steps of {step} s ({algorithm}) in "
+              f"{res.wall_time:.3f} s wall, {len(res.names)} signals, {res.n_rows} rows -> {out}")
         if res.realtime:
             print(f"real time: {res.realtime['deadline_misses']} deadline misses of "
                   f"{res.realtime['steps']} steps, worst {res.realtime['max_lateness_s'] * 1e3:.3f} ms late")
         if a.plot:
             for f in res.plot(out.parent, prefix=out.stem + "_"):
                 print(f"wrote {f}")
-        return 0
+        for f in res.flags:
+            print(f"co-sim: WARNING: result may be wrong: {f}", file=sys.stderr)
+        return 3 if res.flags else 0
     finally:
         ssp.close()
+
+
+def n_steps(stop, start, step) -> int:
+    return int(round((stop - start) / step))
 
 
 COMMANDS = {
