@@ -408,7 +408,12 @@ def _fill(system: System, root, sysel, path: Path, folder: Path) -> SspSystem:
         hint = comp.find(".//osp:StepSizeHint", NS)
         if hint is not None:
             hints[name] = _float(hint, "value", what, positive=True)
-        comp_ = system.add_fmu(name, fmu)
+        try:
+            comp_ = system.add_fmu(name, fmu)
+        except (ValueError, RuntimeError, OSError) as e:
+            text = str(e).replace(f"instance {name!r}: {fmu}", "").replace(str(fmu), comp.get("source"))
+            raise type(e if isinstance(e, UnsafeArchive) else SystemDefinitionError(""))(
+                f"{what} ({comp.get('source')}){'' if text.startswith(':') else ': '}{text}") from None
         params = {}
         for k, (v, u, defs, pwhat) in raw.items():
             var = comp_.variables.get(k)

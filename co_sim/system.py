@@ -136,7 +136,10 @@ class System:
             if p not in component.variables:
                 raise SystemDefinitionError(f"instance {name!r} has no parameter {p!r}"
                                             f"{_closest(p, component.variables)}")
-        component.set_parameters(params)
+        try:
+            component.set_parameters(params)
+        except (KeyError, ValueError) as e:
+            raise SystemDefinitionError(str(e).strip("'\"")) from None
         self.instances[name] = Instance(component, int(rate), source, params)
         return component
 
