@@ -18,10 +18,10 @@ class Recorder:
     to an anonymous temporary file. ``finish`` gives the result its arrays: the buffer itself if
     it never filled, else a memmap of the file (memory bounded by the buffer, not the run)."""
 
-    def __init__(self, result: "Result", max_rows: int, chunk_bytes: int = CHUNK_BYTES):
+    def __init__(self, result: "Result", max_rows: int, chunk_bytes: int | None = None):
         self.result = result
         width = len(result.names) + 1
-        self.chunk = int(max(1, min(max_rows, chunk_bytes // (8 * width))))
+        self.chunk = int(max(1, min(max_rows, (chunk_bytes or CHUNK_BYTES) // (8 * width))))
         self.buf = np.full((self.chunk, width), np.nan)
         self.i = 0
         self.file = None
