@@ -63,7 +63,7 @@ def check_entries(archive: str | Path, max_total: int = MAX_TOTAL_BYTES,
         if ("\\" in name or name.startswith("/") or ":" in name or ".." in p.parts
                 or "\x00" in name):
             raise UnsafeArchive(f"{archive}: entry {name!r} escapes the extraction folder")
-        if not p.parts or "." in name.split("/"):
+        if not p.parts:
             raise UnsafeArchive(f"{archive}: entry {name!r} is not a file or folder name")
         if len(name) > MAX_PATH or any(len(part.encode()) > MAX_NAME for part in p.parts):
             raise UnsafeArchive(f"{archive}: entry name {name[:60]!r}... is longer than "
