@@ -97,12 +97,32 @@ def test_export_keeps_linear_transformation(fmus, tmp_path):
     assert np.array_equal(a.values, b.values) and np.array_equal(a.time, b.time)
 
 
-def _tbb():
-    import ctypes
-    import glob
+ECOS = """
+import ctypes, glob, json, sys
+for lib in sorted(glob.glob(sys.prefix + "/lib/libtbb.so.12*")):
+    ctypes.CDLL(lib, mode=ctypes.RTLD_GLOBAL)  # ecospy's library needs it; pip's tbb puts it here
+from ecospy import EcosSimulation
+sim = EcosSimulation(ssp_path=sys.argv[1], step_size=0.1)
+sim.init(parameter_set=sys.argv[2])
+sim.step_until(1.0)
+print(json.dumps([sim.get_real("robot::x"), sim.get_integer("robot::count"), sim.get_integer("robot::tag")]))
+sim.terminate()
+sim.free()
+"""
+
+
+def run_ecos(path, parameter_set="initialValues"):
+    """ecos in a child process (it loads the pythonfmu FMUs into its own interpreter state)."""
+    import json
+    import subprocess
     import sys
-    for lib in sorted(glob.glob(sys.prefix + "/lib/libtbb.so.12*")):
-        ctypes.CDLL(lib, mode=ctypes.RTLD_GLOBAL)  # ecospy's library needs it; pip's tbb puts it here
+    import importlib.util
+    if importlib.util.find_spec("ecospy") is None:
+        pytest.skip("ecospy is not installed (pip install ecospy tbb)")
+    p = subprocess.run([sys.executable, "-c", ECOS, str(path), parameter_set], capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
 
 
 def test_exported_ssp_runs_alike_in_ecos_libcosim_and_fmpy(fmus, tmp_path):
@@ -112,17 +132,9 @@ def test_exported_ssp_runs_alike_in_ecos_libcosim_and_fmpy(fmus, tmp_path):
     with zipfile.ZipFile(path) as zf:
         names = {parse_xml(zf.read(n), n).get("name") for n in zf.namelist() if n.endswith(".ssv")}
     assert names == {"initialValues"}  # one set for the system: what ecos applies by name
-    _tbb()
-    ecospy = pytest.importorskip("ecospy")
-    sim = ecospy.EcosSimulation(ssp_path=str(path), step_size=0.1)
-    try:
-        sim.init(parameter_set="initialValues")
-        sim.step_until(1.0)
-        assert sim.get_real("robot::x") == pytest.approx(ours["robot.x"][-1], rel=1e-12)
-        assert sim.get_integer("robot::count") == 7 * 10 and sim.get_integer("robot::tag") == 3
-    finally:
-        sim.terminate()
-        sim.free()
+    x, count, tag = run_ecos(path)
+    assert x == pytest.approx(ours["robot.x"][-1], rel=1e-12) and x != pytest.approx(0.2825)  # r = 0.05
+    assert count == 7 * 10 and tag == 3
     from co_sim.reference import run_fmpy_ssp, run_libcosim
     _, lc, _ = run_libcosim(path, 1.0, 0.1, ["robot.x"])
     np.testing.assert_allclose(lc["robot.x"], ours["robot.x"][1:], rtol=1e-12)
