@@ -36,8 +36,10 @@ def test_jacobi_run_of_a_divergent_loop_is_flagged(fmus, tmp_path, capsys):
     for n in range(100):
         a[n + 1], b[n + 1] = 2 * b[n] + 1, 2 * a[n]
     np.testing.assert_array_equal(r["a.y"], a)
-    assert len(r.flags) == 1 and "Jacobi run of algebraic loop" in r.flags[0] and "diverged" in r.flags[0]
-    assert "a.y -> b.u -> b.y -> a.u -> a.y" in r.flags[0] or "b.y" in r.flags[0]
+    peak = max(np.abs(a).max(), np.abs(b).max())
+    assert r.flags == [f"Jacobi run of algebraic loop a.u -> a.y -> b.u -> b.y -> a.u diverged: |value| grew "
+                       f"from 0 to {peak:.6g} (Jacobi delays the loop by one step and does not iterate it; "
+                       f"Gauss-Seidel reports whether it converges)"]
     path = export_ssp(loop(fmus, 2.0), tmp_path / "l.ssp", step=0.1, stop=10.0, algorithm="jacobi")
     code = cli(["run", str(path), "--out", str(tmp_path / "l.csv")])
     err = capsys.readouterr().err
@@ -193,3 +195,12 @@ def test_export_import_of_random_systems_is_bit_identical(fmus, tmp_path, seed):
             b = imp.system.run(stop=stop, step=h, algorithm=algorithm)
         assert a.names == b.names
         assert np.array_equal(a.time, b.time) and np.array_equal(a.values, b.values, equal_nan=True)
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+@pytest.mark.parametrize("cpr", [4294971392, -4294963200])
+def test_catalog_encoder_cpr_outside_its_fmi_integer_type_is_refused(built_fmus, fmi, cpr):
+    label = "FMI 2 Integer (int32)" if fmi == 2 else "FMI 3 Int32"
+    with pytest.raises(ValueError, match=r"odo\.cpr = %d is outside the %s range \[-2147483648, 2147483647\]"
+                                         % (cpr, label.replace("(", r"\(").replace(")", r"\)"))):
+        System("s").add_fmu("odo", built_fmus[("DiffDriveOdometry", fmi)], parameters={"cpr": cpr})
