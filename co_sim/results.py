@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -22,6 +23,12 @@ class Recorder:
         self.result = result
         width = len(result.names) + 1
         self.chunk = int(max(1, min(max_rows, (chunk_bytes or CHUNK_BYTES) // (8 * width))))
+        if max_rows > self.chunk:
+            need, free = 8 * width * max_rows, shutil.disk_usage(tempfile.gettempdir()).free
+            if need > free:
+                raise ValueError(f"recording {max_rows} rows of {width - 1} signals needs {need / 2 ** 30:.3g} GiB "
+                                 f"in {tempfile.gettempdir()}, which has {free / 2 ** 30:.3g} GiB free: record "
+                                 f"fewer rows (record_every / --record-every) or fewer signals")
         self.buf = np.full((self.chunk, width), np.nan)
         self.i = 0
         self.file = None

@@ -112,6 +112,13 @@ def test_recording_streams_to_disk_with_bounded_memory(tmp_path, monkeypatch):
     assert data.shape == (n + 1, m + 1) and np.array_equal(data[:, 1:], np.asarray(r.values))
 
 
+def test_recording_that_cannot_fit_on_disk_is_refused_before_it_starts():
+    # 1e14 rows x 5 columns x 8 bytes: no disk holds it; refused before anything is allocated
+    with pytest.raises(ValueError, match=r"recording 100000000000002 rows of 4 signals needs 3\.73e\+06 GiB "
+                                         r"in .*GiB free: record fewer rows \(record_every / --record-every\)"):
+        ramp_system().run(stop=1e9, step=1e-5)
+
+
 @pytest.mark.parametrize("every, n", [(10, 100), (7, 100), (1, 5)])
 def test_record_every_keeps_every_nth_step_and_the_last(every, n):
     h = 0.01
