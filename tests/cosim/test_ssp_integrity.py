@@ -111,18 +111,35 @@ sim.free()
 """
 
 
-def run_ecos(path, parameter_set="initialValues"):
-    """ecos in a child process (it loads the pythonfmu FMUs into its own interpreter state)."""
+LIBCOSIM = """
+import json, sys
+from co_sim.reference import run_libcosim
+_, out, _ = run_libcosim(sys.argv[1], 1.0, 0.1, ["robot.x"])
+print(json.dumps(out["robot.x"].tolist()))
+"""
+
+
+def child(script, *args):
+    """Run script in a child Python with this tree's co_sim; its last stdout line as JSON."""
     import json
+    import os
     import subprocess
     import sys
+    from pathlib import Path
+    root = str(Path(__file__).resolve().parents[2])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+    p = subprocess.run([sys.executable, "-c", script, *map(str, args)], capture_output=True, text=True,
+                       timeout=120, env=env)
+    assert p.returncode == 0, p.stderr[-2000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def run_ecos(path, parameter_set="initialValues"):
+    """ecos in a child process (it loads the pythonfmu FMUs into its own interpreter state)."""
     import importlib.util
     if importlib.util.find_spec("ecospy") is None:
         pytest.skip("ecospy is not installed (pip install ecospy tbb)")
-    p = subprocess.run([sys.executable, "-c", ECOS, str(path), parameter_set], capture_output=True,
-                       text=True, timeout=120)
-    assert p.returncode == 0, p.stderr[-2000:]
-    return json.loads(p.stdout.strip().splitlines()[-1])
+    return child(ECOS, path, parameter_set)
 
 
 def test_exported_ssp_runs_alike_in_ecos_libcosim_and_fmpy(fmus, tmp_path):
@@ -135,9 +152,8 @@ def test_exported_ssp_runs_alike_in_ecos_libcosim_and_fmpy(fmus, tmp_path):
     x, count, tag = run_ecos(path)
     assert x == pytest.approx(ours["robot.x"][-1], rel=1e-12) and x != pytest.approx(0.2825)  # r = 0.05
     assert count == 7 * 10 and tag == 3
-    from co_sim.reference import run_fmpy_ssp, run_libcosim
-    _, lc, _ = run_libcosim(path, 1.0, 0.1, ["robot.x"])
-    np.testing.assert_allclose(lc["robot.x"], ours["robot.x"][1:], rtol=1e-12)
+    from co_sim.reference import run_fmpy_ssp
+    np.testing.assert_allclose(child(LIBCOSIM, path), ours["robot.x"][1:], rtol=1e-12)
     # fmpy.ssp neither sets String parameters nor reads LinearTransformation (its read_ssd
     # drops it): the same system without either, and connections starting at 0 as fmpy's do
     plain = robot_system(fmus, label=False)
