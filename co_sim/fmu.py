@@ -130,6 +130,7 @@ class FmuComponent(Component):
         self.variables = variables_of(self.md)
         self.can_get_set_state = bool(self.md.coSimulation.canGetAndSetFMUstate)
         self.fmu = None
+        self.fatal = False
         self._params: dict[str, Any] = {}
         self._log = deque(maxlen=200)
         self.step_calls = 0
@@ -202,6 +203,7 @@ class FmuComponent(Component):
             except StepFailed:
                 self.free()
         self._log.clear()
+        self.fatal = False
         kw = dict(guid=self.md.guid, unzipDirectory=str(self.unzipdir),
                   modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
         if self.fmi == 2:
@@ -253,6 +255,7 @@ class FmuComponent(Component):
         self._log.clear()
         st = self._call(self.fmu.reset, "reset", start_time)
         if st is not None and st > 1:
+            self._status(st)
             raise StepFailed(self.name, start_time, f"reset returned {_LABEL[st] if st < 6 else st}", self.log())
         self.counts["resets"] += 1
         self._initialise(start_time, stop_time)
@@ -283,6 +286,7 @@ class FmuComponent(Component):
                 buf[:] = values
                 st = fn(*args)
                 if st > 1:
+                    self._status(st)
                     raise StepFailed(name, float("nan"), f"setting inputs returned status {st}", log())
             self.set_inputs = set_inputs
         if self._real_only_out and self._fast_out:
@@ -292,6 +296,7 @@ class FmuComponent(Component):
             def get_outputs(buf=buf, fn=fn, args=args):
                 st = fn(*args)
                 if st > 1:
+                    self._status(st)
                     raise StepFailed(name, float("nan"), f"getting outputs returned status {st}", log())
                 return buf
             self.get_outputs = get_outputs
@@ -352,6 +357,7 @@ class FmuComponent(Component):
             def pull(fn=pulls[0][0], args=pulls[0][1]):
                 st = fn(*args)
                 if st > 1:
+                    self._status(st)
                     fail("setting inputs", st)
         elif pulls:
             def pull(pulls=pulls, z=z):
@@ -360,17 +366,20 @@ class FmuComponent(Component):
                         buf[:] = z[idx]
                     st = fn(*args)
                     if st > 1:
+                        self._status(st)
                         fail("setting inputs", st)
         if len(pushes) == 1 and pushes[0][2] is None:
             def push(fn=pushes[0][0], args=pushes[0][1]):
                 st = fn(*args)
                 if st > 1:
+                    self._status(st)
                     fail("getting outputs", st)
         elif pushes:
             def push(pushes=pushes, z=z):
                 for fn, args, buf, idx in pushes:
                     st = fn(*args)
                     if st > 1:
+                        self._status(st)
                         fail("getting outputs", st)
                     if buf is not None:
                         z[idx] = buf
@@ -382,6 +391,7 @@ class FmuComponent(Component):
             def step(t, h, fn=step_fn, comp=comp):
                 st = fn(comp, t, h, 1)
                 if st > 1:
+                    self._status(st)
                     raise StepFailed(name, t, f"doStep({t:.9g}, {h:.9g}) returned "
                                      f"{_LABEL[st] if st < 6 else st}", log())
         else:
@@ -392,7 +402,14 @@ class FmuComponent(Component):
         try:
             return fn()
         except Exception as e:
+            self._status(getattr(e, "status", 3))
             raise StepFailed(self.name, t, f"{what} failed ({e})", self.log()) from None
+
+    def _status(self, st) -> None:
+        """Note a failed call's status: after fmi2Fatal/fmi3Fatal no FMI function may be called
+        again on the instance (FMI 2.0.4 §2.1.3), not even terminate or freeInstance."""
+        if st == 4:
+            self.fatal = True
 
     def _enum_value(self, n, val):
         v = self._mv[n]
@@ -467,6 +484,7 @@ class FmuComponent(Component):
                 buf[:] = values[pos]
             st = fn(self._comp, p_vr, n, p_buf) if self.fmi == 2 else fn(self._comp, p_vr, n, p_buf, n)
             if st > 1:
+                self._status(st)
                 raise StepFailed(self.name, float("nan"), f"setting inputs returned status {st}", self.log())
 
     def do_step(self, t: float, h: float) -> None:
@@ -478,6 +496,7 @@ class FmuComponent(Component):
             if st <= 1 and self._flags[1].value:
                 raise StepFailed(self.name, t, "the FMU asked to terminate the simulation", self.log())
         if st > 1:
+            self._status(st)
             raise StepFailed(self.name, t, f"doStep({t:.9g}, {h:.9g}) returned {_LABEL[st] if st < 6 else st}",
                              self.log())
 
@@ -485,6 +504,7 @@ class FmuComponent(Component):
         for fn, t, pos, vr, buf, p_vr, p_buf, n in self._fast_out:
             st = fn(self._comp, p_vr, n, p_buf) if self.fmi == 2 else fn(self._comp, p_vr, n, p_buf, n)
             if st > 1:
+                self._status(st)
                 raise StepFailed(self.name, float("nan"), f"getting outputs returned status {st}", self.log())
             if self._real_only_out:
                 self._y[:] = buf
@@ -505,19 +525,23 @@ class FmuComponent(Component):
         """End the run: fmiTerminate, then free the instance (with ``reuse`` it is kept for a reset)."""
         self.__dict__.pop("set_inputs", None)
         self.__dict__.pop("get_outputs", None)
-        if self.fmu is not None:
+        if self.fmu is not None and not self.fatal:
             try:
                 self.fmu.terminate()
             except Exception:
                 pass
-        if not self.reuse:
+        if not self.reuse or self.fatal:
             self.close()
 
     def free(self) -> None:
         """Free the instance (the next setup instantiates again)."""
         self.__dict__.pop("set_inputs", None)
         self.__dict__.pop("get_outputs", None)
-        if self.fmu is not None:
+        if self.fmu is not None and self.fatal:
+            self._log.append("[co_sim] instance returned Fatal: left allocated, no further FMI call")
+            self._keep = getattr(self, "_keep", []) + [(self.fmu, getattr(self, "_callbacks", None))]
+            self.fmu = None
+        elif self.fmu is not None:
             try:
                 self.fmu.freeInstance()
             except Exception:

@@ -321,6 +321,13 @@ def _noop():
     pass
 
 
+def _fatal(comp, st):
+    """Tell an FMU component its call returned st (after Fatal it makes no further FMI call)."""
+    note = getattr(comp, "_status", None)
+    if note is not None:
+        note(st)
+
+
 class _Timed:
     """A component whose do_step time is accumulated (profiling runs only)."""
 
@@ -603,6 +610,7 @@ class Simulation:
                         buf[:] = z[idx]
                     st = fn(*args)
                     if st and st > 1:
+                        _fatal(comps[name], st)
                         raise StepFailed(name, t, f"setting inputs returned status {st}", comps[name].log())
                 for fn, comp, rh, name, generic in p_step:
                     if generic:
@@ -610,11 +618,13 @@ class Simulation:
                     else:
                         st = fn(comp, t, rh, 1)
                         if st > 1:
+                            _fatal(comps[name], st)
                             raise StepFailed(name, t, f"doStep({t:.9g}, {rh:.9g}) returned "
                                              f"{_STATUS[st] if st < 6 else st}", comps[name].log())
                 for fn, args, buf, idx, name in p_out:
                     st = fn(*args)
                     if st and st > 1:
+                        _fatal(comps[name], st)
                         raise StepFailed(name, t, f"getting outputs returned status {st}", comps[name].log())
                     if buf is not None:
                         z[idx] = buf

@@ -211,3 +211,36 @@ def test_catalog_encoder_cpr_outside_its_fmi_integer_type_is_refused(built_fmus,
     with pytest.raises(ValueError, match=r"odo\.cpr = %d is outside the %s range \[-2147483648, 2147483647\]"
                                          % (cpr, label.replace("(", r"\(").replace(")", r"\)"))):
         System("s").add_fmu("odo", built_fmus[("DiffDriveOdometry", fmi)], parameters={"cpr": cpr})
+
+
+REFUSALS = """
+import gc, sys
+from co_sim.component import StepFailed
+from co_sim.system import System
+for i in range(40):
+    s = System("t")
+    c = s.add_fmu("w", sys.argv[1], parameters={"cpr": -5})
+    try:
+        s.run(stop=0.3, step=0.1)
+    except StepFailed as e:
+        assert "cpr must be > 0, got -5" in str(e) and c.fatal
+    assert "left allocated, no further FMI call" in c.log()
+    del s, c
+    gc.collect()
+    junk = [dict(a=j) for j in range(10000)]
+print("ok")
+"""
+
+
+def test_no_fmi_call_after_fatal_so_repeated_refusals_do_not_crash(fmus):
+    # pythonfmu answers a Python exception at initialisation with Fatal; calling terminate or
+    # freeInstance after that (FMI forbids it) corrupted the heap within a few runs
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = str(Path(__file__).resolve().parents[2])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+    p = subprocess.run([sys.executable, "-c", REFUSALS, str(fmus["Wheel"])], capture_output=True, text=True,
+                       timeout=300, env=env)
+    assert p.returncode == 0 and p.stdout.strip() == "ok", (p.returncode, p.stderr[-1500:])
