@@ -224,7 +224,7 @@ def _patch_central(path, name, offset, fmt, value, local_offset=None):
     with zipfile.ZipFile(path) as zf:
         info = zf.getinfo(name)
     enc = name.encode()
-    i = data.find(b"PK\x01\x02" + bytes(42) [:0])
+    i = 0
     while True:
         i = data.find(b"PK\x01\x02", i)
         n = struct.unpack_from("<H", data, i + 28)[0]
