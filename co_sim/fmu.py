@@ -9,6 +9,8 @@ set per type, one doStep and one batched get per type, each a single C call.
 from __future__ import annotations
 
 import ctypes
+import math
+import re
 import shutil
 from collections import deque
 from ctypes import POINTER, byref, c_bool, c_double, c_int, c_int32, c_uint32
@@ -37,18 +39,50 @@ _FMI3 = {"Float64": (np.float64, c_double), "Float32": (np.float32, ctypes.c_flo
 _REAL = ("Real", "Float64")
 
 
-class FmuError(RuntimeError):
-    pass
+class FmuError(ValueError, RuntimeError):
+    """An FMU file cannot be used (version, co-simulation interface, binary, a refused value)."""
+
+
+# FMI integer types -> (min, max); FMI 2 Integer and Enumeration are fmi2Integer (int32)
+_INT_RANGE = {"Integer": (-2 ** 31, 2 ** 31 - 1), "Int32": (-2 ** 31, 2 ** 31 - 1),
+              "Int8": (-2 ** 7, 2 ** 7 - 1), "Int16": (-2 ** 15, 2 ** 15 - 1), "Int64": (-2 ** 63, 2 ** 63 - 1),
+              "UInt8": (0, 2 ** 8 - 1), "UInt16": (0, 2 ** 16 - 1), "UInt32": (0, 2 ** 32 - 1),
+              "UInt64": (0, 2 ** 64 - 1)}
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]*")
 
 
 def load_model_description(path: Path, unzipdir: Path, instance: str):
+    """The FMU's model description, after checking that it is FMI 2 or 3 co-simulation with a
+    modelIdentifier that is a plain file name whose shared library for this platform is in the
+    archive (so nothing outside the extraction folder is ever loaded)."""
     md_file = unzipdir / "modelDescription.xml"
+    what = f"instance {instance!r}: {path}"
     if not md_file.is_file():
-        raise FmuError(f"instance {instance!r}: {path} has no modelDescription.xml")
-    parse_xml(md_file.read_bytes(), f"{path}:modelDescription.xml")
-    md = read_model_description(str(unzipdir), validate=False)
+        raise FmuError(f"{what} has no modelDescription.xml")
+    root = parse_xml(md_file.read_bytes(), f"{path}:modelDescription.xml")
+    version = root.get("fmiVersion") or ""
+    if root.tag != "fmiModelDescription" or not re.fullmatch(r"(2\.0|3\.\d+)(\.\d+)*(-\S+)?", version):
+        raise FmuError(f"{what}: modelDescription.xml fmiVersion {version!r} is not supported "
+                       f"(FMI 2.0 or 3.x co-simulation)")
+    cs = root.find("CoSimulation")
+    if cs is None:
+        raise FmuError(f"{what}: modelDescription.xml has no CoSimulation element "
+                       f"(the FMU does not support co-simulation)")
+    mi = cs.get("modelIdentifier") or ""
+    if not _PLAIN_NAME.fullmatch(mi) or ".." in mi:
+        raise FmuError(f"{what}: CoSimulation modelIdentifier {mi!r} is not a plain file name")
+    import fmpy
+    plat = fmpy.platform if version.startswith("2") else fmpy.platform_tuple
+    lib = unzipdir / "binaries" / plat / (mi + fmpy.sharedLibraryExtension)
+    if not lib.is_file() or lib.is_symlink():
+        raise FmuError(f"{what}: no binary binaries/{plat}/{mi}{fmpy.sharedLibraryExtension} "
+                       f"for this platform in the archive")
+    try:
+        md = read_model_description(str(unzipdir), validate=False)
+    except Exception as e:
+        raise FmuError(f"{what}: modelDescription.xml cannot be read ({type(e).__name__}: {e})") from None
     if md.coSimulation is None:
-        raise FmuError(f"instance {instance!r}: {path} does not support co-simulation")
+        raise FmuError(f"{what} does not support co-simulation")
     return md
 
 
@@ -96,6 +130,7 @@ class FmuComponent(Component):
         self.variables = variables_of(self.md)
         self.can_get_set_state = bool(self.md.coSimulation.canGetAndSetFMUstate)
         self.fmu = None
+        self.fatal = False
         self._params: dict[str, Any] = {}
         self._log = deque(maxlen=200)
         self.step_calls = 0
@@ -109,6 +144,7 @@ class FmuComponent(Component):
             if v.causality not in ("parameter", "input", "structuralParameter"):
                 raise ValueError(f"{self.name}.{n} is a {v.causality}; only parameters and inputs "
                                  f"take a value")
+            self._value(n, val)
             self._params[n] = val
 
     def clear_parameters(self) -> None:
@@ -167,6 +203,7 @@ class FmuComponent(Component):
             except StepFailed:
                 self.free()
         self._log.clear()
+        self.fatal = False
         kw = dict(guid=self.md.guid, unzipDirectory=str(self.unzipdir),
                   modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
         if self.fmi == 2:
@@ -218,6 +255,7 @@ class FmuComponent(Component):
         self._log.clear()
         st = self._call(self.fmu.reset, "reset", start_time)
         if st is not None and st > 1:
+            self._status(st)
             raise StepFailed(self.name, start_time, f"reset returned {_LABEL[st] if st < 6 else st}", self.log())
         self.counts["resets"] += 1
         self._initialise(start_time, stop_time)
@@ -248,6 +286,7 @@ class FmuComponent(Component):
                 buf[:] = values
                 st = fn(*args)
                 if st > 1:
+                    self._status(st)
                     raise StepFailed(name, float("nan"), f"setting inputs returned status {st}", log())
             self.set_inputs = set_inputs
         if self._real_only_out and self._fast_out:
@@ -257,6 +296,7 @@ class FmuComponent(Component):
             def get_outputs(buf=buf, fn=fn, args=args):
                 st = fn(*args)
                 if st > 1:
+                    self._status(st)
                     raise StepFailed(name, float("nan"), f"getting outputs returned status {st}", log())
                 return buf
             self.get_outputs = get_outputs
@@ -317,6 +357,7 @@ class FmuComponent(Component):
             def pull(fn=pulls[0][0], args=pulls[0][1]):
                 st = fn(*args)
                 if st > 1:
+                    self._status(st)
                     fail("setting inputs", st)
         elif pulls:
             def pull(pulls=pulls, z=z):
@@ -325,17 +366,20 @@ class FmuComponent(Component):
                         buf[:] = z[idx]
                     st = fn(*args)
                     if st > 1:
+                        self._status(st)
                         fail("setting inputs", st)
         if len(pushes) == 1 and pushes[0][2] is None:
             def push(fn=pushes[0][0], args=pushes[0][1]):
                 st = fn(*args)
                 if st > 1:
+                    self._status(st)
                     fail("getting outputs", st)
         elif pushes:
             def push(pushes=pushes, z=z):
                 for fn, args, buf, idx in pushes:
                     st = fn(*args)
                     if st > 1:
+                        self._status(st)
                         fail("getting outputs", st)
                     if buf is not None:
                         z[idx] = buf
@@ -347,6 +391,7 @@ class FmuComponent(Component):
             def step(t, h, fn=step_fn, comp=comp):
                 st = fn(comp, t, h, 1)
                 if st > 1:
+                    self._status(st)
                     raise StepFailed(name, t, f"doStep({t:.9g}, {h:.9g}) returned "
                                      f"{_LABEL[st] if st < 6 else st}", log())
         else:
@@ -357,7 +402,14 @@ class FmuComponent(Component):
         try:
             return fn()
         except Exception as e:
+            self._status(getattr(e, "status", 3))
             raise StepFailed(self.name, t, f"{what} failed ({e})", self.log()) from None
+
+    def _status(self, st) -> None:
+        """Note a failed call's status: after fmi2Fatal/fmi3Fatal no FMI function may be called
+        again on the instance (FMI 2.0.4 §2.1.3), not even terminate or freeInstance."""
+        if st == 4:
+            self.fatal = True
 
     def _enum_value(self, n, val):
         v = self._mv[n]
@@ -371,20 +423,51 @@ class FmuComponent(Component):
             raise ValueError(f"{self.name}.{n} must be one of {', '.join(names) or 'an integer'}, "
                              f"got {val!r}") from None
 
+    def _value(self, n, val):
+        """val converted to the FMI type of variable n; a value the FMI call would not carry
+        exactly (an integer outside the type's range, a fraction, text for a number) is refused
+        with FmuError naming the parameter, instead of wrapping or truncating."""
+        t = self.variables[n].type
+        what = f"{self.name}.{n}"
+        if t == "Integer":
+            if isinstance(val, str):
+                val = self._enum_value(n, val)
+            if isinstance(val, bool):
+                val = int(val)
+            if isinstance(val, float) or isinstance(val, np.floating):
+                if not (math.isfinite(val) and float(val).is_integer()):
+                    raise FmuError(f"{what} = {val!r} is not an integer")
+            try:
+                iv = int(val)
+            except (TypeError, ValueError, OverflowError):
+                raise FmuError(f"{what} = {val!r} is not an integer") from None
+            ft = self._mv[n].type
+            key = "Integer" if self.fmi == 2 else ("Int64" if ft == "Enumeration" else ft)
+            lo, hi = _INT_RANGE.get(key, _INT_RANGE["Int32"])
+            if not lo <= iv <= hi:
+                label = f"FMI 2 Integer (int32)" if self.fmi == 2 else f"FMI 3 {key}"
+                raise FmuError(f"{what} = {iv} is outside the {label} range [{lo}, {hi}]")
+            return iv
+        if t == "Boolean":
+            if isinstance(val, (bool, np.bool_)):
+                return bool(val)
+            if str(val).lower() in ("1", "true", "1.0"):
+                return True
+            if str(val).lower() in ("0", "false", "0.0"):
+                return False
+            raise FmuError(f"{what} = {val!r} is not a Boolean (true/false/1/0)")
+        if t == "Real":
+            try:
+                return float(val)
+            except (TypeError, ValueError, OverflowError):
+                raise FmuError(f"{what} = {val!r} is not a number") from None
+        return str(val)
+
     def _set_named(self, values):
         for n, val in values.items():
             t = self.variables[n].type
-            if t == "Integer" and isinstance(val, str):
-                val = self._enum_value(n, val)
+            val = self._value(n, val)
             vr = [self._mv[n].valueReference]
-            if t == "Boolean":
-                val = val if isinstance(val, bool) else str(val).lower() in ("1", "true", "1.0")
-            elif t == "Integer":
-                val = int(val)
-            elif t == "Real":
-                val = float(val)
-            else:
-                val = str(val)
             if self.fmi == 2:
                 setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
                           "Boolean": self.fmu.setBoolean}.get(t, self.fmu.setString)
@@ -401,6 +484,7 @@ class FmuComponent(Component):
                 buf[:] = values[pos]
             st = fn(self._comp, p_vr, n, p_buf) if self.fmi == 2 else fn(self._comp, p_vr, n, p_buf, n)
             if st > 1:
+                self._status(st)
                 raise StepFailed(self.name, float("nan"), f"setting inputs returned status {st}", self.log())
 
     def do_step(self, t: float, h: float) -> None:
@@ -412,6 +496,7 @@ class FmuComponent(Component):
             if st <= 1 and self._flags[1].value:
                 raise StepFailed(self.name, t, "the FMU asked to terminate the simulation", self.log())
         if st > 1:
+            self._status(st)
             raise StepFailed(self.name, t, f"doStep({t:.9g}, {h:.9g}) returned {_LABEL[st] if st < 6 else st}",
                              self.log())
 
@@ -419,6 +504,7 @@ class FmuComponent(Component):
         for fn, t, pos, vr, buf, p_vr, p_buf, n in self._fast_out:
             st = fn(self._comp, p_vr, n, p_buf) if self.fmi == 2 else fn(self._comp, p_vr, n, p_buf, n)
             if st > 1:
+                self._status(st)
                 raise StepFailed(self.name, float("nan"), f"getting outputs returned status {st}", self.log())
             if self._real_only_out:
                 self._y[:] = buf
@@ -439,19 +525,23 @@ class FmuComponent(Component):
         """End the run: fmiTerminate, then free the instance (with ``reuse`` it is kept for a reset)."""
         self.__dict__.pop("set_inputs", None)
         self.__dict__.pop("get_outputs", None)
-        if self.fmu is not None:
+        if self.fmu is not None and not self.fatal:
             try:
                 self.fmu.terminate()
             except Exception:
                 pass
-        if not self.reuse:
+        if not self.reuse or self.fatal:
             self.close()
 
     def free(self) -> None:
         """Free the instance (the next setup instantiates again)."""
         self.__dict__.pop("set_inputs", None)
         self.__dict__.pop("get_outputs", None)
-        if self.fmu is not None:
+        if self.fmu is not None and self.fatal:
+            self._log.append("[co_sim] instance returned Fatal: left allocated, no further FMI call")
+            self._keep = getattr(self, "_keep", []) + [(self.fmu, getattr(self, "_callbacks", None))]
+            self.fmu = None
+        elif self.fmu is not None:
             try:
                 self.fmu.freeInstance()
             except Exception:
