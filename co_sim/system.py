@@ -38,6 +38,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from . import kernel
 from .component import Component, StepFailed, Variable
 from .results import Recorder, Result
 
@@ -568,6 +569,26 @@ class Simulation:
         flat = [m for g in self._steps for m in g]
         wall0 = _time.perf_counter()
         misses, late_max = 0, 0.0
+        self.kernel_used = False
+        if kernel.usable({m[4]: comps[m[4]] for m in flat}, self._steps, bool(self._timed)):
+            members = [(comps[m[4]], m[1], m[2], m[3], m[4], self._affine.get(m[4])) for m in flat]
+            program = kernel.Program(members, h, jacobi)
+
+            def failed(name, kind, k, st, t0=t0, h=h):
+                t, c = t0 + k * h, comps[name]
+                rh = next(m[1] for m in flat if m[4] == name) * h
+                what = {"set": f"setting inputs returned status {st}",
+                        "get": f"getting outputs returned status {st}"}.get(kind)
+                if what is None:
+                    what = ("the FMU asked to terminate the simulation" if st == kernel.TERMINATE else
+                            f"doStep({t:.9g}, {rh:.9g}) returned {_STATUS[st] if st < 6 else st}")
+                raise StepFailed(name, t, what, c.log())
+            misses, late_max, peak_k = kernel.run(program, z, recorder, rec_idx, t0, h, n_steps, every, realtime,
+                                                  rt_factor, loop_idx if watch else None,
+                                                  peak if watch else 0.0, failed)
+            self.kernel_used = True
+            if watch:
+                peak = peak_k
         u_bufs = {m[4]: np.empty(len(m[2])) for m in flat}
         # an instance of rate r steps [t, t + r h] at k % r == 0; its outputs become visible
         # at the end of that macro step, (k + 1) % r == 0
@@ -594,7 +615,7 @@ class Simulation:
             phases = [([e for r, es in pulls if k % r == 0 for e in es],
                        [e for r, e in steps if k % r == 0],
                        [e for r, es in pushes if (k + 1) % r == 0 for e in es]) for k in range(period)]
-        for k in range(n_steps):
+        for k in range(0 if self.kernel_used else n_steps):
             t = t0 + k * h
             if phases is not None:
                 p_in, p_step, p_out = phases[k % period]

@@ -1,0 +1,170 @@
+/* co_sim's compiled stepping kernel: the master's plan as a list of operations on the
+ * exchange vector z, run for many steps per call (co_sim/kernel.py builds the list).
+ *
+ * An operation is one FMI call through the function pointer of the loaded binary: set the
+ * inputs of one value type from z (optionally u = z * factor + offset), do a step, or get the
+ * outputs of one value type into z. Set and step are due at k % rate == 0, get at
+ * (k + 1) % rate == 0, exactly as the Python loop of co_sim.system; the list order is the
+ * algorithm's (Jacobi: every set, every step, every get; Gauss-Seidel: per instance).
+ * No arithmetic but the copies, the optional affine map and t = t0 + k h, so results are
+ * bit-identical to the Python loop. */
+#include <math.h>
+#include <stdint.h>
+#include <stddef.h>
+#include <stdbool.h>
+#include <time.h>
+
+enum { OP_SET = 0, OP_GET = 1, OP_STEP2 = 2, OP_STEP3 = 3 };
+/* value buffer types (numpy dtypes of co_sim.fmu._FMI2/_FMI3) */
+enum { T_F64 = 0, T_F32, T_I8, T_U8, T_I16, T_U16, T_I32, T_U32, T_I64, T_U64, T_BOOL };
+
+typedef int (*set_get2)(void *, const uint32_t *, size_t, void *);
+typedef int (*set_get3)(void *, const uint32_t *, size_t, void *, size_t);
+typedef int (*step2)(void *, double, double, int);
+typedef int (*step3)(void *, double, double, bool, bool *, bool *, bool *, double *);
+
+typedef struct {
+    int32_t kind, rate, fmi3, type;
+    void *fn, *comp;
+    const uint32_t *vr;
+    int64_t n;
+    void *buf;              /* value buffer; NULL: the values live in z at idx[0] .. idx[0]+n-1 */
+    const int64_t *idx;     /* z index of each value */
+    const double *factor;   /* NULL: no transformation */
+    const double *offset;
+    double h;               /* the step of this instance: rate * base step */
+} Op;
+
+typedef struct {
+    int64_t k;        /* in: first step; out: the step that failed, or the next one to run */
+    int64_t n_steps;  /* total steps of the run */
+    int64_t every;    /* record every n-th step (and the last) */
+    int64_t row;      /* in/out: next free row of the record buffer */
+    int64_t rows;     /* rows of the record buffer */
+    int64_t failed_op;
+    int32_t status;   /* of the failed call; 100: the FMU asked to terminate */
+    int32_t realtime;
+    double t0, h, rt_factor, wall0;
+    int64_t misses;
+    double late_max, peak;
+} Run;
+
+static double now_s(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+double wmr_kernel_clock(void) { return now_s(); }
+
+static void to_buf(const Op *op, const double *z) {
+    for (int64_t j = 0; j < op->n; j++) {
+        double v = z[op->idx[j]];
+        if (op->factor) { v = v * op->factor[j]; v = v + op->offset[j]; }
+        switch (op->type) {
+        case T_F64: ((double *)op->buf)[j] = v; break;
+        case T_F32: ((float *)op->buf)[j] = (float)v; break;
+        case T_I8: ((int8_t *)op->buf)[j] = (int8_t)v; break;
+        case T_U8: ((uint8_t *)op->buf)[j] = (uint8_t)v; break;
+        case T_I16: ((int16_t *)op->buf)[j] = (int16_t)v; break;
+        case T_U16: ((uint16_t *)op->buf)[j] = (uint16_t)v; break;
+        case T_I32: ((int32_t *)op->buf)[j] = (int32_t)v; break;
+        case T_U32: ((uint32_t *)op->buf)[j] = (uint32_t)v; break;
+        case T_I64: ((int64_t *)op->buf)[j] = (int64_t)v; break;
+        case T_U64: ((uint64_t *)op->buf)[j] = (uint64_t)v; break;
+        default: ((bool *)op->buf)[j] = v != 0.0; break;
+        }
+    }
+}
+
+static void from_buf(const Op *op, double *z) {
+    for (int64_t j = 0; j < op->n; j++) {
+        double v;
+        switch (op->type) {
+        case T_F64: v = ((double *)op->buf)[j]; break;
+        case T_F32: v = (double)((float *)op->buf)[j]; break;
+        case T_I8: v = (double)((int8_t *)op->buf)[j]; break;
+        case T_U8: v = (double)((uint8_t *)op->buf)[j]; break;
+        case T_I16: v = (double)((int16_t *)op->buf)[j]; break;
+        case T_U16: v = (double)((uint16_t *)op->buf)[j]; break;
+        case T_I32: v = (double)((int32_t *)op->buf)[j]; break;
+        case T_U32: v = (double)((uint32_t *)op->buf)[j]; break;
+        case T_I64: v = (double)((int64_t *)op->buf)[j]; break;
+        case T_U64: v = (double)((uint64_t *)op->buf)[j]; break;
+        default: v = ((bool *)op->buf)[j] ? 1.0 : 0.0; break;
+        }
+        z[op->idx[j]] = v;
+    }
+}
+
+static int call(const Op *op, double *z, double t) {
+    bool event = false, term = false, early = false;
+    double last = 0.0;
+    int st;
+    switch (op->kind) {
+    case OP_SET: {
+        void *p = op->buf ? op->buf : (void *)(z + op->idx[0]);
+        if (op->buf) to_buf(op, z);
+        st = op->fmi3 ? ((set_get3)op->fn)(op->comp, op->vr, (size_t)op->n, p, (size_t)op->n)
+                      : ((set_get2)op->fn)(op->comp, op->vr, (size_t)op->n, p);
+        return st;
+    }
+    case OP_GET: {
+        void *p = op->buf ? op->buf : (void *)(z + op->idx[0]);
+        st = op->fmi3 ? ((set_get3)op->fn)(op->comp, op->vr, (size_t)op->n, p, (size_t)op->n)
+                      : ((set_get2)op->fn)(op->comp, op->vr, (size_t)op->n, p);
+        if (st <= 1 && op->buf) from_buf(op, z);
+        return st;
+    }
+    case OP_STEP2:
+        return ((step2)op->fn)(op->comp, t, op->h, 1);
+    default:
+        st = ((step3)op->fn)(op->comp, t, op->h, true, &event, &term, &early, &last);
+        if (st <= 1 && term) return 100;
+        return st;
+    }
+}
+
+/* Run steps run->k .. until the run ends, the record buffer is full (returns 1) or a call
+ * fails (returns 2, run->failed_op/status/k say which). Returns 0 when the run is done. */
+int wmr_kernel_run(const Op *ops, int64_t n_ops, double *z, double *rec, int64_t rec_width,
+                   const int64_t *rec_idx, int64_t n_rec, const int64_t *watch_idx, int64_t n_watch, Run *run) {
+    for (int64_t k = run->k; k < run->n_steps; k++) {
+        if (run->row >= run->rows) { run->k = k; return 1; }
+        double t = run->t0 + (double)k * run->h;
+        for (int64_t i = 0; i < n_ops; i++) {
+            const Op *op = &ops[i];
+            int due = op->kind == OP_GET ? (k + 1) % op->rate == 0 : k % op->rate == 0;
+            if (!due) continue;
+            int st = call(op, z, t);
+            if (st > 1) { run->k = k; run->failed_op = i; run->status = st; return 2; }
+        }
+        for (int64_t j = 0; j < n_watch; j++) {
+            double m = fabs(z[watch_idx[j]]);
+            if (!(m <= run->peak)) run->peak = m == m ? m : INFINITY;
+        }
+        if ((k + 1) % run->every == 0 || k + 1 == run->n_steps) {
+            double *r = rec + run->row * rec_width;
+            r[0] = run->t0 + (double)(k + 1) * run->h;
+            for (int64_t j = 0; j < n_rec; j++) r[1 + j] = z[rec_idx[j]];
+            run->row++;
+        }
+        if (run->realtime) {
+            double target = run->wall0 + (double)(k + 1) * run->h / run->rt_factor, t_now = now_s();
+            if (t_now > target) {
+                run->misses++;
+                if (t_now - target > run->late_max) run->late_max = t_now - target;
+            } else {
+                while ((t_now = now_s()) < target) {
+                    double d = target - t_now;
+                    if (d > 2e-4) {
+                        struct timespec ts = {0, (long)(1e9 * (d < 1e-3 ? d : 1e-3))};
+                        nanosleep(&ts, NULL);
+                    }
+                }
+            }
+        }
+    }
+    run->k = run->n_steps;
+    return 0;
+}

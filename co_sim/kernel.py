@@ -1,0 +1,181 @@
+"""The compiled stepping kernel: a system of FMU instances stepped by C (``kernel.c``).
+
+The master's plan (instances in the algorithm's order, rates, connections with their
+factor/offset, recorded signals) becomes a list of operations, each one FMI call through
+the function pointer of the loaded binary; ``kernel.c`` runs it for as many steps as the
+record buffer holds per call. Results are bit-identical to the Python loop: the same calls
+in the same order, the same conversions, no arithmetic but u = z * factor + offset.
+
+Used by ``co_sim.system`` when every instance is an FMU and no algebraic loop is iterated
+(Gauss-Seidel loops and Python components keep the Python loop), unless
+``CO_SIM_KERNEL=0``. The library is compiled once per content with the system's C compiler
+(``CC``, default ``cc``) into ``$XDG_CACHE_HOME/co_sim`` (default ``~/.cache/co_sim``);
+without a compiler the Python loop runs and one warning says so.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import warnings
+from ctypes import c_double, c_int32, c_int64, c_void_p
+from pathlib import Path
+
+import numpy as np
+
+SOURCE = Path(__file__).with_name("kernel.c")
+CFLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-ffp-contract=off", "-D_POSIX_C_SOURCE=199309L")
+OP_SET, OP_GET, OP_STEP2, OP_STEP3 = 0, 1, 2, 3
+_TYPES = {np.dtype(np.float64): 0, np.dtype(np.float32): 1, np.dtype(np.int8): 2, np.dtype(np.uint8): 3,
+          np.dtype(np.int16): 4, np.dtype(np.uint16): 5, np.dtype(np.int32): 6, np.dtype(np.uint32): 7,
+          np.dtype(np.int64): 8, np.dtype(np.uint64): 9, np.dtype(np.bool_): 10}
+TERMINATE = 100
+
+
+class Op(ctypes.Structure):
+    _fields_ = [("kind", c_int32), ("rate", c_int32), ("fmi3", c_int32), ("type", c_int32),
+                ("fn", c_void_p), ("comp", c_void_p), ("vr", c_void_p), ("n", c_int64), ("buf", c_void_p),
+                ("idx", c_void_p), ("factor", c_void_p), ("offset", c_void_p), ("h", c_double)]
+
+
+class Run(ctypes.Structure):
+    _fields_ = [("k", c_int64), ("n_steps", c_int64), ("every", c_int64), ("row", c_int64), ("rows", c_int64),
+                ("failed_op", c_int64), ("status", c_int32), ("realtime", c_int32), ("t0", c_double),
+                ("h", c_double), ("rt_factor", c_double), ("wall0", c_double), ("misses", c_int64),
+                ("late_max", c_double), ("peak", c_double)]
+
+
+_lib = None
+_tried = False
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "co_sim"
+
+
+def library():
+    """The loaded kernel library, compiled on first use; None (and one warning) without a compiler."""
+    global _lib, _tried
+    if _lib is not None or _tried:
+        return _lib
+    _tried = True
+    cc = os.environ.get("CC", "cc")
+    src = SOURCE.read_bytes()
+    key = hashlib.sha256(src + repr((cc, CFLAGS)).encode()).hexdigest()[:20]
+    so = cache_dir() / f"kernel-{key}.so"
+    if not so.is_file():
+        if shutil.which(cc) is None:
+            warnings.warn(f"co_sim: no C compiler ({cc!r}) for the compiled stepping kernel; "
+                          "systems step in the Python loop", RuntimeWarning, stacklevel=3)
+            return None
+        so.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=so.parent) as d:
+            tmp = Path(d) / so.name
+            r = subprocess.run([cc, *CFLAGS, "-o", str(tmp), str(SOURCE), "-lm"], capture_output=True, text=True)
+            if r.returncode != 0:
+                warnings.warn(f"co_sim: compiling the stepping kernel failed ({r.stderr.strip()[:300]}); "
+                              "systems step in the Python loop", RuntimeWarning, stacklevel=3)
+                return None
+            os.replace(tmp, so)
+    lib = ctypes.CDLL(str(so))
+    lib.wmr_kernel_run.restype = ctypes.c_int
+    lib.wmr_kernel_run.argtypes = [c_void_p, c_int64, c_void_p, c_void_p, c_int64, c_void_p, c_int64,
+                                   c_void_p, c_int64, ctypes.POINTER(Run)]
+    lib.wmr_kernel_clock.restype = c_double
+    _lib = lib
+    return lib
+
+
+def enabled() -> bool:
+    return os.environ.get("CO_SIM_KERNEL", "1") != "0"
+
+
+def _fnptr(f) -> int:
+    return ctypes.cast(f, c_void_p).value
+
+
+class Program:
+    """The operation list of one run. ``members``: (component, rate, gather, out_slice, name,
+    affine (factor, offset) or None) in plan order; ``jacobi``: every set, every step, every
+    get per step, else per instance (Gauss-Seidel without iterated loops)."""
+
+    def __init__(self, members, h: float, jacobi: bool):
+        self.keep = []  # numpy arrays the ops point into
+        self.names, self.kinds = [], []
+        ops = []
+
+        def arr(a, dtype):
+            a = np.ascontiguousarray(a, dtype=dtype)
+            self.keep.append(a)
+            return a.ctypes.data
+
+        per = []
+        for comp, rate, gather, out_slice, name, affine in members:
+            fmi3 = comp.fmi == 3
+            sets, gets = [], []
+            for fn, t, pos, vr, buf, p_vr, p_buf, n in comp._fast_in:
+                op = Op(OP_SET, rate, fmi3, _TYPES[buf.dtype], _fnptr(fn), comp._comp, vr.ctypes.data, n,
+                        buf.ctypes.data, arr(gather[pos], np.int64), None, None, 0.0)
+                if affine is not None:
+                    op.factor, op.offset = arr(affine[0][pos], np.float64), arr(affine[1][pos], np.float64)
+                self.keep += [vr, buf]
+                sets.append(op)
+            for fn, t, pos, vr, buf, p_vr, p_buf, n in comp._fast_out:
+                gets.append(Op(OP_GET, rate, fmi3, _TYPES[buf.dtype], _fnptr(fn), comp._comp, vr.ctypes.data, n,
+                               buf.ctypes.data, arr(out_slice.start + pos, np.int64), None, None, 0.0))
+                self.keep += [vr, buf]
+            step = Op(OP_STEP3 if fmi3 else OP_STEP2, rate, fmi3, 0, _fnptr(comp._c_step), comp._comp,
+                      None, 0, None, None, None, None, rate * h)
+            per.append((name, sets, step, gets))
+        if jacobi:
+            order = ([(n, "set", o) for n, s, _, _ in per for o in s] + [(n, "step", st) for n, _, st, _ in per]
+                     + [(n, "get", o) for n, _, _, g in per for o in g])
+        else:
+            order = [x for n, s, st, g in per for x in [(n, "set", o) for o in s] + [(n, "step", st)]
+                     + [(n, "get", o) for o in g]]
+        for n, kind, op in order:
+            self.names.append(n)
+            self.kinds.append(kind)
+            ops.append(op)
+        self.ops = (Op * max(len(ops), 1))(*ops)
+        self.n_ops = len(ops)
+
+
+def usable(comps: dict, groups, profile: bool) -> bool:
+    """True if the kernel can step this plan: every instance an FMU, no iterated loop, no profile."""
+    from .fmu import FmuComponent
+    if profile or not enabled() or any(len(g) > 1 for g in groups):
+        return False
+    if not all(isinstance(c, FmuComponent) and getattr(c, "_comp", None) for c in comps.values()):
+        return False
+    return library() is not None
+
+
+def run(program: Program, z, recorder, rec_idx, t0, h, n_steps, every, realtime, rt_factor, watch_idx,
+        peak, on_failure):
+    """Step the whole run in C, flushing the recorder whenever its buffer fills; returns
+    (deadline misses, worst lateness [s], peak |loop value|). ``on_failure(name, kind, k, status)``
+    raises the StepFailed of a failed call."""
+    lib = library()
+    rec_idx = np.ascontiguousarray(rec_idx, dtype=np.int64)
+    watch = np.ascontiguousarray(watch_idx if watch_idx is not None else [], dtype=np.int64)
+    r = Run(k=0, n_steps=n_steps, every=every, row=recorder.i, rows=recorder.chunk, t0=t0, h=h,
+            realtime=int(bool(realtime)), rt_factor=rt_factor, wall0=lib.wmr_kernel_clock(), peak=peak)
+    buf = recorder.buf
+    assert buf.dtype == np.float64 and buf.flags.c_contiguous and buf.shape[1] == len(rec_idx) + 1
+    while True:
+        rc = lib.wmr_kernel_run(program.ops, program.n_ops, z.ctypes.data, buf.ctypes.data, buf.shape[1],
+                                rec_idx.ctypes.data, len(rec_idx), watch.ctypes.data, len(watch), ctypes.byref(r))
+        recorder.i = int(r.row)
+        if rc == 1:
+            recorder.flush()
+            r.row = recorder.i
+            continue
+        if rc == 2:
+            i = int(r.failed_op)
+            on_failure(program.names[i], program.kinds[i], int(r.k), int(r.status))
+        return int(r.misses), float(r.late_max), float(r.peak)
