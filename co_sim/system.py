@@ -583,10 +583,10 @@ class Simulation:
                     what = ("the FMU asked to terminate the simulation" if st == kernel.TERMINATE else
                             f"doStep({t:.9g}, {rh:.9g}) returned {_STATUS[st] if st < 6 else st}")
                 raise StepFailed(name, t, what, c.log())
+            self.kernel_used = True
             misses, late_max, peak_k = kernel.run(program, z, recorder, rec_idx, t0, h, n_steps, every, realtime,
                                                   rt_factor, loop_idx if watch else None,
                                                   peak if watch else 0.0, failed)
-            self.kernel_used = True
             if watch:
                 peak = peak_k
         u_bufs = {m[4]: np.empty(len(m[2])) for m in flat}
