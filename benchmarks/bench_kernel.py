@@ -78,12 +78,31 @@ def bare_loop(fmus, stop, step):
     return out["wall"]
 
 
+def realtime_fleet(fmus, robots, stop, step):
+    """``robots`` reference systems in one system, paced to the wall clock at ``step``: deadline
+    misses and the p99 of each step's lateness (from the recorded wall clock of each step)."""
+    from co_sim.system import System
+    from wmr_fmu.apps import demo
+    os.environ["CO_SIM_KERNEL"] = "1"
+    s = System("fleet")
+    for k in range(robots):
+        demo.reference_system(fmus, prefix=f"r{k}_", system=s)
+    sim = s.build("jacobi")
+    res = sim.run(stop=stop, step=step, realtime=True)
+    assert sim.kernel_used
+    from co_sim import kernel
+    late = np.maximum(kernel.run.lateness, 0.0)
+    return dict(res.realtime, p99=float(np.percentile(late, 99)), p50=float(np.percentile(late, 50))), len(s.instances)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--stop", type=float, default=60.0)
     ap.add_argument("--step", type=float, default=1e-3)
     ap.add_argument("--fmi", type=int, nargs="*", default=[2, 3])
-    ap.add_argument("--skip", nargs="*", default=[], choices=["libcosim", "ecos", "python"])
+    ap.add_argument("--skip", nargs="*", default=[], choices=["libcosim", "ecos", "python", "realtime"])
+    ap.add_argument("--robots", type=int, default=10, help="reference systems in the real-time run")
+    ap.add_argument("--rt-stop", type=float, default=10.0, help="length of the real-time run [s]")
     a = ap.parse_args(argv)
     from co_sim.ssp import export_ssp
     from wmr_fmu.apps import demo
@@ -126,6 +145,15 @@ def main(argv=None) -> int:
                 print(f"        {name} / kernel = {r:.2f} (target >= {target:g}): {'met' if r >= target else 'NOT met'}")
         r = base / rows["bare C loop"]
         print(f"        kernel / bare C loop = {r:.2f} (target <= 3): {'met' if r <= 3 else 'NOT met'}")
+    if "realtime" not in a.skip:
+        paths = build_native(list(demo.FMU_NAMES), 2)
+        rt, n_inst = realtime_fleet({p.stem: p for p in paths}, a.robots, a.rt_stop, a.step)
+        share = rt["deadline_misses"] / rt["steps"]
+        print(f"\nreal time: {a.robots} reference systems ({n_inst} native FMI 2 instances) at {1 / a.step:g} Hz "
+              f"for {a.rt_stop:g} s: {rt['deadline_misses']} of {rt['steps']} deadlines missed ({100 * share:.3f} %, "
+              f"target <= 0.1 %: {'met' if share <= 1e-3 else 'NOT met'}); lateness p50 {1e6 * rt['p50']:.1f} us, "
+              f"p99 {1e6 * rt['p99']:.1f} us, worst {1e3 * rt['max_lateness_s']:.3f} ms; steal/load: "
+              f"load average {os.getloadavg()[0]:.2f}")
     return 0 if ok else 1
 
 

@@ -47,6 +47,7 @@ typedef struct {
     double t0, h, rt_factor, wall0;
     int64_t misses;
     double late_max, peak;
+    double *lateness;  /* optional, n_steps: wall-clock lateness of each step [s] (< 0: early) */
 } Run;
 
 static double now_s(void) {
@@ -151,6 +152,7 @@ int wmr_kernel_run(const Op *ops, int64_t n_ops, double *z, double *rec, int64_t
         }
         if (run->realtime) {
             double target = run->wall0 + (double)(k + 1) * run->h / run->rt_factor, t_now = now_s();
+            if (run->lateness) run->lateness[k] = t_now - target;
             if (t_now > target) {
                 run->misses++;
                 if (t_now - target > run->late_max) run->late_max = t_now - target;

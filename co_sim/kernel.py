@@ -46,7 +46,7 @@ class Run(ctypes.Structure):
     _fields_ = [("k", c_int64), ("n_steps", c_int64), ("every", c_int64), ("row", c_int64), ("rows", c_int64),
                 ("failed_op", c_int64), ("status", c_int32), ("realtime", c_int32), ("t0", c_double),
                 ("h", c_double), ("rt_factor", c_double), ("wall0", c_double), ("misses", c_int64),
-                ("late_max", c_double), ("peak", c_double)]
+                ("late_max", c_double), ("peak", c_double), ("lateness", c_void_p)]
 
 
 _lib = None
@@ -165,6 +165,9 @@ def run(program: Program, z, recorder, rec_idx, t0, h, n_steps, every, realtime,
     watch = np.ascontiguousarray(watch_idx if watch_idx is not None else [], dtype=np.int64)
     r = Run(k=0, n_steps=n_steps, every=every, row=recorder.i, rows=recorder.chunk, t0=t0, h=h,
             realtime=int(bool(realtime)), rt_factor=rt_factor, wall0=lib.wmr_kernel_clock(), peak=peak)
+    lateness = np.zeros(n_steps if realtime else 0)
+    if realtime:
+        r.lateness = lateness.ctypes.data
     buf = recorder.buf
     assert buf.dtype == np.float64 and buf.flags.c_contiguous and buf.shape[1] == len(rec_idx) + 1
     while True:
@@ -178,4 +181,5 @@ def run(program: Program, z, recorder, rec_idx, t0, h, n_steps, every, realtime,
         if rc == 2:
             i = int(r.failed_op)
             on_failure(program.names[i], program.kinds[i], int(r.k), int(r.status))
+        run.lateness = lateness  # of the last run, for benchmarks: wall-clock lateness of each step [s]
         return int(r.misses), float(r.late_max), float(r.peak)

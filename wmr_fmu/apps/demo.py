@@ -54,34 +54,36 @@ def reference_fmus(fmi: int = 2, native: bool = False, build: bool = True,
     return {n: DIST / f"fmi{fmi}" / f"{n}.fmu" for n in names}
 
 
-def reference_system(fmus: dict[str, Path], odo_rate: int = ODO_RATE):
-    """The reference closed loop as a co_sim System (instance names as in the SSP)."""
+def reference_system(fmus: dict[str, Path], odo_rate: int = ODO_RATE, prefix: str = "", system=None):
+    """The reference closed loop as a co_sim System (instance names as in the SSP); with ``system``,
+    added to it, every instance name starting with ``prefix`` (several robots in one system)."""
     from co_sim.system import System
 
-    s = System("wmr_reference")
-    s.add_fmu("traj", fmus["Trajectory"], parameters=dict(r=ROBOT["r"], L=ROBOT["b"], **PATH))
+    s = system if system is not None else System("wmr_reference")
+    P = prefix
+    s.add_fmu(f"{P}traj", fmus["Trajectory"], parameters=dict(r=ROBOT["r"], L=ROBOT["b"], **PATH))
     for side in "LR":
-        s.add_fmu(f"pi_{side}", fmus["WheelSpeedPI"], parameters=PI)
-        s.add_fmu(f"motor_{side}", fmus["DCMotor"], parameters=MOTOR)
-    s.add_fmu("robot", fmus["DiffDriveDynamics"], parameters=ROBOT)
+        s.add_fmu(f"{P}pi_{side}", fmus["WheelSpeedPI"], parameters=PI)
+        s.add_fmu(f"{P}motor_{side}", fmus["DCMotor"], parameters=MOTOR)
+    s.add_fmu(f"{P}robot", fmus["DiffDriveDynamics"], parameters=ROBOT)
     for side in "LR":
-        s.add_fmu(f"enc_{side}", fmus["WheelEncoder"], parameters=ENCODER)
+        s.add_fmu(f"{P}enc_{side}", fmus["WheelEncoder"], parameters=ENCODER)
     for m in METHODS:
-        s.add_fmu(f"odo_{m}", fmus["DiffDriveOdometry"], rate=odo_rate, parameters=dict(
+        s.add_fmu(f"{P}odo_{m}", fmus["DiffDriveOdometry"], rate=odo_rate, parameters=dict(
             r=ROBOT["r"], L=ROBOT["b"], integrator=m, **ENCODER))
     for side in "LR":
-        s.connect(f"traj.omega_{side}_ref", f"pi_{side}.omega_ref")
-        s.connect(f"robot.omega_{side}", f"pi_{side}.omega_meas")
-        s.connect(f"pi_{side}.u", f"motor_{side}.u")
-        s.connect(f"robot.omega_{side}", f"motor_{side}.omega_w")
-        s.connect(f"motor_{side}.tau", f"robot.tau_{side}")
-        s.connect(f"robot.theta_{side}", f"enc_{side}.theta")
+        s.connect(f"{P}traj.omega_{side}_ref", f"{P}pi_{side}.omega_ref")
+        s.connect(f"{P}robot.omega_{side}", f"{P}pi_{side}.omega_meas")
+        s.connect(f"{P}pi_{side}.u", f"{P}motor_{side}.u")
+        s.connect(f"{P}robot.omega_{side}", f"{P}motor_{side}.omega_w")
+        s.connect(f"{P}motor_{side}.tau", f"{P}robot.tau_{side}")
+        s.connect(f"{P}robot.theta_{side}", f"{P}enc_{side}.theta")
         for m in METHODS:
-            s.connect(f"enc_{side}.count", f"odo_{m}.count_{side}")
-    s.record("traj.x_ref", "traj.y_ref", "robot.x", "robot.y", "robot.phi", "robot.v", "robot.omega",
-             "robot.theta_L", "robot.theta_R", "motor_L.tau", "motor_R.tau", "pi_L.u", "pi_R.u",
-             "enc_L.count", "enc_R.count",
-             *(f"odo_{m}.{c}" for m in METHODS for c in ("x", "y", "phi")))
+            s.connect(f"{P}enc_{side}.count", f"{P}odo_{m}.count_{side}")
+    recorded = ["traj.x_ref", "traj.y_ref", "robot.x", "robot.y", "robot.phi", "robot.v", "robot.omega",
+                "robot.theta_L", "robot.theta_R", "motor_L.tau", "motor_R.tau", "pi_L.u", "pi_R.u",
+                "enc_L.count", "enc_R.count", *(f"odo_{m}.{c}" for m in METHODS for c in ("x", "y", "phi"))]
+    s.record(*(P + r for r in recorded))
     return s
 
 
