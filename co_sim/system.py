@@ -220,6 +220,13 @@ class System:
         sim_kw = {k: kw.pop(k) for k in ("loop_tol", "loop_max_iter") if k in kw}
         return self.build(algorithm, **sim_kw).run(stop, step, start=start, **kw)
 
+    def export_fmu(self, path: str | Path, fmi: int = 2, step: float | None = None, inputs=None,
+                   outputs=None, parameters=None, **kw) -> Path:
+        """Write this system as one Co-Simulation FMU (see co_sim.export.export_fmu)."""
+        from .export import export_fmu
+        return export_fmu(self, path, fmi=fmi, step=step, inputs=inputs, outputs=outputs,
+                          parameters=parameters, **kw)
+
     # -- structure -------------------------------------------------------------------------------
     def feedthrough(self, ref: str) -> list[str]:
         """Inputs of the same instance that output ref depends on directly."""

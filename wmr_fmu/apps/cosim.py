@@ -1,4 +1,4 @@
-"""`co-sim run SYSTEM.ssp --stop T --step h [--algorithm jacobi|gauss-seidel] [--out results.csv] [--plot]` and `co-sim sweep`."""
+"""`co-sim run SYSTEM.ssp --stop T --step h [--algorithm jacobi|gauss-seidel] [--out results.csv] [--plot]`, `co-sim export SYSTEM.ssp --fmu X.fmu` and `co-sim sweep`."""
 
 from __future__ import annotations
 
@@ -109,12 +109,59 @@ def run_main(argv) -> int:
         ssp.close()
 
 
+def export_main(argv) -> int:
+    """Exit status: 0 written, 2 refused input (archive, SSP, names, what the engine cannot carry)."""
+    p = argparse.ArgumentParser(prog="co-sim export", description="export an SSP system as one "
+                                "Co-Simulation FMU (FMPy container engine, Jacobi, co_sim's init exchange)")
+    p.add_argument("ssp", help="SSP archive (.ssp)")
+    p.add_argument("--fmu", required=True, help="FMU file to write")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (default: %(default)s)")
+    p.add_argument("--step", type=_finite, help="fixed step [s] (default: the SSP's base step)")
+    p.add_argument("--input", action="append", metavar="INST.VAR",
+                   help="unconnected input to expose (repeat; default: every unconnected input)")
+    p.add_argument("--output", action="append", metavar="INST.VAR",
+                   help="output to expose (repeat; default: the SSP's recorded signals, else every output)")
+    p.add_argument("--parameter", action="append", metavar="INST.VAR",
+                   help="parameter to expose besides those the SSP sets (repeat)")
+    a = p.parse_args(argv)
+
+    from co_sim.ssp import import_ssp
+    try:
+        ssp = import_ssp(a.ssp)
+    except (SystemDefinitionError, UnsafeArchive, FileNotFoundError, ValueError) as e:
+        print(f"co-sim: {e}", file=sys.stderr)
+        return 2
+    except (OSError, RuntimeError) as e:
+        print(f"co-sim: {a.ssp}: {type(e).__name__}: {e}", file=sys.stderr)
+        return 2
+    try:
+        step = a.step if a.step is not None else ssp.step
+        if step is None:
+            print("co-sim: give --step (the SSP does not define a base step)", file=sys.stderr)
+            return 2
+        try:
+            out = ssp.system.export_fmu(a.fmu, fmi=a.fmi, step=step, inputs=a.input, outputs=a.output,
+                                        parameters=a.parameter, algorithm=ssp.algorithm or "jacobi",
+                                        start=ssp.start or 0.0, stop=ssp.stop)
+        except (SystemDefinitionError, ValueError) as e:
+            print(f"co-sim: {a.ssp}: {e}", file=sys.stderr)
+            return 2
+        except OSError as e:
+            print(f"co-sim: {a.fmu}: {type(e).__name__}: {e}", file=sys.stderr)
+            return 2
+        print(f"{ssp.system.name}: {len(ssp.system.instances)} FMUs, step {step} s -> {out} (FMI {a.fmi})")
+        return 0
+    finally:
+        ssp.close()
+
+
 def n_steps(stop, start, step) -> int:
     return int(round((stop - start) / step))
 
 
 COMMANDS = {
     "run": (run_main, "run an SSP system and write the recorded signals"),
+    "export": (export_main, "export an SSP system as one Co-Simulation FMU (FMI 2 or 3)"),
     "sweep": ("co_sim.batch:main", "parameter sweep / Monte Carlo of a system or FMU (co-sim sweep -h)"),
 }
 

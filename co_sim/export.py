@@ -1,0 +1,217 @@
+"""A System exported as one Co-Simulation FMU (FMI 2 or 3) on FMU Manipulation Toolbox's container.
+
+The FMU is an ``fmucontainer`` of the FMU Manipulation Toolbox (``fmu_manipulation_toolbox``:
+a C runtime that loads the inner FMUs from ``resources/`` and steps them with one fixed
+step). Its stepping is co_sim's Jacobi exactly: at every base step all instances get their
+inputs, all step [t, t + h], then all outputs are read. Its initialisation propagates the
+connections in topological order (each instance initialises on the outputs of those before
+it), which equals co_sim's init exchange (each instance initialises on its own start values,
+the outputs after initialisation feed the first step) when no output after initialisation
+depends on a connected input; see docs/export.md for when it does not.
+
+What the engine cannot carry is refused with the instance/connection named: Gauss–Seidel,
+rates other than 1, SSP linear transformations, type-changing connections.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Sequence
+
+from .system import SystemDefinitionError
+
+_NUMERIC = {"Real", "Integer", "Boolean", "Enumeration", "Float64", "Float32", "Int8", "UInt8", "Int16",
+            "UInt16", "Int32", "UInt32", "Int64", "UInt64"}
+
+
+class ExportError(SystemDefinitionError):
+    """The system cannot be exported as one FMU as asked (names the instance/variable)."""
+
+
+def _value_text(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(float(value)) if isinstance(value, float) else str(value)
+
+
+def export_fmu(system, path, fmi: int = 2, step: float | None = None, inputs: Sequence[str] | None = None,
+               outputs: Sequence[str] | None = None, parameters: Sequence[str] | None = None,
+               algorithm: str = "jacobi", start: float = 0.0, stop: float | None = None,
+               name: str | None = None) -> Path:
+    """Write system as the FMU path (FMI fmi = 2 or 3) stepping every instance every step [s].
+
+    inputs: unconnected inner inputs to expose ('instance.variable'; default all of them).
+    outputs: inner outputs to expose (default the recorded signals, else every output).
+    parameters: inner parameters to expose (default those the system sets; the others keep
+    the system's values inside). Names, units, descriptions,
+    variability and start values come from the inner modelDescriptions. start/stop [s] go
+    to the DefaultExperiment. Returns the path.
+    """
+    from .fmu import FmuComponent
+
+    if fmi not in (2, 3):
+        raise ExportError(f"fmi must be 2 or 3, got {fmi!r}")
+    if algorithm != "jacobi":
+        raise ExportError(f"algorithm {algorithm!r}: the container engine steps Jacobi only "
+                          f"(every instance on the inputs of t, then one exchange)")
+    if step is None or not (isinstance(step, (int, float)) and step > 0 and step < float("inf")):
+        raise ExportError(f"step must be a finite number > 0 [s], got {step!r}")
+    system.check()
+    if not system.instances:
+        raise ExportError(f"system {system.name!r} has no instances")
+    for n, inst in system.instances.items():
+        if not isinstance(inst.component, FmuComponent) or not inst.source:
+            raise ExportError(f"instance {n!r} is not an FMU (only FMU instances can be packed)")
+        if inst.rate != 1:
+            raise ExportError(f"instance {n!r} steps every {inst.rate} base steps: the container engine "
+                              f"steps every instance every step (give it rate 1 or export a smaller step)")
+    for dst, (f, o) in system.transforms.items():
+        raise ExportError(f"connection into {dst} has a linear transformation (factor {f:g}, offset {o:g}): "
+                          f"the container engine copies values unchanged")
+    mds = {n: inst.component.md for n, inst in system.instances.items()}
+    mvs = {n: {v.name: v for v in md.modelVariables} for n, md in mds.items()}
+
+    def inner(ref, role):
+        system.variable(ref, role)  # unknown names: one line with the closest ones
+        i, v = ref.split(".", 1)
+        return i, mvs[i][v]
+
+    fed = {dst for _, dst in system.connections}
+    for src, dst in system.connections:
+        (i, vs), (j, vd) = inner(src, "connection source"), inner(dst, "connection destination")
+        if vs.type != vd.type:
+            raise ExportError(f"connection {src} -> {dst}: {vs.type} feeds {vd.type}; the export links "
+                              f"values of one type only")
+
+    unconnected = [f"{n}.{v.name}" for n in system.instances for v in mds[n].modelVariables
+                   if v.causality == "input" and f"{n}.{v.name}" not in fed and v.type in _NUMERIC]
+    if inputs is None:
+        inputs = unconnected
+    if outputs is None:
+        outputs = system.recorded if system.recorded is not None else [
+            f"{n}.{v.name}" for n in system.instances for v in mds[n].modelVariables if v.causality == "output"]
+    set_params = [f"{n}.{p}" for n, inst in system.instances.items() for p in inst.parameters
+                  if mvs[n][p].causality == "parameter"]
+    params = list(dict.fromkeys(set_params if parameters is None else parameters))
+    for ref in inputs:
+        _, v = inner(ref, "exported input")
+        if v.causality != "input":
+            raise ExportError(f"exported input {ref!r} is a {v.causality}, not an input")
+        if ref in fed:
+            raise ExportError(f"exported input {ref!r} is connected inside the system")
+    for ref in outputs:
+        _, v = inner(ref, "exported output")
+        if v.causality not in ("output", "local"):
+            raise ExportError(f"exported output {ref!r} is a {v.causality}, not an output")
+    for ref in params:
+        _, v = inner(ref, "exported parameter")
+        if v.causality != "parameter":
+            raise ExportError(f"exported parameter {ref!r} is a {v.causality}, not a parameter")
+    exposed = list(params) + list(inputs) + list(outputs)
+    dup = sorted({r for r in exposed if exposed.count(r) > 1})
+    if dup:
+        raise ExportError(f"{dup[0]!r} is exported twice (as parameter, input or output)")
+
+    from fmu_manipulation_toolbox.container.builder import FMUContainer
+    from fmu_manipulation_toolbox.container.errors import FMUContainerError
+
+    path = Path(path).resolve()
+    work = Path(tempfile.mkdtemp(prefix="co_sim_export_"))
+    log = logging.getLogger("fmu_manipulation_toolbox")
+    level = log.level
+    log.setLevel(logging.ERROR + 10)  # its notes on unconnected ports: co_sim keeps those at start values
+    try:
+        for n, inst in system.instances.items():  # one file per instance: each is extracted on its own
+            os.symlink(Path(inst.source).resolve(), work / f"{n}.fmu")
+        c = FMUContainer(name or system.name, work, fmi_version=fmi)
+        c.start_time, c.stop_time = float(start), (None if stop is None else float(stop))
+        try:
+            for n in system.instances:
+                c.get_fmu(f"{n}.fmu")
+            for n, inst in system.instances.items():
+                for p, val in inst.parameters.items():
+                    c.add_start_value(f"{n}.fmu", p, _value_text(inst.component._value(p, val)))
+            for src, dst in system.connections:
+                (i, v), (j, w) = src.split(".", 1), dst.split(".", 1)
+                c.add_link(f"{i}.fmu", v, f"{j}.fmu", w)
+            for ref in list(params) + list(inputs):
+                i, v = ref.split(".", 1)
+                c.add_input(ref, f"{i}.fmu", v)
+            for ref in outputs:
+                i, v = ref.split(".", 1)
+                c.add_output(f"{i}.fmu", v, ref)
+            for link in c.links.values():  # internal signals: never the name of an exposed variable
+                if link.cport_from is not None:
+                    link.name = f"link.{link.cport_from.fmu.name[:-4]}.{link.cport_from.port.name}"
+            tmp = work / "out.fmu"
+            c.make_fmu(tmp, step_size=float(step))
+        except FMUContainerError as e:
+            raise ExportError(f"system {system.name!r}: {e}") from None
+        _add_units(tmp, fmi, {ref: inner(ref, "exported variable") for ref in exposed},
+                   {n: md.unitDefinitions for n, md in mds.items()})
+        path.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(tmp), str(path))
+    finally:
+        log.setLevel(level)
+        shutil.rmtree(work, ignore_errors=True)
+    return path
+
+
+_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+def _add_units(fmu: Path, fmi: int, exposed: dict, unit_defs: dict) -> None:
+    """Give the exposed Real variables of the container the inner FMUs' units (it drops them)."""
+    import zipfile
+    from lxml import etree
+
+    units, defs = {}, {}
+    for ref, (inst, v) in exposed.items():
+        u = v.unit or getattr(v.declaredType, "unit", None)
+        if u and v.type in ("Real", "Float64", "Float32"):
+            units[ref] = u
+            for d in unit_defs[inst]:
+                if d.name == u:
+                    defs.setdefault(u, d)
+            defs.setdefault(u, None)
+    if not units:
+        return
+    with zipfile.ZipFile(fmu) as z:
+        entries = [(i, z.read(i)) for i in z.infolist()]
+    for k, (info, data) in enumerate(entries):
+        if info.filename != "modelDescription.xml":
+            continue
+        root = etree.fromstring(data)
+        for el in root.find("ModelVariables"):
+            name = el.get("name")
+            if name not in units:
+                continue
+            target = el.find("Real") if fmi == 2 else el
+            if target is not None:
+                target.set("unit", units[name])
+        ud = etree.Element("UnitDefinitions")
+        for name, d in defs.items():
+            u = etree.SubElement(ud, "Unit", name=name)
+            b = d.baseUnit if d is not None else None
+            if b is not None:
+                attrs = {a: str(getattr(b, a)) for a in _BASE if getattr(b, a)}
+                if b.factor != 1.0:
+                    attrs["factor"] = repr(float(b.factor))
+                if b.offset != 0.0:
+                    attrs["offset"] = repr(float(b.offset))
+                etree.SubElement(u, "BaseUnit", **attrs)
+        after = [c for c in root if c.tag in ("ModelExchange", "CoSimulation", "ScheduledExecution")]
+        old = root.find("UnitDefinitions")
+        if old is not None:
+            root.remove(old)
+        root.insert(root.index(after[-1]) + 1 if after else 0, ud)
+        entries[k] = (info, etree.tostring(root, xml_declaration=True, encoding="UTF-8"))
+    tmp = fmu.with_name(fmu.name + ".units")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        for info, data in entries:
+            z.writestr(info, data)
+    os.replace(tmp, fmu)

@@ -1,0 +1,203 @@
+"""System.export_fmu / `co-sim export`: one Co-Simulation FMU (FMPy container engine) of a system.
+
+Checked against co_sim's own run of the same system (1e-9), against the Jacobi delay in
+closed form, and run in fmpy, libcosim (FMI 2) and Reference-FMUs' fmusim. The system of
+Reference FMUs needs them built (REFERENCE_FMUS=<dir with fmi2/ and fmi3/>, default
+/tmp/reference_fmus) and fmusim (FMUSIM=<path>, default /tmp/fmusim_build/b/fmusim).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+
+from co_sim.export import ExportError
+from co_sim.system import System
+from wmr_fmu.apps import demo
+from wmr_fmu.native.build import build_native
+
+FMUSIM = Path(os.environ.get("FMUSIM", "/tmp/fmusim_build/b/fmusim"))
+OMEGA_REF = {"pi_L": 8.5, "pi_R": 11.5}  # the circle's wheel speed references [rad/s]
+
+
+def run_fmpy(path, names, stop, step, **kw):
+    return simulate_fmu(str(path), stop_time=stop, output_interval=step, output=list(names), **kw)
+
+
+def max_diff(ref, out, names, rows=slice(None)):
+    return max(float(np.max(np.abs(np.asarray(ref[n], float)[rows] - np.asarray(out[n], float)[rows])))
+               for n in names)
+
+
+@pytest.fixture(scope="module")
+def native():
+    paths = build_native(list(demo.FMU_NAMES), (2, 3))
+    return {(p.stem, int(p.parent.name[-1])): p for p in paths}
+
+
+def native_reference(native, fmi, odo_rate=1):
+    return demo.reference_system({n: native[n, fmi] for n in demo.FMU_NAMES}, odo_rate=odo_rate)
+
+
+def closed_loop(native, fmi):
+    """The reference system without its trajectory: the PIs track constant wheel speeds."""
+    full = native_reference(native, fmi)
+    s = System("wheels")
+    for n, inst in full.instances.items():
+        if n != "traj":
+            s.add_fmu(n, inst.source, parameters=inst.parameters)
+    for n, w in OMEGA_REF.items():
+        s.set_parameters(n, {"omega_ref": w})
+    for a, b in full.connections:
+        if not a.startswith("traj."):
+            s.connect(a, b)
+    s.record(*[r for r in full.recorded if not r.startswith("traj.")])
+    return s
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_closed_loop_reproduces_co_sim(native, fmi, tmp_path):
+    s = closed_loop(native, fmi)
+    ref = s.run(stop=2.0, step=1e-3)
+    path = s.export_fmu(tmp_path / "wheels.fmu", fmi=fmi, step=1e-3, stop=2.0)
+    assert validate_fmu(str(path)) == []
+    out = run_fmpy(path, s.recorded, 2.0, 1e-3)
+    assert len(out) == ref.n_rows == 2001
+    assert max_diff(ref, out, s.recorded) <= 1e-9
+    assert np.ptp(out["robot.x"]) > 0.5 and out["enc_L.count"][-1] > 1000  # it drove
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_exposed_parameter_and_input_act_like_co_sim(native, fmi, tmp_path):
+    s = closed_loop(native, fmi)
+    path = s.export_fmu(tmp_path / "wheels.fmu", fmi=fmi, step=1e-3)
+    vs = {v.name: v for v in read_model_description(str(path)).modelVariables}
+    assert vs["robot.m"].causality == "parameter" and float(vs["robot.m"].start) == demo.ROBOT["m"]
+    assert vs["pi_L.omega_ref"].causality == "input" and float(vs["pi_L.omega_ref"].start) == 8.5
+    assert vs["robot.x"].causality == "output" and "pi_L.K_p" in vs
+    out = run_fmpy(path, s.recorded, 1.0, 1e-3, start_values={"robot.m": 12.0, "pi_L.omega_ref": 3.0})
+    s.set_parameters("robot", {"m": 12.0})
+    s.set_parameters("pi_L", {"omega_ref": 3.0})
+    ref = s.run(stop=1.0, step=1e-3)
+    assert max_diff(ref, out, s.recorded) <= 1e-9
+    base = run_fmpy(path, ["robot.x"], 1.0, 1e-3)
+    assert abs(base["robot.x"][-1] - out["robot.x"][-1]) > 1e-3  # the new values acted
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_units_and_descriptions_from_the_inner_fmus(native, fmi, tmp_path):
+    s = native_reference(native, fmi)
+    path = s.export_fmu(tmp_path / "robot.fmu", fmi=fmi, step=1e-2)
+    assert validate_fmu(str(path)) == []
+    md = read_model_description(str(path))
+    vs = {v.name: v for v in md.modelVariables}
+    for inst, fmu in (("robot", "DiffDriveDynamics"), ("motor_L", "DCMotor"), ("pi_L", "WheelSpeedPI")):
+        for v in read_model_description(str(native[fmu, fmi])).modelVariables:
+            ref = f"{inst}.{v.name}"
+            if ref in vs:
+                assert vs[ref].description == v.description, ref
+                want = v.unit or getattr(v.declaredType, "unit", None)
+                if v.type in ("Real", "Float64"):
+                    assert vs[ref].unit == want, ref
+    assert vs["robot.x"].unit == "m" and vs["motor_L.tau"].unit == "N.m"
+    defs = {u.name: u for u in md.unitDefinitions}
+    assert defs["m/s"].baseUnit.m == 1 and defs["m/s"].baseUnit.s == -1
+
+
+@pytest.mark.xfail(strict=True, reason="the engine initialises in topological order: the PIs initialise on "
+                   "the trajectory's speeds where co_sim initialises them on their start values (docs/export.md)")
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_native_reference_system_reproduces_co_sim(native, fmi, tmp_path):
+    s = native_reference(native, fmi)
+    path = s.export_fmu(tmp_path / "robot.fmu", fmi=fmi, step=1e-3)
+    out = run_fmpy(path, s.recorded, 2.0, 1e-3)
+    ref = s.run(stop=2.0, step=1e-3)
+    assert max_diff(ref, out, s.recorded) <= 1e-9
+
+
+def test_libcosim_runs_the_exported_fmu(native, tmp_path):
+    pytest.importorskip("libcosimpy")
+    from co_sim.reference import run_libcosim
+    from co_sim.ssp import export_ssp
+    s = closed_loop(native, 2)
+    ref = s.run(stop=1.0, step=1e-3)
+    path = s.export_fmu(tmp_path / "wheels.fmu", fmi=2, step=1e-3)
+    outer = System("outer")
+    outer.add_fmu("sys", path)
+    ssp = export_ssp(outer, tmp_path / "outer.ssp", step=1e-3, stop=1.0)
+    names = ["robot.x", "robot.phi", "odo_exact.x", "enc_L.count"]
+    t, out, _ = run_libcosim(ssp, 1.0, 1e-3, [f"sys.{n}" for n in names])
+    for n in names:
+        got = out[f"sys.{n}"]
+        assert len(got) == ref.n_rows - 1
+        assert np.max(np.abs(got - np.asarray(ref[n], float)[1:])) <= 1e-9, n
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_fmusim_runs_the_exported_fmu(native, fmi, tmp_path):
+    if not FMUSIM.is_file():
+        pytest.skip(f"Reference-FMUs' fmusim not built at {FMUSIM} (set FMUSIM)")
+    s = closed_loop(native, fmi)
+    ref = s.run(stop=1.0, step=1e-3)
+    path = s.export_fmu(tmp_path / "wheels.fmu", fmi=fmi, step=1e-3)
+    csv = tmp_path / "out.csv"
+    r = subprocess.run([str(FMUSIM), "--interface-type", "cs", "--stop-time", "1", "--output-interval", "1e-3",
+                        "--output-file", str(csv), str(path)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    data = np.genfromtxt(csv, delimiter=",", names=True, deletechars="", dtype=float)
+    assert len(data) == ref.n_rows
+    for n in ("robot.x", "robot.phi", "odo_exact.x", "enc_L.count"):
+        assert np.max(np.abs(data[n] - np.asarray(ref[n], float))) <= 1e-9, n
+
+
+def test_refusals_name_what_the_engine_cannot_carry(native, tmp_path):
+    s = native_reference(native, 2, odo_rate=10)
+    with pytest.raises(ExportError, match="instance 'odo_euler' steps every 10 base steps"):
+        s.export_fmu(tmp_path / "x.fmu", step=1e-3)
+    s = native_reference(native, 2)
+    with pytest.raises(ExportError, match="algorithm 'gauss-seidel'"):
+        s.export_fmu(tmp_path / "x.fmu", step=1e-3, algorithm="gauss-seidel")
+    with pytest.raises(ExportError, match="step must be a finite number > 0"):
+        s.export_fmu(tmp_path / "x.fmu", step=0.0)
+    with pytest.raises(ExportError, match=r"exported input 'pi_L.omega_ref' is connected"):
+        s.export_fmu(tmp_path / "x.fmu", step=1e-3, inputs=["pi_L.omega_ref"])
+    with pytest.raises(ValueError, match=r"robot.xx'.*closest: robot.x"):
+        s.export_fmu(tmp_path / "x.fmu", step=1e-3, outputs=["robot.xx"])
+    with pytest.raises(ExportError, match=r"exported output 'robot.m' is a parameter"):
+        s.export_fmu(tmp_path / "x.fmu", step=1e-3, outputs=["robot.m"])
+    s.connections.append(("robot.x", "enc_L.theta"))
+    s.connections.remove(("robot.theta_L", "enc_L.theta"))
+    s.transforms["enc_L.theta"] = (2.0, 0.0)
+    with pytest.raises(ExportError, match="connection into enc_L.theta has a linear transformation"):
+        s.export_fmu(tmp_path / "x.fmu", step=1e-3)
+    assert not (tmp_path / "x.fmu").exists()
+
+
+def test_cli_export(native, tmp_path, capsys):
+    from co_sim.ssp import export_ssp
+    from wmr_fmu.apps.cosim import main
+    s = closed_loop(native, 3)
+    ssp = export_ssp(s, tmp_path / "wheels.ssp", step=1e-3, stop=0.5)
+    fmu = tmp_path / "wheels.fmu"
+    assert main(["export", str(ssp), "--fmu", str(fmu), "--fmi", "3", "--output", "robot.x",
+                 "--output", "enc_R.count", "--parameter", "robot.m"]) == 0
+    assert validate_fmu(str(fmu)) == []
+    md = read_model_description(str(fmu))
+    assert md.fmiVersion == "3.0"
+    exposed = {v.name: v.causality for v in md.modelVariables if v.causality in ("input", "output", "parameter")}
+    assert exposed == {"robot.x": "output", "enc_R.count": "output", "robot.m": "parameter",
+                       "pi_L.omega_ref": "input", "pi_R.omega_ref": "input"}
+    out = run_fmpy(fmu, ["robot.x", "enc_R.count"], 0.5, 1e-3)
+    ref = s.run(stop=0.5, step=1e-3)
+    assert max_diff(ref, out, ["robot.x", "enc_R.count"]) <= 1e-9
+    capsys.readouterr()
+    assert main(["export", str(ssp), "--fmu", str(tmp_path / "y.fmu"), "--output", "robot.nope"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "robot.nope" in err[0] and "Traceback" not in err[0]
+    assert not (tmp_path / "y.fmu").exists()
