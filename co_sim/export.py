@@ -151,6 +151,8 @@ def export_fmu(system, path, fmi: int = 2, step: float | None = None, inputs: Se
             c.make_fmu(tmp, step_size=float(step))
         except FMUContainerError as e:
             raise ExportError(f"system {system.name!r}: {e}") from None
+        _keep_importer_inputs(tmp, {(ref.split(".", 1)[0], inner(ref, "exported input")[1].valueReference)
+                                    for ref in inputs})
         _add_units(tmp, fmi, {ref: inner(ref, "exported variable") for ref in exposed},
                    {n: md.unitDefinitions for n, md in mds.items()})
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -159,6 +161,42 @@ def export_fmu(system, path, fmi: int = 2, step: float | None = None, inputs: Se
         log.setLevel(level)
         shutil.rmtree(work, ignore_errors=True)
     return path
+
+
+def _rewrite(fmu: Path, name: str, edit) -> None:
+    """Replace the entry name of the zip fmu by edit(its bytes)."""
+    import zipfile
+    with zipfile.ZipFile(fmu) as z:
+        entries = [(i, z.read(i)) for i in z.infolist()]
+    tmp = fmu.with_name(fmu.name + ".tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        for info, data in entries:
+            z.writestr(info, edit(data) if info.filename == name else data)
+    os.replace(tmp, fmu)
+
+
+def _keep_importer_inputs(fmu: Path, exposed: set) -> None:
+    """The container re-applies an input's start value on entering initialisation (RESET 1), which
+    drops what the importer set before; an exposed input keeps the importer's value (RESET 0)."""
+    import re
+    head = re.compile(r"# Start values of (.+)\.fmu - ")
+
+    def edit(data: bytes) -> bytes:
+        out, inst = [], None
+        for line in data.decode("utf-8").split("\n"):
+            m = head.match(line)
+            if m:
+                inst = m.group(1)
+            elif line.startswith("#"):
+                inst = None
+            elif inst is not None:
+                tok = line.split(" ", 3)
+                if len(tok) == 4 and tok[0].isdigit() and tok[2] == "1" and (inst, int(tok[0])) in exposed:
+                    tok[2] = "0"
+                    line = " ".join(tok)
+            out.append(line)
+        return "\n".join(out).encode("utf-8")
+    _rewrite(fmu, "resources/container.txt", edit)
 
 
 _BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")

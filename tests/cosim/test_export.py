@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import read_model_description, simulate_fmu
+from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from co_sim.export import ExportError
@@ -26,8 +26,28 @@ FMUSIM = Path(os.environ.get("FMUSIM", "/tmp/fmusim_build/b/fmusim"))
 OMEGA_REF = {"pi_L": 8.5, "pi_R": 11.5}  # the circle's wheel speed references [rad/s]
 
 
-def run_fmpy(path, names, stop, step, **kw):
-    return simulate_fmu(str(path), stop_time=stop, output_interval=step, output=list(names), **kw)
+_CHILD = """
+import json, sys, numpy as np
+from fmpy import simulate_fmu
+a = json.loads(sys.argv[1])
+r = simulate_fmu(a["path"], stop_time=a["stop"], output_interval=a["step"], output=a["names"],
+                 start_values=a["start_values"])
+np.save(a["out"], r)
+"""
+
+
+def run_fmpy(path, names, stop, step, start_values=None):
+    """fmpy.simulate_fmu of the FMU in a child process (loading several containers of the same native
+    FMUs into one process after co_sim loaded them crashed fmpy's process now and then)."""
+    import json
+    import sys
+    out = Path(path).with_suffix(".npy")
+    arg = dict(path=str(path), stop=stop, step=step, names=list(names), start_values=start_values or {},
+               out=str(out))
+    r = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(arg)], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return np.load(out)
 
 
 def max_diff(ref, out, names, rows=slice(None)):
@@ -73,7 +93,9 @@ def test_closed_loop_reproduces_co_sim(native, fmi, tmp_path):
     assert np.ptp(out["robot.x"]) > 0.5 and out["enc_L.count"][-1] > 1000  # it drove
 
 
-@pytest.mark.parametrize("fmi", (2, 3))
+@pytest.mark.parametrize("fmi", (2, pytest.param(3, marks=pytest.mark.xfail(strict=True, reason=(
+    "the toolbox's FMI 3 container re-applies every start value in fmi3EnterInitializationMode: what the "
+    "importer set before is lost (docs/export.md)")))))
 def test_exposed_parameter_and_input_act_like_co_sim(native, fmi, tmp_path):
     s = closed_loop(native, fmi)
     path = s.export_fmu(tmp_path / "wheels.fmu", fmi=fmi, step=1e-3)
@@ -167,13 +189,12 @@ def test_refusals_name_what_the_engine_cannot_carry(native, tmp_path):
         s.export_fmu(tmp_path / "x.fmu", step=0.0)
     with pytest.raises(ExportError, match=r"exported input 'pi_L.omega_ref' is connected"):
         s.export_fmu(tmp_path / "x.fmu", step=1e-3, inputs=["pi_L.omega_ref"])
-    with pytest.raises(ValueError, match=r"robot.xx'.*closest: robot.x"):
+    with pytest.raises(ValueError, match=r"exported output 'robot.xx': instance 'robot' has no variable 'xx' \(closest: x"):
         s.export_fmu(tmp_path / "x.fmu", step=1e-3, outputs=["robot.xx"])
     with pytest.raises(ExportError, match=r"exported output 'robot.m' is a parameter"):
         s.export_fmu(tmp_path / "x.fmu", step=1e-3, outputs=["robot.m"])
-    s.connections.append(("robot.x", "enc_L.theta"))
     s.connections.remove(("robot.theta_L", "enc_L.theta"))
-    s.transforms["enc_L.theta"] = (2.0, 0.0)
+    s.connect("robot.theta_L", "enc_L.theta", factor=2.0)
     with pytest.raises(ExportError, match="connection into enc_L.theta has a linear transformation"):
         s.export_fmu(tmp_path / "x.fmu", step=1e-3)
     assert not (tmp_path / "x.fmu").exists()
