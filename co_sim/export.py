@@ -68,7 +68,7 @@ def export_fmu(system, path, fmi: int = 2, step: float | None = None, inputs: Se
             raise ExportError(f"instance {n!r} is not an FMU (only FMU instances can be packed)")
         if inst.rate != 1:
             raise ExportError(f"instance {n!r} steps every {inst.rate} base steps: the container engine "
-                              f"steps every instance every step (give it rate 1 or export a smaller step)")
+                              f"steps every instance every step (give it rate 1)")
     for dst, (f, o) in system.transforms.items():
         raise ExportError(f"connection into {dst} has a linear transformation (factor {f:g}, offset {o:g}): "
                           f"the container engine copies values unchanged")
@@ -116,8 +116,12 @@ def export_fmu(system, path, fmi: int = 2, step: float | None = None, inputs: Se
     if dup:
         raise ExportError(f"{dup[0]!r} is exported twice (as parameter, input or output)")
 
-    from fmu_manipulation_toolbox.container.builder import FMUContainer
-    from fmu_manipulation_toolbox.container.errors import FMUContainerError
+    try:
+        from fmu_manipulation_toolbox.container.builder import FMUContainer
+        from fmu_manipulation_toolbox.container.errors import FMUContainerError
+    except ImportError as e:
+        raise ExportError(f"exporting an FMU needs FMU Manipulation Toolbox 2.0 "
+                          f"(pip install 'fmu-manipulation-toolbox>=2.0,<2.1'): {e}") from None
 
     path = Path(path).resolve()
     work = Path(tempfile.mkdtemp(prefix="co_sim_export_"))
