@@ -4,10 +4,10 @@ The FMU is an ``fmucontainer`` of the FMU Manipulation Toolbox (``fmu_manipulati
 a C runtime that loads the inner FMUs from ``resources/`` and steps them with one fixed
 step). Its stepping is co_sim's Jacobi exactly: at every base step all instances get their
 inputs, all step [t, t + h], then all outputs are read. Its initialisation propagates the
-connections in topological order (each instance initialises on the outputs of those before
-it), which equals co_sim's init exchange (each instance initialises on its own start values,
-the outputs after initialisation feed the first step) when no output after initialisation
-depends on a connected input; see docs/export.md for when it does not.
+connections (outputs after initialisation are recomputed from the connected inputs), which
+equals co_sim's init exchange (each instance initialises on its own start values, the outputs
+after initialisation feed the first step) when no output after initialisation depends on a
+connected input; see docs/export.md for when it does not.
 
 What the engine cannot carry is refused with the instance/connection named: Gauss–Seidel,
 rates other than 1, SSP linear transformations, type-changing connections.

@@ -132,8 +132,8 @@ def test_units_and_descriptions_from_the_inner_fmus(native, fmi, tmp_path):
     assert defs["m/s"].baseUnit.m == 1 and defs["m/s"].baseUnit.s == -1
 
 
-@pytest.mark.xfail(strict=True, reason="the engine initialises in topological order: the PIs initialise on "
-                   "the trajectory's speeds where co_sim initialises them on their start values (docs/export.md)")
+@pytest.mark.xfail(strict=True, reason="the engine propagates the connections during initialisation: the PIs' "
+                   "u(0) is computed from the trajectory's speeds, co_sim's from their start values (docs/export.md)")
 @pytest.mark.parametrize("fmi", (2, 3))
 def test_native_reference_system_reproduces_co_sim(native, fmi, tmp_path):
     s = native_reference(native, fmi)
