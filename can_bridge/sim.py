@@ -1,7 +1,7 @@
 """A simulated robot on a bus: `python -m can_bridge.sim --interface udp_multicast --channel GROUP`.
 
 A differential drive (r, L of the built-in ``diffdrive`` mapping) follows a wheel
-speed profile; its wheel angles go through the MODELS.md §11 encoder
+speed profile; its wheel angles go through the docs/models.md §11 encoder
 (``WheelEncoder``, 16-bit) and out as WMR_ENC_01 frames, paced in real time at
 ``--rate``. The true pose (exact arc per step, ``DiffDrive.step``) and the counts of
 every frame go to ``--truth`` (JSON) so another process can check its estimate.

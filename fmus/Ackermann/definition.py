@@ -1,4 +1,4 @@
-"""Ackermann: car steering with a virtual mean angle, wheel angles and speeds (MODELS.md §7)."""
+"""Ackermann: car steering with a virtual mean angle, wheel angles and speeds (docs/models.md §7)."""
 
 from wmr_fmu.fmi.adapters import PoseAdapter
 from wmr_fmu.fmi.definition import (Definition, input_, integrator_parameter, output, parameter, piecewise,
@@ -20,7 +20,7 @@ class Adapter(PoseAdapter):
 
 DEFINITION = Definition(
     name="Ackermann",
-    description="Ackermann-steered car, reference point mid rear axle (MODELS.md §7)",
+    description="Ackermann-steered car, reference point mid rear axle (docs/models.md §7)",
     variables=[
         parameter("d", 2.5, "m", "wheelbase", gt=0.0),
         parameter("l", 1.5, "m", "track", gt=0.0),

@@ -1,4 +1,4 @@
-/* Ackermann-steered car (MODELS.md §7), written with tan(alpha) so alpha = 0 is exact:
+/* Ackermann-steered car (docs/models.md §7), written with tan(alpha) so alpha = 0 is exact:
  * omega = v tan(alpha)/d; front angles atan2(d t, d ∓ l t/2); rear wheel speeds
  * (v ∓ omega l/2)/r; front sign(v) hypot(v ∓ omega l/2, omega d)/r (front radius = r). */
 #include "kinematics.h"

@@ -1,4 +1,4 @@
-"""AckermannOdometry: odometry from the rear-wheel encoders and the steering angle (MODELS.md §4, §7)."""
+"""AckermannOdometry: odometry from the rear-wheel encoders and the steering angle (docs/models.md §4, §7)."""
 
 import math
 
@@ -26,7 +26,7 @@ def script(t):
 
 DEFINITION = Definition(
     name="AckermannOdometry",
-    description="Ackermann odometry from the rear-wheel encoders and the steering angle (MODELS.md §4, §7)",
+    description="Ackermann odometry from the rear-wheel encoders and the steering angle (docs/models.md §4, §7)",
     variables=[
         parameter("d", 2.5, "m", "wheelbase", gt=0.0),
         parameter("l", 1.5, "m", "track", gt=0.0),

@@ -1,4 +1,4 @@
-/* Car odometry (MODELS.md §7): rear-axle travel the mean of the rear wheels', heading change
+/* Car odometry (docs/models.md §7): rear-axle travel the mean of the rear wheels', heading change
  * from the mean steering angle through Ackermann.forward (alpha saturated). */
 #define N_WHEELS 2
 #define HAS_AUX 1

@@ -1,4 +1,4 @@
-"""BicycleDynamics: bicycle / tricycle / Ackermann mean-model dynamics, drive torque and steering in (MODELS.md §10)."""
+"""BicycleDynamics: bicycle / tricycle / Ackermann mean-model dynamics, drive torque and steering in (docs/models.md §10)."""
 
 from wmr_fmu.fmi.adapters import DynamicsAdapter
 from wmr_fmu.fmi.definition import (Definition, enum_parameter, input_, int_parameter, output, parameter,
@@ -14,7 +14,7 @@ class Adapter(DynamicsAdapter):
 
 DEFINITION = Definition(
     name="BicycleDynamics",
-    description="Bicycle dynamics without tyre slip, steering angle imposed at each step (MODELS.md §6, §10)",
+    description="Bicycle dynamics without tyre slip, steering angle imposed at each step (docs/models.md §6, §10)",
     variables=[
         parameter("m", 20.0, "kg", "mass", gt=0.0),
         parameter("J", 2.0, "kg.m2", "yaw inertia about the centre of mass", gt=0.0),

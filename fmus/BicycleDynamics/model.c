@@ -1,4 +1,4 @@
-/* Bicycle / tricycle / Ackermann mean-model dynamics without tyre slip (MODELS.md §6, §7, §10,
+/* Bicycle / tricycle / Ackermann mean-model dynamics without tyre slip (docs/models.md §6, §7, §10,
  * wmr_fmu.models.dynamics.BicycleDynamics, steering="angle"): state [x, y, phi, alpha, v]; alpha
  * = clip(input, ±alpha_max) imposed at the step start and held, then n_sub RK4 sub-steps of
  * x' = [v cos phi, v sin phi, v tan(alpha)/d, 0, v'], v' = e tau/(m + K k²), K = J + m a² + J_s,

@@ -1,4 +1,4 @@
-"""BicycleFront: front-wheel-driven bicycle, steered wheel at ground speed v_s (MODELS.md §6)."""
+"""BicycleFront: front-wheel-driven bicycle, steered wheel at ground speed v_s (docs/models.md §6)."""
 
 from wmr_fmu.fmi.adapters import PoseAdapter
 from wmr_fmu.fmi.definition import (Definition, input_, integrator_parameter, output, parameter, piecewise,
@@ -19,7 +19,7 @@ class Adapter(PoseAdapter):
 
 DEFINITION = Definition(
     name="BicycleFront",
-    description="Front-wheel-driven bicycle kinematics, reference point mid rear axle (MODELS.md §6)",
+    description="Front-wheel-driven bicycle kinematics, reference point mid rear axle (docs/models.md §6)",
     variables=[
         parameter("d", 1.0, "m", "distance from the rear axle to the steered wheel", gt=0.0),
         *pose_parameters(),

@@ -1,4 +1,4 @@
-/* Front-wheel-driven bicycle (MODELS.md §6): v = v_s cos(alpha), omega = v_s sin(alpha)/d. */
+/* Front-wheel-driven bicycle (docs/models.md §6): v = v_s cos(alpha), omega = v_s sin(alpha)/d. */
 #include "kinematics.h"
 #define TWIST_FORWARD
 #include "twist_drive.h"

@@ -1,4 +1,4 @@
-"""BicycleOdometry: odometry from the driven-wheel encoder and the steering angle (MODELS.md §4, §6)."""
+"""BicycleOdometry: odometry from the driven-wheel encoder and the steering angle (docs/models.md §4, §6)."""
 
 import math
 
@@ -29,7 +29,7 @@ def script(t):
 
 DEFINITION = Definition(
     name="BicycleOdometry",
-    description="Bicycle odometry from the driven-wheel encoder and the measured steering angle (MODELS.md §4, §6)",
+    description="Bicycle odometry from the driven-wheel encoder and the measured steering angle (docs/models.md §4, §6)",
     variables=[
         parameter("d", 1.0, "m", "distance from the rear axle to the steered wheel", gt=0.0),
         parameter("r", 0.2, "m", "radius of the encoded (driven) wheel", gt=0.0),

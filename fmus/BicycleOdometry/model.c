@@ -1,4 +1,4 @@
-/* Bicycle odometry from the encoded wheel and the measured steering angle (MODELS.md §6):
+/* Bicycle odometry from the encoded wheel and the measured steering angle (docs/models.md §6):
  * drive 1 = front (encoder on the steered wheel, BicycleFront), 2 = rear (BicycleRear, alpha saturated). */
 #define N_WHEELS 1
 #define HAS_AUX 1

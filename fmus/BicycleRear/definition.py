@@ -1,4 +1,4 @@
-"""BicycleRear: rear-wheel-driven bicycle, steering saturated to ±alpha_max (MODELS.md §6)."""
+"""BicycleRear: rear-wheel-driven bicycle, steering saturated to ±alpha_max (docs/models.md §6)."""
 
 from wmr_fmu.fmi.adapters import PoseAdapter
 from wmr_fmu.fmi.definition import (Definition, input_, integrator_parameter, output, parameter, piecewise,
@@ -19,7 +19,7 @@ class Adapter(PoseAdapter):
 
 DEFINITION = Definition(
     name="BicycleRear",
-    description="Rear-wheel-driven bicycle kinematics, reference point mid rear axle (MODELS.md §6)",
+    description="Rear-wheel-driven bicycle kinematics, reference point mid rear axle (docs/models.md §6)",
     variables=[
         parameter("d", 1.0, "m", "distance from the rear axle to the steered wheel", gt=0.0),
         parameter("alpha_max", 1.4, "rad", "steering saturation, in (0, pi/2)", gt=0.0, lt=1.5707963267948966),

@@ -1,4 +1,4 @@
-/* Rear-wheel-driven bicycle (MODELS.md §6): v = v_r, omega = v_r tan(alpha)/d,
+/* Rear-wheel-driven bicycle (docs/models.md §6): v = v_r, omega = v_r tan(alpha)/d,
  * alpha saturated to ±alpha_max. */
 #include "kinematics.h"
 #define TWIST_FORWARD

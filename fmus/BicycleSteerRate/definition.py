@@ -1,4 +1,4 @@
-"""BicycleSteerRate: q = [x, y, phi, alpha], inputs v and gamma = alpha rate (MODELS.md §6)."""
+"""BicycleSteerRate: q = [x, y, phi, alpha], inputs v and gamma = alpha rate (docs/models.md §6)."""
 
 from wmr_fmu.fmi.adapters import PoseAdapter
 from wmr_fmu.fmi.definition import (Definition, enum_parameter, input_, int_parameter, output, parameter,
@@ -21,7 +21,7 @@ class Adapter(PoseAdapter):
 
 DEFINITION = Definition(
     name="BicycleSteerRate",
-    description="Rear-driven bicycle with steering-rate input, RK4 sub-steps inside a step (MODELS.md §6)",
+    description="Rear-driven bicycle with steering-rate input, RK4 sub-steps inside a step (docs/models.md §6)",
     variables=[
         parameter("d", 1.0, "m", "distance from the rear axle to the steered wheel", gt=0.0),
         parameter("alpha_max", 1.4, "rad", "steering limit, in (0, pi/2)", gt=0.0, lt=1.5707963267948966),

@@ -1,4 +1,4 @@
-/* Rear-driven bicycle with the steering rate as input (MODELS.md §6):
+/* Rear-driven bicycle with the steering rate as input (docs/models.md §6):
  * q = [x, y, phi, alpha], q' = [v cos phi, v sin phi, v tan(alpha)/d, gamma],
  * alpha held in ±alpha_max (gamma pushing outwards at the limit is ignored). */
 #include <math.h>

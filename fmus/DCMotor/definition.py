@@ -1,4 +1,4 @@
-"""DCMotor: DC motor with gearbox, exact current step for held inputs (MODELS.md §11)."""
+"""DCMotor: DC motor with gearbox, exact current step for held inputs (docs/models.md §11)."""
 
 import numpy as np
 
@@ -25,7 +25,7 @@ class Adapter(_Adapter):
 
 DEFINITION = Definition(
     name="DCMotor",
-    description="DC motor with gearbox: L_a i' = u - R_a i - k_e N omega_w, tau = eta N k_t i (MODELS.md §11)",
+    description="DC motor with gearbox: L_a i' = u - R_a i - k_e N omega_w, tau = eta N k_t i (docs/models.md §11)",
     variables=[
         parameter("R_a", 1.0, "Ohm", "armature resistance", gt=0.0),
         parameter("L_a", 5e-4, "H", "armature inductance (0: current follows the voltage at once)", ge=0.0),

@@ -1,4 +1,4 @@
-/* DC motor with gearbox (MODELS.md §11): L_a i' = u - R_a i - k_e N omega_w, |u| <= u_max,
+/* DC motor with gearbox (docs/models.md §11): L_a i' = u - R_a i - k_e N omega_w, |u| <= u_max,
  * tau = eta N k_t i. For held u, omega_w the current is stepped exactly:
  * i(T) = i_ss + (i0 - i_ss) exp(-T R_a/L_a), i_ss = (u - k_e N omega_w)/R_a (L_a = 0: i = i_ss). */
 #include <math.h>

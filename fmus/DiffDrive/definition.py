@@ -1,4 +1,4 @@
-"""DiffDrive: differential drive kinematics (MODELS.md §2, §3)."""
+"""DiffDrive: differential drive kinematics (docs/models.md §2, §3)."""
 
 from wmr_fmu.fmi.adapters import PoseAdapter
 from wmr_fmu.fmi.definition import (Definition, input_, integrator_parameter, output, parameter,
@@ -26,7 +26,7 @@ def script(t):
 
 DEFINITION = Definition(
     name="DiffDrive",
-    description="Differential drive kinematics: wheel speeds to pose (MODELS.md §2, §3)",
+    description="Differential drive kinematics: wheel speeds to pose (docs/models.md §2, §3)",
     variables=[
         parameter("r", 0.05, "m", "wheel radius", gt=0.0),
         parameter("L", 0.3, "m", "wheel separation (track)", gt=0.0),

@@ -1,4 +1,4 @@
-/* Differential drive kinematics (MODELS.md §2, §3): wheel speeds to pose. */
+/* Differential drive kinematics (docs/models.md §2, §3): wheel speeds to pose. */
 #include "kinematics.h"
 #define TWIST_FORWARD
 #include "twist_drive.h"

@@ -1,4 +1,4 @@
-"""DiffDriveDynamics: Lagrange dynamics of the differential drive, wheel torques in (MODELS.md §10)."""
+"""DiffDriveDynamics: Lagrange dynamics of the differential drive, wheel torques in (docs/models.md §10)."""
 
 import numpy as np
 
@@ -30,7 +30,7 @@ class Adapter(_Adapter):
 
 DEFINITION = Definition(
     name="DiffDriveDynamics",
-    description="Differential drive Lagrange dynamics: wheel torques to pose, speeds, wheel angles (MODELS.md §10)",
+    description="Differential drive Lagrange dynamics: wheel torques to pose, speeds, wheel angles (docs/models.md §10)",
     variables=[
         parameter("m", 10.0, "kg", "mass (centre of mass on the axle)", gt=0.0),
         parameter("J", 0.5, "kg.m2", "yaw inertia about the axle midpoint", gt=0.0),

@@ -1,4 +1,4 @@
-/* Differential drive Lagrange dynamics (MODELS.md §10, wmr_fmu.models.dynamics.DiffDriveDynamics):
+/* Differential drive Lagrange dynamics (docs/models.md §10, wmr_fmu.models.dynamics.DiffDriveDynamics):
  * state [x, y, phi, v, omega, theta_L, theta_R], effective mass m + 2 I_w/r², inertia
  * J + I_w b²/(2 r²), viscous rolling resistance c_roll per wheel:
  * v' = ((tau_L + tau_R)/r - 2 c_roll v)/m_eff, omega' = (b (tau_R - tau_L)/(2 r) - c_roll b² omega/2)/J_eff;

@@ -1,4 +1,4 @@
-"""DiffDriveOdometry: dead reckoning from two wrapping wheel encoders (MODELS.md §4)."""
+"""DiffDriveOdometry: dead reckoning from two wrapping wheel encoders (docs/models.md §4)."""
 
 import math
 
@@ -23,7 +23,7 @@ def script(t):
 
 DEFINITION = Definition(
     name="DiffDriveOdometry",
-    description="Differential-drive odometry from wrapping wheel encoders, pose and its variances (MODELS.md §4)",
+    description="Differential-drive odometry from wrapping wheel encoders, pose and its variances (docs/models.md §4)",
     variables=[
         parameter("r", 0.05, "m", "wheel radius", gt=0.0),
         parameter("L", 0.3, "m", "wheel separation", gt=0.0),

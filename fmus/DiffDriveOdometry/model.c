@@ -1,5 +1,5 @@
 /* Differential-drive odometry from the two wheel encoders through DiffDrive.forward
- * (MODELS.md §4, wmr_fmu.models.odometry.DiffDriveOdometry with the FMU adapter's timing). */
+ * (docs/models.md §4, wmr_fmu.models.odometry.DiffDriveOdometry with the FMU adapter's timing). */
 #define N_WHEELS 2
 #define HAS_AUX 0
 #include "encoder_odometry.h"

@@ -1,4 +1,4 @@
-"""Gyro: omega_meas = omega + bias + white noise, quantised; seeded, reproducible (MODELS.md §11)."""
+"""Gyro: omega_meas = omega + bias + white noise, quantised; seeded, reproducible (docs/models.md §11)."""
 
 import math
 
@@ -26,7 +26,7 @@ class Adapter(_Adapter):
 
 DEFINITION = Definition(
     name="Gyro",
-    description="Yaw-rate gyro: bias, white noise sampled once per communication step, quantisation (MODELS.md §11)",
+    description="Yaw-rate gyro: bias, white noise sampled once per communication step, quantisation (docs/models.md §11)",
     variables=[
         parameter("bias", 0.0, "rad/s", "constant bias"),
         parameter("noise_psd", 0.0, "rad2/s", "white-noise power spectral density (density squared); "

@@ -1,4 +1,4 @@
-/* Yaw-rate gyro (MODELS.md §11, wmr_fmu.models.sensors.Gyro): over a step h,
+/* Yaw-rate gyro (docs/models.md §11, wmr_fmu.models.sensors.Gyro): over a step h,
  * omega_meas = omega + bias + sqrt(noise_psd/h) n, n ~ N(0, 1), then rounded to a multiple of
  * quantum (half to even, as numpy.round) when quantum > 0; omega + bias before the first step.
  *

@@ -1,4 +1,4 @@
-"""Mecanum: four 45° roller wheels, holonomic (MODELS.md §8)."""
+"""Mecanum: four 45° roller wheels, holonomic (docs/models.md §8)."""
 
 from wmr_fmu.fmi.adapters import PoseAdapter
 from wmr_fmu.fmi.definition import (Definition, input_, integrator_parameter, output, parameter, piecewise,
@@ -20,7 +20,7 @@ _W = {"FL": "front-left", "FR": "front-right", "RL": "rear-left", "RR": "rear-ri
 
 DEFINITION = Definition(
     name="Mecanum",
-    description="Mecanum-wheeled platform (4 wheels, 45° rollers), reference point at the centre (MODELS.md §8)",
+    description="Mecanum-wheeled platform (4 wheels, 45° rollers), reference point at the centre (docs/models.md §8)",
     variables=[
         parameter("r", 0.05, "m", "wheel radius", gt=0.0),
         parameter("l_x", 0.2, "m", "half wheelbase", gt=0.0),

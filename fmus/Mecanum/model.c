@@ -1,4 +1,4 @@
-/* Mecanum platform, 45° rollers (MODELS.md §8), k = l_x + l_y:
+/* Mecanum platform, 45° rollers (docs/models.md §8), k = l_x + l_y:
  * v_x = r/4 (FL + FR + RL + RR), v_y = r/4 (-FL + FR + RL - RR), omega = r/(4k)(-FL + FR - RL + RR). */
 #include "kinematics.h"
 #include "twist_drive.h"

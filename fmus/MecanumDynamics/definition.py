@@ -1,4 +1,4 @@
-"""MecanumDynamics: Mecanum platform dynamics, four wheel torques in (MODELS.md §8, §10)."""
+"""MecanumDynamics: Mecanum platform dynamics, four wheel torques in (docs/models.md §8, §10)."""
 
 from wmr_fmu.fmi.adapters import DynamicsAdapter
 from wmr_fmu.fmi.definition import (Definition, input_, int_parameter, output, parameter, piecewise,
@@ -16,7 +16,7 @@ class Adapter(DynamicsAdapter):
 
 DEFINITION = Definition(
     name="MecanumDynamics",
-    description="Mecanum platform dynamics through the roller Jacobian (MODELS.md §8, §10)",
+    description="Mecanum platform dynamics through the roller Jacobian (docs/models.md §8, §10)",
     variables=[
         parameter("m", 10.0, "kg", "mass", gt=0.0),
         parameter("J", 0.5, "kg.m2", "yaw inertia about the centre", gt=0.0),

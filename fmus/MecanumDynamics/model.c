@@ -1,4 +1,4 @@
-/* Mecanum platform dynamics (MODELS.md §8, §10, wmr_fmu.models.dynamics.MecanumDynamics):
+/* Mecanum platform dynamics (docs/models.md §8, §10, wmr_fmu.models.dynamics.MecanumDynamics):
  * roller Jacobian W = [[1, -1, -k], [1, 1, k], [1, 1, -k], [1, -1, k]]/r, k = l_x + l_y,
  * wheels FL, FR, RL, RR. */
 #define N_WHEELS 4

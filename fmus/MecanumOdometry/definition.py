@@ -1,4 +1,4 @@
-"""MecanumOdometry: odometry from four Mecanum wheel encoders (MODELS.md §4, §8)."""
+"""MecanumOdometry: odometry from four Mecanum wheel encoders (docs/models.md §4, §8)."""
 
 import math
 
@@ -26,7 +26,7 @@ def script(t):
 
 DEFINITION = Definition(
     name="MecanumOdometry",
-    description="Mecanum odometry from four wheel encoders (MODELS.md §4, §8)",
+    description="Mecanum odometry from four wheel encoders (docs/models.md §4, §8)",
     variables=[
         parameter("r", 0.05, "m", "wheel radius", gt=0.0),
         parameter("l_x", 0.2, "m", "half wheelbase", gt=0.0),

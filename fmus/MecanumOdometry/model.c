@@ -1,4 +1,4 @@
-/* Mecanum odometry from four wheel encoders through Mecanum.forward (MODELS.md §8). */
+/* Mecanum odometry from four wheel encoders through Mecanum.forward (docs/models.md §8). */
 #define N_WHEELS 4
 #define HAS_AUX 0
 #include "encoder_odometry.h"

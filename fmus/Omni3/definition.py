@@ -1,4 +1,4 @@
-"""Omni3: three omni wheels (90° rollers) on radius R_b (MODELS.md §8)."""
+"""Omni3: three omni wheels (90° rollers) on radius R_b (docs/models.md §8)."""
 
 from wmr_fmu.fmi.adapters import PoseAdapter
 from wmr_fmu.fmi.definition import (Definition, input_, integrator_parameter, output, parameter, piecewise,
@@ -21,7 +21,7 @@ class Adapter(PoseAdapter):
 
 DEFINITION = Definition(
     name="Omni3",
-    description="Three-wheeled omnidirectional platform, wheel i at theta_0 + 2 pi i/3 (MODELS.md §8)",
+    description="Three-wheeled omnidirectional platform, wheel i at theta_0 + 2 pi i/3 (docs/models.md §8)",
     variables=[
         parameter("r", 0.05, "m", "wheel radius", gt=0.0),
         parameter("R_b", 0.2, "m", "distance from the centre to each wheel", gt=0.0),

@@ -1,4 +1,4 @@
-/* Three omni wheels (90° rollers) at theta_i = theta_0 + 2 pi i/3 on radius R_b (MODELS.md §8):
+/* Three omni wheels (90° rollers) at theta_i = theta_0 + 2 pi i/3 on radius R_b (docs/models.md §8):
  * inverse kinematics omega_i = (-sin theta_i v_x + cos theta_i v_y + R_b omega)/r; the forward
  * kinematics is its pseudo-inverse, for three wheels the inverse of the 3x3 matrix J. */
 #include "kinematics.h"

@@ -1,4 +1,4 @@
-"""Omni3Dynamics: three-wheeled omnidirectional platform dynamics (MODELS.md §8, §10)."""
+"""Omni3Dynamics: three-wheeled omnidirectional platform dynamics (docs/models.md §8, §10)."""
 
 import numpy as np
 
@@ -29,7 +29,7 @@ class Adapter(DynamicsAdapter):
 
 DEFINITION = Definition(
     name="Omni3Dynamics",
-    description="Omnidirectional platform dynamics, 3 wheels at theta_0 + 2 pi i/3 (MODELS.md §8, §10)",
+    description="Omnidirectional platform dynamics, 3 wheels at theta_0 + 2 pi i/3 (docs/models.md §8, §10)",
     variables=[
         parameter("m", 10.0, "kg", "mass", gt=0.0),
         parameter("J", 0.5, "kg.m2", "yaw inertia about the centre", gt=0.0),

@@ -1,4 +1,4 @@
-/* Three-wheeled omnidirectional platform dynamics (MODELS.md §8, §10,
+/* Three-wheeled omnidirectional platform dynamics (docs/models.md §8, §10,
  * wmr_fmu.models.dynamics.OmniDynamics, n = 3): W rows (-sin th_i, cos th_i, R_b)/r,
  * th_i = theta_0 + 2 pi i/3; wheels numbered 1..3 in the FMU. */
 #define N_WHEELS 3

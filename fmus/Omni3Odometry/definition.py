@@ -1,4 +1,4 @@
-"""Omni3Odometry: odometry from three omni-wheel encoders (MODELS.md §4, §8)."""
+"""Omni3Odometry: odometry from three omni-wheel encoders (docs/models.md §4, §8)."""
 
 import math
 
@@ -28,7 +28,7 @@ def script(t):
 
 DEFINITION = Definition(
     name="Omni3Odometry",
-    description="Three-wheel omni odometry from wheel encoders (MODELS.md §4, §8)",
+    description="Three-wheel omni odometry from wheel encoders (docs/models.md §4, §8)",
     variables=[
         parameter("r", 0.05, "m", "wheel radius", gt=0.0),
         parameter("R_b", 0.2, "m", "distance from the centre to each wheel", gt=0.0),

@@ -1,4 +1,4 @@
-/* Omni-wheel odometry from three encoders through the inverse of the omni Jacobian (MODELS.md §8). */
+/* Omni-wheel odometry from three encoders through the inverse of the omni Jacobian (docs/models.md §8). */
 #define N_WHEELS 3
 #define HAS_AUX 0
 #include "encoder_odometry.h"

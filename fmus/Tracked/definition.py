@@ -1,4 +1,4 @@
-"""Tracked: skid-steer vehicle with track slip (terrain factor chi, ICR offset x_v) (MODELS.md §8)."""
+"""Tracked: skid-steer vehicle with track slip (terrain factor chi, ICR offset x_v) (docs/models.md §8)."""
 
 from wmr_fmu.fmi.adapters import PoseAdapter
 from wmr_fmu.fmi.definition import (Definition, input_, integrator_parameter, output, parameter, piecewise,
@@ -18,7 +18,7 @@ class Adapter(PoseAdapter):
 
 DEFINITION = Definition(
     name="Tracked",
-    description="Tracked (skid-steer) vehicle kinematics with slip, reference point at the centre (MODELS.md §8)",
+    description="Tracked (skid-steer) vehicle kinematics with slip, reference point at the centre (docs/models.md §8)",
     variables=[
         parameter("r", 0.1, "m", "sprocket radius (track speed = r omega)", gt=0.0),
         parameter("B", 0.5, "m", "track separation", gt=0.0),

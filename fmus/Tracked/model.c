@@ -1,4 +1,4 @@
-/* Tracked (skid-steer) vehicle with slip (MODELS.md §8): track ICRs y_l = -y_r = chi B/2,
+/* Tracked (skid-steer) vehicle with slip (docs/models.md §8): track ICRs y_l = -y_r = chi B/2,
  * vehicle ICR x_v; omega = (V_R - V_L)/(y_l - y_r), v_x = (V_R y_l - V_L y_r)/(y_l - y_r),
  * v_y = -x_v omega, V = r omega_sprocket. */
 #include "kinematics.h"

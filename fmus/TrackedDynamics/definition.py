@@ -1,4 +1,4 @@
-"""TrackedDynamics: skid-steer dynamics with a track slip model, sprocket torques in (MODELS.md §8, §10)."""
+"""TrackedDynamics: skid-steer dynamics with a track slip model, sprocket torques in (docs/models.md §8, §10)."""
 
 from wmr_fmu.fmi.adapters import DynamicsAdapter
 from wmr_fmu.fmi.definition import (Definition, input_, output, parameter, piecewise, pose_outputs,
@@ -14,7 +14,7 @@ class Adapter(DynamicsAdapter):
 
 DEFINITION = Definition(
     name="TrackedDynamics",
-    description="Tracked (skid-steer) vehicle dynamics with longitudinal and lateral track slip (MODELS.md §8, §10)",
+    description="Tracked (skid-steer) vehicle dynamics with longitudinal and lateral track slip (docs/models.md §8, §10)",
     variables=[
         parameter("m", 50.0, "kg", "mass", gt=0.0),
         parameter("J", 5.0, "kg.m2", "yaw inertia about the centre", gt=0.0),

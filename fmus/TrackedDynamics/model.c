@@ -1,4 +1,4 @@
-/* Tracked (skid-steer) vehicle with track slip (MODELS.md §8, §10,
+/* Tracked (skid-steer) vehicle with track slip (docs/models.md §8, §10,
  * wmr_fmu.models.dynamics.TrackedDynamics): traction mu N tanh(s/v_eps) of each track's slip
  * s = r omega_i - (v_x ∓ omega B/2), N = m g/2; lateral resistance mu_lat m g tanh(v_y/v_eps);
  * yaw moment mu_lat m g (l_t/4) tanh(omega l_t/(4 v_eps)); sprockets I_s omega_i' = tau_i - r F_i.

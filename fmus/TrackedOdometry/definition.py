@@ -1,4 +1,4 @@
-"""TrackedOdometry: skid-steer odometry from sprocket encoders with the slip model (MODELS.md §4, §8)."""
+"""TrackedOdometry: skid-steer odometry from sprocket encoders with the slip model (docs/models.md §4, §8)."""
 
 import math
 
@@ -26,7 +26,7 @@ def script(t):
 
 DEFINITION = Definition(
     name="TrackedOdometry",
-    description="Tracked-vehicle odometry from sprocket encoders (MODELS.md §4, §8)",
+    description="Tracked-vehicle odometry from sprocket encoders (docs/models.md §4, §8)",
     variables=[
         parameter("r", 0.1, "m", "sprocket radius", gt=0.0),
         parameter("B", 0.5, "m", "track separation", gt=0.0),

@@ -1,4 +1,4 @@
-/* Skid-steer odometry from the two sprocket encoders through Tracked.forward (MODELS.md §8). */
+/* Skid-steer odometry from the two sprocket encoders through Tracked.forward (docs/models.md §8). */
 #define N_WHEELS 2
 #define HAS_AUX 0
 #include "encoder_odometry.h"

@@ -1,4 +1,4 @@
-"""Trajectory: a reference path with the inverse kinematics of a chosen drive (MODELS.md §5).
+"""Trajectory: a reference path with the inverse kinematics of a chosen drive (docs/models.md §5).
 
 The references come from ``wmr_fmu.models.paths.Trajectory``; output ``<u>_ref`` feeds
 input ``<u>`` of the chosen drive's FMU. Outputs the chosen drive does not set are 0.0.
@@ -108,7 +108,7 @@ DRIVE_CASES = (
 DEFINITION = Definition(
     name="Trajectory",
     description="Reference trajectory (line, circle, lemniscate) with the input references of a chosen "
-                "drive (MODELS.md §5); <u>_ref feeds input <u> of that drive's FMU",
+                "drive (docs/models.md §5); <u>_ref feeds input <u> of that drive's FMU",
     variables=[
         enum_parameter("shape", ("line", "circle", "lemniscate"), "circle", "PathShape", "path shape"),
         parameter("size", 1.0, "m", "circle radius (signed; < 0 turns right) or lemniscate half-width"),

@@ -1,4 +1,4 @@
-/* Reference trajectory with the inverse kinematics of a chosen drive (MODELS.md §5,
+/* Reference trajectory with the inverse kinematics of a chosen drive (docs/models.md §5,
  * wmr_fmu.models.paths): a line, circle (signed radius) or lemniscate of Gerono placed
  * by (x0, y0, phi0); v = |p'|, omega = (x'y'' - y'x'')/|p'|², kappa = omega/v,
  * kappa_dot from the third derivative, and the drive inputs of paths.drive_inputs (each

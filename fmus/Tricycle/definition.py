@@ -1,4 +1,4 @@
-"""Tricycle: the bicycle plus the rear-wheel speeds (track l, radius r), front or rear drive (MODELS.md §6)."""
+"""Tricycle: the bicycle plus the rear-wheel speeds (track l, radius r), front or rear drive (docs/models.md §6)."""
 
 import math
 
@@ -25,7 +25,7 @@ class Adapter(PoseAdapter):
 
 DEFINITION = Definition(
     name="Tricycle",
-    description="Tricycle kinematics (the bicycle) with rear-wheel speeds, front or rear drive (MODELS.md §6)",
+    description="Tricycle kinematics (the bicycle) with rear-wheel speeds, front or rear drive (docs/models.md §6)",
     variables=[
         parameter("d", 1.0, "m", "distance from the rear axle to the steered wheel", gt=0.0),
         parameter("l", 0.5, "m", "rear track (distance between the rear wheels)", gt=0.0),

@@ -1,4 +1,4 @@
-/* Tricycle (MODELS.md §6): the bicycle of its drive (front: v_s at the steered
+/* Tricycle (docs/models.md §6): the bicycle of its drive (front: v_s at the steered
  * wheel; rear: v_s at the rear-axle midpoint, alpha saturated) plus the rear
  * wheel speeds (v ∓ omega l/2)/r. drive: 1 = front, 2 = rear. */
 #include "kinematics.h"

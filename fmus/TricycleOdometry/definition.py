@@ -1,4 +1,4 @@
-"""TricycleOdometry: odometry from the steered-wheel encoder and the steering angle (MODELS.md §4, §6)."""
+"""TricycleOdometry: odometry from the steered-wheel encoder and the steering angle (docs/models.md §4, §6)."""
 
 import math
 
@@ -26,7 +26,7 @@ def script(t):
 
 DEFINITION = Definition(
     name="TricycleOdometry",
-    description="Tricycle odometry from the steered-wheel encoder and the steering angle (MODELS.md §4, §6)",
+    description="Tricycle odometry from the steered-wheel encoder and the steering angle (docs/models.md §4, §6)",
     variables=[
         parameter("d", 1.0, "m", "distance from the rear axle to the steered wheel", gt=0.0),
         parameter("l", 0.5, "m", "rear track", gt=0.0),

@@ -1,4 +1,4 @@
-/* Tricycle odometry from the steered wheel's encoder and the steering angle (MODELS.md §6,
+/* Tricycle odometry from the steered wheel's encoder and the steering angle (docs/models.md §6,
  * TricycleOdometry encoders="steered": the front-driven bicycle's kinematics). */
 #define N_WHEELS 1
 #define HAS_AUX 1

@@ -1,4 +1,4 @@
-"""TricycleTrailer: front-wheel-driven tractor with a hitched trailer, q = [x, y, phi, theta_t] (MODELS.md §6)."""
+"""TricycleTrailer: front-wheel-driven tractor with a hitched trailer, q = [x, y, phi, theta_t] (docs/models.md §6)."""
 
 from wmr_fmu.fmi.adapters import PoseAdapter
 from wmr_fmu.fmi.definition import (Definition, enum_parameter, input_, int_parameter, output, parameter,
@@ -25,7 +25,7 @@ class Adapter(PoseAdapter):
 
 DEFINITION = Definition(
     name="TricycleTrailer",
-    description="Front-wheel-driven tricycle tractor with a trailer hitched behind the rear axle (MODELS.md §6)",
+    description="Front-wheel-driven tricycle tractor with a trailer hitched behind the rear axle (docs/models.md §6)",
     variables=[
         parameter("d", 1.0, "m", "distance from the tractor's rear axle to its steered wheel", gt=0.0),
         parameter("L_t", 1.0, "m", "distance from the hitch to the trailer axle", gt=0.0),

@@ -1,4 +1,4 @@
-/* Front-wheel-driven tricycle towing a trailer (MODELS.md §6):
+/* Front-wheel-driven tricycle towing a trailer (docs/models.md §6):
  * q = [x, y, phi, theta_t], v = v_s cos(alpha), omega = v_s sin(alpha)/d,
  * theta_t' = (v sin(beta) - e omega cos(beta))/L_t with beta = phi - theta_t;
  * trailer axle x_t = x - e cos(phi) - L_t cos(theta_t) (same for y with sin). */

@@ -1,4 +1,4 @@
-"""Unicycle: the synchronous drive, inputs v and omega (MODELS.md §2, §8)."""
+"""Unicycle: the synchronous drive, inputs v and omega (docs/models.md §2, §8)."""
 
 from wmr_fmu.fmi.adapters import PoseAdapter
 from wmr_fmu.fmi.definition import (Definition, input_, integrator_parameter, piecewise, pose_outputs,
@@ -13,7 +13,7 @@ class Adapter(PoseAdapter):
 
 DEFINITION = Definition(
     name="Unicycle",
-    description="Synchronous drive (unicycle kinematics): body speeds to pose (MODELS.md §2, §8)",
+    description="Synchronous drive (unicycle kinematics): body speeds to pose (docs/models.md §2, §8)",
     variables=[
         *pose_parameters(),
         integrator_parameter(),

@@ -1,4 +1,4 @@
-/* Synchronous drive as the unicycle (MODELS.md §2, §8): inputs v, omega. */
+/* Synchronous drive as the unicycle (docs/models.md §2, §8): inputs v, omega. */
 #include "twist_drive.h"
 
 static void twist(const Instance *inst, double *v_x, double *v_y, double *omega) {

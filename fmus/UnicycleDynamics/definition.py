@@ -1,4 +1,4 @@
-"""UnicycleDynamics: synchronous-drive dynamics, traction force and yaw torque in (MODELS.md §10, §8)."""
+"""UnicycleDynamics: synchronous-drive dynamics, traction force and yaw torque in (docs/models.md §10, §8)."""
 
 from wmr_fmu.fmi.adapters import DynamicsAdapter
 from wmr_fmu.fmi.definition import (Definition, input_, int_parameter, output, parameter, piecewise,

@@ -1,4 +1,4 @@
-/* Unicycle / synchronous drive dynamics (MODELS.md §10, §8, wmr_fmu.models.dynamics.UnicycleDynamics):
+/* Unicycle / synchronous drive dynamics (docs/models.md §10, §8, wmr_fmu.models.dynamics.UnicycleDynamics):
  * state [x, y, phi, v, omega], v' = (F - c_v v)/m, omega' = (tau - c_omega omega)/J,
  * n_sub fixed RK4 sub-steps per communication step. */
 #include <math.h>

@@ -1,4 +1,4 @@
-"""WheelEncoder: count = floor(cpr theta / 2 pi) wrapped to a bits-wide signed counter (MODELS.md §11, §4),
+"""WheelEncoder: count = floor(cpr theta / 2 pi) wrapped to a bits-wide signed counter (docs/models.md §11, §4),
 with the error model of ``wmr_fmu.models.sensors.WheelEncoder`` (radius bias, slip, missing counts, noise)."""
 
 from wmr_fmu.fmi.definition import Adapter as _Adapter
@@ -29,7 +29,7 @@ class Adapter(_Adapter):
 DEFINITION = Definition(
     name="WheelEncoder",
     description="Incremental wheel encoder with a wrapping two's-complement counter and an error model "
-                "(radius bias, slip, missing counts, count noise; MODELS.md §11)",
+                "(radius bias, slip, missing counts, count noise; docs/models.md §11)",
     variables=[
         int_parameter("cpr", 1024, "counts per wheel revolution", min=1),
         int_parameter("bits", 16, "counter width (2..32, a signed FMI Integer)", min=2, max=32),

@@ -1,4 +1,4 @@
-/* Incremental wheel encoder (MODELS.md §11, wmr_fmu.models.sensors.WheelEncoder, signed):
+/* Incremental wheel encoder (docs/models.md §11, wmr_fmu.models.sensors.WheelEncoder, signed):
  * count = floor(cpr theta_e/(2 pi)) wrapped to a bits-wide two's-complement counter,
  * ((n + 2^(bits-1)) mod 2^bits) - 2^(bits-1).
  *

@@ -1,4 +1,4 @@
-/* The shared equations (MODELS.md §3), one function each, used by every model.
+/* The shared equations (docs/models.md §3), one function each, used by every model.
  * They mirror wmr_fmu/models/integrate.py operation by operation so the native
  * FMUs agree with the Python reference to rounding. */
 #ifndef WMR_MATH_H

@@ -1,7 +1,7 @@
 """Fault injection on a python-can virtual bus.
 
 A simulated differential drive produces wheel angles; the encoder model of
-MODELS.md §11 (count = floor(cpr·θ/2π), 16-bit wrap) gives the counts that
+docs/models.md §11 (count = floor(cpr·θ/2π), 16-bit wrap) gives the counts that
 travel in WMR_ENC_01 frames. The faulty stream drops 10 % of the frames and
 adds duplicates, swapped pairs, corrupted checksums, short frames, unknown ids
 and error frames. References, computed without CAN:

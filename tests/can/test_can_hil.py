@@ -1,7 +1,7 @@
 """HIL: a co_sim system whose encoders and motors talk over a virtual CAN bus, paced in real time.
 
 Plant (Python component, test-side): wheel angles integrate the set-points, the
-MODELS.md §11 encoder counts them, the pose is the diff drive's exact arc.
+docs/models.md §11 encoder counts them, the pose is the diff drive's exact arc.
 On the bus: a controller sends WMR_MOTOR_CMD_01 (8, 12 rad/s) every 10 ms and the
 bridge estimates the pose from the HIL's encoder frames.
 """

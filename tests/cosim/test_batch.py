@@ -1,6 +1,6 @@
 """co_sim.batch: sweeps and Monte Carlo against runs done alone, closed forms, fmpy and across executors.
 
-The system under test is a DiffDrive FMU on constant wheel speeds (MODELS.md §2, §3): its
+The system under test is a DiffDrive FMU on constant wheel speeds (docs/models.md §2, §3): its
 path is a circle, so every run also has a closed form. Runs done alone are fresh
 ``import_ssp`` + ``System.run`` in this process (or ``fmpy.simulate_fmu`` for a single FMU),
 with the metrics computed here by hand.
@@ -45,7 +45,7 @@ def alone(ssp, params, stop=STOP, step=STEP):
 
 
 def circle(r, L, T, h=STEP):
-    """Closed form from the origin (MODELS.md §2-3): final x, y and the summed chords of the steps."""
+    """Closed form from the origin (docs/models.md §2-3): final x, y and the summed chords of the steps."""
     v, w = r * (WL + WR) / 2, r * (WR - WL) / L
     n = round(T / h)
     return v / w * math.sin(w * T), v / w * (1 - math.cos(w * T)), n * 2 * (v / w) * math.sin(w * h / 2)

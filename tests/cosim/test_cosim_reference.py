@@ -21,7 +21,7 @@ def fmus(built_fmus):
 @pytest.mark.parametrize("fmi", [2, 3])
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
 def test_trajectory_into_diffdrive_is_the_closed_form_circle(built_fmus, algorithm, fmi):
-    # constant wheel speeds of a circle: the exact integrator follows MODELS.md §3 for any step
+    # constant wheel speeds of a circle: the exact integrator follows docs/models.md §3 for any step
     R, speed, r, L = 1.5, 0.4, 0.05, 0.3
     s = System("circle")
     s.add_fmu("traj", built_fmus[("Trajectory", fmi)], parameters=dict(shape="circle", size=R, speed=speed,

@@ -47,7 +47,7 @@ def test_fmu_matches_python_model_on_scripted_inputs(built_fmus, name, fmi):
     ("euler", (1.5, 0.0, 1.0)),
 ])
 def test_diffdrive_fmu_models_md_check_values(built_fmus, fmi, method, expected):
-    """MODELS.md §3: r = L = 1, omega_L = 1, omega_R = 2 rad/s, one step of 1 s from zero."""
+    """docs/models.md §3: r = L = 1, omega_L = 1, omega_R = 2 rad/s, one step of 1 s from zero."""
     i = Instance(built_fmus["DiffDrive", fmi])
     try:
         i.initialize({"r": 1.0, "L": 1.0, "integrator": method}, {"omega_L": 1.0, "omega_R": 2.0})

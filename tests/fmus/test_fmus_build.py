@@ -162,7 +162,7 @@ def test_fmu_resources_carry_unchecked_hash_bytecode_that_the_fmu_imports(tmp_pa
                              capture_output=True, text=True, timeout=120)
         assert out.returncode == 0, out.stderr[-2000:]
         x, y, phi = eval(out.stdout.strip().splitlines()[-1])
-        # MODELS.md §2 closed form: v = r (wL + wR)/2, omega = r (wR - wL)/L, exact arc over 0.5 s
+        # docs/models.md §2 closed form: v = r (wL + wR)/2, omega = r (wR - wL)/L, exact arc over 0.5 s
         r, L = 0.05, 0.3
         v, w = r * 10.0, r * 4.0 / L
         assert (x, y, phi) == pytest.approx((v / w * math.sin(w * 0.5), v / w * (1 - math.cos(w * 0.5)),

@@ -100,7 +100,7 @@ def test_c_host_runs_the_fmu_with_libpython_and_pythonhome(host, diffdrive, how)
     p = run_host(host, diffdrive, 5, 1.0, PARAMS, ["x", "y", "phi"], env)
     assert p.returncode == 0, p.stderr
     rows = np.array([[float(x) for x in line.split()] for line in p.stdout.splitlines()])
-    # MODELS.md §3 check values after the first step, then the Python model to 1e-12
+    # docs/models.md §3 check values after the first step, then the Python model to 1e-12
     np.testing.assert_allclose(rows[0, 1:], (1.26221, 0.68955, 1.0), atol=5e-6)
     np.testing.assert_allclose(rows, python_model(5, 1.0), rtol=0, atol=1e-12)
 

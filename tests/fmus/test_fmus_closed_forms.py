@@ -1,5 +1,5 @@
 """FMUs against hand derivations (not the adapter): the numbers below are worked out here
-from MODELS.md, so a wrong parameter mapping or port in a definition shows up."""
+from docs/models.md, so a wrong parameter mapping or port in a definition shows up."""
 
 from __future__ import annotations
 
@@ -57,7 +57,7 @@ def test_dc_motor_current_settles_at_the_steady_state(built_fmus, fmi):
 
 @pytest.mark.parametrize("fmi", (2, 3))
 def test_diff_drive_dynamics_equal_torques_accelerate_straight(built_fmus, fmi):
-    """MODELS.md §10 with wheel inertia: v' = (tau_L + tau_R)/(r (m + 2 I_w/r^2)), omega' = 0."""
+    """docs/models.md §10 with wheel inertia: v' = (tau_L + tau_R)/(r (m + 2 I_w/r^2)), omega' = 0."""
     m, J, r, b, I_w, tau, T = 12.0, 0.6, 0.08, 0.4, 0.02, 0.3, 2.0
     i = run(built_fmus["DiffDriveDynamics", fmi], dict(m=m, J=J, r=r, b=b, I_w=I_w),
             {"tau_L": tau, "tau_R": tau}, [0.5, 0.25, 1.25])
@@ -70,7 +70,7 @@ def test_diff_drive_dynamics_equal_torques_accelerate_straight(built_fmus, fmi):
 
 @pytest.mark.parametrize("fmi", (2, 3))
 def test_diff_drive_dynamics_opposite_torques_spin_in_place(built_fmus, fmi):
-    """omega' = b (tau_R - tau_L)/(2 r J_eff), J_eff = J + I_w b^2/(2 r^2) (MODELS.md §10)."""
+    """omega' = b (tau_R - tau_L)/(2 r J_eff), J_eff = J + I_w b^2/(2 r^2) (docs/models.md §10)."""
     m, J, r, b, I_w, tau, T = 12.0, 0.6, 0.08, 0.4, 0.02, 0.2, 1.5
     i = run(built_fmus["DiffDriveDynamics", fmi], dict(m=m, J=J, r=r, b=b, I_w=I_w),
             {"tau_L": -tau, "tau_R": tau}, [0.7, 0.8])
@@ -94,7 +94,7 @@ def test_trajectory_circle_and_its_wheel_references(built_fmus, fmi):
 
 @pytest.mark.parametrize("fmi", (2, 3))
 def test_mecanum_pure_sideways_motion(built_fmus, fmi):
-    """MODELS.md §8: omega = (-w, w, w, -w) gives v_y = r w and nothing else."""
+    """docs/models.md §8: omega = (-w, w, w, -w) gives v_y = r w and nothing else."""
     r, w, T = 0.05, 8.0, 1.3
     i = run(built_fmus["Mecanum", fmi], dict(r=r, l_x=0.2, l_y=0.15, phi0=0.4),
             dict(omega_FL=-w, omega_FR=w, omega_RL=w, omega_RR=-w), [0.3, 1.0])
@@ -107,7 +107,7 @@ def test_mecanum_pure_sideways_motion(built_fmus, fmi):
 
 @pytest.mark.parametrize("fmi", (2, 3))
 def test_ackermann_models_md_check_angles(built_fmus, fmi):
-    """MODELS.md §7: alpha = 0.3, d = 2, l = 1 -> outer 0.279609, inner 0.323487 (left turn)."""
+    """docs/models.md §7: alpha = 0.3, d = 2, l = 1 -> outer 0.279609, inner 0.323487 (left turn)."""
     i = run(built_fmus["Ackermann", fmi], dict(d=2.0, l=1.0), dict(v=1.0, alpha=0.3), [0.1])
     a_l, a_r = i.get("alpha_L", "alpha_R")
     np.testing.assert_allclose([a_l, a_r], [0.323487, 0.279609], atol=5e-7)
@@ -116,7 +116,7 @@ def test_ackermann_models_md_check_angles(built_fmus, fmi):
 
 @pytest.mark.parametrize("fmi", (2, 3))
 def test_front_bicycle_turns_in_place_at_right_angle(built_fmus, fmi):
-    """MODELS.md §6: alpha = pi/2 gives phi' = v_s/d and no translation."""
+    """docs/models.md §6: alpha = pi/2 gives phi' = v_s/d and no translation."""
     d, vs, T = 1.5, 0.9, 2.0
     i = run(built_fmus["BicycleFront", fmi], dict(d=d), dict(v_s=vs, alpha=math.pi / 2), [1.0, 1.0])
     x, y, phi = i.get("x", "y", "phi")
@@ -126,7 +126,7 @@ def test_front_bicycle_turns_in_place_at_right_angle(built_fmus, fmi):
 
 @pytest.mark.parametrize("fmi", (2, 3))
 def test_diff_drive_odometry_straight_line_across_a_counter_wrap(built_fmus, fmi):
-    """MODELS.md §4: equal increments n give x = r 2 pi n / cpr; a 16-bit wrap is not motion."""
+    """docs/models.md §4: equal increments n give x = r 2 pi n / cpr; a 16-bit wrap is not motion."""
     r, L, cpr = 0.05, 0.3, 1024
     wrap = lambda n: ((n + 2 ** 15) % 2 ** 16) - 2 ** 15
     start = 32000

@@ -67,7 +67,7 @@ def test_after_a_refused_parameter_reset_and_good_parameters_give_the_model(buil
         got = i.get("x", "y", "phi")
         ref = _model({"r": 0.1, "L": 0.4}, [(0.0, 0.5, {"omega_L": 1.0, "omega_R": 3.0})])[0]
         np.testing.assert_allclose(got, ref[[0, 1, 2]], rtol=0, atol=1e-12)
-        assert got[2] == pytest.approx(0.5 * 0.1 * (3.0 - 1.0) / 0.4, abs=1e-15)  # MODELS.md §3: phi = h r (wR - wL) / L
+        assert got[2] == pytest.approx(0.5 * 0.1 * (3.0 - 1.0) / 0.4, abs=1e-15)  # docs/models.md §3: phi = h r (wR - wL) / L
     finally:
         i.close()
 

@@ -54,7 +54,7 @@ def _first_non_finite(name, params, inputs, step=None):
 
 TOO_EXTREME = ": the parameters or inputs are too extreme for the model"
 GOOD = {"r": 0.1, "L": 0.4}
-PHI = 0.5 * 0.1 * (3.0 - 1.0) / 0.4   # MODELS.md §3: phi after h = 0.5 with GOOD, wL = 1, wR = 3
+PHI = 0.5 * 0.1 * (3.0 - 1.0) / 0.4   # docs/models.md §3: phi after h = 0.5 with GOOD, wL = 1, wR = 3
 
 
 def _reset_gives_the_model_back(i):
@@ -67,7 +67,7 @@ def _reset_gives_the_model_back(i):
 # --- non-finite outputs --------------------------------------------------------------------
 @needs_shim
 @pytest.mark.parametrize("fmi", (2, 3))
-@pytest.mark.parametrize("params,inputs", [   # DiffDrive (MODELS.md §3): v = r (wL + wR)/2, omega = r (wR - wL)/L
+@pytest.mark.parametrize("params,inputs", [   # DiffDrive (docs/models.md §3): v = r (wL + wR)/2, omega = r (wR - wL)/L
     ({"r": 1e308}, {"omega_L": 2.0, "omega_R": 2.0}),
     ({"L": 5e-324}, {"omega_L": 1.0, "omega_R": 2.0}),
     ({}, {"omega_L": -1e308, "omega_R": 1e308}),

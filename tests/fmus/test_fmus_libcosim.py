@@ -108,7 +108,7 @@ def test_libcosim_reports_a_refused_input_as_an_error_and_carries_on(built_fmus)
     out = [line.split() for line in p.stdout.splitlines() if line.startswith(("True", "False"))]
     (ok1, x1), (ok2, x2) = out
     assert (ok1, ok2) == ("True", "False") and x2 == x1
-    # MODELS.md §3, exact integrator, defaults r = 0.05 m, L = 0.3 m, wL = 1, wR = 0 rad/s:
+    # docs/models.md §3, exact integrator, defaults r = 0.05 m, L = 0.3 m, wL = 1, wR = 0 rad/s:
     # v = r (wL + wR) / 2, omega = r (wR - wL) / L, x = v sin(omega h) / omega
     v, omega, h = 0.05 / 2, -0.05 / 0.3, 0.05
     assert float(x1) == pytest.approx(v * np.sin(omega * h) / omega, abs=1e-15)

@@ -35,7 +35,7 @@ def test_two_instances_and_two_versions_in_one_process_do_not_interfere(built_fm
             c.step(t, h)
         np.testing.assert_allclose(a.get("x", "y", "phi"), ref[-1][3:6], rtol=0, atol=1e-12)
         np.testing.assert_allclose(c.get("x", "y", "phi"), ref[-1][3:6], rtol=0, atol=1e-12)
-        # b: two unit steps of the MODELS.md §3 check case, an arc of radius 1.5 with phi = 2
+        # b: two unit steps of the docs/models.md §3 check case, an arc of radius 1.5 with phi = 2
         np.testing.assert_allclose(b.get("x", "y", "phi"), [1.5 * math.sin(2), 1.5 * (1 - math.cos(2)), 2.0],
                                    atol=1e-12)
     finally:

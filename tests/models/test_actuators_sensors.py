@@ -1,4 +1,4 @@
-"""DC motor, wheel-speed PI, wheel encoder and gyro (MODELS.md §11, §4) against closed forms,
+"""DC motor, wheel-speed PI, wheel encoder and gyro (docs/models.md §11, §4) against closed forms,
 hand-computed values, independent integrations and odometry.wrap_delta."""
 
 import math
@@ -210,7 +210,7 @@ def test_encoder_increments_agree_with_wrap_delta_through_many_wraps(signed):
     lo, hi = enc.count_range
     assert counts.min() >= lo and counts.max() <= hi
     half, mod = 2 ** (bits - 1), 2 ** bits
-    by_hand = (np.diff(counts) + half) % mod - half  # MODELS.md §4
+    by_hand = (np.diff(counts) + half) % mod - half  # docs/models.md §4
     np.testing.assert_array_equal(by_hand, np.diff(raw))
     np.testing.assert_array_equal(wrap_delta(counts[1:], counts[:-1], bits), np.diff(raw))
     # cumulative distance from the wrapped counts: nothing lost

@@ -1,4 +1,4 @@
-"""Motion constraints (MODELS.md §9, §12): A·S, Lie brackets, accessibility, parallel parking."""
+"""Motion constraints (docs/models.md §9, §12): A·S, Lie brackets, accessibility, parallel parking."""
 
 import numpy as np
 import pytest
@@ -217,7 +217,7 @@ def test_parallel_parking_q4(eps):
     T = se2(eps, 0, 0) @ se2(0, 0, eps) @ se2(-eps, 0, 0) @ se2(0, 0, -eps)
     np.testing.assert_allclose(q4, [T[0, 2], T[1, 2], np.arctan2(T[1, 0], T[0, 0])], rtol=0, atol=1e-16)
     np.testing.assert_allclose(q4, [eps * (1 - np.cos(eps)), -eps * np.sin(eps), 0], rtol=1e-13, atol=1e-18)
-    # MODELS.md §9: q4 = [eps³/2, -eps², 0] up to the next order
+    # docs/models.md §9: q4 = [eps³/2, -eps², 0] up to the next order
     assert abs(q4[0] - eps**3 / 2) <= eps**5 / 24 + 1e-19
     assert abs(q4[1] + eps**2) <= eps**4 / 6 + 1e-19
     assert q4[2] == 0.0

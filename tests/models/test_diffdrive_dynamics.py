@@ -25,7 +25,7 @@ def test_diffdrive_reduction_is_the_models_md_closed_form():
     M_t, V_t, E_t = dd.reduced(q, nu)
     np.testing.assert_allclose(M_t, np.diag([m, J]), rtol=0, atol=1e-14)
     np.testing.assert_allclose(V_t, 0.0, atol=1e-14)
-    # MODELS.md §10 on [tau_R, tau_L]: (1/r)[[1, 1], [b/2, -b/2]]; ours is on [tau_L, tau_R]
+    # docs/models.md §10 on [tau_R, tau_L]: (1/r)[[1, 1], [b/2, -b/2]]; ours is on [tau_L, tau_R]
     np.testing.assert_allclose(E_t[:, ::-1], np.array([[1, 1], [b / 2, -b / 2]]) / r, rtol=1e-15)
     tau_L, tau_R = 0.7, 1.9
     x = dd.join(q, nu)

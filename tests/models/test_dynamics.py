@@ -1,4 +1,4 @@
-"""Dynamics (MODELS.md §10): closed forms, the generic reduction against hand derivations,
+"""Dynamics (docs/models.md §10): closed forms, the generic reduction against hand derivations,
 agreement with the kinematics classes, energy balance, inverse∘forward, bad parameters."""
 
 import math
@@ -38,7 +38,7 @@ def _newton_euler_body(mass, inertia, nu, Q, M_extra):
 
 
 def _mecanum_rows(r_, lx, ly):
-    k = lx + ly  # MODELS.md §8 inverse kinematics, wheels FL, FR, RL, RR
+    k = lx + ly  # docs/models.md §8 inverse kinematics, wheels FL, FR, RL, RR
     return np.array([[1, -1, -k], [1, 1, k], [1, 1, -k], [1, -1, k]]) / r_
 
 

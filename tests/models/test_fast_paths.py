@@ -70,7 +70,7 @@ def test_one_robot_odometry_equals_the_batch_of_one(name, bits, method):
             wraps += sum(abs(a - b) > (1 << (bits - 1)) for a, b in zip(counts, readings[k - 1]))
     if bits < 64:
         assert wraps > 0  # the readings did cross the counter's wrap
-    # the exact integer MODELS.md §4 formula over the whole run
+    # the exact integer docs/models.md §4 formula over the whole run
     total = [sum(((b - a + (1 << (bits - 1))) % (1 << bits)) - (1 << (bits - 1))
                  for a, b in zip(col[:-1], col[1:])) for col in zip(*readings)]
     assert one.total_counts.tolist() == total

@@ -1,4 +1,4 @@
-"""MODELS.md §3 check values and the closed-form circle for the shared integrator core."""
+"""docs/models.md §3 check values and the closed-form circle for the shared integrator core."""
 
 import numpy as np
 import pytest

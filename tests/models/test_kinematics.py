@@ -1,4 +1,4 @@
-"""Drive kinematics against MODELS.md §2-§8: check values, closed forms, hand derivations.
+"""Drive kinematics against docs/models.md §2-§8: check values, closed forms, hand derivations.
 
 The references here are written independently of the models: rigid-body
 velocities of the wheel centres, the closed-form circle of a constant twist, the
@@ -27,7 +27,7 @@ def rot(phi):
     return np.array([[c, -s], [s, c]])
 
 
-# --- MODELS.md check values ---------------------------------------------------------
+# --- docs/models.md check values ---------------------------------------------------------
 
 @pytest.mark.parametrize("method,expected", [
     ("exact", (1.26221, 0.68955, 1.0)),
@@ -89,7 +89,7 @@ def test_ackermann_wheel_speeds_are_rigid_body_speeds_of_the_wheel_centres():
     alpha = RNG.uniform(-0.6, 0.6, 40)
     w = v * np.tan(alpha) / d
     R = d / np.tan(alpha)
-    # MODELS.md §7 with the ICR radius (signed R, so the formulas hold for both turns)
+    # docs/models.md §7 with the ICR radius (signed R, so the formulas hold for both turns)
     np.testing.assert_allclose(car.wheel_speeds(v, alpha)[0], w * (R - l / 2) / r, rtol=1e-11)
     np.testing.assert_allclose(car.wheel_speeds(v, alpha)[1], w * (R + l / 2) / r, rtol=1e-11)
     om_RL, om_RR, om_FL, om_FR = car.wheel_speeds(v, alpha)
@@ -222,7 +222,7 @@ def test_forward_of_inverse_is_identity_where_every_velocity_is_reachable():
     for model in (BicycleFront(0.7), Tricycle(0.7, 0.5, 0.1, "front"), DiffDrive(0.05, 0.3), Unicycle()):
         np.testing.assert_allclose(model.forward(*model.inverse(v, w)), (v, w), rtol=1e-12, atol=1e-12)
     v_s, alpha = BicycleFront(0.7).inverse(0.0, 2.0)
-    assert alpha == pytest.approx(np.pi / 2) and v_s == pytest.approx(1.4)   # MODELS.md §6 turn in place
+    assert alpha == pytest.approx(np.pi / 2) and v_s == pytest.approx(1.4)   # docs/models.md §6 turn in place
     for tr in (Tracked(0.1, 0.5, chi=1.3, x_v=0.05),):
         vx, vy, om = tr.forward(*tr.inverse(v, w))
         np.testing.assert_allclose((vx, vy, om), (v, -0.05 * w, w), rtol=1e-12, atol=1e-12)

@@ -1,4 +1,4 @@
-"""Encoder odometry (MODELS.md §4): counter wrap, exact constant-curvature replay, covariance."""
+"""Encoder odometry (docs/models.md §4): counter wrap, exact constant-curvature replay, covariance."""
 
 import math
 
@@ -30,7 +30,7 @@ from wmr_fmu.models.odometry import DiffDriveOdometry, step_jacobians, wrap_delt
 def test_wrap_delta_hand_cases(n, n_prev, bits, expected):
     got = wrap_delta(n, n_prev, bits)
     assert int(got) == expected
-    # the MODELS.md formula in Python's exact integers
+    # the docs/models.md formula in Python's exact integers
     assert int(got) == ((n - n_prev + 2 ** (bits - 1)) % 2 ** bits) - 2 ** (bits - 1)
 
 

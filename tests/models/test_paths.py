@@ -1,4 +1,4 @@
-"""Path inverse kinematics, turn–drive–turn and the trajectory generator (MODELS.md §5)."""
+"""Path inverse kinematics, turn–drive–turn and the trajectory generator (docs/models.md §5)."""
 
 import math
 
@@ -255,7 +255,7 @@ def test_trajectory_wheel_speed_extras_for_car_tricycle_and_steer_rate():
     ref = Trajectory("circle", size=R, speed=v, drive=car).reference(np.array([0.0, 1.0]))
     w = v / R
     np.testing.assert_allclose(ref["alpha"], math.atan(2.0 / R))
-    np.testing.assert_allclose(ref["omega_RL"], w * (R - 0.5) / 0.3)           # MODELS.md §7
+    np.testing.assert_allclose(ref["omega_RL"], w * (R - 0.5) / 0.3)           # docs/models.md §7
     np.testing.assert_allclose(ref["omega_FR"], w * math.hypot(R + 0.5, 2.0) / 0.3)
     tri = Tricycle(1.0, 0.6, 0.2, drive="front")
     ref = Trajectory("circle", size=-R, speed=v, drive=tri).reference(0.0)

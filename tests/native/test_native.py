@@ -3,7 +3,7 @@
 Every native FMU of both FMI versions: ``fmpy validate`` clean, the committed
 test vectors (written by the Python reference, ``python -m wmr_fmu.native.vectors``)
 reproduced to 1e-12 relative, the vectors themselves up to date. Per-model
-physics checks against MODELS.md and closed forms live in test_native_models.py.
+physics checks against docs/models.md and closed forms live in test_native_models.py.
 """
 
 from __future__ import annotations
@@ -139,7 +139,7 @@ def test_no_python_in_the_binary(native_fmus, tmp_path):
     assert needed and all(("libc.so" in ln) or ("libm.so" in ln) for ln in needed), needed
 
 
-# --- MODELS.md §3 check values through the native binary (independent of the Python code) ---
+# --- docs/models.md §3 check values through the native binary (independent of the Python code) ---
 
 @pytest.mark.parametrize("fmi", [2, 3])
 @pytest.mark.parametrize("method,expected", [

@@ -77,7 +77,7 @@ def test_non_finite_output_after_a_step_is_an_error_and_the_instance_stops(diffd
         i.fmu.reset()
         i.initialize(GOOD, {"omega_L": 1.0, "omega_R": 3.0})
         i.step(0.0, 0.5)
-        assert i.get("phi")[0] == pytest.approx(0.5 * 0.1 * 2.0 / 0.4, abs=1e-15)   # MODELS.md §3
+        assert i.get("phi")[0] == pytest.approx(0.5 * 0.1 * 2.0 / 0.4, abs=1e-15)   # docs/models.md §3
     finally:
         i.close(terminate=False)
 

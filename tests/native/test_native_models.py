@@ -1,5 +1,5 @@
 """Native FMUs where the Python vectors cannot decide: the gyro's own noise generator
-(statistics against the white-noise model of MODELS.md §11) and Model Exchange of the
+(statistics against the white-noise model of docs/models.md §11) and Model Exchange of the
 dynamics (integrated by fmpy's CVode, against the closed-form straight-line run)."""
 
 from __future__ import annotations

@@ -134,7 +134,7 @@ def odometry_errors(res, lag: int, odo_rate: int = ODO_RATE) -> dict[str, dict[s
 
 
 def quantisation_bounds(res) -> dict[str, float]:
-    """Encoder quantisation bounds (MODELS.md §4, §11). A count floors the wheel angle, so each
+    """Encoder quantisation bounds (docs/models.md §4, §11). A count floors the wheel angle, so each
     wheel's travel is short by less than one count, eps_s = 2 pi r/cpr [m]; the heading, a
     difference of the two, is off by less than eps_phi = eps_s/L [rad] for every integrator;
     the position after a path of length S by at most eps_s + S eps_phi [m] (exact arcs)."""

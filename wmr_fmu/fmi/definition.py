@@ -244,7 +244,7 @@ def enum_parameter(name, items, start, enum_type, description):
 
 def integrator_parameter(start="exact"):
     return enum_parameter("integrator", INTEGRATOR, start, "Integrator",
-                          "pose integrator over a step (MODELS.md §3): euler, rk2 (midpoint heading) "
+                          "pose integrator over a step (docs/models.md §3): euler, rk2 (midpoint heading) "
                           "or exact (SE(2) exponential)")
 
 

@@ -2,7 +2,7 @@
 
 ``run_scripted`` replays a definition's scripted input sequence with its variable
 communication steps: inputs u_k are set at t_k, then doStep(t_k, h_k), then the
-outputs at t_k + h_k are read (zero-order hold, as in MODELS.md §1).
+outputs at t_k + h_k are read (zero-order hold, as in docs/models.md §1).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ class Slave:
     The common part of ``Instance`` (here) and ``wmr_fmu.native.replay.Fmu``: the
     model description, the unzipped directory, the fmpy slave (``fmu``, not yet
     instantiated), typed get/set by name, initialisation, doStep and ``drive``, the
-    scripted sequence with the zero-order hold of MODELS.md §1."""
+    scripted sequence with the zero-order hold of docs/models.md §1."""
 
     def __init__(self, path, name=None, unzip_dir=None):
         self.md = read_model_description(str(path))

@@ -1,4 +1,4 @@
-"""The models as plain numpy code: no I/O, no FMI, no buses (MODELS.md).
+"""The models as plain numpy code: no I/O, no FMI, no buses (docs/models.md).
 
 Every function broadcasts over leading batch dimensions; a pose has shape (..., 3).
 """

@@ -8,7 +8,7 @@ from .integrate import body_step
 
 
 def rotation(phi):
-    """Global→body rotation R(phi) of MODELS.md §1, shape (..., 3, 3)."""
+    """Global→body rotation R(phi) of docs/models.md §1, shape (..., 3, 3)."""
     phi = np.asarray(phi, dtype=float)
     c, s = np.cos(phi), np.sin(phi)
     z, o = np.zeros_like(phi), np.ones_like(phi)

@@ -1,4 +1,4 @@
-"""Ackermann-steered car (MODELS.md §7).
+"""Ackermann-steered car (docs/models.md §7).
 
 Wheelbase d [m], track l [m], rear-wheel radius r [m] (front wheels r_f, default r),
 virtual (mean) steering angle alpha [rad], positive turns left, saturated to

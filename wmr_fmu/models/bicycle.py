@@ -1,4 +1,4 @@
-"""Bicycle and tricycle kinematics (MODELS.md §6, §9).
+"""Bicycle and tricycle kinematics (docs/models.md §6, §9).
 
 d [m] is the distance from the rear axle (the reference point) to the steered
 wheel, alpha [rad] the steering angle (positive turns left). q = [x, y, phi].
@@ -162,7 +162,7 @@ class BicycleRear(TwistDrive):
 
 
 class BicycleSteerRate:
-    """Rear-driven bicycle with the steering rate as input (MODELS.md §6, §9).
+    """Rear-driven bicycle with the steering rate as input (docs/models.md §6, §9).
 
     State q = [x, y, phi, alpha], shape (..., 4); inputs v [m/s] (rear-wheel
     speed) and gamma [rad/s] (steering rate). alpha stays in ±alpha_max: at the

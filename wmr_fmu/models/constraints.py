@@ -1,4 +1,4 @@
-"""Motion constraints: A·S, Lie brackets, accessibility rank, classification (MODELS.md §9).
+"""Motion constraints: A·S, Lie brackets, accessibility rank, classification (docs/models.md §9).
 
 A vector field is a callable f(q) -> q-shaped array; q has shape (..., n) and
 every function broadcasts over the leading batch dimensions. Jacobians are

@@ -1,4 +1,4 @@
-"""Differential drive (MODELS.md §2, §9).
+"""Differential drive (docs/models.md §2, §9).
 
 Parameters: wheel radius r [m], wheel separation L [m]. Inputs: wheel angular
 speeds omega_L, omega_R [rad/s]. Reference point: axle midpoint. Body frame

@@ -1,4 +1,4 @@
-"""Constrained Lagrange dynamics of the drives (MODELS.md §10).
+"""Constrained Lagrange dynamics of the drives (docs/models.md §10).
 
 A drive is written down once as its Lagrange ingredients in generalised
 coordinates q (pose [x, y, phi] first, then wheel or steering angles):
@@ -41,7 +41,7 @@ def _mv(A, x):
 
 
 def reduce(M, S, E, Sdot_nu=None, V=None, F=None, G=None):
-    """Reduced (M̃ (..., k, k), Ṽ (..., k), Ẽ (..., k, p)) of MODELS.md §10.
+    """Reduced (M̃ (..., k, k), Ṽ (..., k), Ẽ (..., k, p)) of docs/models.md §10.
 
     M (..., n, n), S (..., n, k), E (..., n, p); Sdot_nu = Ṡ nu and the
     generalised forces V, F, G (on the left-hand side of M q'' + V + F + G = E u)
@@ -269,7 +269,7 @@ class LagrangeModel:
 
 
 class DiffDriveDynamics(LagrangeModel):
-    """Differential drive dynamics (MODELS.md §10, §2).
+    """Differential drive dynamics (docs/models.md §10, §2).
 
     Mass m [kg] with the centre of mass on the axle, yaw inertia J [kg m²]
     about the axle midpoint (wheels' yaw share included), wheel radius r [m],
@@ -365,7 +365,7 @@ class DiffDriveDynamics(LagrangeModel):
 
 
 class UnicycleDynamics(LagrangeModel):
-    """Unicycle / synchronous drive dynamics (MODELS.md §10, §8).
+    """Unicycle / synchronous drive dynamics (docs/models.md §10, §8).
 
     Mass m [kg] (centre of mass at the reference point), yaw inertia J [kg m²];
     inputs: traction force F [N] along the heading and yaw torque tau [N m];
@@ -512,13 +512,13 @@ class _PlanarWheeled(LagrangeModel):
 
 
 class MecanumDynamics(_PlanarWheeled):
-    """Mecanum platform dynamics (MODELS.md §8, §10), 45° rollers, wheels FL, FR, RL, RR.
+    """Mecanum platform dynamics (docs/models.md §8, §10), 45° rollers, wheels FL, FR, RL, RR.
 
     Mass m [kg], yaw inertia J [kg m²] about the geometric centre (centre of
     mass there), wheel radius r [m], half wheelbase l_x and half track l_y [m],
     wheel spin inertia I_w [kg m²], bearing friction c_w [N m s/rad]. Inputs:
     wheel torques tau_FL, tau_FR, tau_RL, tau_RR [N m]; they act on the body
-    through the roller Jacobian W (MODELS.md §8 inverse kinematics), so
+    through the roller Jacobian W (docs/models.md §8 inverse kinematics), so
     M̃ = diag(m, m, J) + I_w WᵀW, Ẽ = Wᵀ. State [x, y, phi, v_x, v_y, omega,
     theta_FL, theta_FR, theta_RL, theta_RR]. Ẽ is 3×4: ``inverse`` returns the
     minimum-norm wheel torques.
@@ -538,7 +538,7 @@ class MecanumDynamics(_PlanarWheeled):
 
 
 class OmniDynamics(_PlanarWheeled):
-    """Omnidirectional platform dynamics (MODELS.md §8, §10), n wheels with 90° rollers.
+    """Omnidirectional platform dynamics (docs/models.md §8, §10), n wheels with 90° rollers.
 
     Wheels at angles theta_i = theta_0 + 2 pi i/n on radius R_b [m], wheel
     radius r [m]; mass m [kg], yaw inertia J [kg m²] about the centre, wheel
@@ -569,7 +569,7 @@ class OmniDynamics(_PlanarWheeled):
 
 
 class TrackedDynamics(LagrangeModel):
-    """Tracked (skid-steer) vehicle with a simple slip model (MODELS.md §8, §10).
+    """Tracked (skid-steer) vehicle with a simple slip model (docs/models.md §8, §10).
 
     Parameters: mass m [kg], yaw inertia J [kg m²] about the geometric centre,
     sprocket radius r [m], track separation B [m] (centre to centre), track
@@ -724,7 +724,7 @@ class TrackedDynamics(LagrangeModel):
 
 
 class BicycleDynamics:
-    """Bicycle / tricycle / Ackermann mean-model dynamics, no tyre slip (MODELS.md §6, §7, §10).
+    """Bicycle / tricycle / Ackermann mean-model dynamics, no tyre slip (docs/models.md §6, §7, §10).
 
     Reference point: rear-axle midpoint; d [m] wheelbase, the centre of mass a
     [m] ahead of the rear axle, mass m [kg], yaw inertia J [kg m²] about the

@@ -1,4 +1,4 @@
-"""Discretisation of planar rigid-body motion (MODELS.md §3).
+"""Discretisation of planar rigid-body motion (docs/models.md §3).
 
 Every drive reduces, over one step with inputs held, to a body-frame
 displacement (dx, dy, dphi): forward [m], lateral (left) [m], heading [rad].

@@ -1,4 +1,4 @@
-"""DC motor with gearbox (MODELS.md §11).
+"""DC motor with gearbox (docs/models.md §11).
 
 Armature resistance R_a [Ω], inductance L_a [H] (0: the current follows the
 voltage instantly), torque constant k_t [N m/A], back-emf constant k_e

@@ -1,4 +1,4 @@
-"""Odometry from wheel encoders (MODELS.md §4).
+"""Odometry from wheel encoders (docs/models.md §4).
 
 Encoders report raw counter values of a ``bits``-wide counter that wraps;
 ``wrap_delta`` turns two readings into the signed increment (a wrap is not
@@ -86,7 +86,7 @@ def _wrap(n, n_prev, bits, ring):
 
 
 def wrap_delta(n, n_prev, bits):
-    """Signed increment of a wrapping ``bits``-wide counter from n_prev to n (MODELS.md §4).
+    """Signed increment of a wrapping ``bits``-wide counter from n_prev to n (docs/models.md §4).
 
     Δn = ((n − n_prev + 2^(bits−1)) mod 2^bits) − 2^(bits−1), in [−2^(bits−1), 2^(bits−1)),
     computed in integer arithmetic for any width 2..64. Readings may be unsigned
@@ -324,7 +324,7 @@ class EncoderOdometry:
 
 
 class DiffDriveOdometry(EncoderOdometry):
-    """Differential-drive odometry from left/right wheel encoders (MODELS.md §2, §4).
+    """Differential-drive odometry from left/right wheel encoders (docs/models.md §2, §4).
 
     r: wheel radius [m]; L: wheel separation [m]; cpr: counts per wheel
     revolution; bits: counter width (2..64); method: euler|rk2|exact; k: slip
@@ -344,7 +344,7 @@ class DiffDriveOdometry(EncoderOdometry):
 
 
 class TrackedOdometry(EncoderOdometry):
-    """Skid-steer odometry from the two sprocket encoders through ``tracked.Tracked`` (MODELS.md §8).
+    """Skid-steer odometry from the two sprocket encoders through ``tracked.Tracked`` (docs/models.md §8).
 
     r: sprocket radius [m] (track travel r·Δθ); B, chi, x_v, y_l, y_r as ``Tracked``:
     odometry is only as good as the slip parameters. counts = [count_L, count_R].
@@ -363,7 +363,7 @@ class TrackedOdometry(EncoderOdometry):
 
 
 class BicycleOdometry(EncoderOdometry):
-    """Bicycle odometry from the driven wheel's encoder and the measured steering angle (MODELS.md §6).
+    """Bicycle odometry from the driven wheel's encoder and the measured steering angle (docs/models.md §6).
 
     drive="front": the encoder is on the steered wheel (``BicycleFront``); drive="rear": on
     the rear wheel (``BicycleRear``, alpha saturated at ±alpha_max). d: wheelbase [m];
@@ -386,7 +386,7 @@ class BicycleOdometry(EncoderOdometry):
 
 
 class TricycleOdometry(EncoderOdometry):
-    """Tricycle odometry (MODELS.md §6), from one of two encoder sets.
+    """Tricycle odometry (docs/models.md §6), from one of two encoder sets.
 
     encoders="steered": one encoder on the steered wheel (radius r_s, default r) plus the
     steering angle: counts (..., 1) = [count_S], ``update(counts, alpha=...)``; the steered
@@ -416,7 +416,7 @@ class TricycleOdometry(EncoderOdometry):
 
 
 class AckermannOdometry(EncoderOdometry):
-    """Car odometry from the rear-wheel encoders and the mean steering angle (MODELS.md §7).
+    """Car odometry from the rear-wheel encoders and the mean steering angle (docs/models.md §7).
 
     Travel of the rear-axle midpoint is the mean of the rear wheels' travel; the heading
     change follows from the steering angle through ``Ackermann.forward`` (heading="steering",
@@ -444,7 +444,7 @@ class AckermannOdometry(EncoderOdometry):
 
 
 class MecanumOdometry(EncoderOdometry):
-    """Mecanum odometry from four wheel encoders through ``omni.Mecanum`` (MODELS.md §8).
+    """Mecanum odometry from four wheel encoders through ``omni.Mecanum`` (docs/models.md §8).
 
     r, l_x, l_y as ``Mecanum``; counts = [count_FL, count_FR, count_RL, count_RR].
     """

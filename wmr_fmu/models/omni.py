@@ -1,4 +1,4 @@
-"""Omnidirectional drives: Mecanum (4 wheels) and omni (n wheels) (MODELS.md §8).
+"""Omnidirectional drives: Mecanum (4 wheels) and omni (n wheels) (docs/models.md §8).
 
 Body twist (v_x, v_y, omega): v_x forward, v_y left [m/s], omega [rad/s];
 reference point the geometric centre. Wheel speeds omega_* [rad/s], wheel radius r.

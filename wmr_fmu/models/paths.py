@@ -1,4 +1,4 @@
-"""Reference paths, inverse kinematics along them, turn–drive–turn, trajectories (MODELS.md §5).
+"""Reference paths, inverse kinematics along them, turn–drive–turn, trajectories (docs/models.md §5).
 
 A path is (x(t), y(t)) [m] in the global frame as a function of time t [s]. The
 robot starts on it with its heading along the velocity, exact model, no slip:
@@ -295,7 +295,7 @@ def _wrap(a):
 
 
 def turn_drive_turn(q0, q_goal, drive, v, omega=None):
-    """Rotate in place towards the goal, drive straight to it, rotate to the goal heading (MODELS.md §5).
+    """Rotate in place towards the goal, drive straight to it, rotate to the goal heading (docs/models.md §5).
 
     q0, q_goal: poses (..., 3); drive: a drive that can turn in place; v [m/s] > 0 the
     driving speed; omega [rad/s] > 0 the turning rate (default for ``DiffDrive`` 2v/L:

@@ -1,10 +1,10 @@
-"""Wheel encoder and gyro (MODELS.md §11, §4).
+"""Wheel encoder and gyro (docs/models.md §11, §4).
 
 ``WheelEncoder(cpr, bits, signed=True)``: count = floor(cpr·theta/(2 pi)) for
 the wheel angle theta [rad], wrapped to a ``bits``-wide counter. signed=True
 (default) gives two's-complement readings in [−2^(bits−1), 2^(bits−1)) (so a
 32-bit counter fits an FMI Integer), signed=False gives 0..2^bits − 1. Both are
-the true count modulo 2^bits, so the MODELS.md §4 increment
+the true count modulo 2^bits, so the docs/models.md §4 increment
 ((n − n_prev + 2^(bits−1)) mod 2^bits) − 2^(bits−1) (``odometry.wrap_delta``)
 of two readings is the true increment whenever that is below 2^(bits−1) in size.
 

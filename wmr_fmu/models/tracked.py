@@ -1,4 +1,4 @@
-"""Tracked (skid-steer) vehicle with slip (MODELS.md §8).
+"""Tracked (skid-steer) vehicle with slip (docs/models.md §8).
 
 Sprocket radius r [m] (track speed V = r omega), track gauge B [m]. Slip is
 described by the instantaneous centres of rotation of the left and right tracks at

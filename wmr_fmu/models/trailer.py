@@ -1,4 +1,4 @@
-"""Tricycle with a trailer (MODELS.md §6).
+"""Tricycle with a trailer (docs/models.md §6).
 
 Front-wheel-driven tractor (wheelbase d, steered-wheel speed v_s [m/s], steering
 angle alpha [rad]) towing a trailer hitched e [m] behind the tractor's rear-axle

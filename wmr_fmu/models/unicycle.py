@@ -1,4 +1,4 @@
-"""Synchronous drive as the unicycle (MODELS.md §2, §8).
+"""Synchronous drive as the unicycle (docs/models.md §2, §8).
 
 All wheels are steered and driven together, so the inputs are the body speeds
 themselves: v [m/s] along the heading and omega [rad/s]. Also the home of the
