@@ -69,7 +69,9 @@ typedef struct {
 static void *shim_lib;                 /* the inner library */
 static char shim_load_error[12500];     /* why it could not be loaded */
 
+#ifndef _WIN32
 static void **shim_pystate;            /* the inner library's pyState: {PyState *, control block *} */
+#endif
 static volatile int shim_exiting;      /* the process is running its exit handlers */
 
 static void shim_resolve(void);        /* generated: fills the table of inner functions */
@@ -376,7 +378,11 @@ static const char shim_import_check[] =
 
 static int shim_check_imports(const char *resources, char *msg, size_t n)
 {
+#ifdef _WIN32 /* the stable-ABI python3.dll, when the host or shim_load_python loaded one */
+#define SHIM_PY(ret, name, params) ret(*name) params = (ret(*) params)(void *)GetProcAddress(GetModuleHandleA("python3.dll"), #name)
+#else
 #define SHIM_PY(ret, name, params) ret(*name) params = (ret(*) params)dlsym(RTLD_DEFAULT, #name)
+#endif
     SHIM_PY(int, Py_IsInitialized, (void));
     SHIM_PY(void, Py_InitializeEx, (int));
     SHIM_PY(void *, PyEval_SaveThread, (void));
