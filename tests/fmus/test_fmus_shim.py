@@ -46,7 +46,8 @@ def test_linux_binary_is_the_shim_with_pythonfmus_library_beside_it(built_fmus, 
     else:
         assert z.read(f"binaries/{folder}/{win64.INNER_NAME}") == theirs
         assert z.read(f"binaries/{folder}/DiffDrive.dll") == win64.library(fmi).read_bytes()
-        assert win64.pe_exports(win64.library(fmi)) == win64.pe_exports(win64.inner_library(fmi))
+        fmi_fns = {f for f in win64.pe_exports(win64.inner_library(fmi)) if f.startswith(f"fmi{fmi}")}
+        assert win64.pe_exports(win64.library(fmi)) == fmi_fns  # exactly the FMI functions it wraps
 
 
 @needs_shim
