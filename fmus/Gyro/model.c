@@ -13,56 +13,16 @@
 #include <stdint.h>
 
 #include "wmr_fmu.h"
+#include "wmr_rng.h"
 
 #define Y_LAST (inst->s.z[0])
 #define SPARE (inst->s.z[1])
 #define HAS_Y (inst->s.zi[0])
 #define HAS_SPARE (inst->s.zi[5])
 
-static uint64_t splitmix64(uint64_t *x) {
-    uint64_t z = (*x += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return z ^ (z >> 31);
-}
+#define RNG ((WmrRng){&inst->s.zi[1], &SPARE, &HAS_SPARE})
 
-static uint64_t rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
-
-static uint64_t next_u64(Instance *inst) {
-    uint64_t s[4], result, t;
-    int k;
-    for (k = 0; k < 4; k++) s[k] = (uint64_t)inst->s.zi[1 + k];
-    result = rotl(s[1] * 5, 7) * 9;
-    t = s[1] << 17;
-    s[2] ^= s[0];
-    s[3] ^= s[1];
-    s[1] ^= s[2];
-    s[0] ^= s[3];
-    s[2] ^= t;
-    s[3] = rotl(s[3], 45);
-    for (k = 0; k < 4; k++) inst->s.zi[1 + k] = (int64_t)s[k];
-    return result;
-}
-
-/* uniform in (-1, 1) */
-static double uniform_pm1(Instance *inst) { return 2.0 * ((next_u64(inst) >> 11) * (1.0 / 9007199254740992.0)) - 1.0; }
-
-static double normal(Instance *inst) {
-    double u, v, s, f;
-    if (HAS_SPARE) {
-        HAS_SPARE = 0;
-        return SPARE;
-    }
-    do {
-        u = uniform_pm1(inst);
-        v = uniform_pm1(inst);
-        s = u * u + v * v;
-    } while (s >= 1.0 || s == 0.0);
-    f = sqrt(-2.0 * log(s) / s);
-    SPARE = v * f;
-    HAS_SPARE = 1;
-    return u * f;
-}
+static double normal(Instance *inst) { return wmr_rng_normal(RNG); }
 
 WmrStatus model_check(Instance *inst) {
     (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
@@ -70,9 +30,7 @@ WmrStatus model_check(Instance *inst) {
 }
 
 void model_init(Instance *inst) {
-    uint64_t x = (uint64_t)(int64_t)I(seed);
-    int k;
-    for (k = 0; k < 4; k++) inst->s.zi[1 + k] = (int64_t)splitmix64(&x);
+    wmr_rng_seed(RNG, (int64_t)I(seed));
     HAS_Y = 0;
     HAS_SPARE = 0;
     Y_LAST = 0.0;

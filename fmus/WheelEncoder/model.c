@@ -14,6 +14,7 @@
 #include <stdint.h>
 
 #include "wmr_fmu.h"
+#include "wmr_rng.h"
 
 #define WMR_TWO_PI (2.0 * 3.141592653589793)
 #define LIMIT 4611686018427387904.0 /* 2^62 */
@@ -37,56 +38,12 @@ static int stateful(const Instance *inst) {
            V(miss_prob) != 0.0;
 }
 
-static int errors_ok(const Instance *inst) {
-    return V(radius_bias) >= -0.5 && V(radius_bias) <= 0.5 && V(slip_sigma) >= 0.0 && V(slip_gain) >= 0.0 &&
-           V(count_noise) >= 0.0 && I(miss_every) >= 0 && V(miss_prob) >= 0.0 && V(miss_prob) <= 1.0 &&
-           I(seed) >= 0;
-}
+#define RNG ((WmrRng){&inst->s.zi[5], &SPARE, &HAS_SPARE})
 
-static uint64_t splitmix64(uint64_t *x) {
-    uint64_t z = (*x += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return z ^ (z >> 31);
-}
-
-static uint64_t rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
-
-static uint64_t next_u64(Instance *inst) {
-    uint64_t s[4], result, t;
-    int k;
-    for (k = 0; k < 4; k++) s[k] = (uint64_t)inst->s.zi[5 + k];
-    result = rotl(s[1] * 5, 7) * 9;
-    t = s[1] << 17;
-    s[2] ^= s[0];
-    s[3] ^= s[1];
-    s[1] ^= s[2];
-    s[0] ^= s[3];
-    s[2] ^= t;
-    s[3] = rotl(s[3], 45);
-    for (k = 0; k < 4; k++) inst->s.zi[5 + k] = (int64_t)s[k];
-    return result;
-}
+static double normal(Instance *inst) { return wmr_rng_normal(RNG); }
 
 /* uniform in [0, 1) */
-static double uniform01(Instance *inst) { return (next_u64(inst) >> 11) * (1.0 / 9007199254740992.0); }
-
-static double normal(Instance *inst) {
-    double u, v, s, f;
-    if (HAS_SPARE) {
-        HAS_SPARE = 0;
-        return SPARE;
-    }
-    do {
-        u = 2.0 * uniform01(inst) - 1.0;
-        v = 2.0 * uniform01(inst) - 1.0;
-        s = u * u + v * v;
-    } while (s >= 1.0 || s == 0.0);
-    f = sqrt(-2.0 * log(s) / s);
-    SPARE = v * f;
-    HAS_SPARE = 1;
-    return u * f;
-}
+static double uniform01(Instance *inst) { return wmr_rng_u01(RNG); }
 
 /* lost of n edges with probability p: one uniform per edge up to 4096, a normal approximation above */
 static uint64_t binomial(Instance *inst, uint64_t n, double p) {
@@ -144,21 +101,15 @@ WmrStatus model_check(Instance *inst) {
 }
 
 void model_init(Instance *inst) {
-    uint64_t x = (uint64_t)(int64_t)I(seed);
     int k;
-    for (k = 0; k < 4; k++) inst->s.zi[5 + k] = (int64_t)splitmix64(&x);
+    wmr_rng_seed(RNG, (int64_t)I(seed));
     for (k = 0; k < 5; k++) inst->s.z[k] = 0.0;
     for (k = 0; k < 5; k++) inst->s.zi[k] = 0;
-    HAS_SPARE = 0;
 }
 
 void model_outputs(Instance *inst) {
     double c;
     uint64_t n;
-    if (!errors_ok(inst)) {
-        I(count) = 0; /* refused at the step (model_step) */
-        return;
-    }
     if (!stateful(inst) || !STARTED) {
         c = V(radius_bias) == 0.0 ? raw(inst) : ideal(inst);
         if (!(fabs(c) < LIMIT)) c = 0.0; /* refused at the step (model_step); keep the cast defined */
@@ -172,11 +123,6 @@ void model_outputs(Instance *inst) {
 
 WmrStatus model_step(Instance *inst, double h) {
     double c;
-    if (!errors_ok(inst))
-        return wmr_fail(inst, "encoder errors out of range: radius_bias in [-0.5, 0.5], slip_sigma, slip_gain, "
-                              "count_noise >= 0, miss_every >= 0, miss_prob in [0, 1], seed >= 0; got %.17g, %.17g, "
-                              "%.17g, %.17g, %d, %.17g, %d", V(radius_bias), V(slip_sigma), V(slip_gain),
-                        V(count_noise), (int)I(miss_every), V(miss_prob), (int)I(seed));
     c = V(radius_bias) == 0.0 ? raw(inst) : ideal(inst);
     if (!(fabs(c) < LIMIT))
         return wmr_fail(inst, "theta too large for a count: |cpr·theta/(2 pi)| must be < 2^62, got %.17g", V(theta));

@@ -142,8 +142,7 @@ def test_bad_error_parameter_is_refused_naming_it(native):
     f.fmu.setupExperiment(startTime=0.0)
     f.fmu.enterInitializationMode()
     f.set({"radius_bias": 0.9, "theta": 1.0})
-    f.exit_init()
-    with pytest.raises(FMICallException):
-        f.step(0.0, 0.01)
-    assert any("radius_bias in [-0.5, 0.5]" in m and "0.9" in m for m in msgs), msgs
+    with pytest.raises(FMICallException):  # a declared bound: refused when initialisation ends
+        f.exit_init()
+    assert any("radius_bias must be in [-0.5, 0.5]" in m and "0.9" in m for m in msgs), msgs
     f.fmu.freeInstance()
