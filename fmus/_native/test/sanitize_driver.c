@@ -342,6 +342,21 @@ static double fuzz_h(int *good) {
     return 0.2 * uniform() + 1e-6;
 }
 
+static int get_real_value(Comp c, int k, double *v) {
+    unsigned int vr = VR_REAL[k];
+#if WMR_FMI == 3
+    return fmi3GetFloat64(c, &vr, 1, v, 1);
+#else
+    return fmi2GetReal(c, &vr, 1, v);
+#endif
+}
+
+/* the status of a getter of real k, or OK when k < 0 (no such variable) */
+static int get_real(Comp c, int k) {
+    double v;
+    return k < 0 ? ST_OK : get_real_value(c, k, &v);
+}
+
 static int expect(int ok, const char *what, long it) {
     if (!ok) fprintf(stderr, "fuzz iteration %ld: unexpected status for %s\n", it, what);
     return ok ? 0 : 1;
@@ -372,10 +387,13 @@ static int fuzz(long n) {
     int bad = 0, k, n_inputs = 0, inputs[N_REAL > 0 ? N_REAL : 1];
     double t = 0.0;
     long it, m0, refused = 0;
+    int errored, first_param = -1;
     State saved = NULL;
     if (!c) return 1;
-    for (k = 0; k < N_REAL; k++)
+    for (k = 0; k < N_REAL; k++) {
         if (KIND_REAL[k] == 'i') inputs[n_inputs++] = k;
+        if (KIND_REAL[k] == 'p' && first_param < 0) first_param = k;
+    }
     bad += expect(enter_init(c, 0.0) == ST_OK, "enterInitializationMode", -1);
     bad += expect(exit_init(c) == ST_OK, "exitInitializationMode", -1);
     for (it = 0; it < n; it++) {
@@ -405,14 +423,26 @@ static int fuzz(long n) {
         } else {
             bad += expect(j != ST_OK, "doStep with a non-finite input or h <= 0", it);
         }
+        /* a step whose outputs became non-finite (extreme but finite inputs) leaves the instance in
+         * the error state: every call but reset and free is refused there (a parameter's getter
+         * tells); otherwise a getter refuses exactly the non-finite outputs */
+        errored = j != ST_OK && get_real(c, first_param) != ST_OK;
         for (k = 0; k < N_REAL; k++) {
-            unsigned int vr = VR_REAL[k];
-            double v;
-#if WMR_FMI == 3
-            bad += expect(fmi3GetFloat64(c, &vr, 1, &v, 1) == ST_OK, "get", it);
-#else
-            bad += expect(fmi2GetReal(c, &vr, 1, &v) == ST_OK, "get", it);
-#endif
+            double v = 0.0;
+            int st = get_real_value(c, k, &v);
+            if (errored)
+                bad += expect(st != ST_OK, "get in the error state", it);
+            else if ((KIND_REAL[k] == 'o' || KIND_REAL[k] == 'l') && !isfinite(v))
+                bad += expect(st != ST_OK, "get of a non-finite output", it);
+            else
+                bad += expect(st == ST_OK, "get", it);
+        }
+        if (errored) {
+            bad += expect(do_reset(c) == ST_OK, "reset from the error state", it);
+            bad += expect(enter_init(c, 0.0) == ST_OK, "enterInitializationMode after reset", it);
+            bad += expect(exit_init(c) == ST_OK, "exitInitializationMode after reset", it);
+            t = 0.0;
+            continue;
         }
         if (op == 0) {
             bad += expect(GETSTATE(c, &saved) == ST_OK, "getFMUState", it);
