@@ -130,7 +130,7 @@ class FmuComponent(Component):
         self.variables = variables_of(self.md)
         self.can_get_set_state = bool(self.md.coSimulation.canGetAndSetFMUstate)
         self.fmu = None
-        self.fatal = False
+        self._fatal_box = [False]
         self._params: dict[str, Any] = {}
         self._log = deque(maxlen=200)
         self.step_calls = 0
@@ -278,6 +278,7 @@ class FmuComponent(Component):
     def _specialise(self):
         """Per-instance closures for the common all-Real case: one copy and one C call."""
         comp, fmi2, name, log = self._comp, self.fmi == 2, self.name, self.log
+        box = self._fatal_box  # not self: the closures must not hold the component in a cycle
         if self._real_only_in and self._fast_in:
             fn, _, _, _, buf, p_vr, p_buf, n = self._fast_in[0]
             args = (comp, p_vr, n, p_buf) if fmi2 else (comp, p_vr, n, p_buf, n)
@@ -286,7 +287,7 @@ class FmuComponent(Component):
                 buf[:] = values
                 st = fn(*args)
                 if st > 1:
-                    self._status(st)
+                    box[0] = box[0] or st == 4
                     raise StepFailed(name, float("nan"), f"setting inputs returned status {st}", log())
             self.set_inputs = set_inputs
         if self._real_only_out and self._fast_out:
@@ -296,7 +297,7 @@ class FmuComponent(Component):
             def get_outputs(buf=buf, fn=fn, args=args):
                 st = fn(*args)
                 if st > 1:
-                    self._status(st)
+                    box[0] = box[0] or st == 4
                     raise StepFailed(name, float("nan"), f"getting outputs returned status {st}", log())
                 return buf
             self.get_outputs = get_outputs
@@ -312,6 +313,7 @@ class FmuComponent(Component):
         if z.dtype != np.float64 or not z.flags.c_contiguous or out_slice.stop - out_slice.start != len(self._y):
             return None
         fmi2, name, log = self.fmi == 2, self.name, self.log
+        box = self._fatal_box
         comp = ctypes.c_void_p(self._comp)
         base = z.ctypes.data
         dptr = POINTER(c_double)
@@ -357,7 +359,7 @@ class FmuComponent(Component):
             def pull(fn=pulls[0][0], args=pulls[0][1]):
                 st = fn(*args)
                 if st > 1:
-                    self._status(st)
+                    box[0] = box[0] or st == 4
                     fail("setting inputs", st)
         elif pulls:
             def pull(pulls=pulls, z=z):
@@ -366,20 +368,20 @@ class FmuComponent(Component):
                         buf[:] = z[idx]
                     st = fn(*args)
                     if st > 1:
-                        self._status(st)
+                        box[0] = box[0] or st == 4
                         fail("setting inputs", st)
         if len(pushes) == 1 and pushes[0][2] is None:
             def push(fn=pushes[0][0], args=pushes[0][1]):
                 st = fn(*args)
                 if st > 1:
-                    self._status(st)
+                    box[0] = box[0] or st == 4
                     fail("getting outputs", st)
         elif pushes:
             def push(pushes=pushes, z=z):
                 for fn, args, buf, idx in pushes:
                     st = fn(*args)
                     if st > 1:
-                        self._status(st)
+                        box[0] = box[0] or st == 4
                         fail("getting outputs", st)
                     if buf is not None:
                         z[idx] = buf
@@ -391,7 +393,7 @@ class FmuComponent(Component):
             def step(t, h, fn=step_fn, comp=comp):
                 st = fn(comp, t, h, 1)
                 if st > 1:
-                    self._status(st)
+                    box[0] = box[0] or st == 4
                     raise StepFailed(name, t, f"doStep({t:.9g}, {h:.9g}) returned "
                                      f"{_LABEL[st] if st < 6 else st}", log())
         else:
@@ -409,7 +411,16 @@ class FmuComponent(Component):
         """Note a failed call's status: after fmi2Fatal/fmi3Fatal no FMI function may be called
         again on the instance (FMI 2.0.4 §2.1.3), not even terminate or freeInstance."""
         if st == 4:
-            self.fatal = True
+            self._fatal_box[0] = True
+
+    @property
+    def fatal(self) -> bool:
+        """True once a call returned Fatal (no further FMI call is made on the instance)."""
+        return self._fatal_box[0]
+
+    @fatal.setter
+    def fatal(self, value: bool) -> None:
+        self._fatal_box[0] = bool(value)
 
     def _enum_value(self, n, val):
         v = self._mv[n]
