@@ -34,6 +34,18 @@ def _finite(text):
     return v
 
 
+def _open_ssp(path):
+    """The imported SSP, or None after a one-line refusal on stderr."""
+    from co_sim.ssp import import_ssp
+    try:
+        return import_ssp(path)
+    except (SystemDefinitionError, UnsafeArchive, FileNotFoundError, ValueError) as e:
+        print(f"co-sim: {e}", file=sys.stderr)
+    except (OSError, RuntimeError) as e:
+        print(f"co-sim: {path}: {type(e).__name__}: {e}", file=sys.stderr)
+    return None
+
+
 def run_main(argv) -> int:
     """Exit status: 0 done, 1 a step failed or a loop did not converge (results so far kept),
     2 refused input (archive, SSP, parameter, options), 3 done but the result is flagged."""
@@ -55,14 +67,8 @@ def run_main(argv) -> int:
                    "faster than the wall clock (> 0, default 1)")
     a = p.parse_args(argv)
 
-    from co_sim.ssp import import_ssp
-    try:
-        ssp = import_ssp(a.ssp)
-    except (SystemDefinitionError, UnsafeArchive, FileNotFoundError, ValueError) as e:
-        print(f"co-sim: {e}", file=sys.stderr)
-        return 2
-    except (OSError, RuntimeError) as e:
-        print(f"co-sim: {a.ssp}: {type(e).__name__}: {e}", file=sys.stderr)
+    ssp = _open_ssp(a.ssp)
+    if ssp is None:
         return 2
     try:
         stop = a.stop if a.stop is not None else ssp.stop
@@ -123,7 +129,7 @@ def run_main(argv) -> int:
 def export_main(argv) -> int:
     """Exit status: 0 written, 2 refused input (archive, SSP, names, what the engine cannot carry)."""
     p = argparse.ArgumentParser(prog="co-sim export", description="export an SSP system as one "
-                                "Co-Simulation FMU (FMPy container engine, Jacobi, co_sim's init exchange)")
+                                "Co-Simulation FMU (FMU Manipulation Toolbox container, Jacobi)")
     p.add_argument("ssp", help="SSP archive (.ssp)")
     p.add_argument("--fmu", required=True, help="FMU file to write")
     p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (default: %(default)s)")
@@ -136,14 +142,8 @@ def export_main(argv) -> int:
                    help="parameter to expose besides those the SSP sets (repeat)")
     a = p.parse_args(argv)
 
-    from co_sim.ssp import import_ssp
-    try:
-        ssp = import_ssp(a.ssp)
-    except (SystemDefinitionError, UnsafeArchive, FileNotFoundError, ValueError) as e:
-        print(f"co-sim: {e}", file=sys.stderr)
-        return 2
-    except (OSError, RuntimeError) as e:
-        print(f"co-sim: {a.ssp}: {type(e).__name__}: {e}", file=sys.stderr)
+    ssp = _open_ssp(a.ssp)
+    if ssp is None:
         return 2
     try:
         step = a.step if a.step is not None else ssp.step
