@@ -207,7 +207,8 @@ def main(argv=None) -> int:
         c, lat = leg["counters"], leg["latency"]
         print(f"\nCAN leg (python-can virtual bus, WMR_ENC_01 frames with counter, CRC-8 and sensor time): "
               f"{c['frames_rx']} frames received, {c['accepted']} accepted, {c['updates']} estimator "
-              f"updates, {c['bad_checksum']} bad CRC, {c['counter_gap']} missed")
+              f"updates, {c['bad_checksum']} bad CRC; one frame per odometry step ({ODO_RATE * STEP:g} s) "
+              f"where the DBC cycle is 10 ms, so counter_gap counts {c['counter_gap']} cycles without a frame")
         print(f"exact estimate over CAN vs odometry FMU without CAN: max |difference| "
               f"{leg['max_diff_fmu']:.3e}; frame-to-pose latency p50 {lat['p50'] * 1e3:.3f} ms, "
               f"p99 {lat['p99'] * 1e3:.3f} ms")
