@@ -14,13 +14,12 @@ treats the two as independent (an approximation of the order of one step's gyro 
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
 from . import _checks
 from .integrate import body_step
-from .odometry import EncoderOdometry, _wrap, step_jacobians
+from .odometry import EncoderOdometry, step_jacobians
 
 MODES = ("fused", "gyro")
 
@@ -61,12 +60,7 @@ class GyroOdometry:
         dt = _checks.positive("dt", dt)
         w_g = float(_checks.finite("gyro_rate", gyro_rate))
         aux = odo._aux(aux)
-        u = odo._counts(counts)
-        dn = np.array([_wrap(a, b, odo.bits, int) for a, b in zip(u.tolist(), odo._last.tolist())], dtype=np.int64)
-        odo._last = u
-        odo.total_counts = odo.total_counts + dn
-        ds = odo.r * (2.0 * math.pi) * dn.astype(float) / odo.cpr
-        odo.path_length = odo.path_length + np.abs(ds)
+        ds = odo._wheel_travel(odo._counts(counts))
         dx, dy, dphi_w = (float(v) for v in odo._body(ds, **aux))
         B = odo._wheel_jacobian(ds.shape, aux)  # d(dx, dy, dphi)/d ds
         Qs = odo.k * np.abs(ds)

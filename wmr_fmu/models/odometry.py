@@ -276,15 +276,7 @@ class EncoderOdometry:
             if not fits:
                 raise ValueError(f"{name} must broadcast to the batch shape {u.shape[:-1]}, "
                                  f"got shape {np.shape(val)}")
-        if u.ndim == 1:  # one robot: exact Python-int counter arithmetic, no array temporaries
-            dn = np.array([_wrap(a, b, self.bits, int) for a, b in zip(u.tolist(), self._last.tolist())],
-                          dtype=np.int64)
-        else:
-            dn = wrap_delta(u, self._last, self.bits)
-        self._last = u
-        self.total_counts = self.total_counts + dn
-        ds = self.r * (2.0 * math.pi) * np.asarray(dn, dtype=float) / self.cpr
-        self.path_length = self.path_length + np.abs(ds)
+        ds = self._wheel_travel(u)
         body = self._body(ds, **aux)
         if u.ndim == 1:
             dx, dy, dphi = (float(a) for a in body)
@@ -314,6 +306,20 @@ class EncoderOdometry:
         if dt is not None:
             self.v, self.v_y, self.omega = dx / dt, dy / dt, dphi / dt
         return self.pose
+
+    def _wheel_travel(self, u) -> np.ndarray:
+        """Latch the counter readings u (from ``_counts``); the wheels' ground travel since the last
+        ones [m], added to ``total_counts`` and ``path_length``."""
+        if u.ndim == 1:  # one robot: exact Python-int counter arithmetic, no array temporaries
+            dn = np.array([_wrap(a, b, self.bits, int) for a, b in zip(u.tolist(), self._last.tolist())],
+                          dtype=np.int64)
+        else:
+            dn = wrap_delta(u, self._last, self.bits)
+        self._last = u
+        self.total_counts = self.total_counts + dn
+        ds = self.r * (2.0 * math.pi) * np.asarray(dn, dtype=float) / self.cpr
+        self.path_length = self.path_length + np.abs(ds)
+        return ds
 
     def _wheel_jacobian(self, shape, aux) -> np.ndarray:
         """∂(dx, dy, dphi)/∂ds, shape (..., 3, n_wheels): ``_body`` of the unit displacements."""
