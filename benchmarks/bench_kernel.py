@@ -69,7 +69,7 @@ def bare_loop(fmus, stop, step):
                                 None, 0, ctypes.byref(r))
         out["wall"] = time.perf_counter() - t0
         assert rc == 0, rc
-        return 0, 0.0, 0.0
+        return 0, 0.0, 0.0, np.zeros(0)
     orig, kernel.run = kernel.run, bare
     try:
         demo.reference_system(fmus).build("jacobi").run(stop=stop, step=step)
@@ -90,8 +90,7 @@ def realtime_fleet(fmus, robots, stop, step):
     sim = s.build("jacobi")
     res = sim.run(stop=stop, step=step, realtime=True)
     assert sim.kernel_used
-    from co_sim import kernel
-    late = np.maximum(kernel.run.lateness, 0.0)
+    late = np.maximum(sim.lateness, 0.0)
     return dict(res.realtime, p99=float(np.percentile(late, 99)), p50=float(np.percentile(late, 50))), len(s.instances)
 
 

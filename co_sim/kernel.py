@@ -158,7 +158,8 @@ def usable(comps: dict, groups, profile: bool) -> bool:
 def run(program: Program, z, recorder, rec_idx, t0, h, n_steps, every, realtime, rt_factor, watch_idx,
         peak, on_failure):
     """Step the whole run in C, flushing the recorder whenever its buffer fills; returns
-    (deadline misses, worst lateness [s], peak |loop value|). ``on_failure(name, kind, k, status)``
+    (deadline misses, worst lateness [s], peak |loop value|, each step's wall-clock lateness [s]
+    (empty without realtime)). ``on_failure(name, kind, k, status)``
     raises the StepFailed of a failed call."""
     lib = library()
     rec_idx = np.ascontiguousarray(rec_idx, dtype=np.int64)
@@ -181,5 +182,4 @@ def run(program: Program, z, recorder, rec_idx, t0, h, n_steps, every, realtime,
         if rc == 2:
             i = int(r.failed_op)
             on_failure(program.names[i], program.kinds[i], int(r.k), int(r.status))
-        run.lateness = lateness  # of the last run, for benchmarks: wall-clock lateness of each step [s]
-        return int(r.misses), float(r.late_max), float(r.peak)
+        return int(r.misses), float(r.late_max), float(r.peak), lateness

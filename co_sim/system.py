@@ -584,6 +584,7 @@ class Simulation:
         wall0 = _time.perf_counter()
         misses, late_max = 0, 0.0
         self.kernel_used = False
+        self.lateness = None  # kernel runs with realtime: wall-clock lateness of each step [s]
         if kernel.usable({m[4]: comps[m[4]] for m in flat}, self._steps, bool(self._timed)):
             members = [(comps[m[4]], m[1], m[2], m[3], m[4], self._affine.get(m[4])) for m in flat]
             program = kernel.Program(members, h, jacobi)
@@ -598,7 +599,7 @@ class Simulation:
                             f"doStep({t:.9g}, {rh:.9g}) returned {_STATUS[st] if st < 6 else st}")
                 raise StepFailed(name, t, what, c.log())
             self.kernel_used = True
-            misses, late_max, peak_k = kernel.run(program, z, recorder, rec_idx, t0, h, n_steps, every, realtime,
+            misses, late_max, peak_k, self.lateness = kernel.run(program, z, recorder, rec_idx, t0, h, n_steps, every, realtime,
                                                   rt_factor, loop_idx if watch else None,
                                                   peak if watch else 0.0, failed)
             if watch:
