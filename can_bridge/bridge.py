@@ -78,7 +78,8 @@ class Counters:
     clock_resync: int = 0     # sensor clock resynchronised to agreeing rejected frames
     wrap_ambiguous: int = 0   # samples after a gap the counters cannot span (distance uncertain)
     incomplete: int = 0       # sensor times whose wheel frames never all arrived
-    waiting_aux: int = 0      # samples before every aux signal had a value
+    waiting_aux: int = 0      # samples before every aux, direction and gyro signal had a value
+    direction_unknown: int = 0  # wheel readings whose direction signal was neither forward nor reverse
     error_frames: int = 0
     bus_off: int = 0
     bus_errors: int = 0       # exceptions raised by the bus
@@ -108,7 +109,7 @@ class Sample:
 class _Rule:
     __slots__ = ("name", "codec", "p", "wheels", "aux", "is_wheel", "last_counter", "last_t",
                  "last_rx", "stale", "clock", "timeout", "cycle", "max_step", "candidates",
-                 "before", "last_raw")
+                 "before", "last_raw", "dirs", "gyro")
 
     def __init__(self, name, codec, wheels, aux, is_wheel, cycle, max_step):
         self.name, self.codec, self.p = name, codec, codec.p
@@ -122,6 +123,8 @@ class _Rule:
         self.candidates = []        # rejected frames that agree with each other: (t, raw, rx, counter)
         self.before = None          # (t, raw, rx) of the accepted frame before the last one
         self.last_raw = None
+        self.dirs = ()              # direction signals of this message (held for wheels of other messages)
+        self.gyro = None            # the yaw-rate signal, if this message carries it
 
 
 class OdometryBridge(can.Listener):
@@ -129,12 +132,14 @@ class OdometryBridge(can.Listener):
 
     bus: where poses/twist go (None: nowhere); csv_path: one row per update;
     recorder: a python-can listener (e.g. ``can.Logger``) that also gets every
-    frame this bridge sends; estimator: defaults to ``bmap.estimator()``.
+    frame this bridge sends; estimator: defaults to ``bmap.estimator()``; start: pose
+    (x [m], y [m], phi [rad]) at the first sample, default the mapping's ``[start]``, else 0.
     """
 
     def __init__(self, bmap: BridgeMap, *, bus=None, csv_path=None, recorder=None, estimator=None,
-                 coalesce: bool = False, keep_poses: bool = False, clock=time.time):
+                 coalesce: bool = False, keep_poses: bool = False, clock=time.time, start=None):
         self.map = bmap
+        self.start = check_start(bmap.start if start is None else start)
         self.estimator = bmap.estimator() if estimator is None else estimator
         self.bus, self.recorder, self.clock = bus, recorder, clock
         self.last_record_error = None
@@ -147,7 +152,7 @@ class OdometryBridge(can.Listener):
         self.max_speed = [w.max_speed if w.max_speed is not None else DEFAULT_RIM_SPEED / r_enc
                           for w in bmap.wheels]  # [rad/s] per wheel
         # the tick gate and the outage check need an encoder estimator (counter width, cpr)
-        self._ticks_gate = isinstance(self.estimator, EncoderOdometry)
+        self._ticks_gate = isinstance(getattr(self.estimator, "odo", self.estimator), EncoderOdometry)
         if self._ticks_gate:
             self.estimator.max_wheel_speed = np.array(self.max_speed)
         wheel_msgs = bmap.wheel_messages
@@ -163,8 +168,13 @@ class OdometryBridge(can.Listener):
                 max_step = self.gate.max_time_step * cycle
                 if codec.p.timestamp:
                     max_step /= codec.p.timestamp_scale
-            self._rules[(msg.frame_id, msg.is_extended_frame)] = _Rule(m, codec, wheels, aux, m in wheel_msgs,
-                                                                       cycle, max_step)
+            rule = _Rule(m, codec, wheels, aux, m in wheel_msgs, cycle, max_step)
+            self._rules[(msg.frame_id, msg.is_extended_frame)] = rule
+            rule.dirs = tuple(dict.fromkeys(w.direction.signal for w in bmap.wheels
+                                            if w.direction and w.direction.message == m))
+            if bmap.gyro is not None and bmap.gyro.message == m:
+                rule.gyro = bmap.gyro.signal
+        self._init_signs(bmap)
         self._wheel_rules = [r for r in self._rules.values() if r.is_wheel]
         self._n_wheel_msgs = len(self._wheel_rules)
         self._clocks: dict = {}
@@ -276,14 +286,12 @@ class OdometryBridge(can.Listener):
             return True
         if not rule.p.timestamp and rule.cycle:
             dt = max(dt, rule.cycle)
-        bits = self.estimator.bits
         for i, sig, speed in rule.wheels:
             if speed is not None:
                 continue
-            prev = self._counts[i] if ref is None else ref[1][sig]
             if ref is None and rule.is_wheel and self._tick is not None:
                 dt = max(dt, (t - self._t_sample) * self._tick)
-            dn = int(wrap_delta(raw[sig], prev, bits))
+            dn = self._tick_step(i, raw[sig], None if ref is None else ref[1][sig])
             if abs(dn) > tick_bound(self.max_speed[i], self.estimator.cpr, dt) + self.gate.tick_margin:
                 return False
         return True
@@ -292,7 +300,8 @@ class OdometryBridge(can.Listener):
         for i, sig, speed in rule.wheels:
             if speed is not None:
                 s = rule.codec.message.get_signal_by_name(sig)
-                if abs(raw_phys(rule.codec.message, sig, raw[sig]) * speed) > self.max_speed[i] + abs(s.scale * speed):
+                if abs(raw_phys(rule.codec.message, sig, raw[sig]) * speed + self._w_offset[i]) \
+                        > self.max_speed[i] + abs(s.scale * speed):
                     return False
         return True
 
@@ -353,7 +362,7 @@ class OdometryBridge(can.Listener):
                 and math.isfinite(elapsed):
             for i, sig, speed in rule.wheels:
                 if speed is None:
-                    dn = int(wrap_delta(cand[0][1][sig], self._counts[i], self.estimator.bits))
+                    dn = self._tick_step(i, cand[0][1][sig])
                     jump |= abs(dn) > tick_bound(self.max_speed[i], self.estimator.cpr, elapsed) \
                         + self.gate.tick_margin
         if rule.is_wheel:
@@ -386,7 +395,9 @@ class OdometryBridge(can.Listener):
         if p.timestamp and not resync:
             self._clocks[rule.clock] = (raw[p.timestamp], t)
         for name, sig, scale in rule.aux:
-            self._hold[name] = raw_phys(rule.codec.message, sig, raw[sig]) * scale
+            self._hold[name] = raw_phys(rule.codec.message, sig, raw[sig]) * scale + self._aux_offset[name]
+        if rule.dirs or rule.gyro:
+            self._hold_signs(rule, raw)
         if rule.is_wheel:
             self._wheel_frame(rule, raw, t, rx, gap_rx)
         c.accepted += 1
@@ -404,9 +415,14 @@ class OdometryBridge(can.Listener):
     def _set_counts(self, rule, vals, t):
         for i, sig, speed in rule.wheels:
             if speed is None:
-                self._counts[i] = vals[sig]
+                if self._w_dir[i] is None:
+                    self._counts[i] = vals[sig]
+                else:
+                    self._directed_count(i, rule, vals, vals[sig])
                 continue
-            w = raw_phys(rule.codec.message, sig, vals[sig]) * speed
+            w = raw_phys(rule.codec.message, sig, vals[sig]) * speed + self._w_offset[i]
+            if self._w_dir[i] is not None:
+                w *= self._sign(i, rule, vals)
             ts = t * self._tick if self._tick is not None else t
             prev = self._speed.get(i)
             angle = 0.0 if prev is None else prev[2] + 0.5 * (prev[1] + w) * (ts - prev[0])
@@ -444,15 +460,84 @@ class OdometryBridge(can.Listener):
             gap = gap_rx if gap is None else max(gap, gap_rx)
         if self._gap_override is not None:
             gap, self._gap_override = self._gap_override, None
-        if len(self._hold) < len(self.map.aux):
+        if len(self._hold) < len(self.map.aux) or not self._held_all():
             self.counters.waiting_aux += 1
             return
         self.counters.samples += 1
         s = Sample(t, tuple(self._counts), dict(self._hold), rx, gap)
+        if self.map.gyro is not None:
+            s.aux["gyro_rate"] = self._gyro_step()
         if self.coalesce:
             self._queue.append(s)
         else:
             self._update(s)
+
+    # ------------------------------------------------------------------ direction, offsets, gyro
+    def _init_signs(self, bmap):
+        self._w_offset = [w.offset for w in bmap.wheels]
+        self._w_dir = [w.direction for w in bmap.wheels]
+        self._aux_offset = {a.name: a.offset for a in bmap.aux}
+        self._w_sign = [1] * len(bmap.wheels)
+        self._dir_hold: dict = {}       # (message, signal) -> raw value of a direction signal
+        self._cmod = 1 << int(bmap.params.get("bits", 64))  # counter range of direction-signed ticks
+        self._raw_prev = [None] * len(bmap.wheels)
+        self._vcount = [0] * len(bmap.wheels)  # signed pulse count of direction-signed ticks
+        self._need = {(w.direction.message, w.direction.signal) for w in bmap.wheels  # held from other messages
+                      if w.direction and w.direction.message != w.message}
+        self._yaw = None                # [rad/s] newest yaw rate (scaled, offset)
+        self._yaw_sample = None         # the yaw rate at the previous sample
+
+    def _hold_signs(self, rule, raw):
+        for sig in rule.dirs:
+            self._dir_hold[(rule.name, sig)] = raw[sig]
+        if rule.gyro is not None:
+            g = self.map.gyro
+            self._yaw = raw_phys(rule.codec.message, rule.gyro, raw[rule.gyro]) * g.scale + g.offset
+
+    def _held_all(self) -> bool:
+        return (self.map.gyro is None or self._yaw is not None) and all(k in self._dir_hold for k in self._need)
+
+    def _sign(self, i, rule, vals) -> int:
+        """Sign of wheel i: its direction signal in this frame (same message) or the held one."""
+        d = self._w_dir[i]
+        v = vals[d.signal] if d.message == rule.name else self._dir_hold.get((d.message, d.signal))
+        s = d.sign(v, self._w_sign[i]) if v is not None else self._w_sign[i]
+        if v is not None and v not in d.reverse and d.forward and v not in d.forward:
+            self.counters.direction_unknown += 1
+        self._w_sign[i] = s
+        return s
+
+    def _directed_count(self, i, rule, vals, n):
+        """Pulses since the last reading, modulo 2^bits, signed by the direction signal; the
+        direction at the end of a sample signs every pulse of that sample."""
+        prev = self._raw_prev[i]
+        sign = self._sign(i, rule, vals)
+        if prev is not None:
+            self._vcount[i] += sign * ((int(n) - int(prev)) % self._cmod)
+        self._raw_prev[i] = n
+        self._counts[i] = self._vcount[i]
+
+    def _tick_step(self, i, n, ref=None) -> int:
+        """Counts from the last reading of wheel i (or from raw reading ``ref``) to raw reading n."""
+        if self._w_dir[i] is None:
+            return int(wrap_delta(n, self._counts[i] if ref is None else ref, self.estimator.bits))
+        prev = self._raw_prev[i] if ref is None else ref
+        return 0 if prev is None else (int(n) - int(prev)) % self._cmod
+
+    def _gyro_step(self) -> float:
+        """[rad/s] yaw rate over the step to this sample: mean of the rates at its two ends."""
+        prev, self._yaw_sample = self._yaw_sample, self._yaw
+        return self._yaw if prev is None else 0.5 * (prev + self._yaw)
+
+    def _gyro_mean(self, batch) -> float:
+        """[rad/s] time-weighted mean of the samples' rates over the folded step."""
+        t0 = self._t_update
+        num = den = 0.0
+        for x in batch:
+            num += x.aux["gyro_rate"] * (x.t - t0)
+            den += x.t - t0
+            t0 = x.t
+        return num / den if den > 0 else batch[-1].aux["gyro_rate"]
 
     def drain(self) -> int:
         """Apply the waiting samples as one update (the first sample ever alone); returns how many."""
@@ -471,6 +556,8 @@ class OdometryBridge(can.Listener):
             last = batch[-1]
             if gaps:
                 last = Sample(last.t, last.counts, last.aux, last.rx_time, max(gaps))
+            if self.map.gyro is not None:
+                last.aux = {**last.aux, "gyro_rate": self._gyro_mean(batch)}
             self._update(last, [x.rx_time for x in batch])
             return len(batch)
 
@@ -480,7 +567,12 @@ class OdometryBridge(can.Listener):
             dt = None
         est = self.estimator
         gap = {"gap": s.gap} if self._ticks_gate else {}
-        pose = est.update(np.asarray(s.counts, dtype=np.int64), dt=dt, **gap, **s.aux)
+        if self._t_update is None and self.start is not None:
+            pose = est.reset(np.asarray(s.counts, dtype=np.int64), self.start)
+        elif dt is None and "gyro_rate" in s.aux:  # no time step to turn the rate into an angle:
+            return                                 # the counts stay for the next sample
+        else:
+            pose = est.update(np.asarray(s.counts, dtype=np.int64), dt=dt, **gap, **s.aux)
         self._t_update = s.t
         self.counters.updates += 1
         self.counters.wrap_ambiguous = getattr(est, "wrap_ambiguous", 0)
@@ -623,6 +715,19 @@ def _check_inputs(bmap, est):
                          f"[{', '.join(want_w)}] and aux ({', '.join(sorted(want_a)) or 'none'}); "
                          f"the mapping gives {len(bmap.wheels)} [[wheel]] "
                          f"({', '.join(w.name for w in bmap.wheels)}) and aux ({', '.join(sorted(got_a)) or 'none'})")
+
+
+def check_start(start):
+    """The start pose as (x [m], y [m], phi [rad]) floats; None stays None."""
+    if start is None:
+        return None
+    try:
+        q = tuple(float(v) for v in start)
+    except (TypeError, ValueError):
+        raise ValueError(f"start must be (x [m], y [m], phi [rad]), got {start!r}") from None
+    if len(q) != 3 or not all(math.isfinite(v) for v in q):
+        raise ValueError(f"start must be three finite numbers (x [m], y [m], phi [rad]), got {start!r}")
+    return q
 
 
 def raw_phys(message, signal: str, raw) -> float:

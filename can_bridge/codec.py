@@ -85,7 +85,7 @@ class EncoderFrames:
 
     ``frames(counts, t, aux)`` returns one frame per input message: counts are
     reduced to each tick signal's width, t [s] is written to the timestamp
-    signal (wrapping), aux values are divided by their mapping scale.
+    signal (wrapping), aux values are mapped back through their mapping offset and scale.
     """
 
     def __init__(self, bmap: BridgeMap):
@@ -95,10 +95,13 @@ class EncoderFrames:
         for i, w in enumerate(bmap.wheels):
             if w.kind != "ticks":
                 raise ValueError(f"EncoderFrames writes tick counts; wheel {w.name!r} is a {w.kind} signal")
+            if w.direction is not None or bmap.gyro is not None:
+                raise ValueError(f"EncoderFrames writes signed tick counts and aux signals; the mapping's "
+                                 f"wheel {w.name!r} has a direction signal or the mapping a [gyro]")
             sig = bmap.message(w.message).get_signal_by_name(w.signal)
             self._by_msg[w.message][0].append((i, w.signal, (1 << sig.length) - 1, sig.is_signed, sig.length))
         for a in bmap.aux:
-            self._by_msg[a.message][1].append((a.name, a.signal, a.scale))
+            self._by_msg[a.message][1].append((a.name, a.signal, a.scale, a.offset))
 
     def frames(self, counts, t: float, aux: dict | None = None, timestamp: float | None = None):
         """Frames for one sample at sensor time t [s]; ``timestamp`` stamps the can.Message."""
@@ -113,9 +116,9 @@ class EncoderFrames:
                 raw[sig] = v
             if c.p.timestamp:
                 raw[c.p.timestamp] = int(round(t / c.p.timestamp_scale)) % (1 << c.p.timestamp_bits)
-            for name, sig, scale in auxs:
+            for name, sig, scale, offset in auxs:
                 s = c.message.get_signal_by_name(sig)
-                raw[sig] = int(round(((aux or {})[name] / scale - s.offset) / s.scale))
+                raw[sig] = int(round((((aux or {})[name] - offset) / scale - s.offset) / s.scale))
             out.append(can.Message(arbitration_id=c.frame_id, is_extended_id=c.is_extended_id,
                                    data=c.pack(raw, scaling=False),
                                    timestamp=t if timestamp is None else timestamp))

@@ -79,6 +79,44 @@ class Source:
     scale: float = 1.0
     kind: str = "ticks"       # wheels: "ticks" (wrapped counts) or "speed" (rad/s after scale)
     max_speed: float | None = None  # wheels: plausible |wheel speed| bound [rad/s] (None: the drive's)
+    offset: float = 0.0       # value = DBC physical value * scale + offset (estimator unit)
+    direction: "Direction | None" = None  # wheels: the signal giving the sign of an unsigned speed/counter
+
+
+@dataclass(frozen=True)
+class Direction:
+    """Sign of an unsigned wheel speed or pulse counter: raw values of ``message.signal``.
+
+    A raw value in ``reverse`` means backwards; in ``forward`` (or, with ``forward``
+    empty, any value not in ``reverse``) forwards; any other value holds the last sign."""
+    message: str
+    signal: str
+    forward: frozenset = frozenset()
+    reverse: frozenset = frozenset()
+
+    def sign(self, raw, last: int = 1) -> int:
+        if raw in self.reverse:
+            return -1
+        if raw in self.forward or not self.forward:
+            return 1
+        return last
+
+
+@dataclass(frozen=True)
+class Gyro:
+    """Yaw-rate sensor (mapping table ``[gyro]``) fused with the wheels by
+    ``wmr_fmu.models.fusion.GyroOdometry``: rate [rad/s, CCW positive] =
+    DBC physical value * scale + offset; ``bias`` [rad/s] is the filter's initial
+    bias estimate (subtracted), ``bias_sigma`` its standard deviation."""
+    message: str
+    signal: str
+    scale: float = 1.0
+    offset: float = 0.0
+    bias: float = 0.0
+    bias_sigma: float = 0.01
+    noise_density: float = 1e-3   # [rad/s/sqrt(Hz)]
+    bias_walk: float = 1e-5       # [rad/s/sqrt(s)]
+    mode: str = "fused"
 
 
 @dataclass(frozen=True)
@@ -119,6 +157,13 @@ class BridgeMap:
     protection: dict[str, Protection] = field(default_factory=dict)
     output: dict[str, str] = field(default_factory=dict)
     gate: Gate = field(default_factory=Gate)
+    start: tuple | None = None     # [m, m, rad] pose at the first sample (None: 0, 0, 0)
+    gyro: Gyro | None = None
+
+    @property
+    def directed(self) -> bool:
+        """Tick wheels carry a direction signal: the counters count up whichever way the wheel turns."""
+        return any(w.direction is not None for w in self.wheels if w.kind == "ticks")
 
     @property
     def wheel_messages(self) -> list[str]:
@@ -127,7 +172,9 @@ class BridgeMap:
 
     @property
     def input_messages(self) -> list[str]:
-        return list(dict.fromkeys([w.message for w in self.wheels] + [a.message for a in self.aux]))
+        return list(dict.fromkeys([w.message for w in self.wheels] + [a.message for a in self.aux]
+                                  + [w.direction.message for w in self.wheels if w.direction]
+                                  + ([self.gyro.message] if self.gyro else [])))
 
     def message(self, name: str):
         return self.db.get_message_by_name(name)
@@ -139,7 +186,15 @@ class BridgeMap:
         if cls is None:
             raise ValueError(f"{self._where()}: drive.odometry must be one of {', '.join(ESTIMATORS)}, "
                              f"got {self.odometry!r}")
-        return cls(**self.params)
+        params = dict(self.params)
+        if self.directed:  # direction-signed increments span 2^bits each way: one more bit of range
+            params["bits"] = params["bits"] + 1
+        odo = cls(**params)
+        if self.gyro is None:
+            return odo
+        from wmr_fmu.models.fusion import GyroOdometry
+        g = self.gyro
+        return GyroOdometry(odo, g.noise_density, g.bias_walk, bias0=g.bias, bias_sigma0=g.bias_sigma, mode=g.mode)
 
     def _where(self) -> str:
         return f"mapping file {self.path}" if self.path else "mapping"
@@ -161,10 +216,13 @@ def load(path) -> BridgeMap:
     return from_dict(raw, path)
 
 
-_TOP = ("dbc", "drive", "wheel", "aux", "message", "output", "gate")
+_TOP = ("dbc", "drive", "wheel", "aux", "message", "output", "gate", "start", "direction", "gyro")
 _DRIVE = ("odometry", "params", "max_wheel_speed")
-_WHEEL = ("name", "message", "signal", "kind", "scale", "max_speed")
-_AUX = ("name", "message", "signal", "scale")
+_WHEEL = ("name", "message", "signal", "kind", "scale", "offset", "max_speed", "direction")
+_AUX = ("name", "message", "signal", "scale", "offset")
+_DIRECTION = ("message", "signal", "forward", "reverse")
+_START = ("x", "y", "phi")
+_GYRO = ("message", "signal", "scale", "offset", "bias", "bias_sigma", "noise_density", "bias_walk", "mode")
 _OUTPUT = ("pose", "twist", "status")
 _GATE = {"max_time_step": (float, 1.0), "resync_frames": (int, 2), "tick_margin": (int, 0),
          "bus_off_timeout": (float, 0.0)}
@@ -297,12 +355,19 @@ def from_dict(raw: dict, path: Path | None = None) -> BridgeMap:
             if "max_speed" in s:
                 speed = float(_number(where, f"[[wheel]] {s['name']!r}: max_speed [rad/s]", s["max_speed"],
                                       positive=True))
+            offset = float(_number(where, f"[[{key}]] {s['name']!r}: offset", s.get("offset", 0.0)))
+            direction = None
+            if "direction" in s:
+                direction = _direction(where, f"[[wheel]] {s['name']!r}: direction", db, dbc_path, s["direction"])
             out.append(Source(s["name"], s["message"], s["signal"], float(scale), kind,
-                              speed if key == "wheel" else None))
+                              speed if key == "wheel" else None, offset, direction))
         return out
 
     wheels = sources("wheel", True)
     aux = sources("aux", False)
+    wheels = _directions(where, db, dbc_path, raw, wheels, params.get("bits"))
+    start = _start(where, raw["start"]) if "start" in raw else None
+    gyro = _gyro(where, db, dbc_path, raw["gyro"]) if "gyro" in raw else None
     bits = params.get("bits")
     for w in wheels:
         if w.kind == "speed":
@@ -313,6 +378,8 @@ def from_dict(raw: dict, path: Path | None = None) -> BridgeMap:
                          f"{sig.length}-bit signal {w.message}.{w.signal}")
         if w.scale != 1.0:
             _fail(where, f"[[wheel]] {w.name!r}: tick signals are raw integer counts, scale must be 1")
+        if w.offset != 0.0:
+            _fail(where, f"[[wheel]] {w.name!r}: tick signals are raw integer counts, offset must be 0")
     if len(wheels) != est.n_wheels:
         _fail(where, f"{type(est).__name__} takes {est.n_wheels} wheel counts [{', '.join(est.wheels)}], "
                      f"the mapping gives {len(wheels)} [[wheel]]")
@@ -328,20 +395,30 @@ def from_dict(raw: dict, path: Path | None = None) -> BridgeMap:
             _fail(where, f"{src.name!r} and {used[key]!r} both read {src.message}.{src.signal}: "
                          f"one signal per input")
         used[key] = src.name
+    extra = [(f"direction of {w.name!r}", w.direction.message, w.direction.signal) for w in wheels if w.direction]
+    if gyro is not None:
+        extra.append(("[gyro]", gyro.message, gyro.signal))
+    for what, m, sig in extra:
+        if (m, sig) in used:
+            _fail(where, f"{what} reads {m}.{sig}, the signal of input {used[(m, sig)]!r}")
+    if gyro is not None and any(what != "[gyro]" and (m, sig) == (gyro.message, gyro.signal)
+                                for what, m, sig in extra):
+        _fail(where, f"[gyro] reads {gyro.message}.{gyro.signal}, a direction signal")
 
     prot = {}
     tables = _table(where, "[message]", raw.get("message", {}))
+    in_msgs = list(dict.fromkeys([w.message for w in wheels] + [a.message for a in aux] + [m for _, m, _ in extra]))
     for name in tables:
-        if name not in [w.message for w in wheels] + [a.message for a in aux]:
-            _fail(where, f"[message.{name}] protects a message no [[wheel]] or [[aux]] uses")
-    for name in dict.fromkeys([w.message for w in wheels] + [a.message for a in aux]):
+        if name not in in_msgs:
+            _fail(where, f"[message.{name}] protects a message no [[wheel]], [[aux]], direction or [gyro] uses")
+    for name in in_msgs:
         prot[name] = _protection(where, db.get_message_by_name(name),
                                  _table(where, f"[message.{name}]", tables.get(name, {})))
-    for src in wheels + aux:
-        p = prot[src.message]
-        role = {p.counter: "rolling counter", p.checksum: "checksum", p.timestamp: "timestamp"}.get(src.signal)
+    for what, m, sig in [(repr(src.name), src.message, src.signal) for src in wheels + aux] + extra:
+        p = prot[m]
+        role = {p.counter: "rolling counter", p.checksum: "checksum", p.timestamp: "timestamp"}.get(sig)
         if role:
-            _fail(where, f"{src.name!r} reads {src.message}.{src.signal}, the message's {role} signal")
+            _fail(where, f"{what} reads {m}.{sig}, the message's {role} signal")
 
     wheel_msgs = list(dict.fromkeys(w.message for w in wheels))
     if len(wheel_msgs) > 1:
@@ -379,7 +456,109 @@ def from_dict(raw: dict, path: Path | None = None) -> BridgeMap:
         if typ is float and not v > 0:
             _fail(where, f"gate.{k} must be > 0, got {v!r}")
         gate[k] = typ(v)
-    return BridgeMap(path, db, drive["odometry"], params, wheels, aux, prot, output, Gate(**gate))
+    return BridgeMap(path, db, drive["odometry"], params, wheels, aux, prot, output, Gate(**gate), start, gyro)
+
+
+def _signal(where, what, db, dbc_path, t):
+    """(message, signal) named by table ``t`` (keys message, signal), checked against the DBC."""
+    for k in ("message", "signal"):
+        if k not in t:
+            _fail(where, f"{what} lacks {k}")
+        _string(where, f"{what}.{k}", t[k])
+    try:
+        msg = db.get_message_by_name(t["message"])
+    except KeyError:
+        _fail(where, f"{what}.message {t['message']!r} is not in {dbc_path.name}"
+                     f"{_suggest(t['message'], [m.name for m in db.messages])}")
+    names = [g.name for g in msg.signals]
+    if t["signal"] not in names:
+        _fail(where, f"{what}.signal: message {t['message']!r} has no signal {t['signal']!r}"
+                     f"{_suggest(t['signal'], names)} (it has {', '.join(names)})")
+    return msg, msg.get_signal_by_name(t["signal"])
+
+
+def _direction(where, what, db, dbc_path, t) -> Direction:
+    """A ``direction`` table: message, signal, forward, reverse (raw values or VAL_ names; one or a list)."""
+    t = _table(where, what, t)
+    _keys(where, what, t, _DIRECTION)
+    msg, sig = _signal(where, what, db, dbc_path, t)
+    if "reverse" not in t:
+        _fail(where, f"{what} lacks reverse (the raw value(s) meaning backwards)")
+    choices = {str(v): int(k) for k, v in (sig.choices or {}).items()}
+
+    def values(key):
+        v = t.get(key, [])
+        items = v if isinstance(v, list) else [v]
+        out = set()
+        for x in items:
+            if isinstance(x, str) and x in choices:
+                out.add(choices[x])
+            elif isinstance(x, int) and not isinstance(x, bool):
+                out.add(x)
+            else:
+                known = f"; {sig.name}'s value names: {', '.join(choices)}" if choices else ""
+                _fail(where, f"{what}.{key} must be raw integer values of {msg.name}.{sig.name} or their "
+                             f"value names, got {x!r}{_suggest(x, choices) if isinstance(x, str) else ''}{known}")
+        return frozenset(out)
+    fwd, rev = values("forward"), values("reverse")
+    if not rev:
+        _fail(where, f"{what}.reverse must name at least one value")
+    if fwd & rev:
+        _fail(where, f"{what}: values {sorted(fwd & rev)} are both forward and reverse")
+    return Direction(msg.name, sig.name, fwd, rev)
+
+
+def _directions(where, db, dbc_path, raw, wheels, bits):
+    """Wheels with the top-level ``[direction]`` (a gear/reverse signal) filled in where a wheel has none."""
+    import dataclasses
+    common = None
+    if "direction" in raw:
+        common = _direction(where, "[direction]", db, dbc_path, raw["direction"])
+        wheels = [w if w.direction else dataclasses.replace(w, direction=common) for w in wheels]
+    for w in wheels:
+        if w.direction is None:
+            continue
+        sig = db.get_message_by_name(w.message).get_signal_by_name(w.signal)
+        if sig.is_signed or (w.kind == "speed" and sig.offset < 0):
+            _fail(where, f"[[wheel]] {w.name!r}: direction signs an unsigned signal; {w.message}.{w.signal} "
+                         f"is signed already (drop direction)")
+    ticks = [w for w in wheels if w.kind == "ticks"]
+    directed = [w.name for w in ticks if w.direction]
+    if directed and len(directed) != len(ticks):
+        _fail(where, f"tick wheels {', '.join(directed)} have a direction signal, "
+                     f"{', '.join(w.name for w in ticks if not w.direction)} none: give all or none")
+    if directed and bits is not None and bits >= 64:
+        _fail(where, "direction-signed tick counters take drive.params.bits <= 63")
+    return wheels
+
+
+def _start(where, t) -> tuple:
+    """``[start]``: x [m], y [m], phi [rad] (each default 0)."""
+    t = _table(where, "[start]", t)
+    _keys(where, "[start]", t, _START)
+    return tuple(float(_number(where, f"start.{k}", t.get(k, 0.0))) for k in _START)
+
+
+def _gyro(where, db, dbc_path, t) -> Gyro:
+    t = _table(where, "[gyro]", t)
+    _keys(where, "[gyro]", t, _GYRO)
+    msg, sig = _signal(where, "[gyro]", db, dbc_path, t)
+    kw = {}
+    for k in ("scale", "offset", "bias"):
+        if k in t:
+            kw[k] = float(_number(where, f"gyro.{k}", t[k]))
+    if kw.get("scale", 1.0) == 0:
+        _fail(where, "gyro.scale must be a finite non-zero number, got 0")
+    for k in ("bias_sigma", "noise_density", "bias_walk"):
+        if k in t:
+            kw[k] = float(_number(where, f"gyro.{k}", t[k], minimum=0))
+    if "mode" in t:
+        from wmr_fmu.models.fusion import MODES
+        if t["mode"] not in MODES:
+            _fail(where, f"gyro.mode must be one of {', '.join(repr(m) for m in MODES)}, got {t['mode']!r}"
+                         f"{_suggest(t['mode'], MODES) if isinstance(t['mode'], str) else ''}")
+        kw["mode"] = t["mode"]
+    return Gyro(msg.name, sig.name, **kw)
 
 
 def _protection(where: str, msg, t: dict) -> Protection:

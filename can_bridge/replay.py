@@ -130,12 +130,13 @@ def read_log(log, damage: LogDamage, on_bad_line=None):
 
 
 def replay(log, bmap: BridgeMap, *, realtime: bool = False, csv_path=None, keep_poses: bool = False,
-           limit: int | None = None, observers=(), on_bridge=None) -> OdometryBridge:
+           limit: int | None = None, observers=(), on_bridge=None, start=None) -> OdometryBridge:
     """The bridge after every input frame of ``log`` (pose, counters, distance); ``limit`` caps frames.
 
     The bridge's ``log_damage`` (a ``LogDamage``) says what could not be read. ``observers``
     are called with each input frame after the bridge (e.g. a ``plots.TraceRecorder``);
     ``on_bridge(bridge)`` is called once the bridge exists, before the first frame.
+    ``start``: pose (x [m], y [m], phi [rad]) at the first sample (default the mapping's ``[start]``).
     """
     log = Path(log)
     if not log.exists():
@@ -144,7 +145,7 @@ def replay(log, bmap: BridgeMap, *, realtime: bool = False, csv_path=None, keep_
         raise ValueError(f"log file {log} is not a file")
     own = {(bmap.message(m).frame_id, bmap.message(m).is_extended_frame) for m in bmap.output.values()}
     now = [0.0]
-    bridge = OdometryBridge(bmap, csv_path=csv_path, keep_poses=keep_poses, clock=lambda: now[0])
+    bridge = OdometryBridge(bmap, csv_path=csv_path, keep_poses=keep_poses, clock=lambda: now[0], start=start)
     damage = bridge.log_damage = LogDamage()
     if on_bridge is not None:
         on_bridge(bridge)

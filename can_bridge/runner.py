@@ -66,17 +66,19 @@ class BridgeRunner:
     """Run ``bmap``'s estimator on the bus described by ``config`` (python-can keyword arguments).
 
     record: log path for every frame received and sent (None: no log);
-    csv_path: pose CSV; bus_factory: how a bus is made (default ``can.Bus``).
+    csv_path: pose CSV; bus_factory: how a bus is made (default ``can.Bus``); start: pose
+    (x [m], y [m], phi [rad]) at the first sample (default the mapping's ``[start]``).
     """
 
     def __init__(self, bmap: BridgeMap, config: dict, *, record=None, csv_path=None,
                  coalesce: bool = True, bus_factory=can.Bus, backoff=(0.1, 5.0),
-                 heartbeat: bool = True, poll: float = 0.05, max_wait: float = 0.005, log=None):
+                 heartbeat: bool = True, poll: float = 0.05, max_wait: float = 0.005, log=None, start=None):
         self.map, self.config = bmap, dict(config)
         self.bus_factory = bus_factory
         self.backoff = backoff
         self.recorder = can.Logger(str(record)) if record is not None else None
-        self.bridge = OdometryBridge(bmap, csv_path=csv_path, recorder=self.recorder, coalesce=coalesce)
+        self.bridge = OdometryBridge(bmap, csv_path=csv_path, recorder=self.recorder, coalesce=coalesce,
+                                     start=start)
         self.heartbeat = heartbeat and "status" in bmap.output
         self.poll = poll
         self.log = log or (lambda text: None)  # called with one line per bus state change

@@ -37,6 +37,27 @@ def _add_map_args(p):
     p.add_argument("--map", help="mapping file (TOML) or built-in name (default: diffdrive)")
     p.add_argument("--dbc", help="DBC file (overrides the mapping's)")
     p.add_argument("--out", help="pose CSV to write")
+    _add_start_arg(p)
+
+
+def _add_start_arg(p):
+    p.add_argument("--start", metavar="X,Y,PHI",
+                   help="pose at the first sample: x [m], y [m], phi [rad] (overrides the mapping's [start])")
+
+
+def _start(p, text):
+    """``--start X,Y,PHI`` as three finite floats (None if not given); a bad value exits 2."""
+    import math
+    if text is None:
+        return None
+    parts = text.split(",")
+    try:
+        q = tuple(float(v) for v in parts)
+    except ValueError:
+        q = ()
+    if len(q) != 3 or not all(math.isfinite(v) for v in q):
+        p.error(f"--start must be X,Y,PHI: three finite numbers x [m], y [m], phi [rad], got {text!r}")
+    return q
 
 
 def _floats(a):
@@ -92,6 +113,7 @@ def odometry_main(argv) -> int:
     a = p.parse_args(argv)
     if a.duration is not None and not a.duration > 0:
         p.error(f"--duration must be > 0 s, got {a.duration!r}")
+    start = _start(p, a.start)
     try:
         bmap = load_map(a.map, a.dbc)
         cfg = bus_config(a.interface, a.channel, a.bitrate, a.bus_option)
@@ -101,7 +123,7 @@ def odometry_main(argv) -> int:
     from can_bridge.runner import BridgeRunner
     try:
         runner = BridgeRunner(bmap, cfg, record=a.record, csv_path=a.out, coalesce=not a.every_sample,
-                              log=lambda text: print(text, file=sys.stderr, flush=True))
+                              log=lambda text: print(text, file=sys.stderr, flush=True), start=start)
     except (OSError, ValueError) as e:
         p.error(f"cannot write {a.record if a.record else a.out}: {e}")
     rec = None
@@ -130,6 +152,7 @@ def replay_main(argv) -> int:
     _add_map_args(p)
     _add_plot_arg(p)
     a = p.parse_args(argv)
+    start = _start(p, a.start)
     import can.io.player
 
     from can_bridge.replay import replay
@@ -144,7 +167,7 @@ def replay_main(argv) -> int:
         recorder[0](msg)
     try:
         bmap = load_map(a.map, a.dbc)
-        bridge = replay(a.log, bmap, realtime=a.realtime, csv_path=a.out,
+        bridge = replay(a.log, bmap, realtime=a.realtime, csv_path=a.out, start=start,
                         observers=[observe] if a.plot is not None else (),
                         on_bridge=(lambda b: recorder.append(TraceRecorder(b))) if a.plot is not None else None)
     except ValueError as e:

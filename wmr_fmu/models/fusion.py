@@ -52,8 +52,12 @@ class GyroOdometry:
         self.P = np.diag([0.0, 0.0, 0.0, self.bias_sigma0 ** 2])
         return self.pose
 
-    def update(self, counts, gyro_rate: float, dt: float, **aux):
-        """Advance by the encoder increments and the gyro's rate [rad/s] over the step dt [s]."""
+    def update(self, counts, gyro_rate: float, dt: float, gap=None, **aux):
+        """Advance by the encoder increments and the gyro's rate [rad/s] over the step dt [s].
+
+        gap [s] (default dt): time since the previous reading; with ``max_wheel_speed`` set, a gap
+        the counters cannot span inflates the wheels' slip variance as ``EncoderOdometry.update``
+        does (``wrap_ambiguous``, ``distance_uncertain``)."""
         odo = self.odo
         if self.pose is None:
             return self.reset(counts)
@@ -63,7 +67,7 @@ class GyroOdometry:
         ds = odo._wheel_travel(odo._counts(counts))
         dx, dy, dphi_w = (float(v) for v in odo._body(ds, **aux))
         B = odo._wheel_jacobian(ds.shape, aux)  # d(dx, dy, dphi)/d ds
-        Qs = odo.k * np.abs(ds)
+        Qs = odo.k * np.abs(ds) + odo._gap_variance(ds.shape, dt if gap is None else gap)
 
         dphi = (w_g - self.bias) * dt
         F_q, F_d = step_jacobians(self.pose, dx, dy, dphi, odo.method)
@@ -91,4 +95,22 @@ class GyroOdometry:
                 self.P = IKH @ self.P @ IKH.T + R * np.outer(K, K)
         self.P = 0.5 * (self.P + self.P.T)
         odo.pose = self.pose.copy()
+        self.v, self.omega = dx / dt, w_g - self.bias
         return self.pose
+
+    # the wheel odometry's geometry and bookkeeping (r, cpr, bits, wheels, aux, distance, ...)
+    v = omega = None
+
+    def __getattr__(self, name):
+        if name.startswith("__") or name == "odo":
+            raise AttributeError(name)
+        return getattr(self.odo, name)
+
+    @property
+    def max_wheel_speed(self):
+        """[rad/s] per wheel: enables the wheels' outage check (``EncoderOdometry``)."""
+        return self.odo.max_wheel_speed
+
+    @max_wheel_speed.setter
+    def max_wheel_speed(self, value):
+        self.odo.max_wheel_speed = value

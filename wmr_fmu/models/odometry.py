@@ -291,21 +291,28 @@ class EncoderOdometry:
             B = self._wheel_jacobian(ds.shape, aux)
         G = F_d @ B
         Q = self.k * np.abs(ds)
-        gap = dt if gap is None else gap
-        if gap is not None and self.max_wheel_speed is not None:
-            amb = np.broadcast_to(gap_ambiguous(gap, self.max_wheel_speed, self.cpr, self.bits), ds.shape)
-            if np.any(amb):
-                self.wrap_ambiguous += 1
-                self.distance_uncertain = True
-                reach = tick_bound(self.max_wheel_speed, self.cpr, gap) / float(1 << self.bits)
-                wraps = np.where(np.isfinite(reach), np.maximum(reach, 1.0), 1.0)  # counter ranges possible
-                span = self.r * 2.0 * math.pi * float(1 << self.bits) / self.cpr
-                Q = Q + np.where(amb, (wraps * span) ** 2, 0.0)
+        Q = Q + self._gap_variance(ds.shape, dt if gap is None else gap)
         self.P = F_q @ self.P @ np.swapaxes(F_q, -1, -2) + (G * Q[..., None, :]) @ np.swapaxes(G, -1, -2)
         self.pose = body_step(self.pose, dx, dy, dphi, self.method)
         if dt is not None:
             self.v, self.v_y, self.omega = dx / dt, dy / dt, dphi / dt
         return self.pose
+
+    def _gap_variance(self, shape, gap):
+        """Extra slip variance [m²] per wheel (shape ``shape``) for a reading ``gap`` [s] after the last
+        one: the counter ranges it may have wrapped through unseen (module docstring); counts the
+        step in ``wrap_ambiguous`` and sets ``distance_uncertain``. 0 without gap or max_wheel_speed."""
+        if gap is None or self.max_wheel_speed is None:
+            return 0.0
+        amb = np.broadcast_to(gap_ambiguous(gap, self.max_wheel_speed, self.cpr, self.bits), shape)
+        if not np.any(amb):
+            return 0.0
+        self.wrap_ambiguous += 1
+        self.distance_uncertain = True
+        reach = tick_bound(self.max_wheel_speed, self.cpr, gap) / float(1 << self.bits)
+        wraps = np.where(np.isfinite(reach), np.maximum(reach, 1.0), 1.0)  # counter ranges possible
+        span = self.r * 2.0 * math.pi * float(1 << self.bits) / self.cpr
+        return np.where(amb, (wraps * span) ** 2, 0.0)
 
     def _wheel_travel(self, u) -> np.ndarray:
         """Latch the counter readings u (from ``_counts``); the wheels' ground travel since the last
