@@ -23,6 +23,21 @@ A mapping is a TOML file (paths inside it are relative to the file)::
     message = "WMR_STEER"
     signal = "Alpha"
     scale = 1.0                              # estimator unit per DBC physical unit
+    offset = 0.0                             # value = physical * scale + offset (every signal)
+
+    # vehicles (docs/can_vehicles.md): a [[wheel]] may take
+    # direction = { message = "WHL_PUL", signal = "WHL_DIR_RL", forward = "FWD", reverse = "REV" }
+    [direction]                              # or one gear/reverse signal for every wheel
+    message = "TCU_GEAR"
+    signal = "GEAR_R"
+    reverse = 1                              # raw values or VAL_ names; one or a list
+    [start]                                  # pose at the first sample (CLI --start overrides)
+    x = 0.0                                  # [m]; y [m], phi [rad] alike
+    [gyro]                                   # yaw rate fused by wmr_fmu.models.fusion.GyroOdometry
+    message = "YRS_YAW"
+    signal = "YAW_RATE"
+    scale = 0.017453292519943295             # rad/s (CCW positive) per DBC unit; offset, bias,
+    mode = "fused"                           # bias_sigma, noise_density, bias_walk; or "gyro"
 
     [message.WMR_ENC_01]                     # protection of a received message (all optional)
     counter = "Counter"                      # rolling counter; width = its DBC length
