@@ -336,17 +336,19 @@ def test_start_pose_from_mapping_api_and_cli(frames, tmp_path):
         assert [float(v) for v in first[1:4]] == pytest.approx(start, abs=1e-9)
 
 
+@pytest.mark.parametrize("command", ["replay", "odometry"])
 @pytest.mark.parametrize("bad", ["1,2", "1,2,x", "1,2,nan", "", "1,2,3,4"])
-def test_bad_start_exits_2_with_one_line(bad, tmp_path, capsys):
+def test_bad_start_exits_2_with_one_line(command, bad, tmp_path, capsys):
     log = tmp_path / "one.log"
     with can.Logger(str(log)) as w:
         w.on_message_received(can.Message(arbitration_id=0x100, data=bytes(8), is_extended_id=False, channel=0))
+    args = [str(log)] if command == "replay" else ["--interface", "virtual", "--channel", "x", "--duration", "0.1"]
     with pytest.raises(SystemExit) as e:
-        cli.main(["replay", str(log), "--map", "car_speeds", "--start", bad])
+        cli.main([command, *args, "--map", "car_speeds", "--start", bad])
     assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert "Traceback" not in "\n".join(err)
-    assert err[-1].startswith("can-bridge replay: error: --start must be X,Y,PHI") and repr(bad) in err[-1]
+    assert err[-1].startswith(f"can-bridge {command}: error: --start must be X,Y,PHI") and repr(bad) in err[-1]
 
 
 def test_api_start_is_checked(tmp_path):
@@ -361,3 +363,59 @@ def test_the_shipped_car_maps_are_what_the_docs_say():
     assert raw["aux"][0]["scale"] == pytest.approx(-k, rel=1e-15)
     assert raw["aux"][0]["offset"] == pytest.approx(SWA_OFFSET * k, rel=1e-15)
     assert raw["wheel"][0]["scale"] == pytest.approx(1 / (3.6 * R), rel=1e-15)
+
+
+def test_coalesced_updates_keep_the_gyro_heading(tmp_path):
+    """Live mode folds waiting samples into one update: the gyro rate of a folded step is the
+    time-weighted mean of its samples' rates, so the fused heading stays as good."""
+    fr, _ = car_frames("speeds", slip=SLIP)
+    bmap = load(tmp_path, map_text("speeds", heading="encoders"), "f.toml")
+    _, wheels = run(load(tmp_path, map_text("speeds", gyro=False, heading="encoders"), "w.toml"), fr)
+    b = OdometryBridge(bmap, keep_poses=True, clock=lambda: 0.0, coalesce=True)
+    wheel_id = DB.get_message_by_name("WHL_SPD").frame_id
+    n = 0
+    for f in fr:
+        b.on_message_received(f)
+        n += f.arbitration_id == wheel_id
+        if n % 7 == 0:
+            b.drain()
+    b.stop()
+    assert b.counters.coalesced > 0.8 * b.counters.samples
+    folded = np.array(b.poses)
+    rms_w = float(np.sqrt(np.mean(errors(wheels)[1] ** 2)))
+    rms_c = float(np.sqrt(np.mean(errors(folded)[1] ** 2)))
+    assert rms_c * 5 <= rms_w, (math.degrees(rms_w), math.degrees(rms_c))
+
+
+def test_live_runner_takes_the_start_pose(tmp_path):
+    """BridgeRunner(start=...) on a virtual bus, frames paced in real time (the car's messages have
+    no sensor timestamp: the bridge integrates the speeds over reception time)."""
+    import time
+    import uuid
+
+    from can_bridge.runner import BridgeRunner
+    t_end = 2.5
+    fr = [f for f in car_frames("speeds")[0] if f.timestamp <= t_end + 1e-9]
+    bmap = load(tmp_path, map_text("speeds", gyro=False), "s.toml")
+    ch = f"car-{uuid.uuid4().hex}"
+    start = (3.0, 4.0, math.pi / 2)
+    out = tmp_path / "live.csv"
+    tx = can.Bus(interface="virtual", channel=ch)
+    with BridgeRunner(bmap, {"interface": "virtual", "channel": ch}, csv_path=out, start=start) as runner:
+        t0 = time.perf_counter()
+        for f in fr:
+            while (d := t0 + f.timestamp - time.perf_counter()) > 0:
+                time.sleep(min(d, 0.002))
+            tx.send(f)
+        deadline = time.monotonic() + 10
+        while runner.bridge.counters.accepted < len(fr) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        runner.bridge.flush()
+    tx.shutdown()
+    with open(out, newline="") as f:
+        rows = list(csv.reader(f))[1:]
+    assert [float(v) for v in rows[0][1:4]] == pytest.approx(start, abs=1e-12)
+    end = compose(start, truth(t_end)[0])  # 1.5 s of 4 m/s² along +y: 4.5 m
+    assert end[1] == pytest.approx(4.0 + 4.5)
+    # reception-time jitter of the paced sender (~1 ms per frame at <= 6 m/s) instead of the bound
+    assert math.hypot(float(rows[-1][1]) - end[0], float(rows[-1][2]) - end[1]) <= 0.2
