@@ -122,6 +122,9 @@ def test_vehicle_keys_are_read(tmp_path):
     assert bm.aux[0].offset == 0.003941066052890421
     est = bm.estimator()
     assert isinstance(est, GyroOdometry) and est.odo.bits == 32  # speeds: the virtual counters keep their width
+    p.write_text(edit('signal = "GEAR_R"\nreverse = 1', 'signal = "GEAR_POS"\nreverse = "R"\nforward = ["D", 0]'))
+    d = mapping.load(p).wheels[1].direction
+    assert (d.forward, d.reverse) == ({5, 0}, {7}) and d.sign(6, last=-1) == -1 and d.sign(0) == 1  # N holds
     pul = mapping.load(mapping.builtin("car_pulses"))
     assert pul.wheels[0].direction.forward == {0} and pul.wheels[0].direction.reverse == {1}  # by VAL_ name
     assert pul.estimator().odo.bits == 9  # signed pulse increments span 2^8 each way
@@ -159,6 +162,12 @@ def test_direction_signed_pulses_unwrap_modulo_the_counter(tmp_path):
     # RR: -56, 0, +4, +185 (INVALID holds FWD), -246 ((245 - 255) mod 256, REV)
     assert b.counters.accepted == len(seq) and b.counters.direction_unknown == 4
     assert b.estimator.total_counts.tolist() == [200 - 252 - 66 + 10, -56 + 4 + 185 - 246]
+    # a direction change inside one sample: RL turns 3 pulses forwards, then 1 back (counter
+    # 100 -> 104), the signal says REV at the end: the sample contributes -4, not +2 (error 2 x 3)
+    b = OdometryBridge(bm, clock=lambda: 0.0)
+    for k, (a, da) in enumerate([(100, 0), (104, 1)]):
+        b.on_message_received(_pulse_frame(db, 0.02 * k, a, 0, da, 0, k))
+    assert b.estimator.total_counts.tolist() == [-4, 0]
 
 
 def test_gyro_odometry_inflates_p_after_an_outage_like_the_wheels():
