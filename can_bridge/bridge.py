@@ -569,8 +569,8 @@ class OdometryBridge(can.Listener):
         gap = {"gap": s.gap} if self._ticks_gate else {}
         if self._t_update is None and self.start is not None:
             pose = est.reset(np.asarray(s.counts, dtype=np.int64), self.start)
-        elif dt is None and "gyro_rate" in s.aux:  # no time step to turn the rate into an angle:
-            return                                 # the counts stay for the next sample
+        elif dt is None and self._t_update is not None and "gyro_rate" in s.aux:
+            return  # no time step to turn the rate into an angle: the counts stay for the next sample
         else:
             pose = est.update(np.asarray(s.counts, dtype=np.int64), dt=dt, **gap, **s.aux)
         self._t_update = s.t

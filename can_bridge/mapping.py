@@ -132,6 +132,7 @@ class Gyro:
     noise_density: float = 1e-3   # [rad/s/sqrt(Hz)]
     bias_walk: float = 1e-5       # [rad/s/sqrt(s)]
     mode: str = "fused"
+    window: float = 0.0           # [s] bias measured from the wheels over this long (0: every sample)
 
 
 @dataclass(frozen=True)
@@ -209,7 +210,8 @@ class BridgeMap:
             return odo
         from wmr_fmu.models.fusion import GyroOdometry
         g = self.gyro
-        return GyroOdometry(odo, g.noise_density, g.bias_walk, bias0=g.bias, bias_sigma0=g.bias_sigma, mode=g.mode)
+        return GyroOdometry(odo, g.noise_density, g.bias_walk, bias0=g.bias, bias_sigma0=g.bias_sigma, mode=g.mode,
+                            window=g.window)
 
     def _where(self) -> str:
         return f"mapping file {self.path}" if self.path else "mapping"
@@ -237,7 +239,8 @@ _WHEEL = ("name", "message", "signal", "kind", "scale", "offset", "max_speed", "
 _AUX = ("name", "message", "signal", "scale", "offset")
 _DIRECTION = ("message", "signal", "forward", "reverse")
 _START = ("x", "y", "phi")
-_GYRO = ("message", "signal", "scale", "offset", "bias", "bias_sigma", "noise_density", "bias_walk", "mode")
+_GYRO = ("message", "signal", "scale", "offset", "bias", "bias_sigma", "noise_density", "bias_walk", "mode",
+         "window")
 _OUTPUT = ("pose", "twist", "status")
 _GATE = {"max_time_step": (float, 1.0), "resync_frames": (int, 2), "tick_margin": (int, 0),
          "bus_off_timeout": (float, 0.0)}
@@ -564,7 +567,7 @@ def _gyro(where, db, dbc_path, t) -> Gyro:
             kw[k] = float(_number(where, f"gyro.{k}", t[k]))
     if kw.get("scale", 1.0) == 0:
         _fail(where, "gyro.scale must be a finite non-zero number, got 0")
-    for k in ("bias_sigma", "noise_density", "bias_walk"):
+    for k in ("bias_sigma", "noise_density", "bias_walk", "window"):
         if k in t:
             kw[k] = float(_number(where, f"gyro.{k}", t[k], minimum=0))
     if "mode" in t:

@@ -198,7 +198,7 @@ def map_text(variant, *, gyro=True, heading=None, start=None):
         text = re.sub(r"\n\[gyro\].*?\n\n", "\n", text, flags=re.S)
         text = text.replace('\n[message.YRS_YAW]\ncounter = "YRS_ALIVE"\n', "\n")
     if heading == "encoders":
-        text = text.replace("k = 1e-3 }", 'k = 1e-3, heading = "encoders" }')
+        text = text.replace("k = 1e-2 }", 'k = 1e-2, heading = "encoders" }')
         text = re.sub(r"\n\[\[aux\]\].*?\n\n", "\n", text, flags=re.S)
         text = re.sub(r"\n\[message.SAS_STEERING\]\ncounter = \"SAS_MsgCount\"\n", "\n", text)
     if start is not None:
@@ -284,23 +284,28 @@ def test_direction_stop_values_hold_the_last_sign(frames, tmp_path):
     assert stops > 0 and b.counters.direction_unknown == stops
 
 
-def test_fusion_beats_wheel_difference_heading_by_5x(tmp_path):
+@pytest.mark.parametrize("variant", ["speeds", "pulses"])
+def test_fusion_beats_wheel_difference_heading_by_5x(variant, tmp_path):
     """Rear-wheel-difference heading under hard acceleration with rear-left wheel spin, against
     the same wheels fused with the biased gyro (bias estimated, not configured)."""
-    fr, _ = car_frames("speeds", slip=SLIP)
-    _, wheels = run(load(tmp_path, map_text("speeds", gyro=False, heading="encoders"), "w.toml"), fr)
-    b, fused = run(load(tmp_path, map_text("speeds", heading="encoders"), "f.toml"), fr)
+    fr, _ = car_frames(variant, slip=SLIP)
+    _, wheels = run(load(tmp_path, map_text(variant, gyro=False, heading="encoders"), "w.toml"), fr)
+    b, fused = run(load(tmp_path, map_text(variant, heading="encoders"), "f.toml"), fr)
     rms_w = float(np.sqrt(np.mean(errors(wheels)[1] ** 2)))
     rms_f = float(np.sqrt(np.mean(errors(fused)[1] ** 2)))
-    print(f"heading RMS: wheels {math.degrees(rms_w):.2f} deg, fused {math.degrees(rms_f):.3f} deg, "
+    print(f"{variant}: heading RMS: wheels {math.degrees(rms_w):.2f} deg, fused {math.degrees(rms_f):.3f} deg, "
           f"bias {b.estimator.bias:.5f} rad/s (true {GYRO_BIAS:.5f})")
     assert math.degrees(np.abs(errors(wheels)[1]).max()) > 15.0  # the issue's ~20 deg
     assert rms_f * 5 <= rms_w, (math.degrees(rms_w), math.degrees(rms_f))
     assert b.estimator.bias == pytest.approx(GYRO_BIAS, abs=0.1 * GYRO_BIAS)
     # gyro alone with its bias configured
-    text = map_text("speeds", heading="encoders").replace('mode = "fused"', f'mode = "gyro"\nbias = {GYRO_BIAS}')
+    text = map_text(variant, heading="encoders").replace('mode = "fused"', f'mode = "gyro"\nbias = {GYRO_BIAS}')
     _, gyro = run(load(tmp_path, text, "g.toml"), fr)
     assert float(np.sqrt(np.mean(errors(gyro)[1] ** 2))) * 5 <= rms_w
+    if variant == "pulses":  # 48 pulses/rev at 50 Hz: measured every sample, the bias is pulled off
+        b, _ = run(load(tmp_path, map_text(variant, heading="encoders").replace("window = 1.0", "window = 0"),
+                        "w0.toml"), fr)
+        assert abs(b.estimator.bias - GYRO_BIAS) > GYRO_BIAS
 
 
 def test_start_pose_from_mapping_api_and_cli(frames, tmp_path):

@@ -98,3 +98,22 @@ def test_bad_parameters_name_the_parameter():
     est.reset([0, 0])
     with pytest.raises(ValueError, match="gyro_rate"):
         est.update([1, 1], float("nan"), 0.01)
+
+
+def test_a_window_removes_the_bias_coarse_encoders_put_into_the_per_step_measurement():
+    """32 counts per revolution at 50 Hz on a steady arc: most steps see no count change, which
+    the per-step measurement reads as "not turning" (slip variance ~0): the bias estimate is
+    pulled towards bias + yaw rate. Over a 1 s window the quantisation is one count."""
+    cpr, w, v, n = 32, 0.2, 0.5, 3000
+    rng = np.random.default_rng(7)
+    t = np.arange(n) * DT
+    th = np.column_stack([(v - w * L / 2) / R * t, (v + w * L / 2) / R * t])
+    counts = np.floor(cpr * th / (2 * math.pi)).astype(np.int64)
+    gyro = w + BIAS + rng.normal(0, SIGMA / math.sqrt(DT), n)
+    est = {win: GyroOdometry(DiffDriveOdometry(R, L, cpr, 16, k=1e-5), SIGMA, 1e-5, window=win) for win in (0.0, 1.0)}
+    for e in est.values():
+        run(e, counts, gyro)
+    assert abs(est[0.0].bias - BIAS) > 2 * BIAS
+    assert abs(est[1.0].bias - BIAS) < 0.2 * BIAS
+    with pytest.raises(ValueError, match="window"):
+        GyroOdometry(DiffDriveOdometry(R, L, cpr, 16), SIGMA, window=-1.0)

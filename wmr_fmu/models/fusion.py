@@ -10,6 +10,13 @@ gyro's; its correction reaches the heading through the covariance (as robot_loca
 fuses a gyro with wheel odometry). ``mode="gyro"``: heading from the gyro alone, bias held.
 The gyro noise of a step enters the prediction and the bias measurement alike; the filter
 treats the two as independent (an approximation of the order of one step's gyro noise).
+
+``window`` [s] > 0 accumulates the bias measurement over that long before applying it once,
+``z = sum(omega_g dt) - sum(dphi_wheels) = b_g T + noise``, with the encoder quantisation of
+its two ends (each wheel's travel ±half a count: variance (2 pi r / cpr)² / 6 per wheel) added
+to the summed slip and gyro variances. Coarse encoders need it: per step, a step without a
+count change has near-zero slip variance and reads as "not turning", which biases b_g by the
+true yaw rate; over a window the quantisation is one count, however long the window.
 """
 
 from __future__ import annotations
@@ -30,7 +37,7 @@ class GyroOdometry:
     ``pose`` (3,) [m, m, rad], ``bias`` [rad/s], ``P`` (4, 4) covariance of (x, y, phi, b_g)."""
 
     def __init__(self, odometry: EncoderOdometry, noise_density: float, bias_walk: float = 0.0,
-                 bias0: float = 0.0, bias_sigma0: float = 0.01, mode: str = "fused"):
+                 bias0: float = 0.0, bias_sigma0: float = 0.01, mode: str = "fused", window: float = 0.0):
         if not isinstance(odometry, EncoderOdometry):
             raise ValueError(f"odometry must be a wmr_fmu.models.odometry estimator, got {type(odometry).__name__}")
         if mode not in MODES:
@@ -40,7 +47,10 @@ class GyroOdometry:
         self.bias_walk = _checks.nonnegative("bias_walk", bias_walk)
         self.bias0 = float(_checks.finite("bias0", bias0))
         self.bias_sigma0 = _checks.nonnegative("bias_sigma0", bias_sigma0)
+        self.window = _checks.nonnegative("window", window)
+        self._q_var = (odometry.r * 2.0 * np.pi / odometry.cpr) ** 2 / 6.0  # [m²] per wheel, two window ends
         self.pose = self.P = self.bias = None
+        self._acc = (0.0, 0.0, 0.0)  # window: (z [rad], T [s], R [rad²]) so far
 
     def reset(self, counts, pose=None):
         """Latch the counts; start at ``pose`` (default 0) with the bias prior."""
@@ -50,6 +60,7 @@ class GyroOdometry:
         self.pose = self.odo.pose.copy()
         self.bias = self.bias0
         self.P = np.diag([0.0, 0.0, 0.0, self.bias_sigma0 ** 2])
+        self._acc = (0.0, 0.0, 0.0)
         return self.pose
 
     def update(self, counts, gyro_rate: float, dt: float, gap=None, **aux):
@@ -83,12 +94,21 @@ class GyroOdometry:
 
         if self.mode == "fused":
             z = w_g * dt - dphi_w
-            H = np.array([0.0, 0.0, 0.0, dt])
+            T = dt
             R = float(B[2] @ (Qs * B[2])) + self.noise_density ** 2 * dt
+            if self.window > 0:
+                z, T, R = (a + b for a, b in zip(self._acc, (z, dt, R)))
+                self._acc = (z, T, R)
+                if T >= self.window:
+                    R += float(B[2] @ (self._q_var * B[2]))
+                    self._acc = (0.0, 0.0, 0.0)
+                else:
+                    R = -1.0  # not yet: no measurement this step
+            H = np.array([0.0, 0.0, 0.0, T])
             S = float(H @ self.P @ H) + R
-            if S > 0:
+            if R >= 0 and S > 0:
                 K = self.P @ H / S
-                innov = z - self.bias * dt
+                innov = z - self.bias * T
                 self.pose = self.pose + K[:3] * innov
                 self.bias = self.bias + float(K[3]) * innov
                 IKH = np.eye(4) - np.outer(K, H)
