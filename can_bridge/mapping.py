@@ -37,7 +37,7 @@ A mapping is a TOML file (paths inside it are relative to the file)::
     message = "YRS_YAW"
     signal = "YAW_RATE"
     scale = 0.017453292519943295             # rad/s (CCW positive) per DBC unit; offset, bias,
-    mode = "fused"                           # bias_sigma, noise_density, bias_walk; or "gyro"
+    mode = "fused"                           # bias_sigma, noise_density, bias_walk, window; or "gyro"
 
     [message.WMR_ENC_01]                     # protection of a received message (all optional)
     counter = "Counter"                      # rolling counter; width = its DBC length
