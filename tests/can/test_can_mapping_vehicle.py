@@ -62,6 +62,7 @@ CASES = {
     "gyro mode": (edit('mode = "fused"', 'mode = "fuse"'),
                   r"gyro.mode must be one of 'fused', 'gyro', got 'fuse' \(did you mean 'fused'\?\)"),
     "gyro noise": (edit("noise_density = 1e-4", "noise_density = -1e-4"), r"gyro.noise_density must be >= 0"),
+    "gyro window": (edit('mode = "fused"', 'mode = "fused"\nwindow = -1'), r"gyro.window must be >= 0, got -1"),
     "gyro key": (edit("bias_walk = 1e-5", "bias_wlak = 1e-5"), r"\[gyro\]: unknown key 'bias_wlak' \(did you mean 'bias_walk'\?\)"),
     "gyro scale zero": (edit("scale = 0.017453292519943295", "scale = 0"), r"gyro.scale must be a finite non-zero number"),
     "gyro bias string": (edit("bias_sigma = 0.02", "bias_sigma = 0.02\nbias = \"0.5 deg/s\""),
@@ -128,6 +129,7 @@ def test_vehicle_keys_are_read(tmp_path):
     pul = mapping.load(mapping.builtin("car_pulses"))
     assert pul.wheels[0].direction.forward == {0} and pul.wheels[0].direction.reverse == {1}  # by VAL_ name
     assert pul.estimator().odo.bits == 9  # signed pulse increments span 2^8 each way
+    assert pul.gyro.window == 1.0 and pul.estimator().window == 1.0 and est.window == 0.0
 
 
 def _pulse_frame(db, t, rl, rr, dir_rl, dir_rr, alive):
@@ -147,7 +149,7 @@ def test_direction_signed_pulses_unwrap_modulo_the_counter(tmp_path):
     text = text.replace('\n[message.SAS_STEERING]\ncounter = "SAS_MsgCount"\n', "\n").replace(
         '\n[message.YRS_YAW]\ncounter = "YRS_ALIVE"\n', "\n").replace(
         'odometry = "AckermannOdometry"', 'odometry = "DiffDriveOdometry"').replace(
-        "params = { d = 2.7, l = 1.6, r = 0.32, cpr = 48, bits = 8, alpha_max = 0.6, k = 1e-3 }",
+        "params = { d = 2.7, l = 1.6, r = 0.32, cpr = 48, bits = 8, alpha_max = 0.6, k = 1e-2 }",
         "params = { r = 0.32, L = 1.6, cpr = 48, bits = 8 }\nmax_wheel_speed = 3000.0")
     p = tmp_path / "m.toml"
     p.write_text(text)
