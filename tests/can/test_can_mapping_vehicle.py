@@ -57,7 +57,9 @@ CASES = {
                     r"\[\[aux\]\] entry 1: unknown key 'ofset' \(did you mean 'offset'\?\)"),
     "start string": (edit("x = 0.0", 'x = "0"'), r"start.x must be a finite number, got str '0'"),
     "start key": (edit("phi = 0.0", "theta = 0.0"), r"\[start\]: unknown key 'theta'; known: x, y, phi"),
-    "start not table": (edit("[start]", "start = 1\n[startx]"), r"top level: unknown key 'startx'"),
+    "start not table": (re.sub(r"\[start\][^\n]*\nx = 0.0\ny = 0.0\nphi = 0.0", "", SPEEDS).replace(
+        'dbc = "', 'start = [1.0, 2.0, 0.5]\ndbc = "'), r"\[start\] must be a table, got list \[1.0, 2.0, 0.5\]"),
+    "start typo": (edit("[start]", "[strat]"), r"top level: unknown key 'strat' \(did you mean 'start'\?\)"),
     "start inf": (edit("y = 0.0", "y = inf"), r"start.y must be a finite number, got float inf"),
     "gyro mode": (edit('mode = "fused"', 'mode = "fuse"'),
                   r"gyro.mode must be one of 'fused', 'gyro', got 'fuse' \(did you mean 'fused'\?\)"),
