@@ -341,6 +341,27 @@ def test_start_pose_from_mapping_api_and_cli(frames, tmp_path):
         assert [float(v) for v in first[1:4]] == pytest.approx(start, abs=1e-9)
 
 
+def test_the_shipped_pulse_map_through_the_cli(tmp_path):
+    """can-bridge replay --map car_pulses on a BLF of the car (wheel spin, biased gyro): the end
+    pose and the gyro bias in the summary, P over (x, y, phi, b_g)."""
+    import contextlib
+    import io
+    fr, _ = car_frames("pulses", slip=SLIP)
+    log = tmp_path / "car.blf"
+    with can.Logger(str(log)) as w:
+        for f in fr:
+            w.on_message_received(f)
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert cli.main(["replay", str(log), "--map", "car_pulses"]) == 0
+    out = json.loads(buf.getvalue())
+    assert out["gyro_bias"] == pytest.approx(GYRO_BIAS, rel=0.1) and np.shape(out["P"]) == (4, 4)
+    end = truth(T_END)[0]
+    assert math.hypot(out["pose"][0] - end[0], out["pose"][1] - end[1]) < 1.0
+    assert abs(math.remainder(out["pose"][2] - end[2], 2 * math.pi)) < math.radians(2)
+    assert out["counters"]["direction_unknown"] > 0 and out["counters"]["accepted"] > 0
+
+
 @pytest.mark.parametrize("command", ["replay", "odometry"])
 @pytest.mark.parametrize("bad", ["1,2", "1,2,x", "1,2,nan", "", "1,2,3,4"])
 def test_bad_start_exits_2_with_one_line(command, bad, tmp_path, capsys):

@@ -66,9 +66,11 @@ def _floats(a):
 
 
 def summary(bridge, **extra) -> dict:
-    """Pose [m, m, rad], its covariance P, wheel distances [m], flags and counters."""
+    """Pose [m, m, rad], its covariance P (x, y, phi[, gyro bias]), wheel distances [m], the gyro
+    bias [rad/s] with a [gyro], flags and counters."""
     est = bridge.estimator
-    return {"pose": _floats(bridge.pose), "P": _floats(getattr(est, "P", None)),
+    gyro = {"gyro_bias": float(est.bias)} if getattr(est, "bias", None) is not None else {}
+    return {"pose": _floats(bridge.pose), "P": _floats(getattr(est, "P", None)), **gyro,
             "distance": _floats(bridge.distance), "distance_uncertain": bridge.distance_uncertain,
             **extra, "counters": bridge.counters.as_dict()}
 
