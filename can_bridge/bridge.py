@@ -495,7 +495,13 @@ class OdometryBridge(can.Listener):
             self._yaw = raw_phys(rule.codec.message, rule.gyro, raw[rule.gyro]) * g.scale + g.offset
 
     def _held_all(self) -> bool:
-        return (self.map.gyro is None or self._yaw is not None) and all(k in self._dir_hold for k in self._need)
+        """Every held direction signal and the gyro have a value (checked until they do)."""
+        if self._need is None:
+            return True
+        if (self.map.gyro is None or self._yaw is not None) and all(k in self._dir_hold for k in self._need):
+            self._need = None
+            return True
+        return False
 
     def _sign(self, i, rule, vals) -> int:
         """Sign of wheel i: its direction signal in this frame (same message) or the held one."""
