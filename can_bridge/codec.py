@@ -37,11 +37,20 @@ class Codec:
         self.frame_id = message.frame_id
         self.is_extended_id = message.is_extended_frame
         self.length = message.length
-        self._crc = _crc.algorithm(self.p.checksum_algorithm) if self.p.checksum else None
+        self._crc = _crc.for_message(message, self.p) if self.p.checksum else None
         self.counter = 0
 
     def checksum(self, data: bytes) -> int:
-        return self._crc(_crc.protected_bytes(data, self.p.checksum_byte, self.frame_id, self.p.data_id))
+        """The checksum value ``data`` should carry (its checksum bytes are ignored)."""
+        return self._crc.compute(data)
+
+    def check_many(self, payloads):
+        """bool per row of an (n, length) uint8 array: its checksum is right (all True unprotected)."""
+        import numpy as np
+        p = np.asarray(payloads, dtype=np.uint8)
+        if self._crc is None:
+            return np.ones(p.shape[0], dtype=bool)
+        return self._crc.check_many(p)
 
     def pack(self, values: dict, *, scaling: bool = True, counter: int | None = None) -> bytes:
         """Payload for ``values`` (signals left out are 0); counter and checksum are filled in.
@@ -61,7 +70,7 @@ class Codec:
             vals[self.p.checksum] = 0
         data = bytearray(self.message.encode(vals, scaling=scaling, padding=False, strict=True))
         if self._crc:
-            data[self.p.checksum_byte] = self.checksum(data)
+            self._crc.write(data)
         return bytes(data)
 
     def frame(self, values: dict, timestamp: float = 0.0, **kw) -> can.Message:
@@ -72,7 +81,7 @@ class Codec:
         """None if the payload is acceptable, else the reason ('length' or 'checksum')."""
         if len(data) != self.length:
             return "length"
-        if self._crc and data[self.p.checksum_byte] != self.checksum(data):
+        if self._crc and not self._crc.check(data):
             return "checksum"
         return None
 

@@ -26,10 +26,12 @@ A mapping is a TOML file (paths inside it are relative to the file)::
 
     [message.WMR_ENC_01]                     # protection of a received message (all optional)
     counter = "Counter"                      # rolling counter; width = its DBC length
-    checksum = "CRC"                         # byte-aligned 8-bit signal
-    checksum_algorithm = "crc8_sae_j1850"    # or crc8_autosar
+    checksum = "CRC"                         # byte-aligned 8/16-bit signal, Intel or Motorola
+    checksum_algorithm = "crc8_sae_j1850"    # a crc.ALGORITHMS name, { width = 8, poly = 0x1D, ... }
+                                             # or "package.module:function" (docs/can_checksums.md)
     data_id = true                           # arbitration id appended to the checksummed bytes
     timestamp = "SensorTime"                 # sensor clock; wraps at 2^length raw units
+                                             # (timestamp_unit = "ms" / timestamp_scale = 0.001 override)
     timeout = 0.03                           # [s] stale after this; default 3 DBC cycle times
 
     [output]                                 # frames the bridge sends (optional; never an input)
@@ -99,12 +101,14 @@ class Protection:
     counter: str | None = None
     counter_bits: int = 0
     checksum: str | None = None
-    checksum_byte: int = 0
-    checksum_algorithm: str = "crc8_sae_j1850"
-    data_id: bool = True
+    checksum_byte: int = 0                      # first (lowest) payload byte of the checksum
+    checksum_algorithm: str | dict = "crc8_sae_j1850"  # a crc.ALGORITHMS name, a parameter table, "mod:func"
+    data_id: bool | int | list = True           # True: arbitration id; int: that id; list: E2E P2 by counter
+    checksum_covers: tuple | None = None        # payload bytes covered, in order (None: all but the checksum's)
+    data_id_position: str = "end"               # data-id bytes after ("end") or before ("start") the data
     timestamp: str | None = None
     timestamp_bits: int = 0
-    timestamp_scale: float = 1.0
+    timestamp_scale: float = 1.0                # [s] per raw tick of the timestamp signal
     timeout: float = math.inf
 
 
@@ -382,50 +386,80 @@ def from_dict(raw: dict, path: Path | None = None) -> BridgeMap:
     return BridgeMap(path, db, drive["odometry"], params, wheels, aux, prot, output, Gate(**gate))
 
 
+_TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6}
+_DBC_TIME_UNITS = {**_TIME_UNITS, "µs": 1e-6, "sec": 1.0, "msec": 1e-3}
+
+
 def _protection(where: str, msg, t: dict) -> Protection:
-    known = {"counter", "checksum", "checksum_algorithm", "data_id", "timestamp", "timeout"}
+    known = {"counter", "checksum", "checksum_algorithm", "checksum_bytes", "data_id", "data_id_position",
+             "timestamp", "timestamp_scale", "timestamp_unit", "timeout"}
     _keys(where, f"[message.{msg.name}]", t, tuple(sorted(known)))
     p = Protection()
     sigs = {s.name: s for s in msg.signals}
+    here = f"[message.{msg.name}]"
 
     def signal(key):
         name = t.get(key)
         if name is not None:
-            _string(where, f"[message.{msg.name}] {key}", name)
+            _string(where, f"{here} {key}", name)
         if name is not None and name not in sigs:
-            _fail(where, f"[message.{msg.name}] {key} = {name!r} is not a signal of {msg.name}")
+            _fail(where, f"{here} {key} = {name!r} is not a signal of {msg.name}")
         return name
+
+    def needs(keys, signal_key):
+        for k in keys:
+            if k in t and not t.get(signal_key):
+                _fail(where, f"{here} {k} needs {signal_key} = \"<signal>\" (it says how that signal is read)")
 
     p.counter = signal("counter")
     if p.counter:
         p.counter_bits = sigs[p.counter].length
     p.checksum = signal("checksum")
+    needs(("checksum_algorithm", "checksum_bytes", "data_id", "data_id_position"), "checksum")
     if p.checksum:
-        s = sigs[p.checksum]
-        if s.length != 8 or s.start % 8 or s.byte_order != "little_endian":
-            _fail(where, f"[message.{msg.name}] checksum {s.name!r} must be one whole byte")
-        p.checksum_byte = s.start // 8
-        p.checksum_algorithm = _string(where, f"[message.{msg.name}] checksum_algorithm",
-                                       t.get("checksum_algorithm", "crc8_sae_j1850"))
+        alg = t.get("checksum_algorithm", "crc8_sae_j1850")
+        if not isinstance(alg, (str, dict)):
+            _fail(where, f"{here} checksum_algorithm must be a name, a parameter table or "
+                         f"'package.module:function', got {type(alg).__name__} {alg!r}")
         try:
-            _crc.algorithm(p.checksum_algorithm)
+            _crc.algorithm(alg)
         except ValueError as e:
-            _fail(where, f"[message.{msg.name}] {e}")
+            _fail(where, f"{here} checksum_algorithm = {alg!r}: {e}")
+        p.checksum_algorithm = alg
+        covers = t.get("checksum_bytes")
+        if covers is not None and (not isinstance(covers, list) or not covers):
+            _fail(where, f"{here} checksum_bytes must be a non-empty array of payload byte indices, got {covers!r}")
+        p.checksum_covers = tuple(covers) if covers is not None else None
         p.data_id = t.get("data_id", True)
-        if not isinstance(p.data_id, bool):
-            _fail(where, f"[message.{msg.name}] data_id must be true or false, got "
-                         f"{type(p.data_id).__name__} {p.data_id!r}")
+        p.data_id_position = t.get("data_id_position", "end")
+        try:
+            check = _crc.for_message(msg, p)
+        except ValueError as e:
+            _fail(where, f"{here} {e}")
+        p.checksum_byte = min(check.bytes)
     p.timestamp = signal("timestamp")
+    needs(("timestamp_scale", "timestamp_unit"), "timestamp")
     if p.timestamp:
         s = sigs[p.timestamp]
         if s.is_signed or s.offset != 0:
-            _fail(where, f"[message.{msg.name}] timestamp {s.name!r} must be unsigned without offset")
-        p.timestamp_bits, p.timestamp_scale = s.length, float(s.scale)
+            _fail(where, f"{here} timestamp {s.name!r} must be unsigned without offset")
+        p.timestamp_bits, p.timestamp_scale = s.length, float(s.scale) * _DBC_TIME_UNITS.get(s.unit or "s", 1.0)
+        if "timestamp_scale" in t and "timestamp_unit" in t:
+            _fail(where, f"{here} give timestamp_scale (s per raw tick) or timestamp_unit (unit of the DBC "
+                         f"value), not both")
+        if "timestamp_scale" in t:
+            p.timestamp_scale = float(_number(where, f"{here} timestamp_scale [s per raw tick]",
+                                              t["timestamp_scale"], positive=True))
+        if "timestamp_unit" in t:
+            unit = t["timestamp_unit"]
+            if unit not in _TIME_UNITS:
+                _fail(where, f"{here} timestamp_unit must be one of {', '.join(_TIME_UNITS)}, got {unit!r}")
+            p.timestamp_scale = float(s.scale) * _TIME_UNITS[unit]
     timeout = t.get("timeout")
     if timeout is None:
         timeout = 3 * msg.cycle_time / 1000.0 if msg.cycle_time else math.inf
     if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not timeout > 0:
-        _fail(where, f"[message.{msg.name}] timeout must be > 0 s, got {timeout!r}")
+        _fail(where, f"{here} timeout must be > 0 s, got {timeout!r}")
     p.timeout = float(timeout)
     return p
 

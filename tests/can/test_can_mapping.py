@@ -88,7 +88,7 @@ def raw_car(**over):
     (dict(wheel=[{"name": "RL", "message": "NOPE", "signal": "A"}]), r"message 'NOPE' is not in example_car.dbc"),
     (dict(drive={"odometry": "AckermannOdometry", "params": dict(d=2.7, l=1.6, r=0.32, cpr=48, bits=12)}),
      r"bits = 12 exceeds the 8-bit signal ESC_WHEEL_PULSE.WHL_PUL_RL"),
-    (dict(message={"ESC_WHEEL_PULSE": {"checksum": "WHL_PUL_ALIVE"}}), r"checksum 'WHL_PUL_ALIVE' must be one whole byte"),
+    (dict(message={"ESC_WHEEL_PULSE": {"checksum": "WHL_PUL_ALIVE"}}), r"checksum 'WHL_PUL_ALIVE' \(4 bits at start bit 32, little_endian\) must be one or two whole bytes"),
     (dict(message={"ESC_WHEEL_PULSE": {"checksum": "WHL_PUL_CHKSUM", "checksum_algorithm": "xor"}}),
      r"checksum algorithm must be one of .*'xor'"),
     (dict(message={"ESC_WHEEL_PULSE": {"timeout": -1}}), r"timeout must be > 0 s, got -1"),

@@ -21,7 +21,7 @@ def edit(old, new, text=BASE):
 
 
 CASES = {
-    "data_id string": (edit("data_id = true", 'data_id = "false"'), r"data_id must be true or false, got str 'false'"),
+    "data_id string": (edit("data_id = true", 'data_id = "false"'), r"data_id must be true, false, a data id 0..65535 or a list of data-id bytes indexed by the counter, got str 'false'"),
     "output is input": (edit('pose = "WMR_ODOM_POSE"', 'pose = "WMR_ENC_01"'),
                         r"\[output\] pose = 'WMR_ENC_01' is an input message"),
     "cpr fraction": (edit("cpr = 4096,", "cpr = 4096.5,"), r"drive.params.cpr must be an integer, got float 4096.5"),
