@@ -248,7 +248,7 @@ class Checksum:
         self.width = signal.length
         width = getattr(alg, "width", None)
         if width is not None and width != self.width:
-            raise ValueError(f"checksum algorithm {alg.name} is {width} bits wide, the signal "
+            raise ValueError(f"checksum_algorithm {alg.name} is {width} bits wide, the signal "
                              f"{signal.name!r} {self.width}")
         if covers is None:
             covers = [i for i in range(self.length) if i not in msb]
@@ -275,7 +275,7 @@ class Checksum:
             self.id_list = bytes(data_id)
             self.id_bytes = b""
         elif need_list:
-            raise ValueError(f"checksum algorithm {alg.name} needs data_id = [...] (the E2E Profile 2 data-id "
+            raise ValueError(f"checksum_algorithm {alg.name} needs data_id = [...] (the E2E Profile 2 data-id "
                              f"list, one byte per counter value)")
         elif data_id is True:
             self.id_bytes = (self.arbitration_id & 0xFFFF).to_bytes(2, "little")
@@ -291,10 +291,11 @@ class Checksum:
                 v = alg.function(bytes(self.length), arbitration_id=self.arbitration_id,
                                  counter=0 if counter is not None else None)
             except Exception as e:
-                raise ValueError(f"checksum plug-in {alg.name!r} fails on an all-zero payload: "
+                raise ValueError(f"checksum_algorithm = {alg.name!r}: the plug-in fails on an all-zero payload: "
                                  f"{type(e).__name__}: {e}") from None
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 0 <= v < 1 << self.width:
-                raise ValueError(f"checksum plug-in {alg.name!r} must return an int 0..{(1 << self.width) - 1}, "
+                raise ValueError(f"checksum_algorithm = {alg.name!r}: the plug-in must return an int "
+                                 f"0..{(1 << self.width) - 1}, "
                                  f"got {v!r}")
 
     def counter_value(self, data) -> int | None:
