@@ -3,17 +3,24 @@ signal definitions (start bit, length, byte order, sign, IEEE float, scale, offs
 
     dec = MessageDecoder(db.get_message_by_name("WMR_ENC_01"))
     raw = dec.raw(payloads)          # {signal: int64 / uint64 / float array}, like decode(scaling=False)
-    phys = dec.decode(payloads)      # {signal: float64 array}, like decode(decode_choices=False)
+    vals = dec.values(payloads)      # {signal: ints where cantools gives ints, else float64},
+                                     #   like decode(decode_choices=False)
+    phys = dec.decode(payloads)      # {signal: float64 array}: float64 of cantools' value
 
 ``payloads`` is an (n, length) uint8 array (classic CAN or CAN FD). The result equals
-cantools' own decode value for value (``tests/can/test_fastdecode.py`` checks every signal of
-every DBC in the package and randomly generated layouts); multiplexed messages are refused
-here (decode those with cantools frame by frame).
+cantools' own decode value for value, bit for bit (``tests/can/test_fastdecode.py`` checks
+every signal of every DBC in the package and hundreds of random layouts): cantools returns
+Python ints for signals with integral scale and offset (``values`` gives int64/uint64, or
+Python ints in an object array where 64 bits do not hold the result) and
+``raw * scale + offset`` in double precision otherwise (the same two roundings here).
+Choices are not looked up (decode_choices=False): map ``values`` through ``signal.choices``.
+Multiplexed messages are refused here (decode those with cantools frame by frame).
 """
 
 from __future__ import annotations
 
 import numpy as np
+from cantools.database.conversion import IdentityConversion, LinearIntegerConversion
 
 
 def bit_positions(start: int, length: int, byte_order: str) -> list[int]:
@@ -67,12 +74,48 @@ class MessageDecoder:
                 out[s.name] = u
         return out
 
-    def decode(self, payloads) -> dict:
-        """{signal: physical value raw * scale + offset} as float64 (cantools' arithmetic)."""
+    def values(self, payloads) -> dict:
+        """{signal: cantools' decode(decode_choices=False) value}: integer arrays (int64, uint64 or
+        object of Python ints) where cantools gives ints, float64 where it gives floats."""
         out = {}
-        for s, v in zip(self.message.signals, self.raw(payloads).values()):
-            x = v.astype(np.float64)
-            if s.scale != 1 or s.offset != 0:
-                x = x * float(s.scale) + float(s.offset)
-            out[s.name] = x
+        with np.errstate(invalid="ignore", over="ignore"):  # NaN/inf IEEE payloads: as Python computes
+            for s, v in zip(self.message.signals, self.raw(payloads).values()):
+                out[s.name] = _value(s, v)
         return out
+
+    def decode(self, payloads) -> dict:
+        """{signal: physical value raw * scale + offset} as float64: the float64 of cantools' value
+        (ints rounded once to the nearest double)."""
+        return {name: _as_float(v) for name, v in self.values(payloads).items()}
+
+
+def _value(s, v):
+    """Signal ``s``'s raw values ``v`` through its cantools conversion, evaluated as cantools does."""
+    conv = getattr(s.conversion, "_conversion", None) or s.conversion  # choices: the numeric one
+    scale, offset = conv.scale, conv.offset
+    if isinstance(conv, IdentityConversion):
+        return v.astype(np.float64) if s.is_float else v
+    if isinstance(conv, LinearIntegerConversion):
+        return _exact_linear(v, s.length, s.is_signed, int(scale), int(offset))
+    if isinstance(scale, int) and not s.is_float:  # Python: the exact int raw * scale, rounded once, + offset
+        return _as_float(_exact_linear(v, s.length, s.is_signed, scale, 0)) + float(offset)
+    return v.astype(np.float64) * float(scale) + float(offset)
+
+
+def _as_float(v):
+    """float64 of each value, rounded once to nearest (Python ints in an object array too)."""
+    if v.dtype == object:
+        return np.array([float(i) for i in v.tolist()], dtype=np.float64)
+    return v.astype(np.float64)
+
+
+def _exact_linear(v, length, signed, scale: int, offset: int):
+    """raw * scale + offset in exact integer arithmetic (as Python evaluates cantools' ints)."""
+    lo = -(1 << (length - 1)) if signed else 0
+    hi = (1 << (length - 1)) - 1 if signed else (1 << length) - 1
+    ends = [lo * scale + offset, hi * scale + offset]
+    lo, hi = min(ends), max(ends)
+    if (-(1 << 63) <= lo and hi < 1 << 63) or (0 <= lo and hi < 1 << 64):  # 2^64-modular arithmetic is exact
+        u = v.astype(np.uint64) * np.uint64(scale % (1 << 64)) + np.uint64(offset % (1 << 64))
+        return u if lo >= 0 and hi >= 1 << 63 else u.view(np.int64)
+    return np.array([int(i) * scale + offset for i in v.tolist()], dtype=object)
