@@ -45,6 +45,7 @@ def _reflect(x: int, width: int) -> int:
 
 
 _REF8 = np.array([_reflect(i, 8) for i in range(256)], dtype=np.uint8)
+_REF8_BYTES = bytes(_REF8.tolist())
 
 
 @dataclass(frozen=True)
@@ -105,12 +106,15 @@ class Algorithm:
             for b in data:
                 reg ^= b
             return reg ^ self.xorout
-        table, mask, shift, reg = self._list, self.mask, self.width - 8, self.init
-        ref = _REF8 if self.refin else None
-        for b in data:
-            if ref is not None:
-                b = int(ref[b])
-            reg = ((reg << 8) & mask) ^ table[((reg >> shift) ^ b) & 0xFF]
+        table, reg = self._list, self.init
+        if self.refin:
+            data = bytes(data).translate(_REF8_BYTES)
+        if self.width == 8:
+            for b in data:
+                reg = table[reg ^ b]
+        else:
+            for b in data:
+                reg = ((reg << 8) & 0xFFFF) ^ table[(reg >> 8) ^ b]
         if self.refout:
             reg = _reflect(reg, self.width)
         return reg ^ self.xorout
@@ -257,6 +261,13 @@ class Checksum:
                 raise ValueError(f"checksum_bytes must list payload bytes 0..{self.length - 1} other than the "
                                  f"checksum's own {sorted(msb)}, got {list(covers)!r}")
         self.covers = list(covers)
+        runs = []                           # the covered bytes as slices of contiguous runs
+        for i in self.covers:
+            if runs and runs[-1][1] == i:
+                runs[-1][1] = i + 1
+            else:
+                runs.append([i, i + 1])
+        self._runs = [slice(a, b) for a, b in runs]
         self.counter = counter              # cantools signal of the rolling counter (or None)
         self._counter_pos = _positions(counter) if counter is not None else None
         self.position = data_id_position
@@ -308,7 +319,8 @@ class Checksum:
 
     def covered(self, data) -> bytes:
         """The bytes the algorithm runs over: data id (start), covered payload bytes, data id (end)."""
-        body = bytes(data[i] for i in self.covers)
+        data = bytes(data)
+        body = b"".join([data[r] for r in self._runs]) if len(self._runs) != 1 else data[self._runs[0]]
         ident = self.id_bytes if self.id_list is None else bytes([self.id_list[self.counter_value(data)]])
         return ident + body if self.position == "start" else body + ident
 
@@ -324,10 +336,9 @@ class Checksum:
 
     def read(self, data) -> int:
         """The checksum ``data`` carries."""
-        v = 0
-        for i in self.bytes:
-            v = (v << 8) | data[i]
-        return v
+        if len(self.bytes) == 1:
+            return data[self.bytes[0]]
+        return (data[self.bytes[0]] << 8) | data[self.bytes[1]]
 
     def write(self, data: bytearray) -> None:
         """Fill in the checksum of ``data`` (in place)."""
