@@ -214,6 +214,40 @@ def test_checksum_on_frames_equals_an_independent_computation(db, case):
         assert not codec.check_many(bad).any()
 
 
+def test_e2e_profile2_equals_the_autosar_e2e_package(db):
+    """The CRC byte of E2E Profile 2 as the autosar-e2e package (C, from the AUTOSAR spec) writes it."""
+    e2e_p02 = pytest.importorskip("e2e.p02")
+    msg = db.get_message_by_name("E2E_P2")
+    codec = Codec(msg, prot(checksum="CRC", counter="Counter", counter_bits=4, checksum_algorithm="crc8h2f_e2e_p2",
+                            data_id=DATA_IDS))
+    rng = np.random.default_rng(9)
+    frames = []
+    for k in range(64):
+        d = bytearray(rand_bytes(rng, 8))
+        d[1] = (d[1] & 0xF0) | (k % 16)
+        e2e_p02.e2e_p02_protect(d, bytes(DATA_IDS), increment_counter=False)
+        assert codec.checksum(bytes(d)) == d[0] and codec.check(bytes(d)) is None, k
+        frames.append(bytes(d))
+    pay = np.frombuffer(b"".join(frames), dtype=np.uint8).reshape(-1, 8)
+    assert codec.check_many(pay).all()
+    pay = pay.copy()
+    pay[:, 1] ^= 0x01  # another counter value selects another data id: every CRC fails
+    assert not codec.check_many(pay).any()
+
+
+@pytest.mark.parametrize("name", sorted(PARAMS))
+def test_crcs_equal_crcmod(name):
+    crcmod = pytest.importorskip("crcmod")
+    width, poly, init, refin, refout, xorout = PARAMS[name]
+    assert refin == refout  # crcmod's model has one 'rev' flag
+    # crcmod takes the poly with its x^width term and initCrc = init ^ xorout (its documented convention)
+    f = crcmod.mkCrcFun((1 << width) | poly, initCrc=init ^ xorout, rev=refin, xorOut=xorout)
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        d = rand_bytes(rng, rng.integers(0, 40))
+        assert crc.ALGORITHMS[name](d) == f(d)
+
+
 # ---------------------------------------------------------------- plug-ins
 PLUGIN = textwrap.dedent("""\
     def toyota(data, *, arbitration_id, counter):
