@@ -330,8 +330,10 @@ class Checksum:
             d = bytearray(data)
             for i in self.bytes:
                 d[i] = 0
-            return int(self.alg.function(bytes(d), arbitration_id=self.arbitration_id,
-                                         counter=self.counter_value(data)))
+            v = self.alg.function(bytes(d), arbitration_id=self.arbitration_id, counter=self.counter_value(data))
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                raise TypeError(f"returned {type(v).__name__} {v!r}, not an int")
+            return int(v)
         return self.alg(self.covered(data))
 
     def read(self, data) -> int:
@@ -347,7 +349,26 @@ class Checksum:
             data[i] = (v >> (8 * k)) & 0xFF
 
     def check(self, data) -> bool:
-        return self.read(data) == self.compute(data)
+        """The checksum is right. A plug-in that raises or returns a non-int rejects the frame;
+        ``plugin_errors`` counts those and the first one is warned about (RuntimeWarning)."""
+        if not isinstance(self.alg, Plugin):
+            return self.read(data) == self.compute(data)
+        try:
+            v = self.compute(data)
+        except Exception as e:
+            self._plugin_failed(data, f"{type(e).__name__}: {e}")
+            return False
+        return self.read(data) == v
+
+    plugin_errors = 0
+
+    def _plugin_failed(self, data, why):
+        self.plugin_errors += 1
+        if self.plugin_errors == 1:
+            import warnings
+            warnings.warn(f"checksum plug-in {self.alg.name!r} failed on {self.message.name} frame "
+                          f"{bytes(data).hex()}: {why}; such frames count as bad checksums", RuntimeWarning,
+                          stacklevel=3)
 
     def check_many(self, payloads) -> np.ndarray:
         """bool per row of an (n, >= dlc) uint8 array: its checksum is right (vectorised for

@@ -262,6 +262,11 @@ PLUGIN = textwrap.dedent("""\
     def too_big(data, *, arbitration_id, counter):
         return 300
 
+    def flaky(data, *, arbitration_id, counter):
+        if data[0] == 0xEE:
+            raise KeyError("no table entry")
+        return sum(data) & 0xFF
+
     NOT_CALLABLE = 5
     """)
 
@@ -331,6 +336,19 @@ def test_plugin_checksum_checks_frames(tmp_path, plugins, db):
     codec = Codec(bm.message("WHEELS"), bm.protection["WHEELS"])
     pay = np.array([list(f.data) for f in frames], dtype=np.uint8)
     assert codec.check_many(pay).tolist() == [i != 17 for i in range(50)]
+
+
+def test_a_plugin_that_raises_rejects_the_frame_loudly(tmp_path, plugins, db):
+    bm = mapping.load(write_map(tmp_path, f'checksum = "Chk"\nchecksum_algorithm = "{plugins}:flaky"\n'))
+    frames = wheel_frames(db, 10, lambda d: sum(bytes(d[:7])) & 0xFF)
+    bad = bytearray(frames[4].data)
+    bad[0] = 0xEE
+    frames[4] = can.Message(arbitration_id=291, is_extended_id=False, data=bytes(bad), timestamp=frames[4].timestamp)
+    b = OdometryBridge(bm)
+    with pytest.warns(RuntimeWarning, match=r"plug-in 'oem_sums_crc15:flaky' failed on WHEELS frame ee.*KeyError"):
+        for f in frames:
+            b.on_message_received(f)
+    assert b.counters.bad_checksum == 1 and b.counters.accepted == 9
 
 
 @pytest.mark.parametrize("target,match", [
