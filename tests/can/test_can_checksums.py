@@ -456,3 +456,23 @@ def test_dbc_unit_ms_is_honoured_and_override_takes_precedence(db):
     assert mapping._protection("m", msg, base).timestamp_scale == 1e-3           # DBC unit "ms"
     assert mapping._protection("m", msg, {**base, "timestamp_unit": "us"}).timestamp_scale == 1e-6
     assert mapping._protection("m", msg, {**base, "timestamp_scale": 0.01}).timestamp_scale == 0.01
+
+
+@pytest.mark.parametrize("line,match", [
+    ('timestamp_unit = "min"', r"\[message.WHEELS\] timestamp_unit must be one of s, ms, us, got 'min'"),
+    ('checksum_algorithm = "no_such_module_crc15:f"', r"\[message.WHEELS\] checksum_algorithm = .*does not import"),
+    ("data_id = [1, 2]", r"\[message.WHEELS\] data_id list must hold 16 bytes"),
+])
+def test_cli_exits_2_with_one_line_naming_the_key(tmp_path, capsys, line, match):
+    from wmr_fmu.apps import canbridge as cli
+    m = write_map(tmp_path, f'counter = "Alive"\nchecksum = "Chk"\ntimestamp = "Time"\n{line}\n')
+    log = tmp_path / "one.log"
+    with can.Logger(str(log)) as w:
+        w.on_message_received(can.Message(arbitration_id=291, data=bytes(8), is_extended_id=False, channel=0))
+    with pytest.raises(SystemExit) as e:
+        cli.main(["replay", str(log), "--map", str(m)])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "Traceback" not in "\n".join(err), err   # argparse's usage lines, then the one error line
+    assert err[-1].startswith("can-bridge replay: error: mapping file") and str(m) in err[-1]
+    assert __import__("re").search(match, err[-1]), err[-1]
