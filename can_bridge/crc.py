@@ -128,10 +128,18 @@ class Algorithm:
         if self.kind == "xor":
             x = np.bitwise_xor.reduce(cols, axis=1) if cols.shape[1] else np.zeros(n, np.uint8)
             return x.astype(np.uint32) ^ (self.init ^ self.xorout)
+        if self.width == 8:  # uint8 register: one lookup per column
+            t8 = self._table.astype(np.uint8)
+            reg = np.full(n, self.init, dtype=np.uint8)
+            for col in np.ascontiguousarray(cols.T):
+                reg = t8[reg ^ (_REF8[col] if self.refin else col)]
+            if self.refout:
+                reg = _REF8[reg]
+            return reg.astype(np.uint32) ^ np.uint32(self.xorout)
         mask, shift = np.uint32(self.mask), np.uint32(self.width - 8)
         reg = np.full(n, self.init, dtype=np.uint32)
-        for j in range(cols.shape[1]):
-            b = _REF8[cols[:, j]] if self.refin else cols[:, j]
+        for col in np.ascontiguousarray(cols.T):
+            b = _REF8[col] if self.refin else col
             reg = ((reg << np.uint32(8)) & mask) ^ self._table[((reg >> shift) ^ b) & np.uint32(0xFF)]
         if self.refout:
             if self.width == 8:
