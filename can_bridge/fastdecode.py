@@ -13,7 +13,8 @@ every signal of every DBC in the package and hundreds of random layouts): cantoo
 Python ints for signals with integral scale and offset (``values`` gives int64/uint64, or
 Python ints in an object array where 64 bits do not hold the result) and
 ``raw * scale + offset`` in double precision otherwise (the same two roundings here).
-Choices are not looked up (decode_choices=False): map ``values`` through ``signal.choices``.
+Choices are not looked up (decode_choices=False): map ``raw`` through ``signal.choices``
+(cantools keys them by raw value).
 Multiplexed messages are refused here (decode those with cantools frame by frame).
 """
 

@@ -40,7 +40,12 @@ def check(msg, payloads):
     for i, p in enumerate(payloads):
         want_raw = msg.decode(bytes(p), decode_choices=False, scaling=False)
         want = msg.decode(bytes(p), decode_choices=False)
+        named = msg.decode(bytes(p)) if any(s.choices for s in msg.signals) else {}
         for s in msg.signals:
+            if s.choices:  # the documented way to get labels: raw values through signal.choices
+                label = s.choices.get(int(raw[s.name][i]))
+                assert (str(label) if label is not None else vals[s.name][i]) == \
+                    (str(named[s.name]) if label is not None else named[s.name]), (msg.name, s.name, i)
             r = raw[s.name][i]
             if s.is_float:
                 assert np.array_equal(np.float64(r), np.float64(want_raw[s.name]), equal_nan=True), (msg.name, s.name, i)
