@@ -249,7 +249,6 @@ class Checksum:
         self.length = message.length
         self.arbitration_id = message.frame_id
         pos = _positions(signal)
-        nbytes = signal.length // 8
         msb = [p // 8 for p in pos[::8]]  # byte of each 8-bit group, most significant first
         if signal.length not in (8, 16) or any(pos[8 * i:8 * i + 8] != [8 * b + 7 - j for j in range(8)]
                                                for i, b in enumerate(msb)):

@@ -422,9 +422,14 @@ def _protection(where: str, msg, t: dict) -> Protection:
             _fail(where, f"{here} checksum_algorithm must be a name, a parameter table or "
                          f"'package.module:function', got {type(alg).__name__} {alg!r}")
         try:
-            _crc.algorithm(alg)
+            resolved = _crc.algorithm(alg)
         except ValueError as e:
             _fail(where, f"{here} checksum_algorithm = {alg!r}: {e}")
+        if isinstance(resolved, _crc.Plugin):
+            for k in ("checksum_bytes", "data_id", "data_id_position"):
+                if k in t:
+                    _fail(where, f"{here} {k} does not apply to the plug-in {alg!r} (it gets the whole payload, "
+                                 f"the arbitration id and the counter)")
         p.checksum_algorithm = alg
         covers = t.get("checksum_bytes")
         if covers is not None and (not isinstance(covers, list) or not covers):

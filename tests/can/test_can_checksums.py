@@ -351,6 +351,14 @@ def test_a_plugin_that_raises_rejects_the_frame_loudly(tmp_path, plugins, db):
     assert b.counters.bad_checksum == 1 and b.counters.accepted == 9
 
 
+@pytest.mark.parametrize("key", ["checksum_bytes = [0, 1]", "data_id = false", 'data_id_position = "start"'])
+def test_keys_a_plugin_ignores_are_refused(tmp_path, plugins, key):
+    p = write_map(tmp_path, f'checksum = "Chk"\nchecksum_algorithm = "{plugins}:toyota"\n{key}\n')
+    name = key.split(" =")[0]
+    with pytest.raises(ValueError, match=rf"\[message.WHEELS\] {name} does not apply to the plug-in "):
+        mapping.load(p)
+
+
 @pytest.mark.parametrize("target,match", [
     ("no_such_module_crc15:f", r"module 'no_such_module_crc15' does not import: ModuleNotFoundError"),
     ("{m}:missing", r"oem_sums_crc15 has no callable 'missing'"),
