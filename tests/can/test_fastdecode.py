@@ -155,6 +155,18 @@ def test_random_layouts():
     assert {(k[1], k[2]) for k in kinds} == {(o, sg) for o in ("little_endian", "big_endian") for sg in (False, True)}
 
 
+def test_bit_positions_follow_the_dbc_numbering():
+    """fastdecode's bit order (MSB first) against the sawtooth written here, every start and length."""
+    for order in ("little_endian", "big_endian"):
+        for start in range(64):
+            for n in range(1, 65):
+                want = sawtooth(start, n, order)
+                if max(want) >= 64 or min(want) < 0:
+                    continue
+                got = bit_positions(start, n, order)
+                assert got == (want[::-1] if order == "little_endian" else want), (order, start, n)
+
+
 def test_exact_ints_where_cantools_gives_ints():
     """64-bit fields with integral scale: cantools' exact Python ints, not doubles."""
     sigs = [Signal("u", 0, 64, "little_endian", conversion=BaseConversion.factory(scale=3, offset=-5)),
