@@ -5,7 +5,7 @@
 #include "encoder_odometry.h"
 #include "kinematics.h"
 
-static int64_t count_in(const Instance *inst, int i) { return i == 0 ? I(count_RL) : I(count_RR); }
+static uint64_t count_in(const Instance *inst, int i) { return i == 0 ? U(count_RL) : U(count_RR); }
 
 static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, double *dx, double *dy, double *dphi) {
     wmr_bicycle_rear_forward(0.5 * (ds[0] + ds[1]), alpha, V(alpha_max), V(d), dx, dphi);

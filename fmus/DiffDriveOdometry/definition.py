@@ -3,7 +3,7 @@
 import math
 
 from wmr_fmu.fmi.adapters import OdometryAdapter, odometry_outputs
-from wmr_fmu.fmi.definition import Definition, int_input, int_parameter, integrator_parameter, parameter, pose_parameters
+from wmr_fmu.fmi.definition import Definition, counter_input, int_parameter, integrator_parameter, parameter, pose_parameters
 from wmr_fmu.models.odometry import DiffDriveOdometry
 
 
@@ -28,12 +28,12 @@ DEFINITION = Definition(
         parameter("r", 0.05, "m", "wheel radius", gt=0.0),
         parameter("L", 0.3, "m", "wheel separation", gt=0.0),
         int_parameter("cpr", 1024, "encoder counts per wheel revolution", gt=0),
-        int_parameter("bits", 16, "encoder counter width (2..32)", min=2, max=32),
+        int_parameter("bits", 16, "encoder counter width (2..64)", min=2, max=64),
         parameter("k", 1e-4, "m", "odometry error growth: variance per metre travelled", ge=0.0),
         *pose_parameters(),
         integrator_parameter(),
-        int_input("count_L", 0, "left encoder counter reading"),
-        int_input("count_R", 0, "right encoder counter reading"),
+        counter_input("count_L", "left encoder counter reading"),
+        counter_input("count_R", "right encoder counter reading"),
         *odometry_outputs(),
     ],
     adapter=Adapter,

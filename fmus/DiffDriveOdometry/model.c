@@ -5,7 +5,7 @@
 #include "encoder_odometry.h"
 #include "kinematics.h"
 
-static int64_t count_in(const Instance *inst, int i) { return i == 0 ? I(count_L) : I(count_R); }
+static uint64_t count_in(const Instance *inst, int i) { return i == 0 ? U(count_L) : U(count_R); }
 
 static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, double *dx, double *dy, double *dphi) {
     (void)alpha;

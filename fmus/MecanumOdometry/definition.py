@@ -3,7 +3,7 @@
 import math
 
 from wmr_fmu.fmi.adapters import OdometryAdapter, odometry_outputs
-from wmr_fmu.fmi.definition import (Definition, enum_parameter, input_, int_input, int_parameter,  # noqa: F401
+from wmr_fmu.fmi.definition import (Definition, enum_parameter, input_, counter_input, int_input, int_parameter,  # noqa: F401
                                     integrator_parameter, parameter, pose_parameters)
 from wmr_fmu.models.odometry import MecanumOdometry
 
@@ -32,14 +32,14 @@ DEFINITION = Definition(
         parameter("l_x", 0.2, "m", "half wheelbase", gt=0.0),
         parameter("l_y", 0.15, "m", "half track", gt=0.0),
         int_parameter("cpr", 1024, "encoder counts per wheel revolution", gt=0),
-        int_parameter("bits", 16, "encoder counter width (2..32)", min=2, max=32),
+        int_parameter("bits", 16, "encoder counter width (2..64)", min=2, max=64),
         parameter("k", 1e-4, "m", "odometry error growth: variance per metre travelled", ge=0.0),
         *pose_parameters(),
         integrator_parameter(),
-        int_input("count_FL", 0, "front-left wheel encoder counter reading"),
-        int_input("count_FR", 0, "front-right wheel encoder counter reading"),
-        int_input("count_RL", 0, "rear-left wheel encoder counter reading"),
-        int_input("count_RR", 0, "rear-right wheel encoder counter reading"),
+        counter_input("count_FL", "front-left wheel encoder counter reading"),
+        counter_input("count_FR", "front-right wheel encoder counter reading"),
+        counter_input("count_RL", "rear-left wheel encoder counter reading"),
+        counter_input("count_RR", "rear-right wheel encoder counter reading"),
         *odometry_outputs(lateral=True),
     ],
     adapter=Adapter,

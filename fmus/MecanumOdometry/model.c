@@ -4,8 +4,8 @@
 #include "encoder_odometry.h"
 #include "kinematics.h"
 
-static int64_t count_in(const Instance *inst, int i) {
-    return i == 0 ? I(count_FL) : i == 1 ? I(count_FR) : i == 2 ? I(count_RL) : I(count_RR);
+static uint64_t count_in(const Instance *inst, int i) {
+    return i == 0 ? U(count_FL) : i == 1 ? U(count_FR) : i == 2 ? U(count_RL) : U(count_RR);
 }
 
 static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, double *dx, double *dy, double *dphi) {

@@ -3,7 +3,7 @@
 import math
 
 from wmr_fmu.fmi.adapters import OdometryAdapter, odometry_outputs
-from wmr_fmu.fmi.definition import (Definition, enum_parameter, input_, int_input, int_parameter,  # noqa: F401
+from wmr_fmu.fmi.definition import (Definition, enum_parameter, input_, counter_input, int_input, int_parameter,  # noqa: F401
                                     integrator_parameter, parameter, pose_parameters)
 from wmr_fmu.models.odometry import OmniOdometry
 
@@ -34,13 +34,13 @@ DEFINITION = Definition(
         parameter("R_b", 0.2, "m", "distance from the centre to each wheel", gt=0.0),
         parameter("theta_0", 0.0, "rad", "angular position of wheel 1 from body x"),
         int_parameter("cpr", 1024, "encoder counts per wheel revolution", gt=0),
-        int_parameter("bits", 16, "encoder counter width (2..32)", min=2, max=32),
+        int_parameter("bits", 16, "encoder counter width (2..64)", min=2, max=64),
         parameter("k", 1e-4, "m", "odometry error growth: variance per metre travelled", ge=0.0),
         *pose_parameters(),
         integrator_parameter(),
-        int_input("count_1", 0, "wheel 1 encoder counter reading"),
-        int_input("count_2", 0, "wheel 2 encoder counter reading"),
-        int_input("count_3", 0, "wheel 3 encoder counter reading"),
+        counter_input("count_1", "wheel 1 encoder counter reading"),
+        counter_input("count_2", "wheel 2 encoder counter reading"),
+        counter_input("count_3", "wheel 3 encoder counter reading"),
         *odometry_outputs(lateral=True),
     ],
     adapter=Adapter,

@@ -4,7 +4,7 @@
 #include "encoder_odometry.h"
 #include "kinematics.h"
 
-static int64_t count_in(const Instance *inst, int i) { return i == 0 ? I(count_1) : i == 1 ? I(count_2) : I(count_3); }
+static uint64_t count_in(const Instance *inst, int i) { return i == 0 ? U(count_1) : i == 1 ? U(count_2) : U(count_3); }
 
 static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, double *dx, double *dy, double *dphi) {
     double w[3] = {ds[0] / V(r), ds[1] / V(r), ds[2] / V(r)};

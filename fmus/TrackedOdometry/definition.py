@@ -3,7 +3,7 @@
 import math
 
 from wmr_fmu.fmi.adapters import OdometryAdapter, odometry_outputs
-from wmr_fmu.fmi.definition import (Definition, enum_parameter, input_, int_input, int_parameter,  # noqa: F401
+from wmr_fmu.fmi.definition import (Definition, enum_parameter, input_, counter_input, int_input, int_parameter,  # noqa: F401
                                     integrator_parameter, parameter, pose_parameters)
 from wmr_fmu.models.odometry import TrackedOdometry
 
@@ -33,12 +33,12 @@ DEFINITION = Definition(
         parameter("chi", 1.0, "1", "terrain factor >= 1", ge=1.0),
         parameter("x_v", 0.0, "m", "longitudinal position of the vehicle ICR"),
         int_parameter("cpr", 1024, "encoder counts per wheel revolution", gt=0),
-        int_parameter("bits", 16, "encoder counter width (2..32)", min=2, max=32),
+        int_parameter("bits", 16, "encoder counter width (2..64)", min=2, max=64),
         parameter("k", 1e-4, "m", "odometry error growth: variance per metre travelled", ge=0.0),
         *pose_parameters(),
         integrator_parameter(),
-        int_input("count_L", 0, "left sprocket encoder counter reading"),
-        int_input("count_R", 0, "right sprocket encoder counter reading"),
+        counter_input("count_L", "left sprocket encoder counter reading"),
+        counter_input("count_R", "right sprocket encoder counter reading"),
         *odometry_outputs(lateral=True),
     ],
     adapter=Adapter,

@@ -3,7 +3,7 @@
 import math
 
 from wmr_fmu.fmi.adapters import OdometryAdapter, odometry_outputs
-from wmr_fmu.fmi.definition import (Definition, enum_parameter, input_, int_input, int_parameter,  # noqa: F401
+from wmr_fmu.fmi.definition import (Definition, enum_parameter, input_, counter_input, int_input, int_parameter,  # noqa: F401
                                     integrator_parameter, parameter, pose_parameters)
 from wmr_fmu.models.odometry import TricycleOdometry
 
@@ -32,11 +32,11 @@ DEFINITION = Definition(
         parameter("l", 0.5, "m", "rear track", gt=0.0),
         parameter("r", 0.1, "m", "radius of the encoded steered wheel", gt=0.0),
         int_parameter("cpr", 1024, "encoder counts per wheel revolution", gt=0),
-        int_parameter("bits", 16, "encoder counter width (2..32)", min=2, max=32),
+        int_parameter("bits", 16, "encoder counter width (2..64)", min=2, max=64),
         parameter("k", 1e-4, "m", "odometry error growth: variance per metre travelled", ge=0.0),
         *pose_parameters(),
         integrator_parameter(),
-        int_input("count_S", 0, "encoder counter reading of the steered wheel"),
+        counter_input("count_S", "encoder counter reading of the steered wheel"),
         input_("alpha", 0.0, "rad", "measured steering angle (held over the update interval)"),
         *odometry_outputs(lateral=False),
     ],

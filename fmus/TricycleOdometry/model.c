@@ -5,7 +5,7 @@
 #include "encoder_odometry.h"
 #include "kinematics.h"
 
-static int64_t count_in(const Instance *inst, int i) { (void)i; return I(count_S); }
+static uint64_t count_in(const Instance *inst, int i) { (void)i; return U(count_S); }
 
 static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, double *dx, double *dy, double *dphi) {
     wmr_bicycle_front_forward(ds[0], alpha, V(d), dx, dphi);

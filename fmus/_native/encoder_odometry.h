@@ -24,7 +24,7 @@
 #define LATCHED (inst->s.zi[N_WHEELS])
 #define TOTAL(k) (inst->s.zi[N_WHEELS + 1 + (k)])
 
-static int64_t count_in(const Instance *inst, int i);
+static uint64_t count_in(const Instance *inst, int i);
 static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, double *dx, double *dy, double *dphi);
 
 WmrStatus model_check(Instance *inst) {
@@ -52,14 +52,15 @@ void model_outputs(Instance *inst) {
     V(var_phi) = P_(2, 2);
 }
 
-static int64_t counter(int64_t n, int bits) {
-    int64_t mod = (int64_t)1 << bits, m = n % mod;
-    return m < 0 ? m + mod : m;
-}
+/* a reading modulo 2^bits, bits 2..64 (uint64 arithmetic, so 64-bit counters unwrap too) */
+static uint64_t counter_mask(int bits) { return bits >= 64 ? ~(uint64_t)0 : ((uint64_t)1 << bits) - 1; }
 
-static int64_t wrap_delta(int64_t u, int64_t u_prev, int bits) {
-    int64_t mod = (int64_t)1 << bits, half = mod >> 1, d = (u - u_prev + half) % mod;
-    return (d < 0 ? d + mod : d) - half;
+static uint64_t counter(uint64_t n, int bits) { return n & counter_mask(bits); }
+
+/* ((u - u_prev + 2^(bits-1)) mod 2^bits) - 2^(bits-1), in [-2^(bits-1), 2^(bits-1)) */
+static int64_t wrap_delta(uint64_t u, uint64_t u_prev, int bits) {
+    uint64_t half = (uint64_t)1 << (bits - 1), d = (u - u_prev + half) & counter_mask(bits);
+    return d >= half ? (int64_t)(d - half) : -(int64_t)(half - d - 1) - 1;
 }
 
 static void sinc_d(double a, double *s, double *ds) {
@@ -115,12 +116,12 @@ static double aux_now(const Instance *inst) {
 WmrStatus model_step(Instance *inst, double h) {
     double t = inst->s.time, ds[N_WHEELS], e[N_WHEELS], dx, dy, dphi, dt, q[3];
     double Fq[3][3], Fd[3][3], B[3][N_WHEELS], G[3][N_WHEELS], Q[N_WHEELS], T[3][3], Pn[3][3];
-    int64_t u[N_WHEELS];
+    uint64_t u[N_WHEELS];
     int i, j, m, bits = I(bits);
     (void)h;
     for (m = 0; m < N_WHEELS; m++) u[m] = counter(count_in(inst, m), bits);
     if (!LATCHED) {
-        for (m = 0; m < N_WHEELS; m++) LAST(m) = u[m];
+        for (m = 0; m < N_WHEELS; m++) LAST(m) = (int64_t)u[m];
         LATCHED = 1;
         T_LAST = t;
         AUX = aux_now(inst);
@@ -129,8 +130,8 @@ WmrStatus model_step(Instance *inst, double h) {
     dt = t - T_LAST;
     if (!(dt > 0.0)) return wmr_fail(inst, "dt must be > 0, got %.17g", dt);
     for (m = 0; m < N_WHEELS; m++) {
-        int64_t dn = wrap_delta(u[m], LAST(m), bits);
-        LAST(m) = u[m];
+        int64_t dn = wrap_delta(u[m], (uint64_t)LAST(m), bits);
+        LAST(m) = (int64_t)u[m];
         TOTAL(m) += dn;
         ds[m] = V(r) * WMR_TWO_PI * (double)dn / (double)I(cpr);
     }

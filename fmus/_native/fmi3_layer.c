@@ -231,13 +231,27 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
     CORE_SET(VR_BOOL, KIND_BOOL, NAME_BOOL, N_BOOL, boolean, (int32_t) !!, ALL_OF_TYPE)
 }
 
+/* UInt64: the encoder counters (docs/fmus_counters.md) */
+fmi3Status fmi3GetUInt64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3UInt64 value[], size_t nValues) {
+    Instance *inst = INST;
+    CHECK_I("fmi3GetUInt64");
+    NVALUES_CHECK("fmi3GetUInt64");
+    CORE_GET(VR_U64, N_U64, u64, (fmi3UInt64), ALL_OF_TYPE)
+}
+
+fmi3Status fmi3SetUInt64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3UInt64 value[], size_t nValues) {
+    Instance *inst = INST;
+    CHECK_I("fmi3SetUInt64");
+    NVALUES_CHECK("fmi3SetUInt64");
+    CORE_SET(VR_U64, KIND_U64, NAME_U64, N_U64, u64, (uint64_t), ALL_OF_TYPE)
+}
+
 NO_TYPE(fmi3GetFloat32, "Float32", fmi3Float32)
 NO_TYPE(fmi3GetInt8, "Int8", fmi3Int8)
 NO_TYPE(fmi3GetUInt8, "UInt8", fmi3UInt8)
 NO_TYPE(fmi3GetInt16, "Int16", fmi3Int16)
 NO_TYPE(fmi3GetUInt16, "UInt16", fmi3UInt16)
 NO_TYPE(fmi3GetUInt32, "UInt32", fmi3UInt32)
-NO_TYPE(fmi3GetUInt64, "UInt64", fmi3UInt64)
 NO_TYPE(fmi3GetString, "String", fmi3String)
 NO_TYPE(fmi3SetFloat32, "Float32", const fmi3Float32)
 NO_TYPE(fmi3SetInt8, "Int8", const fmi3Int8)
@@ -245,7 +259,6 @@ NO_TYPE(fmi3SetUInt8, "UInt8", const fmi3UInt8)
 NO_TYPE(fmi3SetInt16, "Int16", const fmi3Int16)
 NO_TYPE(fmi3SetUInt16, "UInt16", const fmi3UInt16)
 NO_TYPE(fmi3SetUInt32, "UInt32", const fmi3UInt32)
-NO_TYPE(fmi3SetUInt64, "UInt64", const fmi3UInt64)
 NO_TYPE(fmi3SetString, "String", const fmi3String)
 
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, size_t valueSizes[],

@@ -55,6 +55,9 @@ static void core_reset(Instance *inst) {
     for (k = 0; k < N_REAL; k++) inst->s.real[k] = START_REAL[k];
     for (k = 0; k < N_INT; k++) inst->s.integer[k] = START_INT[k];
     for (k = 0; k < N_BOOL; k++) inst->s.boolean[k] = START_BOOL[k];
+#if N_U64 > 0
+    for (k = 0; k < N_U64; k++) inst->s.u64[k] = START_U64[k];
+#endif
     inst->state = MODE_INSTANTIATED;
     inst->initialized = 0;
     inst->isDirty = 1;
@@ -136,6 +139,9 @@ static WmrStatus core_check_inputs(Instance *inst) {
     for (k = 0; k < N_REAL; k++)
         if (KIND_REAL[k] == 'i' && !isfinite(inst->s.real[k]))
             return wmr_fail(inst, "input %s must be finite, got %g", NAME_REAL[k], inst->s.real[k]);
+#ifdef WIDE_COUNTER_CHECKS
+    WIDE_COUNTER_CHECKS
+#endif
     return WMR_OK;
 }
 

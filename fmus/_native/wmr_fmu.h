@@ -15,6 +15,7 @@
 #ifndef WMR_FMU_H
 #define WMR_FMU_H
 
+#include <math.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -37,6 +38,7 @@ typedef struct {
     int32_t boolean[WMR_DIM(N_BOOL)];
     double z[WMR_DIM(N_Z)];
     int64_t zi[WMR_DIM(N_ZI)];
+    uint64_t u64[WMR_DIM(N_U64)];
 } ModelState;
 
 typedef enum { WMR_OK = 0, WMR_WARNING = 1, WMR_ERROR = 3 } WmrStatus;
@@ -59,6 +61,15 @@ struct Instance {
 #define V(name) (inst->s.real[RI_##name])
 #define I(name) (inst->s.integer[II_##name])
 #define B(name) (inst->s.boolean[BI_##name])
+/* a counter input (UInt64 in the definition) as uint64_t, whatever its FMI type (docs/fmus_counters.md) */
+#define U(name) (U_##name)
+
+/* an FMI 2 wide counter (a Real) holds a count exactly when it is whole and |x| < 2^53 */
+static inline int wmr_whole_below_2p53(double x) { return fabs(x) < 9007199254740992.0 && x == floor(x); }
+
+static inline uint64_t wmr_counter_of_real(double x) {
+    return x < 0 ? (uint64_t)0 - (uint64_t)(-x) : (uint64_t)x;
+}
 
 /* Implemented by each model (model.c). */
 

@@ -88,8 +88,20 @@ class DynamicsAdapter(Adapter):
         return {v.name: float(y[v.name]) for v in self.definition.outputs}
 
 
-_ODO_ARRAYS = {"_last": np.int64, "pose": float, "P": float, "total_counts": np.int64, "path_length": float,
+_ODO_ARRAYS = {"_last": np.uint64, "pose": float, "P": float, "total_counts": np.int64, "path_length": float,
                "v": float, "v_y": float, "omega": float}
+
+
+def _counts(inputs, names):
+    """The counter readings as uint64 (a signed reading as its two's complement, congruent modulo
+    2^bits): counters of any width up to 64 bits, whatever mix of signs and sizes."""
+    out = []
+    for n in names:
+        x = inputs[n]
+        if isinstance(x, (bool, np.bool_)) or (isinstance(x, (float, np.floating)) and not float(x).is_integer()):
+            raise ValueError(f"input {n} must be a whole counter reading, got {x!r}")
+        out.append(int(x) % (1 << 64))
+    return np.array(out, dtype=np.uint64)
 
 
 class OdometryAdapter(Adapter):
@@ -122,7 +134,7 @@ class OdometryAdapter(Adapter):
 
     def advance(self, t, h, inputs):
         names = self.count_inputs or self.model.wheels
-        counts = np.array([inputs[n] for n in names])
+        counts = _counts(inputs, names)
         if self.state["est"] is None:
             self.model.reset(counts, pose=np.array(self.pose0))
         else:

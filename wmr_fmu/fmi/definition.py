@@ -18,6 +18,7 @@ copied into every FMU.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -56,6 +57,10 @@ UNITS = {
 
 CAUSALITIES = ("parameter", "input", "output", "local")
 TYPES = ("Real", "Integer", "Boolean", "Enumeration")
+# a raw wheel-encoder counter (docs/fmus_counters.md): FMI 3 UInt64; FMI 2 Integer, or Real with wide_counters
+TYPES = TYPES + ("UInt64",)
+COUNTER_FMI2_TYPES = ("Integer", "Real")
+WIDE_COUNTER_LIMIT = 2 ** 53  # |n| below it: an FMI 2 Real carries the count exactly
 
 INTEGRATOR = ("euler", "rk2", "exact")
 
@@ -97,6 +102,7 @@ class Variable:
     lt: float | None = None
     le: float | None = None
     finite: bool | None = None
+    fmi2_type: str | None = None
 
     def __post_init__(self):
         if self.causality not in CAUSALITIES:
@@ -122,7 +128,19 @@ class Variable:
                 self.variability = "discrete"
         if self.initial is None:
             self.initial = {"parameter": "exact", "input": None, "output": "calculated", "local": "calculated"}[self.causality]
+        self._declare_counter()
         self._declare_bounds()
+
+    def _declare_counter(self):
+        """A UInt64 counter's FMI 2 type: Integer (default, 32 bits) or Real (wide_counters)."""
+        if self.type != "UInt64":
+            if self.fmi2_type is not None:
+                raise ValueError(f"variable {self.name}: fmi2_type is for a UInt64 counter, not a {self.type}")
+            return
+        self.fmi2_type = self.fmi2_type or "Integer"
+        if self.fmi2_type not in COUNTER_FMI2_TYPES:
+            raise ValueError(f"variable {self.name}: fmi2_type must be one of {COUNTER_FMI2_TYPES}, "
+                             f"got {self.fmi2_type!r}")
 
     # --- declared bounds ----------------------------------------------------
     def _declare_bounds(self):
@@ -206,6 +224,8 @@ class Variable:
 
     def to_value(self, raw):
         """FMI value (float, int, bool, enum index) -> adapter value (enum item name)."""
+        if self.type == "UInt64":
+            return self._counter_value(raw)
         if self.type == "Enumeration":
             i = int(raw)
             if not 1 <= i <= len(self.items):
@@ -218,8 +238,19 @@ class Variable:
             return int(raw)
         return bool(raw)
 
+    def _counter_value(self, raw):
+        """A counter reading as an int in 0..2^64-1: a signed reading (FMI 2 Integer) as its two's
+        complement; an FMI 2 wide counter (Real) must be a whole number of magnitude below 2^53."""
+        if isinstance(raw, float):
+            if not (math.isfinite(raw) and raw == math.floor(raw) and abs(raw) < WIDE_COUNTER_LIMIT):
+                raise ValueError(f"input {self.name} must be a whole number of counts of magnitude below 2^53 "
+                                 f"(an FMI 2 wide counter is a Real, exact only there), got {raw!r}")
+        return int(raw) % (1 << 64)
+
     def to_raw(self, value):
         """Adapter value -> FMI value."""
+        if self.type == "UInt64":
+            return int(value)
         if self.type == "Enumeration":
             return self.items.index(value) + 1
         if self.type == "Real":
@@ -254,6 +285,20 @@ def input_(name, start, unit, description, **kw):
 
 def int_input(name, start, description, **kw):
     return Variable(name, "input", type="Integer", description=description, start=start, **kw)
+
+
+def counter_input(name, description, **kw):
+    """A raw encoder counter reading: FMI 3 UInt64, FMI 2 Integer (Real with ``wide_counters``)."""
+    return Variable(name, "input", type="UInt64", description=description, start=0, **kw)
+
+
+def wide_counters(defn):
+    """A copy of ``defn`` whose counter inputs are FMI 2 Reals (whole counts, exact below 2^53):
+    the FMI 2 build option for counters wider than 32 bits (docs/fmus_counters.md)."""
+    variables = [dataclasses.replace(v, fmi2_type="Real") if v.type == "UInt64" else v for v in defn.variables]
+    wide = dataclasses.replace(defn, variables=variables)
+    wide.adapter.definition = defn  # the adapter class is shared: keep the catalog's definition on it
+    return wide
 
 
 def output(name, unit, description, depends=(), **kw):

@@ -56,6 +56,8 @@ class Slave:
                 (self.fmu.setInteger if self.fmi == 2 else self.fmu.setInt32)(vr, [int(value)])
             elif v.type == "Boolean":
                 self.fmu.setBoolean(vr, [bool(value)])
+            elif v.type == "UInt64":  # a counter: a signed reading as its 64-bit two's complement
+                self.fmu.setUInt64(vr, [int(value) % (1 << 64)])
             else:
                 raise TypeError(f"variable {name}: type {v.type} not supported")
 
@@ -70,6 +72,8 @@ class Slave:
                 out.append((self.fmu.getInteger if self.fmi == 2 else self.fmu.getInt64)(vr)[0])
             elif v.type in ("Integer", "Int32"):
                 out.append((self.fmu.getInteger if self.fmi == 2 else self.fmu.getInt32)(vr)[0])
+            elif v.type == "UInt64":
+                out.append(self.fmu.getUInt64(vr)[0])
             else:
                 out.append(self.fmu.getBoolean(vr)[0])
         return out

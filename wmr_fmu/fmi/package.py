@@ -66,6 +66,9 @@ def _load():
         from wmr_fmu.fmi.{slave} import {mixin}
         pin_globals(globals())
         definition = load_definition(os.path.join(res, "fmus", "{name}", "definition.py"), "{name}")
+        if {wide}:
+            from wmr_fmu.fmi.definition import wide_counters
+            definition = wide_counters(definition)
         return {mixin}, definition
     finally:
         sys.path.remove(res)
@@ -136,6 +139,11 @@ def _win64_fingerprint() -> str:
     return "mingw" if shutil.which(win64.CC) else "none"
 
 
+def _wide(defn: Definition) -> bool:
+    """Whether the counters of ``defn`` are FMI 2 Reals (``definition.wide_counters``)."""
+    return any(v.type == "UInt64" and v.fmi2_type == "Real" for v in defn.variables)
+
+
 def source_hash(defn: Definition, fmi: int) -> str:
     """Hash of everything that goes into the FMU: definition, models, glue, library version, shim
     and the bytecode tag of this interpreter."""
@@ -143,6 +151,8 @@ def source_hash(defn: Definition, fmi: int) -> str:
     h = hashlib.sha256(f"fmi{fmi} {mod.__name__} {getattr(mod, '__version__', '?')} "
                        f"{sys.implementation.cache_tag}\n"
                        f"{_shim.fingerprint(fmi)} win64 {_win64_fingerprint()}\n".encode())
+    if fmi == 2 and _wide(defn):
+        h.update(b"wide_counters\n")
     files = [Path(defn.path)] + sorted((PKG / "models").glob("*.py")) + [PKG / "fmi" / f for f in GLUE]
     for f in files:
         h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
@@ -204,7 +214,8 @@ def build_fmu(defn: Definition, fmi: int, dest: Path, shim="auto", pyc: bool = T
 
     ``shim``: the compiled status shim to use as the Linux binary (``shim_library(fmi)``),
     None for pythonfmu's binary as it is; "auto" compiles or reuses it here.
-    ``pyc``: add this interpreter's bytecode of the resources' Python files."""
+    ``pyc``: add this interpreter's bytecode of the resources' Python files.
+    ``defn`` from ``definition.wide_counters``: FMI 2 counter inputs are Reals (docs/fmus_counters.md)."""
     _, builder, lib, base, slave, mixin = _lib(fmi)
     if shim == "auto":
         shim = shim_library(fmi)
@@ -215,9 +226,11 @@ def build_fmu(defn: Definition, fmi: int, dest: Path, shim="auto", pyc: bool = T
     with tempfile.TemporaryDirectory(prefix="wmrfmu_") as tmp:
         tmp = Path(tmp)
         project = _stage(defn, fmi, tmp / "stage")
-        module = f"wmrfmu_{defn.name}_fmi{fmi}"  # unique per FMU and version: one process can load all
+        wide = fmi == 2 and _wide(defn)
+        module = f"wmrfmu_{defn.name}_fmi{fmi}{'_wide' if wide else ''}"  # unique per FMU and version: one process can load all
         script = tmp / "stage" / f"{module}.py"
-        script.write_text(_SCRIPT.format(name=defn.name, lib=lib, base=base, slave=slave, mixin=mixin))
+        script.write_text(_SCRIPT.format(name=defn.name, lib=lib, base=base, slave=slave, mixin=mixin,
+                                         wide=wide))
         sys.modules.pop(module, None)  # an instance loaded in this process cached it by name
         try:
             raw = Path(builder.build_FMU(script, dest=tmp / "out", project_files=project))

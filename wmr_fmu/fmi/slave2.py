@@ -17,7 +17,7 @@ class WmrSlave2(SlaveCore):
         self.modelName = self.fmu_name
         self.description = self._def.description
         for var in self._def.variables:
-            self.register_variable(_TYPES[var.type](
+            self.register_variable(_TYPES[var.fmi2_type if var.type == "UInt64" else var.type](
                 var.name,
                 causality=Fmi2Causality[var.causality],
                 variability=Fmi2Variability[var.variability],

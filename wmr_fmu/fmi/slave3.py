@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pythonfmu3.fmi3slave import Fmi3StepResult
 from pythonfmu3.enums import Fmi3Causality, Fmi3Initial, Fmi3Status, Fmi3Variability
-from pythonfmu3.variables import Boolean, Enumeration, Float64, Int32
+from pythonfmu3.variables import Boolean, Enumeration, Float64, Int32, UInt64
 
 from .core import SlaveCore
 
@@ -20,6 +20,7 @@ class _Enumeration(Enumeration):
 
 
 _TYPES = {"Real": Float64, "Integer": Int32, "Enumeration": _Enumeration, "Boolean": Boolean}
+_TYPES["UInt64"] = UInt64  # encoder counters (docs/fmus_counters.md)
 
 
 class WmrSlave3(SlaveCore):

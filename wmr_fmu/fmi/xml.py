@@ -35,6 +35,11 @@ def _num(x):
     return repr(float(x))
 
 
+def fmi2_type(v) -> str:
+    """The FMI 2 element of a variable: a UInt64 counter is an Integer, or a Real (wide_counters)."""
+    return v.fmi2_type if v.type == "UInt64" else v.type
+
+
 def _units_used(defn: Definition, fmi: int):
     seen = []
     for v in defn.variables:
@@ -126,7 +131,7 @@ def model_description(defn: Definition, generated: bytes, fmi: int) -> bytes:
             typ["max"] = _num(v.max)
         if fmi == 2:
             sv = etree.SubElement(mv, "ScalarVariable", attrs)
-            etree.SubElement(sv, v.type, typ)
+            etree.SubElement(sv, fmi2_type(v), typ)
         else:
             tag = {"Real": "Float64", "Integer": "Int32"}.get(v.type, v.type)
             etree.SubElement(mv, tag, {**attrs, **typ})

@@ -126,6 +126,8 @@ def _token(name, fmi, defn, files) -> str:
     for v in defn.variables:
         h.update(repr((v.name, v.causality, v.variability, v.type, v.unit, v.start, v.items)).encode())
         h.update(repr((v.gt, v.ge, v.lt, v.le, v.min, v.max, v.finite)).encode())
+        if v.type == "UInt64":
+            h.update(repr(("fmi2_type", v.fmi2_type)).encode())
     for _, p in files:
         h.update(p.read_bytes())
     d = h.hexdigest()
@@ -161,15 +163,58 @@ def declared_checks(defn) -> list:
     return lines
 
 
+def _counter_table(v, fmi) -> str:
+    """Where a UInt64 counter lives: FMI 3 its own table, FMI 2 the Integer or (wide_counters) Real one."""
+    return "UInt64" if fmi == 3 else v.fmi2_type
+
+
+def counter_macros(defn, fmi, reals, ints, u64s) -> list:
+    """U_<name>: the reading of each counter input as uint64_t (read by U(name) in the model), and
+    WIDE_COUNTER_CHECKS, run with the inputs' checks: an FMI 2 wide counter (a Real) must be a
+    whole number below 2^53 in magnitude, with the Python FMU's message (docs/fmus_counters.md)."""
+    counters = [v for v in defn.variables if v.type == "UInt64"]
+    out = [f"#define N_U64 {len(u64s)}"]
+    out += [f"#define UI_{_c_name(r[0])} {k}" for k, r in enumerate(u64s)]
+    checks = []
+    for v in counters:
+        c = _c_name(v.name)
+        where = _counter_table(v, fmi)
+        if where == "UInt64":
+            out.append(f"#define U_{c} (inst->s.u64[UI_{c}])")
+        elif where == "Integer":
+            out.append(f"#define U_{c} ((uint64_t)(int64_t)inst->s.integer[II_{c}])")
+        else:
+            out.append(f"#define U_{c} wmr_counter_of_real(inst->s.real[RI_{c}])")
+            msg = (f"input {v.name} must be a whole number of counts of magnitude below 2^53 "
+                   f"(an FMI 2 wide counter is a Real, exact only there), got %.17g")
+            checks.append(f"if (!wmr_whole_below_2p53(inst->s.real[RI_{c}])) "
+                          f"return wmr_fail(inst, {_c_string(msg)}, inst->s.real[RI_{c}]);")
+    if checks:
+        out.append("#define WIDE_COUNTER_CHECKS" + "".join(f" \\\n    {c}" for c in checks))
+    return ["", "/* counter inputs (UInt64 in the definition) */", *out]
+
+
+def u64_tables(u64s, table) -> list:
+    """VR/START/KIND/NAME tables of the UInt64 variables (FMI 3)."""
+    return [table("unsigned int", "VR_U64", u64s, lambda r: str(r[1])),
+            table("uint64_t", "START_U64", u64s, lambda r: f"{int(r[2])}ULL"),
+            table("char", "KIND_U64", u64s, lambda r: f"'{r[3]}'"),
+            table("char *const", "NAME_U64", u64s, lambda r: f'"{r[0]}"')]
+
+
 def model_vars_h(name, defn, fmi, token, states) -> str:
     """The generated header: variable tables in value-reference order of each type."""
     vr = value_references(defn, fmi)
     reals, ints, bools = [], [], []
     if fmi == 3:
         reals.append(("time", vr["time"], 0.0, "l", False))
+    u64s = []
     for v in defn.variables:
         start = v.to_raw(v.start) if v.start is not None else 0
         row = (v.name, vr[v.name], start, _kind(v), v.type == "Enumeration")
+        if v.type == "UInt64":
+            {"UInt64": u64s, "Integer": ints, "Real": reals}[_counter_table(v, fmi)].append(row)
+            continue
         {"Real": reals, "Integer": ints, "Enumeration": ints, "Boolean": bools}[v.type].append(row)
     next_vr = max(vr.values()) + 1
     ders = []
@@ -186,6 +231,7 @@ def model_vars_h(name, defn, fmi, token, states) -> str:
     checks = declared_checks(defn)
     out += ["", "/* declared parameter bounds (definition.py), run by param_check.h before model_check */",
             "#define DECLARED_CHECKS" + "".join(f" \\\n    {c}" for c in checks)]
+    out += counter_macros(defn, fmi, reals, ints, u64s)
     out += ["", "#ifdef WMR_LAYER"]
 
     def table(ctype, tname, rows, fmt):
@@ -198,6 +244,8 @@ def model_vars_h(name, defn, fmi, token, states) -> str:
         out.append(table("char", f"KIND_{suffix}", rows, lambda r: f"'{r[3]}'"))
         out.append(table("char *const", f"NAME_{suffix}", rows, lambda r: f'"{r[0]}"'))
     out.append(table("int", "ENUM_INT", ints, lambda r: str(int(r[4]))))
+    if fmi == 3:
+        out += u64_tables(u64s, table)
     if states:
         ri = {r[0]: k for k, r in enumerate(reals)}
         out.append(f"static const int X_RI[{len(states)}] = {{{', '.join(str(ri[s]) for s in states)}}};")

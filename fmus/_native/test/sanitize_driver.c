@@ -137,6 +137,14 @@ static int set_value(Comp c, const char *name, double value) {
         return fmi2SetInteger(c, &vr, 1, &v);
 #endif
     }
+#if WMR_FMI == 3
+    k = find_name(NAME_U64, N_U64, name);
+    if (k >= 0) { /* a counter: a signed reading as its two's complement */
+        unsigned int vr = VR_U64[k];
+        fmi3UInt64 v = (fmi3UInt64)(int64_t)value;
+        return fmi3SetUInt64(c, &vr, 1, &v, 1);
+    }
+#endif
     k = find_name(NAME_BOOL, N_BOOL, name);
     if (k >= 0) {
         unsigned int vr = VR_BOOL[k];
@@ -212,6 +220,10 @@ static char kind_of(const char *name) {
     if (k >= 0) return KIND_INT[k];
     k = find_name(NAME_BOOL, N_BOOL, name);
     if (k >= 0) return KIND_BOOL[k];
+#if WMR_FMI == 3
+    k = find_name(NAME_U64, N_U64, name);
+    if (k >= 0) return KIND_U64[k];
+#endif
     return 0;
 }
 
