@@ -6,7 +6,8 @@
  * The including model.c defines N_WHEELS, HAS_AUX (a measured steering angle input alpha,
  * held over the update interval), count_in(inst, i) and body(inst, ds, alpha, &dx, &dy, &dphi);
  * the parameters' bounds are declared in definition.py (DECLARED_CHECKS). This header gives
- * the model functions. */
+ * the model functions; with WMR_ODOMETRY_HELPERS_ONLY defined, only the counter arithmetic and the
+ * step Jacobians (a model with its own state layout, e.g. DiffDriveGyroOdometry). */
 #ifndef WMR_ENCODER_ODOMETRY_H
 #define WMR_ENCODER_ODOMETRY_H
 
@@ -27,6 +28,7 @@
 static uint64_t count_in(const Instance *inst, int i);
 static void body(const Instance *inst, const double ds[N_WHEELS], double alpha, double *dx, double *dy, double *dphi);
 
+#ifndef WMR_ODOMETRY_HELPERS_ONLY
 WmrStatus model_check(Instance *inst) {
     (void)inst; /* every parameter check is a declared bound: DECLARED_CHECKS in model_vars.h */
     return WMR_OK;
@@ -51,6 +53,7 @@ void model_outputs(Instance *inst) {
     V(var_y) = P_(1, 1);
     V(var_phi) = P_(2, 2);
 }
+#endif
 
 /* a reading modulo 2^bits, bits 2..64 (uint64 arithmetic, so 64-bit counters unwrap too) */
 static uint64_t counter_mask(int bits) { return bits >= 64 ? ~(uint64_t)0 : ((uint64_t)1 << bits) - 1; }
@@ -104,6 +107,7 @@ static void jacobians(double phi, double dx, double dy, double dphi, int method,
     Fd[1][2] = h * s * gx + ds * gy;
 }
 
+#ifndef WMR_ODOMETRY_HELPERS_ONLY
 static double aux_now(const Instance *inst) {
 #if HAS_AUX
     return V(alpha);
@@ -170,5 +174,6 @@ WmrStatus model_step(Instance *inst, double h) {
     AUX = aux_now(inst);
     return WMR_OK;
 }
+#endif /* WMR_ODOMETRY_HELPERS_ONLY */
 
 #endif

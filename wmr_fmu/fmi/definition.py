@@ -54,6 +54,8 @@ UNITS = {
     "V.s/rad2": {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -2},
     "rad2/s": {"rad": 2, "s": -1},
 }
+UNITS["rad2/s3"] = {"rad": 2, "s": -3}  # a gyro's bias random-walk PSD (DiffDriveGyroOdometry)
+UNITS["rad2/s2"] = {"rad": 2, "s": -2}  # the variance of a gyro bias
 
 CAUSALITIES = ("parameter", "input", "output", "local")
 TYPES = ("Real", "Integer", "Boolean", "Enumeration")
