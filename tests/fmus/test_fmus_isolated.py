@@ -60,6 +60,9 @@ for job in jobs:
         step = lambda t, h: f.doStep(t, h)
     def setu(u):
         for k, v in u.items():
+            if vr[k][1] == "UInt64":  # an encoder counter: a signed reading as its two's complement
+                f.setUInt64([vr[k][0]], [int(v) % 2 ** 64])
+                continue
             (setr if vr[k][1] in ("Real", "Float64") else seti)([vr[k][0]], [v])
     def outs():
         return [(getr if vr[n][1] in ("Real", "Float64") else geti)([vr[n][0]])[0] for n in job["outputs"]]

@@ -346,7 +346,7 @@ def test_matches_python_reference_in_libcosim(native_fmus, name):
     ex.add_observer(obs)
     vr = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}
     ins = [v.name for v in defn.inputs if v.type == "Real"]
-    iins = [v.name for v in defn.inputs if v.type == "Integer"]
+    iins = [v.name for v in defn.inputs if v.type in ("Integer", "UInt64")]  # FMI 2: a counter is an Integer
     outs = [v.name for v in defn.outputs if v.type == "Real"]
     iouts = [v.name for v in defn.outputs if v.type == "Integer"]
     a = defn.adapter()
