@@ -9,6 +9,7 @@ from wmr_fmu.fmi.adapters import _ODO_ARRAYS, _counts
 from wmr_fmu.fmi.definition import (Adapter as _Adapter, Definition, counter_input, enum_parameter, input_,
                                     int_parameter, integrator_parameter, output, parameter, pose_outputs,
                                     pose_parameters)
+from wmr_fmu.models import _checks
 from wmr_fmu.models.fusion import MODES, GyroOdometry
 from wmr_fmu.models.odometry import DiffDriveOdometry
 
@@ -21,8 +22,9 @@ class Adapter(_Adapter):
 
     def build(self, p):
         odo = DiffDriveOdometry(r=p["r"], L=p["L"], cpr=p["cpr"], bits=p["bits"], method=p["integrator"], k=p["k"])
-        self.model = GyroOdometry(odo, noise_density=math.sqrt(p["noise_psd"]),
-                                  bias_walk=math.sqrt(p["bias_walk_psd"]), bias0=p["bias0"],
+        psd = {n: _checks.nonnegative(n, p[n]) for n in ("noise_psd", "bias_walk_psd")}
+        self.model = GyroOdometry(odo, noise_density=math.sqrt(psd["noise_psd"]),
+                                  bias_walk=math.sqrt(psd["bias_walk_psd"]), bias0=p["bias0"],
                                   bias_sigma0=p["bias_sigma0"], mode=p["mode"])
         self.pose0 = [p["x0"], p["y0"], p["phi0"]]
         return {"est": None, "t_last": None, "gyro": None}
