@@ -147,3 +147,32 @@ def test_model_descriptions_declare_the_counter_types(fmus):
     assert types == {("python", "fmi3"): "UInt64", ("native", "fmi3"): "UInt64",
                      ("python", "fmi2"): "Integer", ("native", "fmi2"): "Integer",
                      ("python", "fmi2wide"): "Real", ("native", "fmi2wide"): "Real"}
+
+
+COUNTER_FMUS = sorted(n for n, d in catalog.catalog().items() if any(v.type == "UInt64" for v in d.variables))
+
+
+def test_every_odometry_fmu_takes_counters():
+    assert COUNTER_FMUS == sorted(n for n in catalog.catalog() if n.endswith("Odometry"))
+    assert len(COUNTER_FMUS) == 8
+
+
+@pytest.fixture(scope="module")
+def native_counter_fmus():
+    from wmr_fmu.native.build import build_native
+
+    return {(p.stem, int(p.parent.name[-1])): p for p in build_native(COUNTER_FMUS, (2, 3))}
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+@pytest.mark.parametrize("name", COUNTER_FMUS)
+def test_fmpy_validate_every_counter_fmu(built_fmus, native_counter_fmus, name, fmi):
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    for path in (built_fmus[name, fmi], native_counter_fmus[name, fmi]):
+        assert validate_fmu(str(path)) == [], path
+        counts = [v for v in read_model_description(str(path)).modelVariables if v.name.startswith("count")]
+        assert counts and {v.type for v in counts} == {"UInt64" if fmi == 3 else "Integer"}, path
+        bits = next(v for v in read_model_description(str(path)).modelVariables if v.name == "bits")
+        assert (bits.min, bits.max) == ("2", "64") or (int(bits.min), int(bits.max)) == (2, 64), path

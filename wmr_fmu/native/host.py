@@ -165,6 +165,7 @@ def run_script(exe, platform: str | None, lines, timeout=600.0, env=None) -> lis
 
 
 _TAG = {"Real": "r", "Float64": "r", "Integer": "i", "Int32": "i", "Enumeration": "e", "Boolean": "b"}
+_TAG["UInt64"] = "u"  # encoder counters (FMI 3)
 
 
 def _fmt(tag, value):

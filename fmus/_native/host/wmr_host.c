@@ -114,7 +114,8 @@ static double now(void) {
  *   load 2|3 <unzipdir> <modelIdentifier> <guid|token>   load the FMU's library for this platform
  *   inst                 instantiate (Co-Simulation, logging on)
  *   init <t0>            (FMI 2: setupExperiment and) enterInitializationMode at t0
- *   set <tag><vr>=<value>...   tag r Real/Float64, i Integer/Int32, e Enumeration (FMI 3 Int64), b Boolean
+ *   set <tag><vr>=<value>...   tag r Real/Float64, i Integer/Int32, e Enumeration (FMI 3 Int64), b Boolean,
+ *                              u UInt64 (FMI 3)
  *   exit                 exitInitializationMode
  *   step <t> <h>         doStep(t, h)
  *   get <tag><vr>...     prints "G <value>..." (%.17g)
@@ -240,6 +241,12 @@ static int script(FILE *in) {
                     if (get) { SCRIPT_SYM(fmi3GetInt64TYPE, f, "fmi3GetInt64"); ST("fmi3GetInt64", f(c, &vr, 1, &v, 1)); }
                     else { SCRIPT_SYM(fmi3SetInt64TYPE, f, "fmi3SetInt64"); ST("fmi3SetInt64", f(c, &vr, 1, &v, 1)); }
                     if (get) printf(" %lld", (long long)v);
+                } else if (tag == 'u' && fmi == 3) { /* UInt64: a counter, a signed value as its two's complement */
+                    fmi3UInt64 v = get ? 0 : (eq[1] == '-' ? (fmi3UInt64)strtoll(eq + 1, NULL, 10)
+                                                           : (fmi3UInt64)strtoull(eq + 1, NULL, 10));
+                    if (get) { SCRIPT_SYM(fmi3GetUInt64TYPE, f, "fmi3GetUInt64"); ST("fmi3GetUInt64", f(c, &vr, 1, &v, 1)); }
+                    else { SCRIPT_SYM(fmi3SetUInt64TYPE, f, "fmi3SetUInt64"); ST("fmi3SetUInt64", f(c, &vr, 1, &v, 1)); }
+                    if (get) printf(" %llu", (unsigned long long)v);
                 } else if (tag == 'b') {
                     fmi3Boolean v = get ? fmi3False : atoi(eq + 1) != 0;
                     if (get) { SCRIPT_SYM(fmi3GetBooleanTYPE, f, "fmi3GetBoolean"); ST("fmi3GetBoolean", f(c, &vr, 1, &v, 1)); }
