@@ -168,7 +168,7 @@ def _counter_table(v, fmi) -> str:
     return "UInt64" if fmi == 3 else v.fmi2_type
 
 
-def counter_macros(defn, fmi, reals, ints, u64s) -> list:
+def counter_macros(defn, fmi, u64s) -> list:
     """U_<name>: the reading of each counter input as uint64_t (read by U(name) in the model), and
     WIDE_COUNTER_CHECKS, run with the inputs' checks: an FMI 2 wide counter (a Real) must be a
     whole number below 2^53 in magnitude, with the Python FMU's message (docs/fmus_counters.md)."""
@@ -231,7 +231,7 @@ def model_vars_h(name, defn, fmi, token, states) -> str:
     checks = declared_checks(defn)
     out += ["", "/* declared parameter bounds (definition.py), run by param_check.h before model_check */",
             "#define DECLARED_CHECKS" + "".join(f" \\\n    {c}" for c in checks)]
-    out += counter_macros(defn, fmi, reals, ints, u64s)
+    out += counter_macros(defn, fmi, u64s)
     out += ["", "#ifdef WMR_LAYER"]
 
     def table(ctype, tname, rows, fmt):
