@@ -33,14 +33,21 @@ def roots() -> list[Path]:
     return [FMUS, *extra]
 
 
-def definition_files(root: Path | None = None):
+LSBUS_MANIFEST = "fmi-ls-manifest.xml"  # beside definition.py: an FMI-LS-BUS FMU (FMI 3 native only)
+
+
+def definition_files(root: Path | None = None, lsbus: bool | None = False):
     """{name: path} of every definition module under ``root`` (default: every catalog folder);
-    a name found in two folders is refused."""
+    a name found in two folders is refused. ``lsbus``: False (default) the FMUs every backend
+    builds, True only the FMI-LS-BUS FMUs (a ``fmi-ls-manifest.xml`` in the folder; FMI 3 native
+    only), None both."""
     files = {}
     for r in [Path(root)] if root is not None else roots():
         for p in sorted(r.glob("*/definition.py")):
             name = p.parent.name
             if name in _SKIP:
+                continue
+            if lsbus is not None and (p.parent / LSBUS_MANIFEST).is_file() != lsbus:
                 continue
             if name in files:
                 raise ValueError(f"FMU {name!r} is defined twice: {files[name]} and {p}")
@@ -50,7 +57,7 @@ def definition_files(root: Path | None = None):
 
 def get(name: str):
     """One definition by FMU name (ValueError lists the catalog if unknown)."""
-    files = definition_files()
+    files = definition_files(lsbus=None)
     if name not in files:
         raise ValueError(f"no FMU named {name!r}; the catalog has {', '.join(files)}")
     path = files[name]
@@ -63,3 +70,8 @@ def get(name: str):
 def catalog():
     """{name: Definition} of the whole catalog."""
     return {name: get(name) for name in definition_files()}
+
+
+def lsbus_names() -> list[str]:
+    """The FMI-LS-BUS FMUs of the catalog (FMI 3 native only), sorted."""
+    return list(definition_files(lsbus=True))

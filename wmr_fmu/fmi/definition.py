@@ -56,6 +56,10 @@ UNITS = {
 
 CAUSALITIES = ("parameter", "input", "output", "local")
 TYPES = ("Real", "Integer", "Boolean", "Enumeration")
+LSBUS_TYPES = ("Binary", "Clock")  # FMI 3 native only (FMI-LS-BUS terminals): see _declare_lsbus
+TYPES = TYPES + LSBUS_TYPES
+CLOCK_KINDS = ("constant", "fixed", "tunable", "changing", "countdown", "triggered")
+CAN_MIME = "application/org.fmi-standard.fmi-ls-bus.can"
 
 INTEGRATOR = ("euler", "rk2", "exact")
 
@@ -97,8 +101,17 @@ class Variable:
     lt: float | None = None
     le: float | None = None
     finite: bool | None = None
+    mime_type: str | None = None          # Binary: MIME type (FMI-LS-BUS: CAN_MIME; version=...)
+    max_size: int | None = None           # Binary: maxSize [bytes]
+    clocks: tuple[str, ...] = ()          # Binary: names of the Clock variables that clock it
+    interval_variability: str | None = None  # Clock: one of CLOCK_KINDS
+    interval: float | None = None         # Clock: intervalDecimal [s] (constant/fixed/tunable)
+    shift: float | None = None            # Clock: shiftDecimal [s]
 
     def __post_init__(self):
+        if self.type in LSBUS_TYPES:
+            self._declare_lsbus()
+            return
         if self.causality not in CAUSALITIES:
             raise ValueError(f"variable {self.name}: causality must be one of {CAUSALITIES}, got {self.causality!r}")
         if self.type not in TYPES:
@@ -165,6 +178,44 @@ class Variable:
             except ValueError as e:
                 raise ValueError(f"variable {self.name}: the start value breaks the declared bounds: {e}") from None
 
+    # --- FMI-LS-BUS: Binary and Clock variables (FMI 3, native backend only) ---------
+    def _declare_lsbus(self):
+        """Checks of a Binary (clocked bus data) or Clock variable; no unit, no bounds."""
+        if self.causality not in ("input", "output"):
+            raise ValueError(f"variable {self.name}: a {self.type} must be an input or an output")
+        if self.unit is not None or any(getattr(self, k) is not None for k in ("gt", "ge", "lt", "le", "min", "max")):
+            raise ValueError(f"variable {self.name}: a {self.type} takes no unit and no bounds")
+        if not self.description:
+            raise ValueError(f"variable {self.name}: a description is required")
+        self.variability = self.variability or "discrete"
+        if self.type == "Binary":
+            if not self.max_size or self.max_size <= 0:
+                raise ValueError(f"variable {self.name}: a Binary needs max_size > 0 [bytes]")
+            if self.causality == "input" and self.start is None:
+                self.start = b""
+            if self.start is not None and len(bytes(self.start)) > self.max_size:
+                raise ValueError(f"variable {self.name}: start is longer than max_size={self.max_size}")
+            if self.initial is None:
+                self.initial = "exact" if self.causality == "input" else "calculated"
+            if self.interval_variability is not None:
+                raise ValueError(f"variable {self.name}: interval_variability is for a Clock")
+            return
+        if self.interval_variability not in CLOCK_KINDS:
+            raise ValueError(f"variable {self.name}: a Clock needs interval_variability in {CLOCK_KINDS}, "
+                             f"got {self.interval_variability!r}")
+        if self.causality == "output" and self.interval_variability != "triggered":
+            raise ValueError(f"variable {self.name}: an output Clock must be triggered (FMI 3: time-based "
+                             f"clocks are inputs)")
+        if self.interval_variability in ("constant", "fixed", "tunable"):
+            if self.interval is None or not (math.isfinite(self.interval) and self.interval > 0):
+                raise ValueError(f"variable {self.name}: a {self.interval_variability} Clock needs interval > 0 [s], "
+                                 f"got {self.interval!r}")
+        elif self.interval is not None:
+            raise ValueError(f"variable {self.name}: a {self.interval_variability} Clock takes no interval")
+        if self.start is not None or self.clocks or self.mime_type or self.max_size:
+            raise ValueError(f"variable {self.name}: a Clock takes no start, clocks, mime_type or max_size")
+        self.initial = None
+
     def inside(self, x):
         """Whether x satisfies the declared gt/ge/lt/le (not the finite flag)."""
         return ((self.gt is None or x > self.gt) and (self.ge is None or x >= self.ge)
@@ -206,6 +257,8 @@ class Variable:
 
     def to_value(self, raw):
         """FMI value (float, int, bool, enum index) -> adapter value (enum item name)."""
+        if self.type in LSBUS_TYPES:
+            return bytes(raw) if self.type == "Binary" else bool(raw)
         if self.type == "Enumeration":
             i = int(raw)
             if not 1 <= i <= len(self.items):
@@ -220,6 +273,8 @@ class Variable:
 
     def to_raw(self, value):
         """Adapter value -> FMI value."""
+        if self.type in LSBUS_TYPES:
+            return bytes(value) if self.type == "Binary" else bool(value)
         if self.type == "Enumeration":
             return self.items.index(value) + 1
         if self.type == "Real":
@@ -262,6 +317,44 @@ def output(name, unit, description, depends=(), **kw):
 
 def int_output(name, description, depends=(), **kw):
     return Variable(name, "output", type="Integer", description=description, depends=tuple(depends), **kw)
+
+
+def binary_input(name, description, clock, max_size=2048, mime_type=CAN_MIME):
+    return Variable(name, "input", type="Binary", description=description, max_size=max_size,
+                    mime_type=mime_type, clocks=(clock,))
+
+
+def binary_output(name, description, clock, max_size=2048, mime_type=CAN_MIME, depends=()):
+    return Variable(name, "output", type="Binary", description=description, max_size=max_size,
+                    mime_type=mime_type, clocks=(clock,), depends=tuple(depends))
+
+
+def clock(name, causality, interval_variability, description, interval=None, shift=None):
+    return Variable(name, causality, type="Clock", description=description,
+                    interval_variability=interval_variability, interval=interval, shift=shift)
+
+
+LSBUS_VERSION = "1.0.0"  # the FMI-LS-BUS release whose CAN definitions the FMUs follow (third_party/fmi-ls-bus)
+
+
+def can_terminal(terminal, tx="triggered", tx_interval=None, max_size=2048, tx_depends=()):
+    """The four variables of one FMI-LS-BUS CAN Low-Cut terminal ``terminal``: ``<terminal>.Rx_Data``
+    clocked by the triggered input ``Rx_Clock``, ``<terminal>.Tx_Data`` clocked by ``Tx_Clock``:
+    tx="triggered" (output clock), "constant" (time-based input clock, period tx_interval [s]) or
+    "countdown" (time-based input clock whose intervals the FMU announces, as a bus simulation)."""
+    mime = f'{CAN_MIME}; version="{LSBUS_VERSION}"'
+    t = f"{terminal}."
+    txc = (clock(t + "Tx_Clock", "output", "triggered", f"{terminal}: ticks when Tx_Data holds bus operations")
+           if tx == "triggered" else
+           clock(t + "Tx_Clock", "input", tx, f"{terminal}: time-based clock of Tx_Data", interval=tx_interval))
+    return [
+        binary_input(t + "Rx_Data", f"{terminal}: bus operations received (FMI-LS-BUS CAN)", t + "Rx_Clock",
+                     max_size, mime),
+        binary_output(t + "Tx_Data", f"{terminal}: bus operations sent (FMI-LS-BUS CAN)", t + "Tx_Clock",
+                      max_size, mime, depends=tx_depends),
+        clock(t + "Rx_Clock", "input", "triggered", f"{terminal}: ticks when Rx_Data holds bus operations"),
+        txc,
+    ]
 
 
 def pose_parameters():
@@ -357,6 +450,13 @@ class Adapter:
             self.state = copy.deepcopy(self._initial_state)
 
 
+class NativeOnlyAdapter(Adapter):
+    """The adapter of an FMU that only the native backend builds (FMI-LS-BUS): refuses to run."""
+
+    def build(self, params):
+        raise ValueError(f"{self.definition.name} is FMI 3 native only: it has no Python model")
+
+
 @dataclass
 class Definition:
     """An FMU: its name, variables, adapter class and default experiment.
@@ -402,7 +502,40 @@ class Definition:
             bad = [n for n in c if n not in self.by_name or self.by_name[n].causality != "parameter"]
             if bad:
                 raise ValueError(f"{self.name}: case {k} sets {bad}, which are not parameters")
+        self._check_lsbus()
         self.adapter.definition = self
+
+    # --- FMI-LS-BUS -----------------------------------------------------------
+    @property
+    def lsbus(self) -> bool:
+        """True for an FMI-LS-BUS FMU (Binary/Clock variables): FMI 3, native backend only."""
+        return any(v.type in LSBUS_TYPES for v in self.variables)
+
+    def terminals(self):
+        """{terminal name: {member name: variable name}} of the LS-BUS terminals (``<T>.Rx_Data`` ...)."""
+        out = {}
+        for v in self.variables:
+            if v.type in LSBUS_TYPES and "." in v.name:
+                term, member = v.name.rsplit(".", 1)
+                out.setdefault(term, {})[member] = v.name
+        return out
+
+    def _check_lsbus(self):
+        by = {v.name: v for v in self.variables}
+        for v in self.variables:
+            for c in v.clocks:
+                if c not in by or by[c].type != "Clock":
+                    raise ValueError(f"{self.name}.{v.name}: clocked by {c!r}, which is not a Clock variable")
+        for term, members in self.terminals().items():
+            missing = {"Rx_Data", "Tx_Data", "Rx_Clock", "Tx_Clock"} - set(members)
+            if missing:
+                raise ValueError(f"{self.name}: terminal {term} lacks {sorted(missing)}")
+
+    def refuse_lsbus(self, what):
+        """ValueError for a backend/FMI version that cannot carry Binary/Clock variables."""
+        if self.lsbus:
+            raise ValueError(f"{self.name} is an FMI-LS-BUS FMU (Binary/Clock variables): {what} cannot build it; "
+                             f"it is FMI 3 native only (wmr-fmu build --backend native --fmi 3 {self.name})")
 
     @property
     def by_name(self):

@@ -205,6 +205,7 @@ def build_fmu(defn: Definition, fmi: int, dest: Path, shim="auto", pyc: bool = T
     ``shim``: the compiled status shim to use as the Linux binary (``shim_library(fmi)``),
     None for pythonfmu's binary as it is; "auto" compiles or reuses it here.
     ``pyc``: add this interpreter's bytecode of the resources' Python files."""
+    defn.refuse_lsbus("the Python backend (pythonfmu)")
     _, builder, lib, base, slave, mixin = _lib(fmi)
     if shim == "auto":
         shim = shim_library(fmi)

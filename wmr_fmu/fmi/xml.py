@@ -12,7 +12,7 @@ from __future__ import annotations
 from lxml import etree
 
 from .core import REFUSAL_CATEGORY
-from .definition import UNITS, Definition
+from .definition import LSBUS_TYPES, UNITS, Definition
 
 _BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
@@ -66,8 +66,29 @@ def _unit_definitions(root, units):
                 b.set(k, str(int(exps[k])))
 
 
+def _lsbus_variable(mv, v, vr_of):
+    """A Binary (clocked bus data, mimeType, maxSize, clocks) or Clock variable (FMI 3 only)."""
+    attrs = {"name": v.name, "valueReference": str(vr_of[v.name]), "description": v.description,
+             "causality": v.causality}
+    if v.type == "Binary":
+        attrs.update(variability=v.variability, initial=v.initial, mimeType=v.mime_type, maxSize=str(v.max_size),
+                     clocks=" ".join(str(vr_of[c]) for c in v.clocks))
+        el = etree.SubElement(mv, "Binary", attrs)
+        if v.initial != "calculated":
+            etree.SubElement(el, "Start", value=bytes(v.start or b"").hex())
+        return el
+    attrs["intervalVariability"] = v.interval_variability
+    if v.interval is not None:
+        attrs["intervalDecimal"] = _num(v.interval)
+    if v.shift is not None:
+        attrs["shiftDecimal"] = _num(v.shift)
+    return etree.SubElement(mv, "Clock", attrs)
+
+
 def model_description(defn: Definition, generated: bytes, fmi: int) -> bytes:
     """The full modelDescription.xml for ``defn``, from the one pythonfmu(3) generated."""
+    if fmi != 3:
+        defn.refuse_lsbus(f"FMI {fmi}")
     src = etree.fromstring(generated, etree.XMLParser(remove_blank_text=True))
     vr_of = {e.get("name"): int(e.get("valueReference")) for e in
              (src.find("ModelVariables").iter("ScalarVariable") if fmi == 2 else src.find("ModelVariables"))}
@@ -78,7 +99,8 @@ def model_description(defn: Definition, generated: bytes, fmi: int) -> bytes:
     root.set("description", defn.description)
     root.set("generationTool", f"wmr-fmu via {src.get('generationTool')}")
     ident = src.find("CoSimulation").get("modelIdentifier")
-    etree.SubElement(root, "CoSimulation", {"modelIdentifier": ident, **COSIM_OPTIONS[fmi]})
+    cs_opts = {**COSIM_OPTIONS[fmi], **({"hasEventMode": "true"} if defn.lsbus else {})}
+    etree.SubElement(root, "CoSimulation", {"modelIdentifier": ident, **cs_opts})
     _unit_definitions(root, _units_used(defn, fmi))
     enums = _enum_types(defn)
     if enums:
@@ -109,6 +131,10 @@ def model_description(defn: Definition, generated: bytes, fmi: int) -> bytes:
                          variability="continuous", unit="s")
         order.append("time")
     for v in defn.variables:
+        if v.type in LSBUS_TYPES:
+            _lsbus_variable(mv, v, vr_of)
+            order.append(v.name)
+            continue
         attrs = {"name": v.name, "valueReference": str(vr_of[v.name]), "description": v.description,
                  "causality": v.causality, "variability": v.variability}
         if v.initial and not (fmi == 2 and v.causality == "input"):
@@ -144,7 +170,7 @@ def model_description(defn: Definition, generated: bytes, fmi: int) -> bytes:
 
     ms = etree.SubElement(root, "ModelStructure")
     outs = sorted(defn.outputs, key=lambda v: ref(v.name))
-    init = [v for v in outs if v.initial in ("approx", "calculated")]
+    init = [v for v in outs if v.initial in ("approx", "calculated") and not v.clocks]  # clocked: no InitialUnknown
     if fmi == 2:
         if outs:
             o = etree.SubElement(ms, "Outputs")
