@@ -3,6 +3,17 @@
 #include "fmi3Functions.h"
 
 #include "layer_core.h"
+#ifdef WMR_LSBUS
+#include "lsbus_layer.h"
+#define LS_EVAL(fn)                                                 \
+    if (INST->state == MODE_EVENT && ls_evaluate(INST) != WMR_OK) { \
+        return fmi3Error;                                           \
+    }
+#define LS_TOUCH() ls_touch(INST)
+#else
+#define LS_EVAL(fn)
+#define LS_TOUCH()
+#endif
 
 #define CORE_OK fmi3OK
 #define CORE_ERROR fmi3Error
@@ -17,6 +28,7 @@
 typedef struct {
     Instance inst;
     fmi3LogMessageCallback logMessage;
+    int eventModeUsed; /* Co-Simulation with Event Mode (FMI-LS-BUS FMUs: hasEventMode) */
 } Fmi3Instance;
 
 static void fmi3_log(Instance *inst, int status, const char *category, const char *message) {
@@ -84,12 +96,21 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate) {
     (void)resourcePath; (void)visible; (void)earlyReturnAllowed; (void)requiredIntermediateVariables;
     (void)nRequiredIntermediateVariables; (void)intermediateUpdate;
+#ifndef WMR_LSBUS
     if (eventModeUsed) {
         if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",
                                    "fmi3InstantiateCoSimulation: eventModeUsed is not supported (hasEventMode=false)");
         return NULL;
     }
     return instantiate(instanceName, instantiationToken, loggingOn, instanceEnvironment, logMessage, 0);
+#else
+    {
+        Fmi3Instance *c = (Fmi3Instance *)instantiate(instanceName, instantiationToken, loggingOn, instanceEnvironment,
+                                                      logMessage, 0);
+        if (c) c->eventModeUsed = eventModeUsed ? 1 : 0;
+        return c;
+    }
+#endif
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
@@ -132,12 +153,24 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
         return fmi3Error;
     }
     if (core_exit_init(INST) != WMR_OK) return fmi3Error;
-    INST->state = INST->modelExchange ? MODE_EVENT : MODE_STEP;
+    INST->state = INST->modelExchange || ((Fmi3Instance *)instance)->eventModeUsed ? MODE_EVENT : MODE_STEP;
+    LS_TOUCH();
     return fmi3OK;
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
     CHECK_I("fmi3EnterEventMode");
+#ifdef WMR_LSBUS
+    if (!INST->modelExchange) {
+        if (INST->state != MODE_STEP) {
+            core_log(INST, WMR_ERROR, "logStatusError", "fmi3EnterEventMode: only allowed in Step Mode");
+            return fmi3Error;
+        }
+        INST->state = MODE_EVENT;
+        LS_TOUCH();
+        return fmi3OK;
+    }
+#endif
     if (!INST->modelExchange) {
         core_log(INST, WMR_ERROR, "logStatusError", "fmi3EnterEventMode: Co-Simulation without event mode");
         return fmi3Error;
@@ -178,6 +211,7 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 value[], size_t nValues) {
     Instance *inst = INST;
     CHECK_I("fmi3GetFloat64");
+    LS_EVAL("fmi3GetFloat64");
     NVALUES_CHECK("fmi3GetFloat64");
     CORE_GET(VR_REAL, N_REAL, real, (fmi3Float64), ALL_OF_TYPE)
 }
@@ -185,6 +219,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Float64 value[], size_t nValues) {
     Instance *inst = INST;
     CHECK_I("fmi3SetFloat64");
+    LS_TOUCH();
     NVALUES_CHECK("fmi3SetFloat64");
     CORE_SET(VR_REAL, KIND_REAL, NAME_REAL, N_REAL, real, (double), ALL_OF_TYPE)
 }
@@ -192,6 +227,7 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
 fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Int32 value[], size_t nValues) {
     Instance *inst = INST;
     CHECK_I("fmi3GetInt32");
+    LS_EVAL("fmi3GetInt32");
     NVALUES_CHECK("fmi3GetInt32");
     CORE_GET(VR_INT, N_INT, integer, (fmi3Int32), IS_INT32)
 }
@@ -199,6 +235,7 @@ fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], si
 fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Int32 value[], size_t nValues) {
     Instance *inst = INST;
     CHECK_I("fmi3SetInt32");
+    LS_TOUCH();
     NVALUES_CHECK("fmi3SetInt32");
     CORE_SET(VR_INT, KIND_INT, NAME_INT, N_INT, integer, (int32_t), IS_INT32)
 }
@@ -206,6 +243,7 @@ fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], si
 fmi3Status fmi3GetInt64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Int64 value[], size_t nValues) {
     Instance *inst = INST;
     CHECK_I("fmi3GetInt64");
+    LS_EVAL("fmi3GetInt64");
     NVALUES_CHECK("fmi3GetInt64");
     CORE_GET(VR_INT, N_INT, integer, (fmi3Int64), IS_ENUM)
 }
@@ -213,6 +251,7 @@ fmi3Status fmi3GetInt64(fmi3Instance instance, const fmi3ValueReference vr[], si
 fmi3Status fmi3SetInt64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Int64 value[], size_t nValues) {
     Instance *inst = INST;
     CHECK_I("fmi3SetInt64");
+    LS_TOUCH();
     NVALUES_CHECK("fmi3SetInt64");
     CORE_SET(VR_INT, KIND_INT, NAME_INT, N_INT, integer, TO_INT32, IS_ENUM)
 }
@@ -220,6 +259,7 @@ fmi3Status fmi3SetInt64(fmi3Instance instance, const fmi3ValueReference vr[], si
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean value[], size_t nValues) {
     Instance *inst = INST;
     CHECK_I("fmi3GetBoolean");
+    LS_EVAL("fmi3GetBoolean");
     NVALUES_CHECK("fmi3GetBoolean");
     CORE_GET(VR_BOOL, N_BOOL, boolean, (fmi3Boolean), ALL_OF_TYPE)
 }
@@ -227,6 +267,7 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Boolean value[], size_t nValues) {
     Instance *inst = INST;
     CHECK_I("fmi3SetBoolean");
+    LS_TOUCH();
     NVALUES_CHECK("fmi3SetBoolean");
     CORE_SET(VR_BOOL, KIND_BOOL, NAME_BOOL, N_BOOL, boolean, (int32_t) !!, ALL_OF_TYPE)
 }
@@ -250,6 +291,10 @@ NO_TYPE(fmi3SetString, "String", const fmi3String)
 
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, size_t valueSizes[],
                          fmi3Binary values[], size_t nValues) {
+#ifdef WMR_LSBUS
+    CHECK_I("fmi3GetBinary");
+    return FMI3_STATUS(ls_get_binary(INST, vr, nvr, valueSizes, values, nValues));
+#endif
     (void)vr; (void)valueSizes; (void)values; (void)nValues;
     if (!instance) return fmi3Error;
     return nvr == 0 ? fmi3OK : fmi3Error;
@@ -257,18 +302,30 @@ fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], s
 
 fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const size_t valueSizes[],
                          const fmi3Binary values[], size_t nValues) {
+#ifdef WMR_LSBUS
+    CHECK_I("fmi3SetBinary");
+    return FMI3_STATUS(ls_set_binary(INST, vr, nvr, valueSizes, values, nValues));
+#endif
     (void)vr; (void)valueSizes; (void)values; (void)nValues;
     if (!instance) return fmi3Error;
     return nvr == 0 ? fmi3OK : fmi3Error;
 }
 
 fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[]) {
+#ifdef WMR_LSBUS
+    CHECK_I("fmi3GetClock");
+    return FMI3_STATUS(ls_get_clock(INST, vr, nvr, values));
+#endif
     (void)vr; (void)values;
     if (!instance) return fmi3Error;
     return nvr == 0 ? fmi3OK : fmi3Error;
 }
 
 fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Clock values[]) {
+#ifdef WMR_LSBUS
+    CHECK_I("fmi3SetClock");
+    return FMI3_STATUS(ls_set_clock(INST, vr, nvr, values));
+#endif
     (void)vr; (void)values;
     if (!instance) return fmi3Error;
     return nvr == 0 ? fmi3OK : fmi3Error;
@@ -342,6 +399,10 @@ fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance) { return not_provide
 
 fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 intervals[],
                                   fmi3IntervalQualifier qualifiers[]) {
+#ifdef WMR_LSBUS
+    CHECK_I("fmi3GetIntervalDecimal");
+    return FMI3_STATUS(ls_get_interval(INST, vr, nvr, intervals, qualifiers));
+#endif
     (void)vr; (void)nvr; (void)intervals; (void)qualifiers;
     return not_provided(instance, "fmi3GetIntervalDecimal");
 }
@@ -351,6 +412,10 @@ fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReferen
     return not_provided(instance, "fmi3GetIntervalFraction");
 }
 fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 shifts[]) {
+#ifdef WMR_LSBUS
+    CHECK_I("fmi3GetShiftDecimal");
+    return FMI3_STATUS(ls_get_shift(INST, vr, nvr, shifts));
+#endif
     (void)vr; (void)nvr; (void)shifts;
     return not_provided(instance, "fmi3GetShiftDecimal");
 }
@@ -387,6 +452,24 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *nominalsOfContinuousStatesChanged, fmi3Boolean *valuesOfContinuousStatesChanged,
                                     fmi3Boolean *nextEventTimeDefined, fmi3Float64 *nextEventTime) {
     CHECK_I("fmi3UpdateDiscreteStates");
+#ifdef WMR_LSBUS
+    if (!INST->modelExchange) {
+        int defined = 0;
+        double next = 0.0;
+        if (INST->state != MODE_EVENT) {
+            core_log(INST, WMR_ERROR, "logStatusError", "fmi3UpdateDiscreteStates: only allowed in Event Mode");
+            return fmi3Error;
+        }
+        if (ls_update(INST, &defined, &next) != WMR_OK) return fmi3Error;
+        if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = fmi3False;
+        if (terminateSimulation) *terminateSimulation = fmi3False;
+        if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = fmi3False;
+        if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = fmi3False;
+        if (nextEventTimeDefined) *nextEventTimeDefined = defined ? fmi3True : fmi3False;
+        if (nextEventTime) *nextEventTime = defined ? next : 0.0;
+        return fmi3OK;
+    }
+#endif
     if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = fmi3False;
     if (terminateSimulation) *terminateSimulation = fmi3False;
     if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = fmi3False;

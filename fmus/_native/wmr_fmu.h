@@ -30,6 +30,11 @@
 
 #define WMR_DIM(n) ((n) > 0 ? (n) : 1)
 
+/* FMI-LS-BUS FMUs (Binary + Clock variables, FMI 3 only): model_vars.h defines N_BIN > 0 */
+#if defined(N_BIN) && N_BIN > 0
+#define WMR_LSBUS 1
+#endif
+
 typedef struct {
     double time;
     double real[WMR_DIM(N_REAL)];
@@ -37,6 +42,18 @@ typedef struct {
     int32_t boolean[WMR_DIM(N_BOOL)];
     double z[WMR_DIM(N_Z)];
     int64_t zi[WMR_DIM(N_ZI)];
+#ifdef WMR_LSBUS
+    uint8_t bin[N_BIN][BIN_CAP];   /* Binary values (bus operations), bin_len[k] bytes used */
+    uint32_t bin_len[N_BIN];
+    int32_t clk[N_CLK];            /* 1: the clock is active in the current event */
+    double clk_interval[N_CLK];    /* countdown clocks: interval announced [s] */
+    int32_t clk_qualifier[N_CLK];  /* fmi3IntervalQualifier of clk_interval */
+    int32_t clk_done[N_CLK];       /* the model has served this activation */
+    int32_t ls_dirty;              /* inputs or clocks set since the model last evaluated the event */
+#ifdef LS_MODEL_STATE
+    LS_MODEL_STATE ls;             /* the model's own bus state (queues, counters), type from model.h */
+#endif
+#endif
 } ModelState;
 
 typedef enum { WMR_OK = 0, WMR_WARNING = 1, WMR_ERROR = 3 } WmrStatus;
@@ -81,6 +98,17 @@ void model_outputs(Instance *inst);
 /* Model Exchange: derivatives of the continuous states, which are the real
  * variables X_RI[0..N_X-1] of model_vars.h (in that order). */
 void model_derivatives(Instance *inst, double dx[]);
+#endif
+
+#ifdef WMR_LSBUS
+/* FMI-LS-BUS models (fmus/_native/lsbus.h): in Event Mode, process the Rx_Data of every active
+ * Rx clock (then empty it) and write Tx_Data of active/triggered Tx clocks; called lazily before
+ * getters and at fmi3UpdateDiscreteStates, so it must serve each activation once (clk_done). */
+WmrStatus model_ls_event(Instance *inst);
+
+/* End of the event (fmi3UpdateDiscreteStates, after model_ls_event): schedule what comes next;
+ * *next_time / *defined: the next time event (countdown clocks), if any. */
+WmrStatus model_ls_end_event(Instance *inst, double *next_time, int *defined);
 #endif
 
 /* Layer helper: printf-style error into inst->message, returns WMR_ERROR. */

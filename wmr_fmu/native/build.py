@@ -40,13 +40,17 @@ from pathlib import Path
 from lxml import etree
 
 from wmr_fmu import catalog as _catalog
-from wmr_fmu.fmi.definition import UNITS
+from wmr_fmu.fmi.definition import LSBUS_TYPES, UNITS
 from wmr_fmu.fmi.xml import _BASE_UNITS
 
 ROOT = Path(__file__).resolve().parents[2]
 FMUS = ROOT / "fmus"
 COMMON = FMUS / "_native"
 INCLUDE = ROOT / "third_party" / "fmi"
+LSBUS_INCLUDE = ROOT / "third_party" / "fmi-ls-bus"
+LSBUS_HEADERS = ("fmi3LsBus.h", "fmi3LsBusCan.h", "fmi3LsBusUtil.h", "fmi3LsBusUtilCan.h")
+PROJECT_DBC = ROOT / "can_bridge" / "dbc" / "wmr.dbc"
+LSBUS_EXTRA = "extra/org.fmi-standard.fmi-ls-bus"
 DIST = _catalog.DIST_ROOT / "native"
 
 FMI_HEADERS = {
@@ -63,7 +67,7 @@ LOG_CATEGORIES = ("logStatusError", "logStatusWarning", "logEvents")
 
 def model_dir(name) -> Path:
     """The FMU's folder: definition.py, model.c (+ model.h), vectors.csv."""
-    files = _catalog.definition_files()
+    files = _catalog.definition_files(lsbus=None)
     if name not in files:
         raise ValueError(f"no FMU named {name!r}; the catalog has {', '.join(files)}")
     return files[name].parent
@@ -72,6 +76,11 @@ def model_dir(name) -> Path:
 def native_names():
     """Catalog names with a native implementation (a model.c beside the definition), sorted."""
     return [n for n, p in _catalog.definition_files().items() if (p.parent / "model.c").is_file()]
+
+
+def lsbus_names():
+    """Catalog names of the FMI-LS-BUS FMUs (FMI 3 native only), sorted."""
+    return [n for n in _catalog.lsbus_names() if (model_dir(n) / "model.c").is_file()]
 
 
 def load(name):
@@ -109,8 +118,12 @@ def _cnum(x) -> str:
 def source_files(name, fmi: int):
     """(file name, source path) of everything in the FMU's sources/ folder."""
     files = [(f"fmi{fmi}_layer.c", COMMON / f"fmi{fmi}_layer.c")]
+    lsbus = load(name).lsbus
     files += [(p.name, p) for p in sorted(COMMON.iterdir())
-              if p.suffix in (".c", ".h") and not p.name.startswith("fmi")]
+              if p.suffix in (".c", ".h") and not p.name.startswith("fmi") and (lsbus or not p.name.startswith("lsbus"))]
+    if lsbus:
+        files += [(h, LSBUS_INCLUDE / h) for h in LSBUS_HEADERS]
+        files += [("LICENSE_FMI_LS_BUS_HEADERS.txt", LSBUS_INCLUDE / "LICENSE.txt")]
     files += [(h, INCLUDE / h) for h in FMI_HEADERS[fmi]]
     files += [("LICENSE_FMI_HEADERS.txt", INCLUDE / "LICENSE.txt")]
     files += [(p.name, p) for p in sorted(model_dir(name).iterdir()) if p.suffix in (".c", ".h")]
@@ -126,6 +139,8 @@ def _token(name, fmi, defn, files) -> str:
     for v in defn.variables:
         h.update(repr((v.name, v.causality, v.variability, v.type, v.unit, v.start, v.items)).encode())
         h.update(repr((v.gt, v.ge, v.lt, v.le, v.min, v.max, v.finite)).encode())
+        if v.type in LSBUS_TYPES:
+            h.update(repr((v.mime_type, v.max_size, v.clocks, v.interval_variability, v.interval, v.shift)).encode())
     for _, p in files:
         h.update(p.read_bytes())
     d = h.hexdigest()
@@ -168,6 +183,8 @@ def model_vars_h(name, defn, fmi, token, states) -> str:
     if fmi == 3:
         reals.append(("time", vr["time"], 0.0, "l", False))
     for v in defn.variables:
+        if v.type in LSBUS_TYPES:
+            continue
         start = v.to_raw(v.start) if v.start is not None else 0
         row = (v.name, vr[v.name], start, _kind(v), v.type == "Enumeration")
         {"Real": reals, "Integer": ints, "Enumeration": ints, "Boolean": bools}[v.type].append(row)
@@ -186,7 +203,10 @@ def model_vars_h(name, defn, fmi, token, states) -> str:
     checks = declared_checks(defn)
     out += ["", "/* declared parameter bounds (definition.py), run by param_check.h before model_check */",
             "#define DECLARED_CHECKS" + "".join(f" \\\n    {c}" for c in checks)]
+    ls_public, ls_layer = lsbus_vars_h(defn, vr) if defn.lsbus else ([], [])
+    out += ls_public
     out += ["", "#ifdef WMR_LAYER"]
+    out += ls_layer
 
     def table(ctype, tname, rows, fmt):
         body = ", ".join(fmt(r) for r in rows) if rows else "0"
@@ -204,6 +224,59 @@ def model_vars_h(name, defn, fmi, token, states) -> str:
         out.append(f"static const int DX_RI[{len(states)}] = {{{', '.join(str(ri[f'der({s})']) for s in states)}}};")
     out += ["#endif", "", "#endif", ""]
     return "\n".join(out)
+
+
+def _c_ident(name: str) -> str:
+    """C identifier of a structured LS-BUS name: Node1.Tx_Data -> Node1_Tx_Data."""
+    return _c_name(name.replace(".", "_"))
+
+
+CLOCK_KIND_CODE = {"constant": "c", "fixed": "f", "tunable": "t", "changing": "h", "countdown": "d", "triggered": "g"}
+
+
+def lsbus_vars_h(defn, vr):
+    """(public lines, layer-table lines) of model_vars.h for the Binary and Clock variables of an
+    FMI-LS-BUS FMU: BN_<name>/CK_<name> indices, N_BIN, N_CLK, BIN_CAP and the tables of
+    fmus/_native/lsbus.h (value references, causality, maxSize, clock of each Binary, kind and
+    interval of each Clock)."""
+    bins = [v for v in defn.variables if v.type == "Binary"]
+    clks = [v for v in defn.variables if v.type == "Clock"]
+    ck = {v.name: k for k, v in enumerate(clks)}
+    pub = ["", "/* FMI-LS-BUS: Binary and Clock variables (fmus/_native/lsbus.h) */",
+           f"#define N_BIN {len(bins)}", f"#define N_CLK {len(clks)}",
+           f"#define BIN_CAP {max(v.max_size for v in bins) if bins else 1}"]
+    pub += [f"#define BN_{_c_ident(v.name)} {k}" for k, v in enumerate(bins)]
+    pub += [f"#define CK_{_c_ident(v.name)} {k}" for k, v in enumerate(clks)]
+
+    def table(ctype, tname, vals):
+        return f"static const {ctype} {tname}[{max(len(vals), 1)}] = {{{', '.join(vals) if vals else '0'}}};"
+
+    lay = [table("unsigned int", "VR_BIN", [str(vr[v.name]) for v in bins]),
+           table("char", "KIND_BIN", [f"'{_kind(v)}'" for v in bins]),
+           table("char *const", "NAME_BIN", [f'"{v.name}"' for v in bins]),
+           table("unsigned int", "MAX_BIN", [str(v.max_size) for v in bins]),
+           table("int", "CLK_OF_BIN", [str(ck[v.clocks[0]]) for v in bins]),
+           table("unsigned int", "VR_CLK", [str(vr[v.name]) for v in clks]),
+           table("char", "KIND_CLK", [f"'{_kind(v)}'" for v in clks]),
+           table("char *const", "NAME_CLK", [f'"{v.name}"' for v in clks]),
+           table("char", "IVAR_CLK", [f"'{CLOCK_KIND_CODE[v.interval_variability]}'" for v in clks]),
+           table("double", "PERIOD_CLK", [_cnum(v.interval or 0.0) for v in clks]),
+           table("double", "SHIFT_CLK", [_cnum(v.shift or 0.0) for v in clks])]
+    return pub, lay
+
+
+def terminals_and_icons(defn) -> bytes:
+    """terminalsAndIcons/terminalsAndIcons.xml: one FMI-LS-BUS network terminal per ``<T>.*`` group."""
+    root = etree.Element("fmiTerminalsAndIcons", fmiVersion="3.0")
+    ts = etree.SubElement(root, "Terminals")
+    for term, members in defn.terminals().items():
+        t = etree.SubElement(ts, "Terminal", terminalKind="org.fmi-ls-bus.network-terminal",
+                             matchingRule="org.fmi-ls-bus.transceiver", name=term,
+                             description=f"CAN bus terminal {term} (FMI-LS-BUS CAN Low-Cut)")
+        for member in ("Rx_Clock", "Rx_Data", "Tx_Clock", "Tx_Data"):
+            etree.SubElement(t, "TerminalMemberVariable", variableKind="signal",
+                             variableName=members[member], memberName=member)
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
 def _skeleton(name, defn, fmi, token) -> bytes:
@@ -351,6 +424,13 @@ def stage(name, fmi: int, root: Path, defn=None) -> Path:
     if fmi == 3:
         (src / "buildDescription.xml").write_bytes(build_description(name, csrc))
     (root / "modelDescription.xml").write_bytes(model_description(name, defn, fmi, token, defn.states, csrc))
+    if defn.lsbus:
+        (root / "terminalsAndIcons").mkdir(exist_ok=True)
+        (root / "terminalsAndIcons" / "terminalsAndIcons.xml").write_bytes(terminals_and_icons(defn))
+        extra = root / LSBUS_EXTRA
+        extra.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(model_dir(name) / _catalog.LSBUS_MANIFEST, extra / "fmi-ls-manifest.xml")
+        shutil.copyfile(PROJECT_DBC, extra / PROJECT_DBC.name)
     return root
 
 
@@ -413,6 +493,8 @@ def _stamp_of(name, fmi, cc, defn=None, plats=()) -> str:
 
     defn = defn or load(name)
     h = hashlib.sha256(_token(name, fmi, defn, source_files(name, fmi)).encode())
+    if defn.lsbus:
+        h.update((model_dir(name) / _catalog.LSBUS_MANIFEST).read_bytes() + PROJECT_DBC.read_bytes())
     for p in (Path(__file__), Path(_pl.__file__), Path(_xml.__file__)):
         h.update(p.read_bytes())
     h.update(repr((cc or os.environ.get("CC", "cc"), CFLAGS)).encode())
@@ -481,14 +563,19 @@ def build_native(names=None, fmi=(2, 3), out=None, cc=None, force=False, platfor
     rebuilds). Returns the paths of the .fmu files.
     """
     avail = native_names()
+    ls = lsbus_names()
     names = list(names) if names else avail
-    unknown = [n for n in names if n not in avail]
+    unknown = [n for n in names if n not in avail and n not in ls]
     if unknown:
         raise ValueError(f"no native implementation for {', '.join(unknown)}; native FMUs: {', '.join(avail)}")
     versions = (fmi,) if isinstance(fmi, int) else tuple(fmi)
     for v in versions:
         if v not in (2, 3):
             raise ValueError(f"fmi must be 2 or 3, got {v!r}")
+    if 2 in versions:
+        for n in names:
+            if n in ls:
+                load(n).refuse_lsbus("FMI 2")
     keys = _platform_keys(platforms)
     for k in keys:
         _compiler_version(k)  # once, before the threads
