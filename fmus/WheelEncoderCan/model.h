@@ -1,0 +1,5 @@
+/* WheelEncoderCan: the rolling counter of each message in the model's bus state. */
+typedef struct {
+    int32_t counter[2]; /* next rolling counter of WMR_ENC_01, WMR_ENC_23 */
+} EncCanState;
+#define LS_MODEL_STATE EncCanState
