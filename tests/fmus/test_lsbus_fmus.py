@@ -521,3 +521,44 @@ def test_fmi2_and_python_backend_refuse_lsbus():
     assert "WheelEncoderCan" in build.lsbus_names()
 
 
+
+
+def motor_frame(name, counter, mode, sp, crc_fix=True):
+    """A WMR_MOTOR_CMD_* payload encoded by cantools, CRC by crccheck."""
+    m = DBC.get_message_by_name(name)
+    base = 0 if name.endswith("01") else 2
+    data = bytearray(m.encode({"CRC": 0, "Counter": counter, "Mode": mode,
+                               f"Setpoint{base}": sp[0], f"Setpoint{base + 1}": sp[1]}))
+    if crc_fix:
+        data[0] = Crc8SaeJ1850.calc(bytes(data[1:]) + (m.frame_id & 0xFFFF).to_bytes(2, "little"))
+    return transmit(m.frame_id, bytes(data))
+
+
+def test_motor_command_node(fmus):
+    """WMR_MOTOR_CMD_01/_23 in -> set-points out; counter gaps/repeats, bad CRC, Mode 1 and stale as counted."""
+    mc = Fmu(fmus["MotorCommandCan"], "mc", {"n_wheels": 4, "timeout": 0.05})
+    seq = [  # (t, ops, expected w_0..w_3, u_2, u_3)
+        (0.01, motor_frame("WMR_MOTOR_CMD_01", 0, 0, (1.5, -2.25)) + motor_frame("WMR_MOTOR_CMD_23", 0, 1, (6.0, -0.5)),
+         (1.5, -2.25, 0.0, 0.0), (6.0, -0.5)),
+        (0.02, motor_frame("WMR_MOTOR_CMD_01", 1, 0, (3.0, 4.0)), (3.0, 4.0, 0.0, 0.0), (6.0, -0.5)),
+        (0.03, motor_frame("WMR_MOTOR_CMD_01", 3, 0, (-1.0, 0.001)), (-1.0, 0.001, 0.0, 0.0), (6.0, -0.5)),  # gap 1
+        (0.04, motor_frame("WMR_MOTOR_CMD_01", 3, 0, (9.0, 9.0)), (-1.0, 0.001, 0.0, 0.0), (6.0, -0.5)),  # stuck
+        (0.05, motor_frame("WMR_MOTOR_CMD_01", 4, 0, (9.0, 9.0), crc_fix=False), (-1.0, 0.001, 0.0, 0.0), (6.0, -0.5)),
+        (0.07, motor_frame("WMR_MOTOR_CMD_01", 4, 0, (0.5, 0.25)), (0.5, 0.25, 0.0, 0.0), (0.0, 0.0)),  # 23 stale
+    ]
+    try:
+        for t, ops, w, u23 in seq:
+            mc.step_to(t)
+            mc.s.enterEventMode()
+            mc.rx("Can", ops)
+            got_w = [mc.get(f"w_{i}") for i in range(4)]
+            assert got_w == pytest.approx(w, abs=1e-12), t
+            assert [mc.get("u_2"), mc.get("u_3")] == pytest.approx(u23, abs=1e-12), t
+            mc.s.updateDiscreteStates()
+            mc.s.enterStepMode()
+        assert (mc.get("accepted"), mc.get("counter_gap"), mc.get("counter_stuck"), mc.get("bad_checksum")) == (5, 1, 1, 1)
+        assert mc.get("mode_23") == 1 and mc.get("stale") == 1 and mc.get("is_stale")
+        mc.step_to(0.2)
+        assert mc.get("stale") == 2 and [mc.get(f"w_{i}") for i in range(4)] == [0.0] * 4
+    finally:
+        mc.free()
