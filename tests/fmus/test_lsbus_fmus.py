@@ -562,3 +562,24 @@ def test_motor_command_node(fmus):
         assert mc.get("stale") == 2 and [mc.get(f"w_{i}") for i in range(4)] == [0.0] * 4
     finally:
         mc.free()
+
+
+@pytest.mark.parametrize("name", ["DiffDriveOdometryCan", "CanBus"])
+def test_random_and_broken_operations_under_sanitizers(tmp_path, name):
+    """ASan + UBSan build (wmr_fmu.native.sanitize): random valid, invalid and broken operations never
+    crash; each Error status comes with a log message (the driver checks); some were refused."""
+    import os
+    import re
+    import shutil
+    import subprocess
+
+    from wmr_fmu.native.sanitize import build_lsbus_driver
+
+    if not shutil.which(os.environ.get("CC", "cc")):
+        pytest.skip("no C compiler")
+    exe = build_lsbus_driver(name, tmp_path)
+    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:halt_on_error=1", UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
+    r = subprocess.run([str(exe), "2000", "3"], capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 0 and "runtime error" not in r.stderr and "Sanitizer" not in r.stderr, r.stderr[-3000:]
+    m = re.fullmatch(r"events 2000 errors (\d+) messages (\d+)", r.stdout.strip())
+    assert m and int(m.group(1)) > 50 and int(m.group(2)) >= int(m.group(1))

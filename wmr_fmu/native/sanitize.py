@@ -41,3 +41,23 @@ def run_driver(exe: Path, name: str, n_fuzz: int = 5000, timeout: float = 120.0)
                UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
     return subprocess.run([str(exe), str(model_dir(name) / "vectors.csv"), str(n_fuzz)],
                           capture_output=True, text=True, timeout=timeout, env=env)
+
+
+LSBUS_DRIVER = COMMON / "test" / "lsbus_sanitize_driver.c"
+
+
+def build_lsbus_driver(name, workdir: Path, cc: str | None = None) -> Path:
+    """The sanitizer build of an FMI-LS-BUS FMU (FMI 3) with ``fmus/_native/test/lsbus_sanitize_driver.c``:
+    random valid, invalid and broken bus operations in Event Mode (run: ``exe n_events seed``)."""
+    from .build import load
+
+    root = stage(name, 3, Path(workdir) / f"{name}_lsbus", load(name))
+    src = root / "sources"
+    exe = root / f"lsbus_driver_{name}"
+    cc = cc or os.environ.get("CC", "cc")
+    cmd = [cc, "-std=c99", "-Wall", "-Wextra", *SAN_FLAGS, f"-I{src}", "-o", str(exe), str(LSBUS_DRIVER),
+           *[str(src / f) for f in c_sources(name, 3)], "-lm"]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0 or r.stderr.strip():
+        raise RuntimeError(f"sanitizer build of {name} (LS-BUS) failed:\n{' '.join(cmd)}\n{r.stderr}")
+    return exe
