@@ -41,6 +41,9 @@ def build(names=None, fmi=(2, 3), out=None, jobs=None, force=False, log=None) ->
     cat = _catalog.catalog()
     names = list(cat) if names is None else list(names)
     unknown = [n for n in names if n not in cat]
+    for n in unknown:
+        if n in _catalog.lsbus_names():
+            _catalog.get(n).refuse_lsbus("the Python backend (pythonfmu)")
     if unknown:
         raise ValueError(f"unknown FMU name(s) {', '.join(unknown)}; the catalog has {', '.join(cat)}")
     versions = (fmi,) if isinstance(fmi, int) else tuple(fmi)

@@ -517,6 +517,9 @@ def test_fmi2_and_python_backend_refuse_lsbus():
         build.build_native(["WheelEncoderCan"], fmi=2)
     with pytest.raises(ValueError, match="Python backend"):
         build_fmu(catalog.get("WheelEncoderCan"), 3, Path("/nonexistent/x.fmu"))
+    from wmr_fmu.build import build as build_python
+    with pytest.raises(ValueError, match="WheelEncoderCan is an FMI-LS-BUS FMU.*Python backend"):
+        build_python(["WheelEncoderCan"])
     assert "WheelEncoderCan" not in catalog.definition_files()  # the catalog every backend builds
     assert "WheelEncoderCan" in build.lsbus_names()
 

@@ -572,7 +572,7 @@ def build_native(names=None, fmi=(2, 3), out=None, cc=None, force=False, platfor
     for v in versions:
         if v not in (2, 3):
             raise ValueError(f"fmi must be 2 or 3, got {v!r}")
-    if 2 in versions:
+    if versions == (2,):  # an LS-BUS FMU asked for FMI 2 alone; with both versions it gets FMI 3
         for n in names:
             if n in ls:
                 load(n).refuse_lsbus("FMI 2")
@@ -581,7 +581,7 @@ def build_native(names=None, fmi=(2, 3), out=None, cc=None, force=False, platfor
         _compiler_version(k)  # once, before the threads
     base = Path(out) if out else DIST
     defs = {n: load(n) for n in names}  # imports stay in this thread
-    jobs = [(n, v) for n in names for v in versions]
+    jobs = [(n, v) for n in names for v in versions if not (v == 2 and n in ls)]
     with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as ex:  # gcc runs in subprocesses
         return list(ex.map(lambda job: build_one(job[0], job[1], base / f"fmi{job[1]}", cc=cc,
                                                     force=force, defn=defs[job[0]], platforms=keys),
