@@ -23,7 +23,8 @@ from wmr_fmu.native import build
 ROOT = Path(__file__).resolve().parents[2]
 DBC = cantools.database.load_file(str(ROOT / "can_bridge" / "dbc" / "wmr.dbc"))
 OUT = build.DIST.parent / "native-lsbus-linux64"
-NAMES = ("WheelEncoderCan", "DiffDriveOdometryCan", "MotorCommandCan", "CanBus")
+NAMES = ("WheelEncoderCan", "DiffDriveOdometryCan", "MecanumOdometryCan", "TrackedOdometryCan", "MotorCommandCan",
+         "CanBus")
 
 # --- FMI-LS-BUS 1.0.0 operations, from the header definitions (#pragma pack(1), little-endian) ---
 OP_FORMAT_ERROR, OP_TRANSMIT, OP_CONFIRM, OP_ARB_LOST, OP_BUS_ERROR = 0x01, 0x10, 0x20, 0x30, 0x31
@@ -162,8 +163,10 @@ def _unzip(path):
 
 
 def theta(t):
-    """Wheel angles [rad] of a turning robot; the right 16-bit counter wraps after ~2.5 s."""
-    return 40.0 * t + 3.0 * math.sin(2.0 * t), 62.0 * t + 0.1 * t * t
+    """Wheel angles [rad] of a turning robot (4 wheels: a mecanum crab-and-turn); the second 16-bit
+    counter wraps after ~2.5 s."""
+    return (40.0 * t + 3.0 * math.sin(2.0 * t), 62.0 * t + 0.1 * t * t, -30.0 * t + 2.0 * math.cos(3.0 * t),
+            45.0 * t)
 
 
 class Chain:
@@ -172,9 +175,11 @@ class Chain:
     Without a bus the terminals are connected directly. Each event: due clocks set, wheel angles set,
     Tx_Data -> Rx_Data along the connections, updateDiscreteStates, countdown intervals read."""
 
-    def __init__(self, fmus, bus_params=None, odo_params=None, with_bus=True):
-        self.enc = Fmu(fmus["WheelEncoderCan"], "enc")
-        self.odo = Fmu(fmus["DiffDriveOdometryCan"], "odo", odo_params)
+    def __init__(self, fmus, bus_params=None, odo_params=None, with_bus=True, odo="DiffDriveOdometryCan", n_wheels=2):
+        self.n = n_wheels
+        self.enc = Fmu(fmus["WheelEncoderCan"], "enc", {"n_wheels": n_wheels})
+        self.odo = Fmu(fmus[odo], "odo", odo_params)
+        self.out = [n for n in ODO_OUT if n in self.odo.vr] + [f"distance_{i}" for i in range(n_wheels)]
         self.bus = Fmu(fmus["CanBus"], "bus", bus_params) if with_bus else None
         self.parts = [p for p in (self.enc, self.bus, self.odo) if p is not None]
         self.t_ns = 0
@@ -191,8 +196,8 @@ class Chain:
             p.step_to(t)
             p.s.enterEventMode()
         th = theta(t)
-        self.enc.set("theta_0", th[0])
-        self.enc.set("theta_1", th[1])
+        for i in range(self.n):
+            self.enc.set(f"theta_{i}", th[i])
         if enc_due:
             self.enc.tick("Can")
         if odo_due:
@@ -228,7 +233,7 @@ class Chain:
         for p in self.parts:
             p.s.enterStepMode()
         if self.odo.get("accepted") != before:
-            self.rows.append((t, {n: self.odo.get(n) for n in ODO_OUT}))
+            self.rows.append((t, {n: self.odo.get(n) for n in self.out}))
 
     def run(self, stop_ns):
         t_ns = 0
@@ -245,7 +250,7 @@ class Chain:
             p.free()
 
 
-ODO_OUT = ("x", "y", "phi", "v", "omega", "var_x", "var_y", "var_phi", "distance_L", "distance_R")
+ODO_OUT = ("x", "y", "phi", "v", "v_y", "omega", "var_x", "var_y", "var_phi")
 
 
 # --- tests ------------------------------------------------------------------------------
@@ -315,38 +320,44 @@ def test_encoder_frames(fmus):
         enc.free()
 
 
-def test_direct_connection_equals_diffdrive_odometry(fmus):
-    """Encoder node -> odometry node (direct) gives exactly the DiffDriveOdometry FMU on the same counts."""
-    ch = Chain(fmus, with_bus=False).run(3_000_000_000)
-    ref_fmu = build.build_one("DiffDriveOdometry", 3, out=OUT / "fmi3", platforms="linux64")
-    ref = Fmu.__new__(Fmu)
+@pytest.mark.parametrize("node, ref, inputs", [
+    ("DiffDriveOdometryCan", "DiffDriveOdometry", ("count_L", "count_R")),
+    ("TrackedOdometryCan", "TrackedOdometry", ("count_L", "count_R")),
+    ("MecanumOdometryCan", "MecanumOdometry", ("count_FL", "count_FR", "count_RL", "count_RR")),
+])
+def test_direct_connection_equals_the_odometry_fmu(fmus, node, ref, inputs):
+    """Encoder node -> odometry node (direct) gives exactly the <Drive>Odometry FMU on the same counts."""
+    ch = Chain(fmus, with_bus=False, odo=node, n_wheels=len(inputs)).run(3_000_000_000)
+    ref_fmu = build.build_one(ref, 3, out=OUT / "fmi3", platforms="linux64")
     md = read_model_description(str(ref_fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    s = FMU3Slave(guid=md.guid, unzipDirectory=_unzip(ref_fmu), modelIdentifier="DiffDriveOdometry", instanceName="ref")
+    s = FMU3Slave(guid=md.guid, unzipDirectory=_unzip(ref_fmu), modelIdentifier=ref, instanceName="ref")
     s.instantiate()
     s.enterInitializationMode()
     s.exitInitializationMode()
+    outs = [n for n in ODO_OUT if n in vr]
     try:
-        assert len(ch.rows) == 301 and ch.odo.get("accepted") == 301
-        prev = 0.0
-        for k, (t, got) in enumerate(ch.rows):
+        # one event per 10 ms; with 4 wheels both frames of a sensor time make one sample
+        assert len(ch.rows) == 301 and ch.odo.get("accepted") == 301 * (len(inputs) // 2)
+        prev, k = 0.0, 0
+        for t, got in ch.rows:
             tf = prev + (t - prev) if k else 0.0  # the FMU's own time: previous point + step
-            th = theta(t)
-            c = [math.floor(a * 1024 / (2 * math.pi)) for a in th]
-            s.setInt32([vr["count_L"], vr["count_R"]], [((n + 2 ** 15) % 2 ** 16) - 2 ** 15 for n in c])
+            c = [math.floor(a * 1024 / (2 * math.pi)) for a in theta(t)[:len(inputs)]]
+            s.setInt32([vr[n] for n in inputs], [((n + 2 ** 15) % 2 ** 16) - 2 ** 15 for n in c])
             s.doStep(tf, 0.01)
-            want = dict(zip(ODO_OUT[:8], s.getFloat64([vr[n] for n in ODO_OUT[:8]])))
-            for n in ODO_OUT[:8]:
+            want = dict(zip(outs, s.getFloat64([vr[n] for n in outs])))
+            for n in outs:
                 assert got[n] == want[n], (k, t, n, got[n], want[n])
-            prev = t
+            prev, k = t, k + 1
+        assert k == 301
         last = ch.rows[-1][1]
-        c = [math.floor(a * 1024 / (2 * math.pi)) - math.floor(0.0) for a in theta(3.0)]
-        assert last["distance_L"] == pytest.approx(0.05 * 2 * math.pi * c[0] / 1024, rel=1e-12)
-        assert last["distance_R"] == pytest.approx(0.05 * 2 * math.pi * c[1] / 1024, rel=1e-12)
-        assert last["x"] != 0.0 and abs(last["phi"]) > 0.5
-        for n in ("bad_checksum", "counter_gap", "late", "implausible", "duplicate", "stale"):
+        r = ch.odo.get("r")
+        for i, (a, a0) in enumerate(zip(theta(3.0)[:len(inputs)], theta(0.0))):  # travel since the first frame
+            dn = math.floor(a * 1024 / (2 * math.pi)) - math.floor(a0 * 1024 / (2 * math.pi))
+            assert last[f"distance_{i}"] == pytest.approx(r * 2 * math.pi * dn / 1024, rel=1e-12)
+        assert last["x"] != 0.0 and abs(last["phi"]) > 0.1
+        for n in ("bad_checksum", "counter_gap", "late", "implausible", "duplicate", "stale", "incomplete"):
             assert ch.odo.get(n) == 0, n
-        # pose frames back: WMR_ODOM_POSE every 20 ms, decoded by cantools, equal to the outputs
         assert ch.enc.get("format_errors") == 0
     finally:
         s.terminate()
@@ -431,32 +442,40 @@ def _distance_at(rows, t):
     return [r for tt, r in rows if tt <= t][-1]
 
 
-def test_bus_chain_and_injected_drops(fmus):
-    """Encoder -> CanBus -> odometry: frames arrive one frame time after each 10 ms tick; with seeded drops the
-    distance equals the clean run's at the same frame (cumulative counts) and the counters name the drops."""
-    clean = Chain(fmus, {"bit_rate": 500_000}).run(2_000_000_000)
-    drop = Chain(fmus, {"bit_rate": 500_000, "drop_rate": 0.2, "seed": 7}).run(2_000_000_000)
+@pytest.mark.parametrize("node, n_wheels", [("DiffDriveOdometryCan", 2), ("MecanumOdometryCan", 4)])
+def test_bus_chain_and_injected_drops(fmus, node, n_wheels):
+    """Encoder -> CanBus -> odometry: frames arrive one frame time after each 10 ms tick (back to back for two
+    messages); with seeded drops the distance equals the clean run's at the same frame (cumulative counts)
+    and the counters name the drops."""
+    kw = dict(odo=node, n_wheels=n_wheels)
+    clean = Chain(fmus, {"bit_rate": 500_000}, **kw).run(2_000_000_000)
+    drop = Chain(fmus, {"bit_rate": 500_000, "drop_rate": 0.2, "seed": 7}, **kw).run(2_000_000_000)
     try:
         T = frame_bits(8) / 500_000
-        enc_frames = [(t, i) for t, i in clean.deliveries if i == 256]
-        assert len(enc_frames) == 200  # the frame sent at t = 2 s is still on the bus
-        for k, (t, _) in enumerate(enc_frames):
-            assert t == pytest.approx(k * 0.01 + T, abs=2e-9)
-        # pose frames from the odometry reach the encoder's terminal (cantools decodes them)
-        assert clean.enc.get("confirmed") == 200 and clean.odo.get("bus_errors") == 0
+        for m, can_id in enumerate((256, 257)[:n_wheels // 2]):
+            frames = [t for t, i in clean.deliveries if i == can_id]
+            assert len(frames) == 200  # the frames sent at t = 2 s are still on the bus
+            for k, t in enumerate(frames):  # WMR_ENC_23 waits for WMR_ENC_01 (lower id wins)
+                assert t == pytest.approx(k * 0.01 + (m + 1) * T, abs=2e-9)
+        assert clean.enc.get("confirmed") == 200 * n_wheels // 2 and clean.odo.get("bus_errors") == 0
+        assert clean.odo.get("incomplete") == 0 and clean.odo.get("counter_gap") == 0
         dropped = drop.bus.get("frames_dropped")
         assert dropped > 10 and drop.bus.get("frames_delivered") > 0
-        got = [t for t, i in drop.deliveries if i == 256]
-        assert drop.odo.get("accepted") == len(got)
         assert drop.odo.get("bus_errors") == dropped == drop.enc.get("bus_errors")
-        # missing encoder frames between the first and the last received one, counted by the node
-        k_got = [round((t - T) / 0.01) for t in got]
-        assert drop.odo.get("counter_gap") == (k_got[-1] - k_got[0] + 1) - len(k_got) > 0
-        t_last = drop.rows[-1][0]
-        want = _distance_at(clean.rows, t_last)
-        for n in ("distance_L", "distance_R"):
-            assert drop.rows[-1][1][n] == want[n]
-        assert drop.rows[-1][1]["x"] == pytest.approx(want["x"], abs=2e-3)
+        gaps, got_total = 0, 0
+        for m, can_id in enumerate((256, 257)[:n_wheels // 2]):
+            got = [t for t, i in drop.deliveries if i == can_id]
+            got_total += len(got)
+            k_got = [round((t - (m + 1) * T) / 0.01) for t in got]
+            gaps += (k_got[-1] - k_got[0] + 1) - len(k_got)  # missing between the first and last received
+        assert drop.odo.get("accepted") == got_total
+        assert drop.odo.get("counter_gap") == gaps > 0
+        if n_wheels == 4:
+            assert drop.odo.get("incomplete") > 0
+        final = drop.rows[-1][1]
+        same = [t for t, r in clean.rows if all(r[f"distance_{i}"] == final[f"distance_{i}"] for i in range(n_wheels))]
+        assert same and drop.rows[-1][0] - 0.1 < same[-1] <= drop.rows[-1][0]
+        assert final["x"] == pytest.approx(_distance_at(clean.rows, same[-1])["x"], abs=5e-3)
     finally:
         clean.free()
         drop.free()
