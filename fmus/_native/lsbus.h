@@ -3,7 +3,7 @@
  * macros leave out, writing operations with the fmi3LsBusUtilCan.h macros, the project's frame
  * layout (can_bridge/dbc/wmr.dbc: Intel signals, CRC-8/SAE-J1850 over bytes 1..7 and the id as
  * two little-endian bytes) and the worst-case length of a bit-stuffed classic CAN frame.
- * Bus operations follow FMI-LS-BUS 1.0.0 (third_party/fmi-ls-bus). */
+ * Bus operations follow FMI-LS-BUS 1.0.0 (third_party/fmi_ls_bus). */
 #ifndef WMR_LSBUS_H
 #define WMR_LSBUS_H
 
