@@ -12,7 +12,13 @@ N_NODES = 4
 def make(n=N_NODES, name="CanBus"):
     if not 2 <= int(n) <= 16:
         raise ValueError(f"CanBus: n must be 2..16 nodes, got {n!r}")
-    terminals = [v for k in range(1, int(n) + 1) for v in can_terminal(f"Node{k}", tx="countdown")]
+    terminals = []
+    for k in range(1, int(n) + 1):
+        terminals += can_terminal(f"Node{k}", tx="countdown")
+        terminals.append(Variable(f"Node{k}.BusNotifications", "output", type="Boolean", variability="constant",
+                                  initial="exact", start=True,
+                                  description=f"Node{k}: the bus sends Confirm, Arbitration Lost and Bus Error "
+                                              "operations (FMI-LS-BUS CAN BusNotifications)"))
     return Definition(
         name=name,
         description=f"Classic CAN bus simulation for {n} nodes (FMI-LS-BUS 1.0.0 CAN Low-Cut, bus-simulation FMU): "

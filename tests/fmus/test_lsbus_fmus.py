@@ -277,7 +277,7 @@ def test_validate_and_package(fmus, name):
     md = read_model_description(str(fmus[name]))
     assert md.coSimulation.hasEventMode
     by = {e.get("name"): e for e in mdx.find("ModelVariables")}
-    terms = ti.findall(".//Terminal")
+    terms = ti.find("Terminals").findall("Terminal")
     assert terms and all(t.get("terminalKind") == "org.fmi-ls-bus.network-terminal" for t in terms)
     for t in terms:
         m = {e.get("memberName"): by[e.get("variableName")] for e in t.findall("TerminalMemberVariable")}
@@ -289,6 +289,17 @@ def test_validate_and_package(fmus, name):
         assert m["Rx_Data"].get("causality") == m["Rx_Clock"].get("causality") == "input"
         assert m["Tx_Data"].get("causality") == "output"
         assert m["Rx_Clock"].get("intervalVariability") == "triggered"
+        conf = t.findall("Terminal")
+        if name == "CanBus":  # a bus simulation says whether it sends bus notifications
+            (c,) = conf
+            assert (c.get("terminalKind"), c.get("name"), c.get("matchingRule")) == \
+                ("org.fmi-ls-bus.network-terminal.configuration", "Configuration", "bus")
+            bn = by[c.find("TerminalMemberVariable").get("variableName")]
+            assert c.find("TerminalMemberVariable").get("memberName") == "BusNotifications"
+            assert (bn.tag, bn.get("causality"), bn.get("variability"), bn.get("start")) == \
+                ("Boolean", "output", "constant", "true")
+        else:
+            assert conf == []
 
 
 def test_encoder_frames(fmus):
@@ -605,3 +616,77 @@ def test_random_and_broken_operations_under_sanitizers(tmp_path, name):
     assert r.returncode == 0 and "runtime error" not in r.stderr and "Sanitizer" not in r.stderr, r.stderr[-3000:]
     m = re.fullmatch(r"events 2000 errors (\d+) messages (\d+)", r.stdout.strip())
     assert m and int(m.group(1)) > 50 and int(m.group(2)) >= int(m.group(1))
+
+
+def test_bus_for_three_nodes_from_make(tmp_path):
+    """CanBus.make(3): three terminals; a frame from Node3 reaches Node1 and Node2, Confirm to Node3."""
+    from wmr_fmu import catalog
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("canbus_def", catalog.definition_files(lsbus=True)["CanBus"])
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    path = build.build_one("CanBus", 3, out=OUT / "n3", defn=mod.make(3), platforms="linux64")
+    assert validate_fmu(str(path)) == []
+    bus = Fmu(path, "bus3", {"bit_rate": 125_000})
+    try:
+        assert not any(n.startswith("Node4") for n in bus.vr)
+        bus.step_to(0.002)
+        bus.s.enterEventMode()
+        bus.rx("Node3", transmit(0x7FF, b"\x5a" * 3))
+        bus.s.updateDiscreteStates()
+        iv, q = bus.interval("Node3")
+        assert q == 2 and iv == pytest.approx(frame_bits(3) / 125_000, rel=1e-12)
+        bus.s.enterStepMode()
+        bus.step_to(bus.t + iv)
+        bus.s.enterEventMode()
+        for nd in ("Node1", "Node2", "Node3"):
+            bus.tick(nd)
+        got = {nd: parse_ops(bus.tx(nd)) for nd in ("Node1", "Node2", "Node3")}
+        frame = ("Transmit", {"id": 0x7FF, "ide": 0, "rtr": 0, "data": b"\x5a" * 3})
+        assert got == {"Node1": [frame], "Node2": [frame], "Node3": [("Confirm", {"id": 0x7FF})]}
+        bus.s.updateDiscreteStates()
+    finally:
+        bus.free()
+
+
+def test_pose_frames_carry_the_outputs(fmus):
+    """WMR_ODOM_POSE/WMR_ODOM_TWIST from the odometry node every 20 ms, decoded by cantools, hold its outputs."""
+    enc = Fmu(fmus["WheelEncoderCan"], "enc")
+    odo = Fmu(fmus["DiffDriveOdometryCan"], "odo")
+    pose, twist = DBC.get_message_by_name("WMR_ODOM_POSE"), DBC.get_message_by_name("WMR_ODOM_TWIST")
+    n_pose = 0
+    try:
+        for k in range(0, 120):
+            t = k * 0.01
+            for p in (enc, odo):
+                p.step_to(t)
+                p.s.enterEventMode()
+            th = theta(t)
+            enc.set("theta_0", th[0])
+            enc.set("theta_1", th[1])
+            enc.tick("Can")
+            odo.rx("Can", enc.tx("Can"))
+            if k % 2 == 0:
+                odo.tick("Can")
+                ops = parse_ops(odo.tx("Can"))
+                out = {n: odo.get(n) for n in ("x", "y", "phi", "v", "omega")}
+                ids = [o[1]["id"] for o in ops]
+                assert ids == ([768] if k == 0 else [768, 769])
+                d = pose.decode(ops[0][1]["data"])
+                assert d["X"] == pytest.approx(out["x"], abs=5e-4) and d["Y"] == pytest.approx(out["y"], abs=5e-4)
+                assert d["Phi"] == pytest.approx((out["phi"] + math.pi) % (2 * math.pi) - math.pi, abs=5e-5)
+                n_pose += 1
+                if k:
+                    f = ops[1][1]
+                    assert crc_ok(769, f["data"])
+                    d = twist.decode(f["data"])
+                    assert d["V"] == pytest.approx(out["v"], abs=5e-4)
+                    assert d["Omega"] == pytest.approx(out["omega"], abs=5e-4)
+                    assert d["Counter"] == (k // 2 - 1) % 16 and d["SensorTime"] == pytest.approx(t, abs=1e-5)
+            for p in (enc, odo):
+                p.s.updateDiscreteStates()
+                p.s.enterStepMode()
+        assert n_pose == 60 and odo.get("frames_tx") == 60 + 59 and abs(odo.get("phi")) > 0.1
+    finally:
+        enc.free()
+        odo.free()

@@ -518,6 +518,10 @@ class Definition:
             if v.type in LSBUS_TYPES and "." in v.name:
                 term, member = v.name.rsplit(".", 1)
                 out.setdefault(term, {})[member] = v.name
+        for v in self.variables:  # e.g. <T>.BusNotifications: the terminal's Configuration terminal
+            if v.type not in LSBUS_TYPES and "." in v.name and v.name.rsplit(".", 1)[0] in out:
+                term, member = v.name.rsplit(".", 1)
+                out[term][member] = v.name
         return out
 
     def _check_lsbus(self):

@@ -99,7 +99,7 @@ def value_references(defn, fmi: int) -> dict:
 
 def _c_name(name: str) -> str:
     m = re.fullmatch(r"der\((\w+)\)", name)
-    c = f"der_{m.group(1)}" if m else name
+    c = f"der_{m.group(1)}" if m else name.replace(".", "_")  # LS-BUS structured names: Node1.X -> Node1_X
     if not re.fullmatch(r"[A-Za-z_]\w*", c):
         raise ValueError(f"variable name {name!r} is not usable from C")
     return c
@@ -276,6 +276,13 @@ def terminals_and_icons(defn) -> bytes:
         for member in ("Rx_Clock", "Rx_Data", "Tx_Clock", "Tx_Data"):
             etree.SubElement(t, "TerminalMemberVariable", variableKind="signal",
                              variableName=members[member], memberName=member)
+        extra = [m for m in members if m not in ("Rx_Clock", "Rx_Data", "Tx_Clock", "Tx_Data")]
+        if extra:
+            c = etree.SubElement(t, "Terminal", terminalKind="org.fmi-ls-bus.network-terminal.configuration",
+                                 name="Configuration", matchingRule="bus")
+            for member in extra:
+                etree.SubElement(c, "TerminalMemberVariable", variableKind="signal",
+                                 variableName=members[member], memberName=member)
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
