@@ -3,10 +3,11 @@ voltage set-points out, so a closed loop can run over CAN (FMI 3, native only; d
 
 from wmr_fmu.fmi.definition import (Definition, NativeOnlyAdapter, Variable, can_terminal, int_output,
                                     int_parameter, output, parameter)
+from wmr_fmu.fmi.lsbus import rx_feedthrough
 
 CYCLE = 0.01  # [s] GenMsgCycleTime of WMR_MOTOR_CMD_01/_23 (wmr.dbc)
 
-DEFINITION = Definition(
+DEFINITION = Definition(**rx_feedthrough(dict(
     name="MotorCommandCan",
     description="Motor-command CAN node (FMI-LS-BUS 1.0.0 CAN Low-Cut): WMR_MOTOR_CMD_01 (wheels 0, 1) and "
                 "WMR_MOTOR_CMD_23 (wheels 2, 3) in, checked (length, CRC-8, rolling counter, Mode), the set-points "
@@ -35,4 +36,4 @@ DEFINITION = Definition(
     adapter=NativeOnlyAdapter,
     stop_time=1.0,
     step_size=CYCLE,
-)
+)))

@@ -51,7 +51,7 @@ def gate_parameters():
 def odometry_can(name, drive, description, drive_parameters, wheels, lateral=False):
     """The Definition of the odometry CAN node ``name`` of ``drive``; ``wheels``: names of wheels 0.. (2 or 4)."""
     msgs = "WMR_ENC_01" if len(wheels) == 2 else "WMR_ENC_01 and WMR_ENC_23"
-    return Definition(
+    return Definition(**rx_feedthrough(dict(
         name=name,
         description=f"{drive} odometry CAN node (FMI-LS-BUS 1.0.0 CAN Low-Cut): {msgs} in (the CRC, counter, "
                     f"plausibility and stale checks of can_bridge), the estimator of {drive}Odometry "
@@ -73,4 +73,13 @@ def odometry_can(name, drive, description, drive_parameters, wheels, lateral=Fal
         adapter=NativeOnlyAdapter,
         stop_time=1.0,
         step_size=ENC_CYCLE,
-    )
+    )))
+
+
+def rx_feedthrough(kw, rx="Can.Rx_Data"):
+    """Definition keywords with every output (Tx_Data included, clocks not) depending on ``rx``: in Event
+    Mode the operations set there change them at once (ModelStructure dependencies)."""
+    for v in kw["variables"]:
+        if v.causality == "output" and v.type != "Clock" and v.variability != "constant":
+            v.depends = tuple(dict.fromkeys((*v.depends, rx)))
+    return kw
