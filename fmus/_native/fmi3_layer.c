@@ -408,6 +408,10 @@ fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReferenc
 }
 fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3UInt64 counters[],
                                    fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[]) {
+#ifdef WMR_LSBUS
+    CHECK_I("fmi3GetIntervalFraction");
+    return FMI3_STATUS(ls_get_interval_fraction(INST, vr, nvr, counters, resolutions, qualifiers));
+#endif
     (void)vr; (void)nvr; (void)counters; (void)resolutions; (void)qualifiers;
     return not_provided(instance, "fmi3GetIntervalFraction");
 }

@@ -129,6 +129,20 @@ static WmrStatus ls_get_interval(Instance *inst, const fmi3ValueReference vr[], 
     return WMR_OK;
 }
 
+/* the same as fractions of a nanosecond resolution (counter / 10^9 s) */
+static WmrStatus ls_get_interval_fraction(Instance *inst, const fmi3ValueReference vr[], size_t nvr,
+                                          fmi3UInt64 counters[], fmi3UInt64 resolutions[],
+                                          fmi3IntervalQualifier qualifiers[]) {
+    size_t j;
+    for (j = 0; j < nvr; j++) {
+        fmi3Float64 iv;
+        if (ls_get_interval(inst, &vr[j], 1, &iv, &qualifiers[j]) != WMR_OK) return WMR_ERROR;
+        resolutions[j] = 1000000000u;
+        counters[j] = iv > 0.0 && iv < 1.8e10 ? (fmi3UInt64)(iv * 1e9 + 0.5) : 0u;
+    }
+    return WMR_OK;
+}
+
 static WmrStatus ls_get_shift(Instance *inst, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 shifts[]) {
     size_t j;
     for (j = 0; j < nvr; j++) {

@@ -7,6 +7,7 @@ frames are decoded with cantools from can_bridge/dbc/wmr.dbc and checksums compu
 
 from __future__ import annotations
 
+import ctypes
 import math
 import struct
 from pathlib import Path
@@ -396,6 +397,10 @@ def test_bus_arbitration_order_and_frame_times(fmus):
             assert q == 2 and iv == pytest.approx(frame_bits(n) / rate, rel=1e-12)
             assert all(bus.interval(nd) == (iv, 2) for nd in ("Node2", "Node3", "Node4"))  # every Tx clock
             assert bus.interval("Node1") == (iv, 1)  # changed is reported once
+            vr = (fmi3ValueReference * 1)(bus.vr["Node2.Tx_Clock"])
+            cnt, res, qq = (ctypes.c_uint64 * 1)(), (ctypes.c_uint64 * 1)(), (fmi3IntervalQualifier * 1)()
+            bus.s.fmi3GetIntervalFraction(bus.s.component, vr, 1, cnt, res, qq)
+            assert res[0] == 10 ** 9 and cnt[0] == round(iv * 1e9) and qq[0] == 1
             bus.s.enterStepMode()
             expect_t += frame_bits(n) / rate
             bus.step_to(bus.t + iv)
