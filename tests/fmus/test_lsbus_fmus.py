@@ -473,6 +473,18 @@ def test_bus_chain_and_injected_drops(fmus, node, n_wheels):
             assert len(frames) == 200  # the frames sent at t = 2 s are still on the bus
             for k, t in enumerate(frames):  # WMR_ENC_23 waits for WMR_ENC_01 (lower id wins)
                 assert t == pytest.approx(k * 0.01 + (m + 1) * T, abs=2e-9)
+        # every 20 ms both nodes send at once: the bus serialises the frames by identifier, back to back
+        enc_ids = (256, 257)[:n_wheels // 2]
+        for k in range(1, 100):
+            t0 = k * 0.02
+            burst = [(t, i) for t, i in clean.deliveries if t0 < t < t0 + 0.005]
+            ids = [*enc_ids, 768, 769]
+            assert [i for _, i in burst] == ids
+            for j, (t, _) in enumerate(burst):
+                assert t == pytest.approx(t0 + (j + 1) * T, abs=2e-9)
+        # every completed frame went to the one other connected node: busy time and load from the formula
+        assert clean.bus.get("busy_time") == pytest.approx(len(clean.deliveries) * T, rel=1e-12)
+        assert clean.bus.get("bus_load") == pytest.approx(len(clean.deliveries) * T / 2.0, rel=1e-12)
         assert clean.enc.get("confirmed") == 200 * n_wheels // 2 and clean.odo.get("bus_errors") == 0
         assert clean.odo.get("incomplete") == 0 and clean.odo.get("counter_gap") == 0
         dropped = drop.bus.get("frames_dropped")
