@@ -707,3 +707,33 @@ def test_pose_frames_carry_the_outputs(fmus):
     finally:
         enc.free()
         odo.free()
+
+
+def test_fmu_state_keeps_the_bus(fmus):
+    """canGetAndSetFMUState: a state saved while a frame is on the bus replays the same delivery."""
+    bus = Fmu(fmus["CanBus"], "bus", {"corrupt_rate": 0.5, "seed": 11})
+    try:
+        bus.step_to(0.001)
+        bus.s.enterEventMode()
+        bus.rx("Node1", transmit(0x101, bytes(range(8))) + transmit(0x102, b"\x01"))
+        bus.s.updateDiscreteStates()
+        iv, _ = bus.interval("Node1")
+        bus.s.enterStepMode()
+        saved, t_saved = bus.s.getFMUState(), bus.t
+        runs = []
+        for _ in range(2):
+            bus.step_to(t_saved + iv)
+            bus.s.enterEventMode()
+            bus.tick("Node1")
+            bus.tick("Node2")
+            runs.append((parse_ops(bus.tx("Node1")), parse_ops(bus.tx("Node2")), bus.get("frames_corrupted")))
+            bus.s.updateDiscreteStates()
+            runs[-1] += (bus.interval("Node1"),)
+            bus.s.enterStepMode()
+            bus.s.setFMUState(saved)
+            bus.t = t_saved
+        assert runs[0] == runs[1] and runs[0][0] == [("Confirm", {"id": 0x101})]
+        assert runs[0][3] == (pytest.approx(frame_bits(1) / 500_000, rel=1e-12), 2)  # 0x102 next
+        bus.s.freeFMUState(saved)
+    finally:
+        bus.free()
