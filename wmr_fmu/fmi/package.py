@@ -216,6 +216,7 @@ def build_fmu(defn: Definition, fmi: int, dest: Path, shim="auto", pyc: bool = T
     None for pythonfmu's binary as it is; "auto" compiles or reuses it here.
     ``pyc``: add this interpreter's bytecode of the resources' Python files.
     ``defn`` from ``definition.wide_counters``: FMI 2 counter inputs are Reals (docs/fmus_counters.md)."""
+    defn.refuse_lsbus("the Python backend (pythonfmu)")
     _, builder, lib, base, slave, mixin = _lib(fmi)
     if shim == "auto":
         shim = shim_library(fmi)
