@@ -30,7 +30,7 @@
 #define ENC_CYCLE_TICKS 1000.0 /* 10 ms DBC cycle in SensorTime ticks */
 #define PI_ 3.141592653589793
 
-static int64_t count_in(const Instance *inst, int i) { return LS.ticks[i]; }
+static uint64_t count_in(const Instance *inst, int i) { return (uint64_t)LS.ticks[i]; }
 
 WmrStatus model_check(Instance *inst) { return eo_check(inst); }
 

@@ -355,7 +355,7 @@ def test_direct_connection_equals_the_odometry_fmu(fmus, node, ref, inputs):
         for t, got in ch.rows:
             tf = prev + (t - prev) if k else 0.0  # the FMU's own time: previous point + step
             c = [math.floor(a * 1024 / (2 * math.pi)) for a in theta(t)[:len(inputs)]]
-            s.setInt32([vr[n] for n in inputs], [((n + 2 ** 15) % 2 ** 16) - 2 ** 15 for n in c])
+            s.setUInt64([vr[n] for n in inputs], [n % 2 ** 16 for n in c])  # the 16-bit register the frames carry
             s.doStep(tf, 0.01)
             want = dict(zip(outs, s.getFloat64([vr[n] for n in outs])))
             for n in outs:
