@@ -22,6 +22,17 @@ more worker processes do not get more CPU; on a VM the host may also take CPU ti
 
     python benchmarks/bench_batch.py                 # 200 runs
     python benchmarks/bench_batch.py --runs 40       # quicker
+
+With ``--kernel``: issue 18's Monte Carlo target instead. --runs (default 1,000) runs of the
+reference system of *native* FMUs (FMI 2, or --fmi 3), 1 s at 10 ms, on local processes, twice
+or more in the same run: without the kernel (CO_SIM_KERNEL=0: the Python loop and per-run
+set-up, as before issue 18, CSV signal files) and with it (the prepared fast path of
+``co_sim.batch.prepared``: instances reset, not re-instantiated, the run stepped in C), with
+CSV and with npz signal files. Printed: runs/s of each and the ratios; the metrics and every
+signal value must be identical across the variants (checked, exit 1 if not).
+
+    python benchmarks/bench_batch.py --kernel              # 1,000 runs per variant
+    python benchmarks/bench_batch.py --kernel --runs 200   # quicker
 """
 
 from __future__ import annotations
@@ -131,17 +142,92 @@ def _load() -> str:
         return "n/a"
 
 
+def kernel_mc(a) -> int:
+    """Issue 18's target: runs/s of the same Monte Carlo on processes without and with the kernel."""
+    import os
+
+    import numpy as np
+
+    from co_sim.batch import Normal, sweep
+    from co_sim.batch.store import read_signals
+    from co_sim.ssp import export_ssp
+    from wmr_fmu.apps.demo import reference_fmus, reference_system
+    stop, step = a.stop or 1.0, a.step or 1e-2
+    with tempfile.TemporaryDirectory(prefix="bench_batch_k_") as tmp:
+        tmp = Path(tmp)
+        system = reference_system(reference_fmus(fmi=a.fmi, native=True))
+        ssp = export_ssp(system, tmp / "reference.ssp", step=step, stop=stop)
+        samples = {"robot.m": Normal(8.0, 0.4), "robot.J": Normal(0.4, 0.02)}
+        metrics = ["x=final(robot.x)", "y=final(robot.y)", "path=path_length(robot.x,robot.y)",
+                   "odo_err=pose_error(odo_exact.x,odo_exact.y,robot.x,robot.y)", "tau_peak=absmax(motor_L.tau)"]
+        print(f"native FMI {a.fmi} reference system ({len(system.instances)} instances), {a.runs} runs of {stop} s "
+              f"at {step} s, Monte Carlo over {', '.join(samples)} + encoder noise seed (enc_L.seed); processes, "
+              f"{a.workers or 'all'} workers; load average {_load()}", flush=True)
+        variants = [("without kernel (Python loop), csv", "0", "csv"), ("with kernel, csv", "1", "csv"),
+                    ("with kernel, npz", "1", "npz")]
+        old = os.environ.get("CO_SIM_KERNEL")
+        got = {}
+        try:
+            for rep in range(a.repeat):
+                for label, k, fmt in variants:
+                    os.environ["CO_SIM_KERNEL"] = k
+                    out = tmp / f"{k}{fmt}{rep}"
+                    with Steal() as st:
+                        t0 = time.perf_counter()
+                        res = sweep(ssp, samples=samples, runs=a.runs, seed=2024, metrics=metrics, out=out,
+                                    executor="processes", workers=a.workers, plots=False, progress=False,
+                                    chunk=a.chunk, seed_param="enc_L.seed", signals_format=fmt)
+                        wall = time.perf_counter() - t0
+                    steal = "n/a" if st.share is None else f"{100 * st.share:.0f} %"
+                    fast = sum(1 for r in res.rows if r.get("fast_runs"))
+                    print(f"  [{rep + 1}] {label:<36} {wall:7.2f} s  {a.runs / wall:8.1f} runs/s  steal {steal}; "
+                          f"{res.n_failed} failed, {fast} runs on the fast path", flush=True)
+                    got.setdefault(label, []).append((a.runs / wall, res, out, fmt))
+        finally:
+            if old is None:
+                os.environ.pop("CO_SIM_KERNEL", None)
+            else:
+                os.environ["CO_SIM_KERNEL"] = old
+        print(f"load average at the end {_load()}")
+        base_label = variants[0][0]
+        ok = True
+        ref = got[base_label][0]
+        ref_metrics = [(r["run_id"], r["metrics"]) for r in ref[1].rows]
+        for label, runs in got.items():
+            for rate, res, out, fmt in runs:
+                same = [(r["run_id"], r["metrics"]) for r in res.rows] == ref_metrics
+                for r in res.rows[:: max(1, len(res.rows) // 50)]:   # 50 runs' signal files, every value
+                    x = read_signals(ref[2] / "signals" / f"{r['run_id']}.csv").values
+                    y = read_signals(out / "signals" / f"{r['run_id']}.{fmt}").values
+                    same = same and x.shape == y.shape and x.tobytes() == y.tobytes()
+                ok = ok and same and res.n_failed == 0
+        for label, runs in got.items():
+            if label == base_label:
+                continue
+            ratios = [r[0] / b[0] for r, b in zip(runs, got[base_label])]
+            print(f"ratio {label} / {base_label}: {' '.join(f'{x:.1f}x' for x in ratios)} "
+                  f"(per repeat; target >= 20x: {'met' if min(ratios) >= 20 else 'NOT met'})")
+        print(f"metrics and signal values identical across the variants: {ok}")
+        return 0 if ok else 1
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--runs", type=int, default=200, help="runs per executor (default: %(default)s)")
+    p.add_argument("--runs", type=int, help="runs per executor (default: 200; 1000 with --kernel)")
+    p.add_argument("--kernel", action="store_true", help="issue 18's Monte Carlo target: without vs with the kernel")
+    p.add_argument("--fmi", type=int, default=2, choices=[2, 3], help="--kernel: FMI version of the native FMUs")
+    p.add_argument("--repeat", type=int, default=1, help="--kernel: repeat the variants (noisy machine)")
     p.add_argument("--stop", type=float, help="simulated time per run [s]")
     p.add_argument("--step", type=float, help="communication step [s]")
     p.add_argument("--workers", type=int, help="processes (default: all cores)")
     p.add_argument("--skip", nargs="*", default=[], choices=["processes", "dask"])
     p.add_argument("--chunk", type=int, help="runs per task (default: automatic)")
     a = p.parse_args(argv)
+    a.runs = a.runs if a.runs is not None else (1000 if a.kernel else 200)
     if a.runs < 1:
         p.error("--runs must be >= 1")
+    if a.kernel:
+        return kernel_mc(a)
 
     from co_sim.batch import cores as n_cores, sweep
     cores = n_cores()

@@ -9,6 +9,17 @@ process, recorder off), and the bare C loop: the kernel's own operation list run
 recording and no master around it, i.e. only the FMU calls (the physical limit). Prints the
 wall time per step and the ratios against the targets; also checks kernel == Python loop bit
 for bit.
+
+    python benchmarks/bench_kernel.py --realtime-only [--robots 10] [--rt-stop 10] [--rt-mode one threads]
+        [--tolerance 0] [--priority 50] [--mlock]
+
+The real-time target: ``--robots`` reference systems paced to the wall clock at 1 kHz, either in
+one system stepped by one thread (``one``) or as one system per thread (``threads``). A step is
+a deadline miss when it ends more than ``--tolerance`` (default 0: any lateness) after its
+deadline, start + (k + 1) h; printed per mode: misses (also as they would count at a 100 us
+tolerance), lateness p50/p99/worst, pacing jitter p99 (when each step started after its start
+time: the sleep's and spin's error), what became of SCHED_FIFO/mlockall, and the share of CPU
+time the hypervisor stole (/proc/stat) and the load average during the run.
 """
 
 from __future__ import annotations
@@ -78,6 +89,53 @@ def bare_loop(fmus, stop, step):
     return out["wall"]
 
 
+def _cpu():
+    with open("/proc/stat") as f:
+        v = [int(x) for x in f.readline().split()[1:9]]
+    return sum(v), v[7]
+
+
+def realtime_modes(fmus, robots, stop, step, mode, tolerance, priority, mlock):
+    """Pacing of ``robots`` reference systems: one system in one thread, or one per thread."""
+    import threading
+
+    from co_sim import kernel
+    from co_sim.system import System
+    from wmr_fmu.apps import demo
+    os.environ["CO_SIM_KERNEL"] = "1"
+    old = kernel.configure(tolerance=tolerance, priority=priority, lock_memory=mlock)
+    try:
+        if mode == "one":
+            s = System("fleet")
+            for k in range(robots):
+                demo.reference_system(fmus, prefix=f"r{k}_", system=s)
+            sims = [s.build("jacobi")]
+        else:
+            sims = [demo.reference_system(fmus).build("jacobi") for _ in range(robots)]
+        infos = [None] * len(sims)
+
+        def go(i):
+            sims[i].run(stop=stop, step=step, realtime=True)
+            assert sims[i].kernel_used
+            infos[i] = kernel.last_run()
+        c0 = _cpu()
+        threads = [threading.Thread(target=go, args=(i,)) for i in range(len(sims))]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        c1 = _cpu()
+    finally:
+        kernel.configure(**old)
+    late = np.concatenate([i["lateness"] for i in infos])
+    wake = np.concatenate([i["wake"] for i in infos])
+    steal = (c1[1] - c0[1]) / max(1, c1[0] - c0[0])
+    return {"steps": len(late), "misses": sum(i["misses"] for i in infos), "misses_100us": int(np.sum(late > 100e-6)),
+            "p50": float(np.percentile(late, 50)), "p99": float(np.percentile(late, 99)), "worst": float(late.max()),
+            "jitter_p99": float(np.percentile(wake, 99)), "notes": sorted({n for i in infos for n in i["notes"]}),
+            "steal": steal, "threads": len(sims)}
+
+
 def realtime_fleet(fmus, robots, stop, step):
     """``robots`` reference systems in one system, paced to the wall clock at ``step``: deadline
     misses and the p99 of each step's lateness (from the recorded wall clock of each step)."""
@@ -102,7 +160,29 @@ def main(argv=None) -> int:
     ap.add_argument("--skip", nargs="*", default=[], choices=["libcosim", "ecos", "python", "realtime"])
     ap.add_argument("--robots", type=int, default=10, help="reference systems in the real-time run")
     ap.add_argument("--rt-stop", type=float, default=10.0, help="length of the real-time run [s]")
+    ap.add_argument("--realtime-only", action="store_true", help="only the real-time target (modes below)")
+    ap.add_argument("--rt-mode", nargs="*", default=["one", "threads"], choices=["one", "threads"])
+    ap.add_argument("--tolerance", type=float, default=0.0, help="deadline-miss tolerance [s] (default 0)")
+    ap.add_argument("--priority", type=int, default=0, help="SCHED_FIFO priority of the pacing thread(s) (0: off)")
+    ap.add_argument("--mlock", action="store_true", help="mlockall during the run")
     a = ap.parse_args(argv)
+    if a.realtime_only:
+        from wmr_fmu.apps import demo
+        from wmr_fmu.native.build import build_native
+        fmus = {p.stem: p for p in build_native(list(demo.FMU_NAMES), 2)}
+        print(f"real time: {a.robots} reference systems (native FMI 2) at {1 / a.step:g} Hz for {a.rt_stop:g} s; "
+              f"{os.cpu_count()} CPUs, load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}; miss: a step "
+              f"ending more than {1e6 * a.tolerance:g} us after its deadline", flush=True)
+        for mode in a.rt_mode:
+            r = realtime_modes(fmus, a.robots, a.rt_stop, a.step, mode, a.tolerance, a.priority, a.mlock)
+            share = r["misses"] / r["steps"]
+            print(f"  {mode:<7} ({r['threads']} thread{'s' if r['threads'] > 1 else ''}): {r['misses']} of {r['steps']} "
+                  f"deadlines missed ({100 * share:.3f} %, target <= 0.1 %: {'met' if share <= 1e-3 else 'NOT met'}; "
+                  f"{100 * r['misses_100us'] / r['steps']:.3f} % at a 100 us tolerance); lateness p50 "
+                  f"{1e6 * r['p50']:.1f} us, p99 {1e6 * r['p99']:.1f} us, worst {1e3 * r['worst']:.3f} ms; pacing "
+                  f"jitter p99 {1e6 * r['jitter_p99']:.1f} us; {', '.join(r['notes']) or 'default scheduler'}; "
+                  f"steal {100 * r['steal']:.1f} %, load average {os.getloadavg()[0]:.2f}", flush=True)
+        return 0
     from co_sim.ssp import export_ssp
     from wmr_fmu.apps import demo
     from wmr_fmu.native.build import build_native

@@ -13,6 +13,7 @@
 #include <stddef.h>
 #include <stdbool.h>
 #include <time.h>
+#include <errno.h>
 
 enum { OP_SET = 0, OP_GET = 1, OP_STEP2 = 2, OP_STEP3 = 3 };
 /* value buffer types (numpy dtypes of co_sim.fmu._FMI2/_FMI3) */
@@ -48,6 +49,9 @@ typedef struct {
     int64_t misses;
     double late_max, peak;
     double *lateness;  /* optional, n_steps: wall-clock lateness of each step [s] (< 0: early) */
+    double tolerance;  /* a step is a deadline miss when its lateness exceeds this [s] (>= 0) */
+    double spin;       /* sleep to this long before each deadline, then spin to it [s] */
+    double *wake;      /* optional, n_steps: when the next step started minus its start time [s] */
 } Run;
 
 static double now_s(void) {
@@ -57,6 +61,16 @@ static double now_s(void) {
 }
 
 double wmr_kernel_clock(void) { return now_s(); }
+
+/* Sleep until the absolute CLOCK_MONOTONIC time t [s] (no drift: the deadline, not a duration). */
+static void sleep_until(double t) {
+    struct timespec ts;
+    ts.tv_sec = (time_t)t;
+    ts.tv_nsec = (long)((t - (double)ts.tv_sec) * 1e9);
+    if (ts.tv_nsec >= 1000000000L) { ts.tv_sec++; ts.tv_nsec -= 1000000000L; }
+    if (ts.tv_nsec < 0) ts.tv_nsec = 0;
+    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR) {}
+}
 
 static void to_buf(const Op *op, const double *z) {
     for (int64_t j = 0; j < op->n; j++) {
@@ -151,20 +165,17 @@ int wmr_kernel_run(const Op *ops, int64_t n_ops, double *z, double *rec, int64_t
             run->row++;
         }
         if (run->realtime) {
+            /* step k is due done at wall0 + (k + 1) h / rt_factor, when step k + 1 starts */
             double target = run->wall0 + (double)(k + 1) * run->h / run->rt_factor, t_now = now_s();
-            if (run->lateness) run->lateness[k] = t_now - target;
-            if (t_now > target) {
-                run->misses++;
-                if (t_now - target > run->late_max) run->late_max = t_now - target;
-            } else {
-                while ((t_now = now_s()) < target) {
-                    double d = target - t_now;
-                    if (d > 2e-4) {
-                        struct timespec ts = {0, (long)(1e9 * (d < 1e-3 ? d : 1e-3))};
-                        nanosleep(&ts, NULL);
-                    }
-                }
+            double late = t_now - target;
+            if (run->lateness) run->lateness[k] = late;
+            if (late > run->tolerance) run->misses++;
+            if (late > 0.0 && late > run->late_max) run->late_max = late;
+            if (late < 0.0) {
+                if (target - run->spin > t_now) sleep_until(target - run->spin);
+                while ((t_now = now_s()) < target) {}
             }
+            if (run->wake) run->wake[k] = t_now - target;
         }
     }
     run->k = run->n_steps;

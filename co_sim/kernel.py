@@ -21,6 +21,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import threading
 import warnings
 from ctypes import c_double, c_int32, c_int64, c_void_p
 from pathlib import Path
@@ -28,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 SOURCE = Path(__file__).with_name("kernel.c")
-CFLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-ffp-contract=off", "-D_POSIX_C_SOURCE=199309L")
+CFLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-ffp-contract=off", "-D_POSIX_C_SOURCE=200112L")
 OP_SET, OP_GET, OP_STEP2, OP_STEP3 = 0, 1, 2, 3
 _TYPES = {np.dtype(np.float64): 0, np.dtype(np.float32): 1, np.dtype(np.int8): 2, np.dtype(np.uint8): 3,
           np.dtype(np.int16): 4, np.dtype(np.uint16): 5, np.dtype(np.int32): 6, np.dtype(np.uint32): 7,
@@ -46,7 +47,8 @@ class Run(ctypes.Structure):
     _fields_ = [("k", c_int64), ("n_steps", c_int64), ("every", c_int64), ("row", c_int64), ("rows", c_int64),
                 ("failed_op", c_int64), ("status", c_int32), ("realtime", c_int32), ("t0", c_double),
                 ("h", c_double), ("rt_factor", c_double), ("wall0", c_double), ("misses", c_int64),
-                ("late_max", c_double), ("peak", c_double), ("lateness", c_void_p)]
+                ("late_max", c_double), ("peak", c_double), ("lateness", c_void_p), ("tolerance", c_double),
+                ("spin", c_double), ("wake", c_void_p)]
 
 
 _lib = None
@@ -90,8 +92,27 @@ def library():
     return lib
 
 
+_override: list = []
+
+
 def enabled() -> bool:
+    if _override:
+        return _override[-1]
     return os.environ.get("CO_SIM_KERNEL", "1") != "0"
+
+
+class enabled_as:
+    """``with enabled_as(flag):`` the kernel on (True) or off (False) whatever CO_SIM_KERNEL says
+    (a batch worker follows the sweep's process)."""
+
+    def __init__(self, flag: bool):
+        self.flag = bool(flag)
+
+    def __enter__(self):
+        _override.append(self.flag)
+
+    def __exit__(self, *exc):
+        _override.pop()
 
 
 def _fnptr(f) -> int:
@@ -155,6 +176,67 @@ def usable(comps: dict, groups, profile: bool) -> bool:
     return library() is not None
 
 
+# -- real-time pacing ----------------------------------------------------------------------------
+PACING = {"tolerance": 0.0, "spin": 200e-6, "priority": 0, "lock_memory": False}
+"""How kernel runs with ``realtime`` pace (``configure``): tolerance [s]: a step is a deadline
+miss when it ends more than this after its deadline (0: any lateness is a miss); spin [s]:
+sleep (clock_nanosleep to the absolute deadline minus spin), then spin to the deadline;
+priority: SCHED_FIFO priority for the run (0: the scheduler as it is); lock_memory: mlockall."""
+_last = threading.local()
+
+
+def configure(**kw) -> dict:
+    """Set PACING keys (tolerance, spin, priority, lock_memory); returns the previous values.
+    Environment defaults: CO_SIM_RT_TOLERANCE [s], CO_SIM_RT_SPIN [s], CO_SIM_RT_PRIORITY,
+    CO_SIM_RT_MLOCK=1."""
+    old = dict(PACING)
+    for k, v in kw.items():
+        if k not in PACING:
+            raise KeyError(f"pacing has no setting {k!r} (one of {', '.join(PACING)})")
+        if k in ("tolerance", "spin") and not (float(v) >= 0 and np.isfinite(float(v))):
+            raise ValueError(f"pacing {k} must be a finite number of seconds >= 0, got {v!r}")
+        if k == "priority" and not 0 <= int(v) <= 99:
+            raise ValueError(f"pacing priority must be 0 (off) or a SCHED_FIFO priority 1..99, got {v!r}")
+        PACING[k] = type(PACING[k])(v)
+    return old
+
+
+for _k, _env in (("tolerance", "CO_SIM_RT_TOLERANCE"), ("spin", "CO_SIM_RT_SPIN"), ("priority", "CO_SIM_RT_PRIORITY"),
+                 ("lock_memory", "CO_SIM_RT_MLOCK")):
+    if os.environ.get(_env):
+        try:
+            configure(**{_k: os.environ[_env] == "1" if _k == "lock_memory" else os.environ[_env]})
+        except (ValueError, KeyError) as _e:
+            warnings.warn(f"co_sim: {_env}={os.environ[_env]!r} ignored ({_e})", RuntimeWarning)
+
+
+def last_run() -> dict:
+    """Pacing of this thread's last real-time kernel run: tolerance, steps, misses, lateness and
+    wake (arrays [s], per step), wall0, and what became of SCHED_FIFO / mlockall (notes)."""
+    return getattr(_last, "info", {})
+
+
+def _rt_enter(priority: int, lock: bool):
+    """SCHED_FIFO at priority and mlockall if asked; (undo, notes). A refusal is a note, not an error."""
+    notes, undo = [], []
+    if priority:
+        try:
+            old = os.sched_getscheduler(0), os.sched_getparam(0)
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            undo.append(lambda: os.sched_setscheduler(0, old[0], old[1]))
+            notes.append(f"SCHED_FIFO priority {priority}")
+        except (OSError, AttributeError) as e:
+            notes.append(f"SCHED_FIFO refused ({getattr(e, 'strerror', None) or e})")
+    if lock:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.mlockall(3) == 0:   # MCL_CURRENT | MCL_FUTURE
+            undo.append(lambda: libc.munlockall())
+            notes.append("mlockall")
+        else:
+            notes.append(f"mlockall refused ({os.strerror(ctypes.get_errno())})")
+    return undo, notes
+
+
 def run(program: Program, z, recorder, rec_idx, t0, h, n_steps, every, realtime, rt_factor, watch_idx,
         peak, on_failure):
     """Step the whole run in C, flushing the recorder whenever its buffer fills; returns
@@ -167,10 +249,27 @@ def run(program: Program, z, recorder, rec_idx, t0, h, n_steps, every, realtime,
     r = Run(k=0, n_steps=n_steps, every=every, row=recorder.i, rows=recorder.chunk, t0=t0, h=h,
             realtime=int(bool(realtime)), rt_factor=rt_factor, wall0=lib.wmr_kernel_clock(), peak=peak)
     lateness = np.zeros(n_steps if realtime else 0)
+    wake = np.zeros(n_steps if realtime else 0)
+    undo, notes = [], []
     if realtime:
-        r.lateness = lateness.ctypes.data
+        r.lateness, r.wake = lateness.ctypes.data, wake.ctypes.data
+        r.tolerance, r.spin = PACING["tolerance"], PACING["spin"]
+        undo, notes = _rt_enter(PACING["priority"], PACING["lock_memory"])
+        r.wall0 = lib.wmr_kernel_clock()
     buf = recorder.buf
     assert buf.dtype == np.float64 and buf.flags.c_contiguous and buf.shape[1] == len(rec_idx) + 1
+    try:
+        return _loop(lib, program, z, recorder, rec_idx, watch, buf, r, lateness, on_failure)
+    finally:
+        for u in reversed(undo):
+            u()
+        if realtime:
+            _last.info = {"tolerance": r.tolerance, "spin": r.spin, "steps": int(r.k), "misses": int(r.misses),
+                          "lateness": lateness[:int(r.k)], "wake": wake[:int(r.k)], "wall0": r.wall0,
+                          "notes": notes}
+
+
+def _loop(lib, program, z, recorder, rec_idx, watch, buf, r, lateness, on_failure):
     while True:
         rc = lib.wmr_kernel_run(program.ops, program.n_ops, z.ctypes.data, buf.ctypes.data, buf.shape[1],
                                 rec_idx.ctypes.data, len(rec_idx), watch.ctypes.data, len(watch), ctypes.byref(r))

@@ -132,6 +132,8 @@ def main(argv=None) -> int:
                    help="refuse a sweep of more runs than this (default: %(default)s)")
     p.add_argument("--retry-failed", action="store_true", help="rerun the failed runs found in --out")
     p.add_argument("--no-signals", action="store_true", help="do not keep the per-run signal files")
+    p.add_argument("--signals-format", choices=["csv", "npz"], default="csv",
+                   help="per-run signal files: csv (default) or npz (numpy arrays, the same values, faster)")
     p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
@@ -148,7 +150,8 @@ def main(argv=None) -> int:
         res = sweep(a.target, grid=grid, samples=samples, runs=a.runs, seed=a.seed, constants=constants,
                     metrics=a.metric, out=a.out, executor=executor, workers=a.workers, scheduler=a.scheduler,
                     stop=a.stop, step=a.step, start=a.start, algorithm=a.algorithm, record=a.record,
-                    seed_param=a.seed_param, signals=not a.no_signals, plots=not a.no_plots,
+                    seed_param=a.seed_param, signals=not a.no_signals, signals_format=a.signals_format,
+                    plots=not a.no_plots,
                     retry_failed=a.retry_failed, progress=not a.no_progress, chunk=a.chunk,
                     max_runs=a.max_runs)
     except SweepError as e:

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import kernel
 from . import executors
 from .metrics import Metric
 from .plan import Plan
@@ -98,8 +99,9 @@ def sweep(target: str | Path | SweepSpec, *args, **fields) -> SweepResult:
     manifest = {"target": tgt.path.name, "kind": tgt.kind, "sha256": tgt.sha256,
                 "experiment": {"start": start, "stop": stop, "step": step, "algorithm": algorithm},
                 "record": list(record) if record else None, "metrics": {m.name: m.spec for m in ms},
-                "seed_param": spec.seed_param}
-    store = Store(spec.out, manifest)
+                "seed_param": spec.seed_param,
+                **({"signals_format": spec.signals_format} if spec.signals_format != "csv" else {})}
+    store = Store(spec.out, manifest, spec.signals_format)
     for note in store.repaired:
         log.warning("sweep %s: %s", store.out, note)
     try:
@@ -120,7 +122,8 @@ def _run(spec, tgt, tasks, store, ms, names, param_cols, start, stop, step, algo
     record = spec.record
     job = Job(tgt.kind, tgt.sha256, str(tgt.path.resolve()), tgt.path.name, start, stop, step, algorithm,
               tuple(record) if record else None, tuple(ms), spec.signals,
-              str(store.signals.resolve()) if spec.signals and local else None)
+              str(store.signals.resolve()) if spec.signals and local else None, spec.signals_format,
+              kernel.enabled())
     done = store.done()
     keep = {rid: rec for rid, rec in done.items() if rec["status"] == "ok" or not spec.retry_failed}
     todo = [t for t in tasks if t.run_id not in keep]

@@ -207,6 +207,15 @@ def _flag(name, v, spec=None):
     return bool(v)
 
 
+SIGNALS_FORMATS = ("csv", "npz")
+
+
+def _signals_format(name, v, spec=None):
+    if v not in SIGNALS_FORMATS:
+        raise SweepError(f"{name} must be one of {', '.join(SIGNALS_FORMATS)}, got {v!r}", name)
+    return v
+
+
 def _any(name, v, spec=None):
     return v
 
@@ -227,7 +236,8 @@ class SweepSpec:
     :class:`Metric` (default: the final value of every recorded signal); stop/step/start [s]
     (default: the target's experiment); max_runs: the largest sweep accepted; chunk: runs per
     task sent to a worker (default automatic); mp_context: start method of the worker
-    processes (default forkserver where available).
+    processes (default forkserver where available); signals_format: 'csv' (default) or 'npz'
+    (numpy arrays, the same values, written ~50x faster; ``store.read_signals`` reads both).
     """
 
     target: Path = _spec(_target)
@@ -248,6 +258,7 @@ class SweepSpec:
     record: list | None = _spec(_record)
     seed_param: str | None = _spec(_opt_str)
     signals: bool = _spec(_flag, True)
+    signals_format: str = _spec(_signals_format, "csv")
     plots: bool = _spec(_flag, True)
     retry_failed: bool = _spec(_flag, False)
     progress: bool = _spec(_flag, True)

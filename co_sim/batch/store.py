@@ -31,8 +31,9 @@ class Store:
     in the middle of a write by an older version) is cut off when the folder is opened.
     """
 
-    def __init__(self, out: str | Path, manifest: dict):
+    def __init__(self, out: str | Path, manifest: dict, signals_format: str = "csv"):
         self.out = Path(out)
+        self.signals_format = signals_format
         self.signals = self.out / "signals"
         self.journal = self.out / "runs.jsonl"
         self.scratch = self.out / ".scratch"
@@ -149,7 +150,7 @@ class Store:
         return out
 
     def signal_path(self, rid: str) -> Path:
-        return self.signals / f"{rid}.csv"
+        return self.signals / f"{rid}.{self.signals_format}"
 
     def add(self, rec: dict) -> dict:
         """Journal a finished run; write its signals file unless the worker wrote it.
@@ -164,8 +165,8 @@ class Store:
                 path = self.signal_path(rec["run_id"])
                 tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
                 try:
-                    RunData(sig["time"], sig["names"], sig["units"], sig["types"], sig["values"]).to_result() \
-                        .to_csv(tmp)
+                    write_signals(RunData(sig["time"], sig["names"], sig["units"], sig["types"], sig["values"]),
+                                  tmp, self.signals_format)
                     os.replace(tmp, path)
                 finally:
                     tmp.unlink(missing_ok=True)
@@ -315,6 +316,38 @@ def _json_default(o):
     if isinstance(o, np.floating):
         return float(o)
     raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+
+def write_signals(data: RunData, path: Path, fmt: str = "csv") -> None:
+    """One run's signals to path: CSV as ``co-sim run``, or npz (uncompressed numpy arrays time
+    [s], values (rows x signals, float64), names, units, types; the same float64 values)."""
+    if fmt == "npz":
+        with open(path, "wb") as f:
+            np.savez(f, time=np.asarray(data.time, dtype=np.float64),
+                     values=np.asarray(data.values, dtype=np.float64).reshape(len(data.time), len(data.names)),
+                     names=np.array(data.names, dtype=str), units=np.array(data.units, dtype=str),
+                     types=np.array(data.types, dtype=str))
+    else:
+        data.to_result().to_csv(path)
+
+
+def read_signals(path: str | Path) -> RunData:
+    """A run's signal file (.csv or .npz) as RunData; Integer and Boolean values as float64."""
+    path = Path(path)
+    if path.suffix == ".npz":
+        with np.load(path) as z:
+            return RunData(z["time"], [str(x) for x in z["names"]], [str(x) for x in z["units"]],
+                           [str(x) for x in z["types"]], z["values"])
+    import csv as _csv
+    with open(path, newline="") as f:
+        header = next(_csv.reader(f))
+    names, units = [], []
+    for h in header[1:]:
+        n, _, u = h.partition(" [")
+        names.append(n)
+        units.append(u[:-1] if u.endswith("]") else "")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return RunData(data[:, 0], names, units, [""] * len(names), data[:, 1:])
 
 
 def _write_whole(path: Path, data: bytes) -> None:

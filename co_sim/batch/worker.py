@@ -21,14 +21,17 @@ import tempfile
 import threading
 import time
 import traceback
+import warnings
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .. import kernel
 from ..fmu import FmuComponent
 from .metrics import RunData
+from .prepared import NotPrepared, PreparedSystem, same
 
 _local = threading.local()
 _all_runners: list = []   # (key, the thread's cache, runner) of every thread
@@ -55,6 +58,9 @@ class Job:
     keep_signals: bool = True
     signals_dir: str | None = None  # the worker writes <signals_dir>/<run_id>.csv itself (a shared
     #                                 folder); None: the signals go back in the record
+    signals_format: str = "csv"     # or "npz" (store.write_signals)
+    kernel: bool = True            # the compiled kernel and the prepared fast path (CO_SIM_KERNEL of
+    #                                the sweep's process); False: the Python loop, as before issue 18
 
 
 @dataclass
@@ -80,6 +86,9 @@ class SystemRunner:
         self.ssp = import_ssp(archive)
         self.fmus: list[FmuComponent] = []
         self.base = {}
+        self.prepared = None        # PreparedSystem of the last experiment, False: not possible
+        self._prepared_key = None
+        self.fast_runs = 0
         try:
             for name, inst in self.ssp.system.instances.items():
                 c = inst.component
@@ -95,7 +104,7 @@ class SystemRunner:
     @property
     def stats(self) -> dict:
         return {"extractions": 1, "instantiations": sum(c.counts["instantiations"] for c in self.fmus),
-                "resets": sum(c.counts["resets"] for c in self.fmus)}
+                "resets": sum(c.counts["resets"] for c in self.fmus), "fast_runs": self.fast_runs}
 
     def run(self, job: Job, params: dict) -> RunData:
         sysm = self.ssp.system
@@ -105,6 +114,15 @@ class SystemRunner:
         for ref, val in params.items():
             inst, var = ref.split(".", 1)
             per[inst][var] = val
+        if job.kernel and self.prepared is not False:
+            try:
+                res = self._run_prepared(job, per)
+                self.fast_runs += 1
+                return _data(res)
+            except NotPrepared:
+                self.prepared = False
+            except Exception:
+                pass  # the run again on the per-run path below, which reports what failed
         for n, inst in sysm.instances.items():
             c = inst.component
             if isinstance(c, FmuComponent):
@@ -120,6 +138,27 @@ class SystemRunner:
                 e.partial = _data(part)
             raise
         return _data(res)
+
+    def _run_prepared(self, job: Job, per: dict):
+        """The run on the prepared fast path (``co_sim.batch.prepared``); the first run that
+        resets the instances is checked against freshly instantiated ones."""
+        sysm = self.ssp.system
+        key = (job.start, job.stop, job.step, job.algorithm, tuple(sysm.recorded or ()))
+        if self.prepared is None or self._prepared_key != key:
+            self.prepared = PreparedSystem(sysm, job.algorithm, job.start, job.stop, job.step)
+            self._prepared_key = key
+        p = self.prepared
+        if p.verified or any(c.fmu is None for c in self.fmus):
+            return p.run(per)
+        a = p.run(per)
+        b = p.run(per, fresh=True)
+        p.verified = True
+        if not same(a, b):
+            p.reset_ok = False
+            warnings.warn(f"{job.name}: a run on reset FMU instances differs from the same run on new "
+                          "instances (an FMU's reset keeps state); instantiating anew for every run",
+                          RuntimeWarning, stacklevel=2)
+        return b
 
     def close(self):
         for c in self.fmus:
@@ -334,7 +373,8 @@ def run_task(job: Job, task: Task, data: bytes | None = None) -> dict:
     runner = None
     try:
         runner = runner_for(job, data)
-        data_ = runner.run(job, params)
+        with kernel.enabled_as(job.kernel):
+            data_ = runner.run(job, params)
         for m in job.metrics:
             try:
                 rec["metrics"][m.name] = m(data_, params)
@@ -375,10 +415,11 @@ def _keep_signals(job: Job, rec: dict, data: RunData) -> None:
         rec["signals"] = {"time": data.time, "names": data.names, "units": data.units,
                           "types": data.types, "values": data.values}
         return
-    path = Path(job.signals_dir) / f"{rec['run_id']}.csv"
+    from .store import write_signals
+    path = Path(job.signals_dir) / f"{rec['run_id']}.{job.signals_format}"
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        data.to_result().to_csv(tmp)
+        write_signals(data, tmp, job.signals_format)
         os.replace(tmp, path)
     except OSError as e:
         tmp.unlink(missing_ok=True)
