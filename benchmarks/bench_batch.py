@@ -201,12 +201,21 @@ def kernel_mc(a) -> int:
                     y = read_signals(out / "signals" / f"{r['run_id']}.{fmt}").values
                     same = same and x.shape == y.shape and x.tobytes() == y.tobytes()
                 ok = ok and same and res.n_failed == 0
+        def steady(res, key):   # per run inside the workers, their first runs (loading) left out
+            _, rows = split_first(res.rows)
+            return _mean(rows, key)
+        for label, runs in got.items():
+            per = [f"{1e3 * steady(r[1], 'wall_time_s'):.2f} ms wall, {1e3 * steady(r[1], 'cpu_time_s'):.2f} ms CPU"
+                   for r in runs]
+            print(f"{label:<36} per run in the workers (after each worker's first): {' / '.join(per)}")
         for label, runs in got.items():
             if label == base_label:
                 continue
             ratios = [r[0] / b[0] for r, b in zip(runs, got[base_label])]
-            print(f"ratio {label} / {base_label}: {' '.join(f'{x:.1f}x' for x in ratios)} "
-                  f"(per repeat; target >= 20x: {'met' if min(ratios) >= 20 else 'NOT met'})")
+            cpu = [steady(b[1], "cpu_time_s") / steady(r[1], "cpu_time_s") for r, b in zip(runs, got[base_label])]
+            print(f"ratio {label} / {base_label}: end to end {' '.join(f'{x:.1f}x' for x in ratios)} "
+                  f"(target >= 20x: {'met' if min(ratios) >= 20 else 'NOT met'}); per-run CPU in the workers "
+                  f"{' '.join(f'{x:.1f}x' for x in cpu)}")
         print(f"metrics and signal values identical across the variants: {ok}")
         return 0 if ok else 1
 

@@ -112,12 +112,12 @@ class PreparedSystem:
         fresh = fresh or any(comps[n].fmu is None for n in names)
         try:
             for n in names:
-                c, p, t = comps[n], params[n], self._tables.get(n)
-                if t is None or t.keys != tuple(p):
+                c, p = comps[n], params[n]
+                if tuple(c._params) != tuple(p):
                     c.clear_parameters()
                     c.set_parameters(p)
-                else:
-                    changed = {k: v for k, v in p.items() if not _same_value(v, t.raw[k])}
+                else:   # only what differs from the values set now is checked and set again
+                    changed = {k: v for k, v in p.items() if not _same_value(v, c._params[k])}
                     if changed:
                         c.set_parameters(changed)
             if fresh or not self.reset_ok:

@@ -469,3 +469,162 @@ def test_workers_of_a_scheduler_let_go_of_the_target_when_the_sweep_ends(ref_ssp
         assert sorted(p.name for p in tmp.iterdir() if p.name.startswith("co_sim_")) == []  # workers still alive
     finally:
         cluster.close()
+
+
+# -- issue 18: native sweeps on the prepared fast path (co_sim.batch.prepared) ----------------------
+def _native_ref_ssp(tmp_path, fmi=2):
+    from wmr_fmu.apps import demo
+    from wmr_fmu.native.build import build_native
+    fmus = {p.stem: p for p in build_native(list(demo.FMU_NAMES), fmi)}
+    return export_ssp(demo.reference_system(fmus), tmp_path / f"native{fmi}.ssp", step=0.01, stop=0.5)
+
+
+NATIVE_METRICS = ["x=final(robot.x)", "odo_err=pose_error(odo_exact.x,odo_exact.y,robot.x,robot.y)",
+                  "n=final(enc_L.count)"]
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_native_sweep_on_the_fast_path_stores_what_the_per_run_path_stores(tmp_path, monkeypatch, fmi):
+    """The same Monte Carlo (sampled masses, a noisy encoder with a per-run seed) without the
+    kernel (Python loop, set-up per run) and on the fast path (reset instances, kernel), CSV and
+    npz: the same metrics and bit-identical signal values, every run."""
+    from co_sim import kernel
+    from co_sim.batch.store import read_signals
+    if kernel.library() is None:
+        pytest.skip("no C compiler for the kernel")
+    ssp = _native_ref_ssp(tmp_path, fmi)
+    out = {}
+    for k, fmt in (("0", "csv"), ("1", "csv"), ("1", "npz")):
+        monkeypatch.setenv("CO_SIM_KERNEL", k)
+        res = sweep(ssp, samples={"robot.m": Normal(8.0, 0.5)}, runs=8, seed=3, metrics=NATIVE_METRICS,
+                    constants={"enc_L.miss_prob": 0.2}, seed_param="enc_L.seed", out=tmp_path / f"o{k}{fmt}",
+                    executor="serial", plots=False, progress=False, signals_format=fmt)
+        assert res.n_failed == 0
+        out[k, fmt] = res
+    base = out["0", "csv"]
+    assert not any(r.get("fast_runs") for r in base.rows)
+    counts = [r["metrics"]["n"] for r in base.rows]
+    assert len(set(counts)) > 1          # the encoder seeds differ per run and change the counts
+    for key in (("1", "csv"), ("1", "npz")):
+        res = out[key]
+        assert res.rows[-1]["fast_runs"] >= 7   # every run after the first on the fast path
+        assert [r["metrics"] for r in res.rows] == [r["metrics"] for r in base.rows]
+        for r in base.rows:
+            a = read_signals(tmp_path / "o0csv" / "signals" / f"{r['run_id']}.csv")
+            b = read_signals(tmp_path / f"o{key[0]}{key[1]}" / "signals" / f"{r['run_id']}.{key[1]}")
+            assert a.names == b.names and a.values.tobytes() == b.values.tobytes()
+            assert a.time.tobytes() == b.time.tobytes()
+    # the CSV files themselves are byte for byte those of the per-run path
+    for r in base.rows:
+        assert (tmp_path / "o0csv" / "signals" / f"{r['run_id']}.csv").read_bytes() == \
+            (tmp_path / "o1csv" / "signals" / f"{r['run_id']}.csv").read_bytes()
+
+
+def _runner(tmp_path):
+    from co_sim.batch.target import load_target
+    from co_sim.batch.worker import Job, SystemRunner
+    ssp = _native_ref_ssp(tmp_path)
+    tgt = load_target(ssp)
+    job = Job("ssp", tgt.sha256, str(ssp), ssp.name, 0.0, 0.5, 0.01, "jacobi", None, (), False)
+    return SystemRunner(ssp), job
+
+
+def _per_run(runner, job, params):
+    """The run on the per-run path (fresh instances, System.run's Python loop)."""
+    import dataclasses
+
+    from co_sim import kernel
+    for c in runner.fmus:
+        c.free()
+    with kernel.enabled_as(False):
+        return runner.run(dataclasses.replace(job, kernel=False), params)
+
+
+def test_reused_instances_give_the_fresh_instances_result_for_every_seed(tmp_path):
+    from co_sim import kernel
+    if kernel.library() is None:
+        pytest.skip("no C compiler for the kernel")
+    runner, job = _runner(tmp_path)
+    try:
+        seeds = [{"enc_L.seed": s, "enc_L.miss_prob": 0.3, "robot.m": 7.0 + 0.5 * s} for s in range(5)]
+        fast = [runner.run(job, p) for p in seeds]
+        assert runner.fast_runs == 5 and runner.prepared.verified and runner.prepared.reset_ok
+        again = [runner.run(job, p) for p in reversed(seeds)]   # reset runs, parameters going back
+        assert [a.values.tobytes() for a in again] == [a.values.tobytes() for a in reversed(fast)]
+        n_inst = len(runner.fmus)
+        assert runner.stats["resets"] >= 4 * n_inst      # runs 2..5 reset instead of instantiating
+        for p, a in zip(seeds, fast):
+            b = _per_run(runner, job, p)
+            assert a.values.tobytes() == b.values.tobytes() and a.time.tobytes() == b.time.tobytes()
+        assert len({a["enc_L.count"].tobytes() for a in fast}) == 5
+    finally:
+        runner.close()
+
+
+def test_an_fmu_whose_reset_keeps_state_is_found_and_instantiated_anew(tmp_path, monkeypatch):
+    """A reset that returns OK but leaves something of the last run behind (here: the robot's
+    x0 is 0.25 m after fmi2Reset instead of its start value): the first reset run differs from
+    the run on fresh instances, so the runner warns and instantiates for every later run; the
+    results stay those of fresh instances."""
+    import ctypes
+
+    from co_sim import kernel
+    from co_sim.batch import prepared
+    if kernel.library() is None:
+        pytest.skip("no C compiler for the kernel")
+    real = prepared._raw
+
+    def no_reset(c, name):
+        if name.endswith("Reset") and c.name == "robot":
+            vr = (ctypes.c_uint32 * 1)(c._mv["x0"].valueReference)
+            val = (ctypes.c_double * 1)(0.25)
+
+            def leaky(comp):
+                st = real(c, name)(comp)
+                real(c, "fmi2SetReal")(comp, vr, 1, val)
+                return st
+            return leaky
+        return real(c, name)
+    monkeypatch.setattr(prepared, "_raw", no_reset)
+    runner, job = _runner(tmp_path)
+    try:
+        runner.run(job, {"robot.m": 8.0})
+        with pytest.warns(RuntimeWarning, match="reset FMU instances differs"):
+            second = runner.run(job, {"robot.m": 8.0})
+        assert runner.prepared.reset_ok is False
+        before = runner.stats["instantiations"]
+        third = runner.run(job, {"robot.m": 9.0})
+        assert runner.stats["instantiations"] == before + len(runner.fmus)   # instantiated anew
+        for p, got in (({"robot.m": 8.0}, second), ({"robot.m": 9.0}, third)):
+            want = _per_run(runner, job, p)
+            assert got.values.tobytes() == want.values.tobytes()
+    finally:
+        runner.close()
+
+
+def test_a_failing_reset_falls_back_to_instantiating_and_the_result_is_right(tmp_path, monkeypatch):
+    from co_sim import kernel
+    from co_sim.batch import prepared
+    if kernel.library() is None:
+        pytest.skip("no C compiler for the kernel")
+    runner, job = _runner(tmp_path)
+    try:
+        runner.run(job, {"robot.m": 8.0})
+        runner.run(job, {"robot.m": 8.5})
+        real = prepared._raw
+        monkeypatch.setattr(prepared, "_raw", lambda c, name: (lambda comp: 3) if name.endswith("Reset")
+                            else real(c, name))
+        before = runner.stats["instantiations"]
+        got = runner.run(job, {"robot.m": 9.0})
+        assert runner.stats["instantiations"] > before
+        monkeypatch.setattr(prepared, "_raw", real)
+        want = _per_run(runner, job, {"robot.m": 9.0})
+        assert got.values.tobytes() == want.values.tobytes()
+    finally:
+        runner.close()
+
+
+def test_signals_format_is_checked():
+    from co_sim.batch import SweepSpec
+    with pytest.raises(SweepError, match="signals_format must be one of csv, npz"):
+        SweepSpec("x.ssp", signals_format="parquet")

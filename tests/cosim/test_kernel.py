@@ -139,3 +139,77 @@ def test_python_components_keep_the_python_loop(test_fmus, monkeypatch):
     res = sim.run(stop=0.1, step=0.01)
     assert not sim.kernel_used
     np.testing.assert_allclose(res["k.y"], 2 * res["g.y"], atol=1e-15)
+
+
+# -- issue 18: pacing to absolute deadlines, misses against a tolerance -----------------------------
+class _SleepyProgram:
+    """A kernel program of one 'FMU' whose doStep is a Python callback that sleeps ``late``
+    step sizes at the steps in ``slow`` (the kernel calls it through its function pointer)."""
+
+    def __init__(self, h, slow, late):
+        import ctypes
+        import time
+        self.calls = []
+
+        def step(comp, t, hh, flag):
+            k = int(round(t / h))
+            t0 = time.monotonic()
+            if k in slow:
+                time.sleep(late * h)
+            self.calls.append((k, t0, time.monotonic()))
+            return 0
+        self._cb = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                                    ctypes.c_int)(step)
+        op = kernel.Op(kernel.OP_STEP2, 1, 0, 0, ctypes.cast(self._cb, ctypes.c_void_p).value, None, None, 0,
+                       None, None, None, None, h)
+        self.ops, self.n_ops, self.names, self.kinds = (kernel.Op * 1)(op), 1, ["sleepy"], ["step"]
+
+
+def _paced(h, n, slow, late, **pacing):
+    from co_sim.results import Recorder, Result
+    prog = _SleepyProgram(h, slow, late)
+    res = Result(np.zeros(0), [], [], [], np.zeros((0, 0)))
+    rec = Recorder(res, n + 2)
+    old = kernel.configure(**pacing)
+    try:
+        misses, worst, _, lateness = kernel.run(prog, np.zeros(1), rec, [], 0.0, h, n, 1, True, 1.0, None, 0.0,
+                                                None)
+    finally:
+        kernel.configure(**old)
+    return misses, worst, lateness, kernel.last_run(), prog.calls
+
+
+def test_a_step_forced_late_is_a_miss_and_the_misses_follow_the_tolerance():
+    h, n, slow = 2e-3, 60, {20, 40}
+    misses, worst, lateness, info, calls = _paced(h, n, slow, 3.0, tolerance=0.0)
+    assert len(calls) == n and info["steps"] == n and info["misses"] == misses
+    wall0 = info["wall0"]
+    for k in slow:
+        # step k starts no earlier than its start time wall0 + k h and sleeps 3 h: it ends >= 2 h late
+        _, t0, t1 = calls[k]
+        assert t0 >= wall0 + k * h - 1e-6 and lateness[k] >= t1 - (wall0 + (k + 1) * h) - 1e-6
+        assert lateness[k] >= 2 * h - 1e-6
+    # a miss is a step ending more than the tolerance after its deadline, and nothing else
+    assert misses == int(np.sum(lateness > 0.0)) >= len(slow)
+    assert worst == pytest.approx(lateness.max())
+    # no drift: after the catch-up the steps start at their absolute start times again
+    on_time = [k for k in range(n) if lateness[k] <= 0]
+    assert all(calls[k + 1][1] >= wall0 + (k + 1) * h - 1e-6 for k in on_time if k + 1 < n)
+    # the same run against a tolerance above the forced lateness (3 h sleep: at most ~2 h late)
+    misses_tol, _, lat_tol, info_tol, _ = _paced(h, n, slow, 3.0, tolerance=25 * h)
+    assert misses_tol == int(np.sum(lat_tol > 25 * h)) and info_tol["tolerance"] == 25 * h
+    assert all(lat_tol[k] >= 2 * h - 1e-6 for k in slow)
+
+
+def test_pacing_settings_are_checked_and_a_refused_sched_fifo_is_a_note(monkeypatch):
+    with pytest.raises(ValueError, match="tolerance must be a finite number of seconds >= 0"):
+        kernel.configure(tolerance=-1e-4)
+    with pytest.raises(KeyError, match="pacing has no setting 'jitter'"):
+        kernel.configure(jitter=1)
+    import os
+
+    def refuse(*a):
+        raise PermissionError(1, "Operation not permitted")
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    *_, info, calls = _paced(1e-3, 5, set(), 0.0, priority=10)
+    assert len(calls) == 5 and info["notes"] == ["SCHED_FIFO refused (Operation not permitted)"]
