@@ -28,7 +28,7 @@ reference system of *native* FMUs (FMI 2, or --fmi 3), 1 s at 10 ms, on local pr
 or more in the same run: without the kernel (CO_SIM_KERNEL=0: the Python loop and per-run
 set-up, as before issue 18, CSV signal files) and with it (the prepared fast path of
 ``co_sim.batch.prepared``: instances reset, not re-instantiated, the run stepped in C), with
-CSV and with npz signal files. Printed: runs/s of each and the ratios; the metrics and every
+CSV and with npy signal files. Printed: runs/s of each and the ratios; the metrics and every
 signal value must be identical across the variants (checked, exit 1 if not).
 
     python benchmarks/bench_batch.py --kernel              # 1,000 runs per variant
@@ -164,7 +164,7 @@ def kernel_mc(a) -> int:
               f"at {step} s, Monte Carlo over {', '.join(samples)} + encoder noise seed (enc_L.seed); processes, "
               f"{a.workers or 'all'} workers; load average {_load()}", flush=True)
         variants = [("without kernel (Python loop), csv", "0", "csv"), ("with kernel, csv", "1", "csv"),
-                    ("with kernel, npz", "1", "npz")]
+                    ("with kernel, npy", "1", "npy")]
         old = os.environ.get("CO_SIM_KERNEL")
         got = {}
         try:

@@ -132,8 +132,8 @@ def main(argv=None) -> int:
                    help="refuse a sweep of more runs than this (default: %(default)s)")
     p.add_argument("--retry-failed", action="store_true", help="rerun the failed runs found in --out")
     p.add_argument("--no-signals", action="store_true", help="do not keep the per-run signal files")
-    p.add_argument("--signals-format", choices=["csv", "npz"], default="csv",
-                   help="per-run signal files: csv (default) or npz (numpy arrays, the same values, faster)")
+    p.add_argument("--signals-format", choices=["csv", "npy"], default="csv",
+                   help="per-run signal files: csv (default) or npy (numpy arrays, the same values, faster)")
     p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     a = p.parse_args(argv)

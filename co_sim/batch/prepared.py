@@ -7,11 +7,12 @@ per value type, ``fmi2EnterInitializationMode``/``ExitInitializationMode``; FMI 
 steps the whole run in the compiled kernel (``co_sim.kernel``).
 
 The calls, values and their order per instance are those of ``System.run`` on reused
-instances (``FmuComponent(reuse=True)``), so the results are bit-identical to it; the first
-run that resets the instances is also run on freshly instantiated ones and compared
-bit for bit (``verify``): an FMU whose reset leaves state behind (FMI 2.0 §4.2.4: after
-fmi2Reset "the FMU goes into the same state as if fmi2Instantiate would have been called")
-makes the runner instantiate anew for every run (``reset_ok`` False, one warning).
+instances (``FmuComponent(reuse=True)``), so the results are bit-identical to it. Before its first
+run on reset instances a worker makes its last run on fresh instances again on the reset ones
+and compares them bit for bit (``SystemRunner._run_prepared``): an FMU whose reset leaves
+state behind (FMI 2.0, fmi2Reset: "The FMU goes into the same state as if fmi2Instantiate
+would have been called", worded so in modelica/fmi-standard#191; fmi3Reset alike) makes the
+runner instantiate anew for every run (``reset_ok`` False, one warning).
 
 Used only when the kernel can step the system (every instance an FMU, no iterated loop, a
 C compiler); anything else, and any run whose call fails here, runs on ``System.run``.
@@ -64,6 +65,7 @@ class PreparedSystem:
         self.reset_ok = True
         self.verified = False
         self._tables: dict[str, _ParamTable] = {}
+        self.last_fresh = None   # (params, result) of the last run on freshly instantiated instances
 
     # -- the structure: what Simulation.run computes before it steps (same order, same indices) --
     def _layout(self):
@@ -139,7 +141,10 @@ class PreparedSystem:
                            for n in names]
                 self.program = kernel.Program(members, self.step, self.jacobi)
                 self._comp_ptrs = ptrs
-            return self._step(names, comps)
+            res = self._step(names, comps)
+            if fresh or not self.reset_ok:
+                self.last_fresh = ({n: dict(p) for n, p in params.items()}, res)
+            return res
         except BaseException:
             for n in names:
                 comps[n].free()

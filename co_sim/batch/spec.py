@@ -207,7 +207,7 @@ def _flag(name, v, spec=None):
     return bool(v)
 
 
-SIGNALS_FORMATS = ("csv", "npz")
+SIGNALS_FORMATS = ("csv", "npy")
 
 
 def _signals_format(name, v, spec=None):
@@ -236,8 +236,8 @@ class SweepSpec:
     :class:`Metric` (default: the final value of every recorded signal); stop/step/start [s]
     (default: the target's experiment); max_runs: the largest sweep accepted; chunk: runs per
     task sent to a worker (default automatic); mp_context: start method of the worker
-    processes (default forkserver where available); signals_format: 'csv' (default) or 'npz'
-    (numpy arrays, the same values, written ~50x faster; ``store.read_signals`` reads both).
+    processes (default forkserver where available); signals_format: 'csv' (default) or 'npy'
+    (one numpy array per run, the same values, written ~100x faster; ``store.read_signals`` reads both).
     """
 
     target: Path = _spec(_target)

@@ -319,25 +319,47 @@ def _json_default(o):
 
 
 def write_signals(data: RunData, path: Path, fmt: str = "csv") -> None:
-    """One run's signals to path: CSV as ``co-sim run``, or npz (uncompressed numpy arrays time
-    [s], values (rows x signals, float64), names, units, types; the same float64 values)."""
-    if fmt == "npz":
+    """One run's signals to path: CSV as ``co-sim run``, or npy: one float64 array, rows x
+    (time [s], the signals), the same values, with the column names, units and types (the
+    same for every run of a sweep) in ``columns.json`` beside it (written once)."""
+    if fmt == "npy":
+        cols = path.parent / COLUMNS
+        if not cols.is_file():
+            _write_whole(cols, json.dumps({"names": data.names, "units": data.units,
+                                           "types": data.types}).encode())
+        rows = np.empty((len(data.time), 1 + len(data.names)))
+        rows[:, 0] = data.time
+        rows[:, 1:] = data.values
         with open(path, "wb") as f:
-            np.savez(f, time=np.asarray(data.time, dtype=np.float64),
-                     values=np.asarray(data.values, dtype=np.float64).reshape(len(data.time), len(data.names)),
-                     names=np.array(data.names, dtype=str), units=np.array(data.units, dtype=str),
-                     types=np.array(data.types, dtype=str))
+            f.write(_npy_header(rows.shape))
+            f.write(rows.tobytes())
     else:
         data.to_result().to_csv(path)
 
 
+COLUMNS = "columns.json"
+_HEADERS: dict = {}
+
+
+def _npy_header(shape) -> bytes:
+    """The .npy (format 1.0) header of a C-ordered little-endian float64 array of shape."""
+    h = _HEADERS.get(shape)
+    if h is None:
+        import io
+        buf = io.BytesIO()
+        np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": shape})
+        h = _HEADERS[shape] = buf.getvalue()
+    return h
+
+
 def read_signals(path: str | Path) -> RunData:
-    """A run's signal file (.csv or .npz) as RunData; Integer and Boolean values as float64."""
+    """A run's signal file (.csv, or .npy with its folder's columns.json) as RunData; Integer
+    and Boolean values as float64 (CSV: types left empty)."""
     path = Path(path)
-    if path.suffix == ".npz":
-        with np.load(path) as z:
-            return RunData(z["time"], [str(x) for x in z["names"]], [str(x) for x in z["units"]],
-                           [str(x) for x in z["types"]], z["values"])
+    if path.suffix == ".npy":
+        cols = json.loads((path.parent / COLUMNS).read_text())
+        rows = np.load(path, allow_pickle=False)
+        return RunData(rows[:, 0], cols["names"], cols["units"], cols["types"], rows[:, 1:])
     import csv as _csv
     with open(path, newline="") as f:
         header = next(_csv.reader(f))

@@ -58,7 +58,7 @@ class Job:
     keep_signals: bool = True
     signals_dir: str | None = None  # the worker writes <signals_dir>/<run_id>.csv itself (a shared
     #                                 folder); None: the signals go back in the record
-    signals_format: str = "csv"     # or "npz" (store.write_signals)
+    signals_format: str = "csv"     # or "npy" (store.write_signals)
     kernel: bool = True            # the compiled kernel and the prepared fast path (CO_SIM_KERNEL of
     #                                the sweep's process); False: the Python loop, as before issue 18
 
@@ -89,6 +89,7 @@ class SystemRunner:
         self.prepared = None        # PreparedSystem of the last experiment, False: not possible
         self._prepared_key = None
         self.fast_runs = 0
+        self.reset_checks = 0
         try:
             for name, inst in self.ssp.system.instances.items():
                 c = inst.component
@@ -140,25 +141,31 @@ class SystemRunner:
         return _data(res)
 
     def _run_prepared(self, job: Job, per: dict):
-        """The run on the prepared fast path (``co_sim.batch.prepared``); the first run that
-        resets the instances is checked against freshly instantiated ones."""
+        """The run on the prepared fast path (``co_sim.batch.prepared``). Before the first run
+        on reset instances, the last run made on fresh instances is made again on the reset
+        ones and compared bit for bit (that check is not counted in ``stats``)."""
         sysm = self.ssp.system
         key = (job.start, job.stop, job.step, job.algorithm, tuple(sysm.recorded or ()))
         if self.prepared is None or self._prepared_key != key:
             self.prepared = PreparedSystem(sysm, job.algorithm, job.start, job.stop, job.step)
             self._prepared_key = key
         p = self.prepared
-        if p.verified or any(c.fmu is None for c in self.fmus):
-            return p.run(per)
-        a = p.run(per)
-        b = p.run(per, fresh=True)
-        p.verified = True
-        if not same(a, b):
-            p.reset_ok = False
-            warnings.warn(f"{job.name}: a run on reset FMU instances differs from the same run on new "
-                          "instances (an FMU's reset keeps state); instantiating anew for every run",
-                          RuntimeWarning, stacklevel=2)
-        return b
+        if not p.verified and p.last_fresh is not None and all(c.fmu is not None for c in self.fmus):
+            params, want = p.last_fresh
+            counts = [dict(c.counts) for c in self.fmus]
+            try:
+                got = p.run(params)
+            finally:
+                for c, n in zip(self.fmus, counts):
+                    c.counts.update(n)
+            p.verified = True
+            self.reset_checks += 1
+            if not same(got, want):
+                p.reset_ok = False
+                warnings.warn(f"{job.name}: a run on reset FMU instances differs from the same run on new "
+                              "instances (an FMU's reset keeps state); instantiating anew for every run",
+                              RuntimeWarning, stacklevel=2)
+        return p.run(per)
 
     def close(self):
         for c in self.fmus:

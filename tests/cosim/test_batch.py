@@ -487,14 +487,14 @@ NATIVE_METRICS = ["x=final(robot.x)", "odo_err=pose_error(odo_exact.x,odo_exact.
 def test_native_sweep_on_the_fast_path_stores_what_the_per_run_path_stores(tmp_path, monkeypatch, fmi):
     """The same Monte Carlo (sampled masses, a noisy encoder with a per-run seed) without the
     kernel (Python loop, set-up per run) and on the fast path (reset instances, kernel), CSV and
-    npz: the same metrics and bit-identical signal values, every run."""
+    npy: the same metrics and bit-identical signal values, every run."""
     from co_sim import kernel
     from co_sim.batch.store import read_signals
     if kernel.library() is None:
         pytest.skip("no C compiler for the kernel")
     ssp = _native_ref_ssp(tmp_path, fmi)
     out = {}
-    for k, fmt in (("0", "csv"), ("1", "csv"), ("1", "npz")):
+    for k, fmt in (("0", "csv"), ("1", "csv"), ("1", "npy")):
         monkeypatch.setenv("CO_SIM_KERNEL", k)
         res = sweep(ssp, samples={"robot.m": Normal(8.0, 0.5)}, runs=8, seed=3, metrics=NATIVE_METRICS,
                     constants={"enc_L.miss_prob": 0.2}, seed_param="enc_L.seed", out=tmp_path / f"o{k}{fmt}",
@@ -505,7 +505,7 @@ def test_native_sweep_on_the_fast_path_stores_what_the_per_run_path_stores(tmp_p
     assert not any(r.get("fast_runs") for r in base.rows)
     counts = [r["metrics"]["n"] for r in base.rows]
     assert len(set(counts)) > 1          # the encoder seeds differ per run and change the counts
-    for key in (("1", "csv"), ("1", "npz")):
+    for key in (("1", "csv"), ("1", "npy")):
         res = out[key]
         assert res.rows[-1]["fast_runs"] >= 7   # every run after the first on the fast path
         assert [r["metrics"] for r in res.rows] == [r["metrics"] for r in base.rows]
@@ -549,6 +549,7 @@ def test_reused_instances_give_the_fresh_instances_result_for_every_seed(tmp_pat
         seeds = [{"enc_L.seed": s, "enc_L.miss_prob": 0.3, "robot.m": 7.0 + 0.5 * s} for s in range(5)]
         fast = [runner.run(job, p) for p in seeds]
         assert runner.fast_runs == 5 and runner.prepared.verified and runner.prepared.reset_ok
+        assert runner.reset_checks == 1 and runner.stats["instantiations"] == len(runner.fmus)
         again = [runner.run(job, p) for p in reversed(seeds)]   # reset runs, parameters going back
         assert [a.values.tobytes() for a in again] == [a.values.tobytes() for a in reversed(fast)]
         n_inst = len(runner.fmus)
@@ -591,6 +592,7 @@ def test_an_fmu_whose_reset_keeps_state_is_found_and_instantiated_anew(tmp_path,
         runner.run(job, {"robot.m": 8.0})
         with pytest.warns(RuntimeWarning, match="reset FMU instances differs"):
             second = runner.run(job, {"robot.m": 8.0})
+        assert runner.reset_checks == 1
         assert runner.prepared.reset_ok is False
         before = runner.stats["instantiations"]
         third = runner.run(job, {"robot.m": 9.0})
@@ -626,5 +628,5 @@ def test_a_failing_reset_falls_back_to_instantiating_and_the_result_is_right(tmp
 
 def test_signals_format_is_checked():
     from co_sim.batch import SweepSpec
-    with pytest.raises(SweepError, match="signals_format must be one of csv, npz"):
+    with pytest.raises(SweepError, match="signals_format must be one of csv, npy"):
         SweepSpec("x.ssp", signals_format="parquet")
