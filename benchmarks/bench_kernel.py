@@ -11,7 +11,7 @@ wall time per step and the ratios against the targets; also checks kernel == Pyt
 for bit.
 
     python benchmarks/bench_kernel.py --realtime-only [--robots 10] [--rt-stop 10] [--rt-mode one threads]
-        [--tolerance 0] [--priority 50] [--mlock]
+        [--tolerance 0] [--priority 50 | --priority 0] [--no-mlock]
 
 The real-time target: ``--robots`` reference systems paced to the wall clock at 1 kHz, either in
 one system stepped by one thread (``one``) or as one system per thread (``threads``). A step is
@@ -163,8 +163,10 @@ def main(argv=None) -> int:
     ap.add_argument("--realtime-only", action="store_true", help="only the real-time target (modes below)")
     ap.add_argument("--rt-mode", nargs="*", default=["one", "threads"], choices=["one", "threads"])
     ap.add_argument("--tolerance", type=float, default=0.0, help="deadline-miss tolerance [s] (default 0)")
-    ap.add_argument("--priority", type=int, default=0, help="SCHED_FIFO priority of the pacing thread(s) (0: off)")
-    ap.add_argument("--mlock", action="store_true", help="mlockall during the run")
+    ap.add_argument("--priority", type=int, default=50,
+                    help="SCHED_FIFO priority of the pacing thread(s), 0: the default scheduler (default: %(default)s; "
+                         "refused without the privilege, which is printed)")
+    ap.add_argument("--no-mlock", dest="mlock", action="store_false", help="no mlockall during the run")
     a = ap.parse_args(argv)
     if a.realtime_only:
         from wmr_fmu.apps import demo
