@@ -37,6 +37,10 @@ class NotPrepared(Exception):
     """The system cannot take the fast path (the reason is the message)."""
 
 
+class ResetFailed(StepFailed):
+    """fmi2Reset/fmi3Reset returned an error: later runs instantiate anew instead."""
+
+
 class PreparedSystem:
     """``system`` (its instances FmuComponent(reuse=True)) ready to run from start to stop [s]
     at step [s] with ``algorithm`` again and again; ``run(params)`` with {instance: {var: value}}."""
@@ -145,7 +149,9 @@ class PreparedSystem:
             if fresh or not self.reset_ok:
                 self.last_fresh = ({n: dict(p) for n, p in params.items()}, res)
             return res
-        except BaseException:
+        except BaseException as e:
+            if isinstance(e, ResetFailed):
+                self.reset_ok = False
             for n in names:
                 comps[n].free()
             self.program = None
@@ -283,7 +289,10 @@ def _reset_and_initialise(c: FmuComponent, start: float, stop: float, table: _Pa
     comp = c_void_p(c._comp)
     c._log.clear()
     v = "fmi2" if c.fmi == 2 else "fmi3"
-    _check(c, _raw(c, f"{v}Reset")(comp), "reset", start)
+    st = _raw(c, f"{v}Reset")(comp)
+    if st > 1:
+        c._status(st)
+        raise ResetFailed(c.name, start, f"reset returned status {st}", c.log())
     c.counts["resets"] += 1
     stop_defined = stop is not None
     if c.fmi == 2:

@@ -90,6 +90,7 @@ class SystemRunner:
         self._prepared_key = None
         self.fast_runs = 0
         self.reset_checks = 0
+        self.fast_fallbacks = 0
         try:
             for name, inst in self.ssp.system.instances.items():
                 c = inst.component
@@ -105,7 +106,8 @@ class SystemRunner:
     @property
     def stats(self) -> dict:
         return {"extractions": 1, "instantiations": sum(c.counts["instantiations"] for c in self.fmus),
-                "resets": sum(c.counts["resets"] for c in self.fmus), "fast_runs": self.fast_runs}
+                "resets": sum(c.counts["resets"] for c in self.fmus), "fast_runs": self.fast_runs,
+                "fast_fallbacks": self.fast_fallbacks}
 
     def run(self, job: Job, params: dict) -> RunData:
         sysm = self.ssp.system
@@ -123,7 +125,7 @@ class SystemRunner:
             except NotPrepared:
                 self.prepared = False
             except Exception:
-                pass  # the run again on the per-run path below, which reports what failed
+                self.fast_fallbacks += 1   # the run again on the per-run path below, which reports what failed
         for n, inst in sysm.instances.items():
             c = inst.component
             if isinstance(c, FmuComponent):

@@ -618,7 +618,11 @@ def test_a_failing_reset_falls_back_to_instantiating_and_the_result_is_right(tmp
                             else real(c, name))
         before = runner.stats["instantiations"]
         got = runner.run(job, {"robot.m": 9.0})
-        assert runner.stats["instantiations"] > before
+        assert runner.stats["instantiations"] > before and runner.stats["fast_fallbacks"] == 1
+        assert runner.prepared.reset_ok is False      # later runs instantiate anew, on the fast path
+        fast = runner.fast_runs
+        runner.run(job, {"robot.m": 9.5})
+        assert runner.fast_runs == fast + 1 and runner.stats["fast_fallbacks"] == 1
         monkeypatch.setattr(prepared, "_raw", real)
         want = _per_run(runner, job, {"robot.m": 9.0})
         assert got.values.tobytes() == want.values.tobytes()
