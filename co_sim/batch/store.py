@@ -31,8 +31,9 @@ class Store:
     in the middle of a write by an older version) is cut off when the folder is opened.
     """
 
-    def __init__(self, out: str | Path, manifest: dict):
+    def __init__(self, out: str | Path, manifest: dict, signals_format: str = "csv"):
         self.out = Path(out)
+        self.signals_format = signals_format
         self.signals = self.out / "signals"
         self.journal = self.out / "runs.jsonl"
         self.scratch = self.out / ".scratch"
@@ -149,7 +150,7 @@ class Store:
         return out
 
     def signal_path(self, rid: str) -> Path:
-        return self.signals / f"{rid}.csv"
+        return self.signals / f"{rid}.{self.signals_format}"
 
     def add(self, rec: dict) -> dict:
         """Journal a finished run; write its signals file unless the worker wrote it.
@@ -164,8 +165,8 @@ class Store:
                 path = self.signal_path(rec["run_id"])
                 tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
                 try:
-                    RunData(sig["time"], sig["names"], sig["units"], sig["types"], sig["values"]).to_result() \
-                        .to_csv(tmp)
+                    write_signals(RunData(sig["time"], sig["names"], sig["units"], sig["types"], sig["values"]),
+                                  tmp, self.signals_format)
                     os.replace(tmp, path)
                 finally:
                     tmp.unlink(missing_ok=True)
@@ -315,6 +316,60 @@ def _json_default(o):
     if isinstance(o, np.floating):
         return float(o)
     raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+
+def write_signals(data: RunData, path: Path, fmt: str = "csv") -> None:
+    """One run's signals to path: CSV as ``co-sim run``, or npy: one float64 array, rows x
+    (time [s], the signals), the same values, with the column names, units and types (the
+    same for every run of a sweep) in ``columns.json`` beside it (written once)."""
+    if fmt == "npy":
+        cols = path.parent / COLUMNS
+        if not cols.is_file():
+            _write_whole(cols, json.dumps({"names": data.names, "units": data.units,
+                                           "types": data.types}).encode())
+        rows = np.empty((len(data.time), 1 + len(data.names)))
+        rows[:, 0] = data.time
+        rows[:, 1:] = data.values
+        with open(path, "wb") as f:
+            f.write(_npy_header(rows.shape))
+            f.write(rows.tobytes())
+    else:
+        data.to_result().to_csv(path)
+
+
+COLUMNS = "columns.json"
+_HEADERS: dict = {}
+
+
+def _npy_header(shape) -> bytes:
+    """The .npy (format 1.0) header of a C-ordered little-endian float64 array of shape."""
+    h = _HEADERS.get(shape)
+    if h is None:
+        import io
+        buf = io.BytesIO()
+        np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": shape})
+        h = _HEADERS[shape] = buf.getvalue()
+    return h
+
+
+def read_signals(path: str | Path) -> RunData:
+    """A run's signal file (.csv, or .npy with its folder's columns.json) as RunData; Integer
+    and Boolean values as float64 (CSV: types left empty)."""
+    path = Path(path)
+    if path.suffix == ".npy":
+        cols = json.loads((path.parent / COLUMNS).read_text())
+        rows = np.load(path, allow_pickle=False)
+        return RunData(rows[:, 0], cols["names"], cols["units"], cols["types"], rows[:, 1:])
+    import csv as _csv
+    with open(path, newline="") as f:
+        header = next(_csv.reader(f))
+    names, units = [], []
+    for h in header[1:]:
+        n, _, u = h.partition(" [")
+        names.append(n)
+        units.append(u[:-1] if u.endswith("]") else "")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return RunData(data[:, 0], names, units, [""] * len(names), data[:, 1:])
 
 
 def _write_whole(path: Path, data: bytes) -> None:
