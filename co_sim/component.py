@@ -65,7 +65,7 @@ class Variable:
         if self.causality not in CAUSALITIES:
             raise ValueError(f"variable {self.name!r}: causality must be one of "
                              f"{', '.join(CAUSALITIES)}, got {self.causality!r}")
-        if self.type not in TYPES + ("String", "Enumeration"):
+        if self.type not in TYPES + ("String", "Enumeration", "Binary", "Clock"):
             raise ValueError(f"variable {self.name!r}: type must be one of {', '.join(TYPES)}, "
                              f"got {self.type!r}")
 

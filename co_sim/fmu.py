@@ -26,7 +26,7 @@ from .component import Component, StepFailed, Variable
 _TYPE = {"Real": "Real", "Float64": "Real", "Float32": "Real", "Integer": "Integer", "Int32": "Integer",
          "Int8": "Integer", "Int16": "Integer", "Int64": "Integer", "UInt8": "Integer",
          "UInt16": "Integer", "UInt32": "Integer", "UInt64": "Integer", "Boolean": "Boolean",
-         "Enumeration": "Integer", "String": "String"}
+         "Enumeration": "Integer", "String": "String", "Binary": "Binary", "Clock": "Clock"}
 _LABEL = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 # FMI get/set function suffix -> (numpy dtype, ctypes type) of the value buffer
 _FMI2 = {"Real": (np.float64, c_double), "Integer": (np.int32, c_int), "Boolean": (np.int32, c_int)}
@@ -134,6 +134,8 @@ class FmuComponent(Component):
         self._params: dict[str, Any] = {}
         self._log = deque(maxlen=200)
         self.step_calls = 0
+        self.event_mode = False  # instantiate with eventModeUsed (set by co_sim.lsbus for LS-BUS systems)
+        self.event_needed = False  # the last doStep's eventHandlingNeeded
 
     # -- set-up ---------------------------------------------------------------------------
     def set_parameters(self, values: Mapping[str, Any]) -> None:
@@ -229,8 +231,9 @@ class FmuComponent(Component):
         else:
             from fmpy.fmi3 import FMU3Slave
             self.fmu = FMU3Slave(**kw)
-            self._call(lambda: self.fmu.instantiate(loggingOn=True, logMessage=self._logger3),
-                       "instantiate", start_time)
+            em = bool(self.event_mode)
+            self._call(lambda: self.fmu.instantiate(loggingOn=True, logMessage=self._logger3,
+                                                    eventModeUsed=em), "instantiate", start_time)
             f = self.fmu._functions
             self._c_set = {k: f[f"fmi3Set{k}"] for k in _FMI3}
             self._c_get = {k: f[f"fmi3Get{k}"] for k in _FMI3}
@@ -506,6 +509,11 @@ class FmuComponent(Component):
             st = self._c_step(self._comp, t, h, True, *self._flag_refs)
             if st <= 1 and self._flags[1].value:
                 raise StepFailed(self.name, t, "the FMU asked to terminate the simulation", self.log())
+            self.event_needed = bool(self._flags[0].value)
+            if st <= 1 and self._flags[2].value:
+                raise StepFailed(self.name, t, f"doStep({t:.9g}, {h:.9g}) returned early at "
+                                 f"{self._flags[3].value:.9g} s, which co_sim does not request "
+                                 f"(earlyReturnAllowed is false)", self.log())
         if st > 1:
             self._status(st)
             raise StepFailed(self.name, t, f"doStep({t:.9g}, {h:.9g}) returned {_LABEL[st] if st < 6 else st}",
@@ -522,6 +530,62 @@ class FmuComponent(Component):
             else:
                 self._y[pos] = buf
         return self._y
+
+    # -- FMI 3 event mode, clocks and Binary variables (driven by co_sim.lsbus) ------------------
+    @property
+    def event_ports(self):
+        """Clocks, Binary variables and bus terminals of the FMU (:class:`co_sim.lsbus.Ports`)."""
+        if getattr(self, "_ports", None) is None:
+            from .lsbus import read_ports
+            self._ports = read_ports(self.unzipdir, self.name)
+        return self._ports
+
+    def _event_call(self, what, fn, t=float("nan")):
+        try:
+            return fn()
+        except Exception as e:
+            self._status(getattr(e, "status", 3))
+            raise StepFailed(self.name, t, f"{what} failed ({e})", self.log()) from None
+
+    def enter_event_mode(self, t=float("nan")) -> None:
+        self._event_call("enterEventMode", self.fmu.enterEventMode, t)
+
+    def enter_step_mode(self, t=float("nan")) -> None:
+        self._event_call("enterStepMode", self.fmu.enterStepMode, t)
+
+    def update_discrete_states(self, t=float("nan")):
+        """(discreteStatesNeedUpdate, terminateSimulation, nextEventTime or None)."""
+        r = self._event_call("updateDiscreteStates", self.fmu.updateDiscreteStates, t)
+        return bool(r[0]), bool(r[1]), (float(r[5]) if r[4] else None)
+
+    def get_clock(self, n, t=float("nan")) -> bool:
+        vr = self._mv[n].valueReference
+        return bool(self._event_call(f"getClock({n})", lambda: self.fmu.getClock([vr]), t)[0])
+
+    def set_clock(self, n, t=float("nan")) -> None:
+        vr = self._mv[n].valueReference
+        self._event_call(f"setClock({n})", lambda: self.fmu.setClock([vr], [True]), t)
+
+    def get_interval(self, n, t=float("nan")):
+        """(qualifier 0 not yet known / 1 unchanged / 2 changed, interval [s]) of clock n."""
+        vrs = (c_uint32 * 1)(self._mv[n].valueReference)
+        iv, q = (c_double * 1)(), (c_int * 1)()
+        self._event_call(f"getIntervalDecimal({n})", lambda: self.fmu.getIntervalDecimal(vrs, iv, q), t)
+        return int(q[0]), float(iv[0])
+
+    def get_binary(self, n, t=float("nan")) -> bytes:
+        vr = self._mv[n].valueReference
+        v = self._event_call(f"getBinary({n})", lambda: self.fmu.getBinary([vr]), t)[0]
+        return bytes(v or b"")
+
+    def set_binary(self, n, data: bytes, t=float("nan")) -> None:
+        vr = (c_uint32 * 1)(self._mv[n].valueReference)
+        buf = (ctypes.c_uint8 * max(1, len(data))).from_buffer_copy(bytes(data) or b"\0")
+        from fmpy.fmi3 import fmi3Binary
+        ptr = (fmi3Binary * 1)(ctypes.cast(buf, fmi3Binary))
+        size = (ctypes.c_size_t * 1)(len(data))
+        self._event_call(f"setBinary({n}, {len(data)} bytes)",
+                         lambda: self.fmu.fmi3SetBinary(self.fmu.component, vr, 1, size, ptr, 1), t)
 
     def get_state(self):
         return self.fmu.getFMUstate() if self.fmi == 2 else self.fmu.getFMUState()

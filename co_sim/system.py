@@ -170,6 +170,28 @@ class System:
         if factor != 1.0 or offset != 0.0:
             self.transforms[dst] = (float(factor), float(offset))
 
+    def connect_bus(self, a: str, b: str, *more: str) -> list[tuple[str, str]]:
+        """Connect FMI-LS-BUS terminals transceiver-wise (see co_sim.lsbus.connect_bus): two
+        nodes directly, or a bus simulation FMU first and its nodes after it."""
+        from .lsbus import connect_bus
+        return connect_bus(self, a, b, *more)
+
+    def event_connections(self) -> list[tuple[str, str]]:
+        """The Clock and Binary connections (the rest carry Real/Integer/Boolean values)."""
+        from .lsbus import is_event_variable
+        out = []
+        for src, dst in self.connections:
+            i = src.split(".", 1)[0]
+            comp = self.instances[i].component if i in self.instances else None
+            v = comp.variables.get(src.split(".", 1)[1]) if comp is not None and "." in src else None
+            if is_event_variable(v):
+                out.append((src, dst))
+        return out
+
+    def value_connections(self) -> list[tuple[str, str]]:
+        ev = set(self.event_connections())
+        return [c for c in self.connections if c not in ev]
+
     def record(self, *refs: str) -> None:
         """Signals to record ('instance.variable'); by default every output."""
         self.recorded = (self.recorded or []) + list(refs)
@@ -190,6 +212,13 @@ class System:
         fed: dict[str, str] = {}
         for src, dst in self.connections:
             vs, vd = self.variable(src, "connection source"), self.variable(dst, "connection destination")
+            if vs.type in ("Binary", "Clock") or vd.type in ("Binary", "Clock"):
+                from .lsbus import check_event_connection
+                check_event_connection(self, src, dst, vs, vd)
+                if dst in fed:
+                    raise SystemDefinitionError(f"input {dst} is connected twice (from {fed[dst]} and {src})")
+                fed[dst] = src
+                continue
             if vs.causality != "output":
                 raise SystemDefinitionError(f"connection {src} -> {dst}: {src} is a {vs.causality}, "
                                             f"not an output")
@@ -239,9 +268,10 @@ class System:
     def algebraic_loops(self) -> list[list[str]]:
         """Elementary cycles through direct feedthrough, as variable names (one per SCC)."""
         graph: dict[str, list[str]] = {}
-        for src, dst in self.connections:
+        conns = self.value_connections()
+        for src, dst in conns:
             graph.setdefault(src, []).append(dst)
-        outs = {src for src, _ in self.connections}
+        outs = {src for src, _ in conns}
         for o in outs:
             for u in self.feedthrough(o):
                 graph.setdefault(u, []).append(o)
@@ -362,12 +392,17 @@ class Simulation:
         self.names = list(inst)
         self.loops = system.algebraic_loops()
         self.order, self.groups = self._order()
+        from .lsbus import EventNet
+        ev = system.event_connections()
+        self.net = EventNet(system, ev) if ev else None  # Clock/Binary part of the system
+        self.kernel_reason = ("the system has Clock/Binary connections (FMI-LS-BUS): events need the "
+                              "Python master" if ev else None)
 
     def _order(self):
         """Instance groups in stepping order; a group of more than one is an iterated loop."""
         sysm, names = self.system, self.names
         edges: dict[str, set[str]] = {n: set() for n in names}
-        for src, dst in sysm.connections:
+        for src, dst in sysm.value_connections():
             a, b = src.split(".", 1)[0], dst.split(".", 1)[0]
             if a != b:
                 edges[a].add(b)
@@ -382,7 +417,7 @@ class Simulation:
                 continue
             # inside a feedback loop keep only edges leaving a direct-feedthrough output
             ft: dict[str, set[str]] = {n: set() for n in scc}
-            for src, dst in sysm.connections:
+            for src, dst in sysm.value_connections():
                 a, b = src.split(".", 1)[0], dst.split(".", 1)[0]
                 if a in ft and b in ft and a != b and sysm.feedthrough(src):
                     ft[a].add(b)
@@ -447,12 +482,13 @@ class Simulation:
                                  f"the run ({n_steps} steps): it would never publish outputs")
 
         # the read vector z: every connected output and every recorded variable
-        fed = {dst: src for src, dst in sysm.connections}
+        value_conns = sysm.value_connections()
+        fed = {dst: src for src, dst in value_conns}
         recorded = sysm.recorded if sysm.recorded is not None else [
             f"{n}.{v}" for n in self.names for v, var in comps[n].variables.items()
             if var.causality == "output" and var.type in ("Real", "Integer", "Boolean")]
         reads: dict[str, list[str]] = {n: [] for n in self.names}
-        for ref in list(dict.fromkeys([src for src, _ in sysm.connections] + recorded)):
+        for ref in list(dict.fromkeys([src for src, _ in value_conns] + recorded)):
             i, v = ref.split(".", 1)
             if v not in reads[i]:
                 reads[i].append(v)
@@ -488,12 +524,15 @@ class Simulation:
                 c.bind(inputs[n], reads[n])
                 started.append(c)
                 c.setup(start, stop)
+            if self.net is not None:
+                self.net.start(comps, start)
+                result.bus_trace = self.net.trace
             for n in self.names:
                 z[out_slice[n]] = comps[n].get_outputs()
             self._plan(comps, rates, gather, out_slice, profile)
             recorder.add(start, z[rec_idx])
             if not init_exchange:
-                for src, _ in sysm.connections:
+                for src, _ in value_conns:
                     z[z_index[src]] = 0.0
             self._loop(comps, z, recorder, rec_idx, result, start, step, n_steps, realtime, rt_factor,
                        record_every, loop_idx)
@@ -572,6 +611,12 @@ class Simulation:
 
     def _loop(self, comps, z, recorder, rec_idx, result, t0, h, n_steps, realtime, rt_factor,
               every=1, loop_idx=None):
+        if self.net is not None:
+            from .lsbus import run_loop
+            self.kernel_used = False
+            self.lateness = None
+            return run_loop(self, comps, z, recorder, rec_idx, result, t0, h, n_steps, realtime, rt_factor,
+                            every)
         jacobi = self.algorithm == "jacobi"
         watch = jacobi and loop_idx is not None and len(loop_idx) > 0
         if watch:
