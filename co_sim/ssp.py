@@ -98,6 +98,10 @@ def export_ssp(system: System, path: str | Path, step: float, stop: float | None
         conns = etree.SubElement(comp, _q("ssd", "Connectors"))
         variables = inst.component.variables
         for vn, v in variables.items():
+            if v.type in ("Binary", "Clock"):
+                if f"{name}.{vn}" in connected:
+                    _event_connector(conns, inst.component, vn, v)
+                continue
             if v.causality not in ("input", "output") or v.type not in ("Real", "Integer", "Boolean"):
                 continue
             if f"{name}.{vn}" not in connected and v.causality == "input":
@@ -158,6 +162,24 @@ def export_ssp(system: System, path: str | Path, step: float, stop: float | None
             zf.write(src, arc, compress_type=zipfile.ZIP_STORED)
     tmp.replace(path)
     return path
+
+
+def _event_connector(conns, comp, vn, v) -> None:
+    """A connector of an FMI 3 Binary variable (ssc:Binary with its MIME type) or Clock (SSP 1.0
+    has no Clock type: the connector carries no type element, the FMU's modelDescription says
+    what it is, and a co_sim annotation names it a clock)."""
+    c = etree.SubElement(conns, _q("ssd", "Connector"), name=vn, kind=v.causality)
+    ports = getattr(comp, "event_ports", None)
+    if v.type == "Binary":
+        b = ports.binaries.get(vn) if ports is not None else None
+        t = etree.SubElement(c, _q("ssc", "Binary"))
+        if b is not None:
+            t.set("mime-type", b.mime_type)
+    else:
+        ann = etree.SubElement(etree.SubElement(c, _q("ssd", "Annotations")), _q("ssc", "Annotation"), type=CO_SIM)
+        ck = ports.clocks.get(vn) if ports is not None else None
+        etree.SubElement(ann, f"{{{NS['cosim']}}}Clock", nsmap={"cosim": NS["cosim"]},
+                         intervalVariability=ck.interval_variability if ck else "triggered")
 
 
 _SI = {"m": {"m": 1}, "s": {"s": 1}, "rad": {"rad": 1}, "m/s": {"m": 1, "s": -1},

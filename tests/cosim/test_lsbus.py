@@ -1,0 +1,237 @@
+"""co_sim hosting FMI-LS-BUS CAN FMUs: clocks, Binary variables, event mode, bus topologies, SSP.
+
+The FMUs are the LS-BUS examples' own (modelica/fmi-ls-bus-examples: can-node-triggered-output,
+can-bus-simulation), built from the fetched sources (tests/cosim/lsbus_examples.py). The bus
+operations are parsed here with ctypes structures written from fmi3LsBusCan.h (pack(1)), not
+with co_sim.lsbus; the expected frames and times follow the examples' App.c.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from co_sim.component import Variable
+from co_sim.lsbus import Binary, Clock, EventComponent, Ports, Terminal
+from co_sim.ssp import export_ssp, import_ssp
+from co_sim.system import System, SystemDefinitionError
+
+import lsbus_examples
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+# -- an independent reader of the bus operations (fmi3LsBus.h / fmi3LsBusCan.h, #pragma pack(1)) --
+class Header(ctypes.LittleEndianStructure):
+    _pack_ = 1
+    _fields_ = [("opCode", ctypes.c_uint32), ("length", ctypes.c_uint32)]
+
+
+class CanTransmit(ctypes.LittleEndianStructure):
+    _pack_ = 1
+    _fields_ = [("header", Header), ("id", ctypes.c_uint32), ("ide", ctypes.c_uint8), ("rtr", ctypes.c_uint8),
+                ("dataLength", ctypes.c_uint16)]
+
+
+class Confirm(ctypes.LittleEndianStructure):
+    _pack_ = 1
+    _fields_ = [("header", Header), ("id", ctypes.c_uint32)]
+
+
+class Configuration(ctypes.LittleEndianStructure):
+    _pack_ = 1
+    _fields_ = [("header", Header), ("parameterType", ctypes.c_uint8), ("baudrate", ctypes.c_uint32)]
+
+
+def read_ops(buf: bytes) -> list[tuple]:
+    """('T', id, data) / ('C', id) / ('cfg', type, value) per operation, in order."""
+    out, pos = [], 0
+    assert ctypes.sizeof(CanTransmit) == 16 and ctypes.sizeof(Confirm) == 12  # the header's static_asserts
+    while pos < len(buf):
+        h = Header.from_buffer_copy(buf, pos)
+        assert h.length >= 8 and pos + h.length <= len(buf), f"operation at {pos} overruns the buffer"
+        if h.opCode == 0x10:
+            op = CanTransmit.from_buffer_copy(buf, pos)
+            assert h.length == 16 + op.dataLength
+            out.append(("T", op.id, bytes(buf[pos + 16:pos + 16 + op.dataLength])))
+        elif h.opCode == 0x20:
+            out.append(("C", Confirm.from_buffer_copy(buf, pos).id))
+        elif h.opCode == 0x40:
+            raw = bytes(buf[pos:pos + h.length]) + bytes(16)
+            op = Configuration.from_buffer_copy(raw)
+            out.append(("cfg", op.parameterType, op.baudrate if op.parameterType == 1 else raw[9]))
+        else:
+            out.append(("op", h.opCode))
+        pos += h.length
+    return out
+
+
+# -- fixtures ------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def examples():
+    if lsbus_examples.compiler() is None:
+        pytest.skip("no C compiler (cc/gcc) to build the FMI-LS-BUS examples")
+    return lsbus_examples.build(ROOT / "tmp" / "cache")
+
+
+def transmit_times(h: float, stop: float) -> list[float]:
+    """Grid times at which the example node sends (App.c: NextTransmitTime += 0.3 while <= target)."""
+    out, nxt = [], 0.3
+    for k in range(1, int(round(stop / h)) + 1):
+        target = k * h
+        if nxt <= target:
+            out.append(target)
+            while nxt <= target:
+                nxt = nxt + 0.3
+    return out
+
+
+def trace_ops(result):
+    return [(t, src, dst, read_ops(d)) for t, src, dst, d in result.bus_trace]
+
+
+FRAME = ("T", 1, bytes([1, 2, 3, 4]))
+CONFIG = [("cfg", 1, 100000), ("cfg", 4, 1)]  # App_Instantiate: baud rate, BUFFER_AND_RETRANSMIT
+
+
+def test_examples_exchange_frames_through_their_bus_simulation(examples):
+    s = System("ls")
+    s.add_fmu("n1", examples["can-node-triggered-output"])
+    s.add_fmu("n2", examples["can-node-triggered-output"])
+    s.add_fmu("bus", examples["can-bus-simulation"])
+    pairs = s.connect_bus("bus", "n1", "n2")
+    assert pairs == [("bus.Node1", "n1.CanChannel"), ("bus.Node2", "n2.CanChannel")]
+    sim = s.build()
+    assert sim.kernel_reason and "Clock/Binary" in sim.kernel_reason
+    h, stop = 1e-3, 1.0
+    res = sim.run(stop=stop, step=h)
+    assert sim.kernel_used is False
+    got = trace_ops(res)
+    # configuration at the initial event, both nodes
+    assert [(t, src, ops) for t, src, dst, ops in got if t == 0.0] == [
+        (0.0, "n1.CanChannel.Tx_Data", CONFIG), (0.0, "n2.CanChannel.Tx_Data", CONFIG)]
+    frame_time = (44 + 4) / 100000  # the bus example's Tx clock interval: (44 + data bytes) bits / baud
+    expected = []
+    for T in transmit_times(h, stop):
+        expected += [(T, "n1.CanChannel.Tx_Data", "bus.Node1.Rx_Data", [FRAME]),
+                     (T, "n2.CanChannel.Tx_Data", "bus.Node2.Rx_Data", [FRAME]),
+                     # equal ids: node 1 wins arbitration (App_GetNextFrame takes the first lowest id)
+                     (T + frame_time, "bus.Node1.Tx_Data", "n1.CanChannel.Rx_Data", [("C", 1)]),
+                     (T + frame_time, "bus.Node2.Tx_Data", "n2.CanChannel.Rx_Data", [FRAME]),
+                     (T + 2 * frame_time, "bus.Node1.Tx_Data", "n1.CanChannel.Rx_Data", [FRAME]),
+                     (T + 2 * frame_time, "bus.Node2.Tx_Data", "n2.CanChannel.Rx_Data", [("C", 1)])]
+    rest = [g for g in got if g[0] > 0.0]
+    assert len(expected) == 18 and len(rest) == len(expected)
+    for (t, src, dst, ops), (te, se, de, oe) in zip(rest, expected):
+        assert (src, dst, ops) == (se, de, oe)
+        assert t == pytest.approx(te, abs=1e-12)
+    # each node's own log says it parsed the frame the bus delivered
+    assert s.instances["n2"].component.log().count("Received CAN frame with ID 1 and length 4") >= 1
+
+
+def test_examples_direct_topology(examples):
+    s = System("direct")
+    s.add_fmu("a", examples["can-node-triggered-output"])
+    s.add_fmu("b", examples["can-node-triggered-output"])
+    s.connect_bus("a", "b")
+    res = s.run(stop=0.7, step=1e-3)
+    got = trace_ops(res)
+    times = transmit_times(1e-3, 0.7)
+    assert [(t, src, dst) for t, src, dst, ops in got if ops == [FRAME]] == [
+        x for T in times for x in ((T, "a.CanChannel.Tx_Data", "b.CanChannel.Rx_Data"),
+                                   (T, "b.CanChannel.Tx_Data", "a.CanChannel.Rx_Data"))]
+    with pytest.raises(SystemDefinitionError, match="exactly two FMUs"):
+        s2 = System("three")
+        for n in "abc":
+            s2.add_fmu(n, examples["can-node-triggered-output"])
+        s2.connect_bus("a", "b", "c")
+
+
+def test_bus_terminal_errors(examples):
+    s = System("e")
+    s.add_fmu("bus", examples["can-bus-simulation"])
+    s.add_fmu("n1", examples["can-node-triggered-output"])
+    with pytest.raises(SystemDefinitionError, match="no terminal 'Node3'.*Node1, Node2"):
+        s.connect_bus("bus.Node3", "n1")
+    s.connect(  "n1.CanChannel.Tx_Data", "bus.Node1.Rx_Clock")
+    with pytest.raises(SystemDefinitionError, match="Binary variable cannot feed a Clock"):
+        s.check()
+
+
+def test_ssp_round_trip_of_a_bus_system(examples, tmp_path):
+    s = System("ls")
+    s.add_fmu("n1", examples["can-node-triggered-output"])
+    s.add_fmu("n2", examples["can-node-triggered-output"])
+    s.add_fmu("bus", examples["can-bus-simulation"])
+    s.connect_bus("bus", "n1", "n2")
+    ref = s.run(stop=0.4, step=1e-3)
+    p = export_ssp(s, tmp_path / "ls.ssp", step=1e-3, stop=0.4)
+    import zipfile
+    ssd = zipfile.ZipFile(p).read("SystemStructure.ssd").decode()
+    assert 'mime-type="application/org.fmi-standard.fmi-ls-bus.can' in ssd and "cosim:Clock" in ssd
+    with import_ssp(p) as ss:
+        assert sorted(ss.system.connections) == sorted(s.connections)
+        res = ss.system.run(stop=0.4, step=1e-3)
+    assert [(t, a, b, bytes(d)) for t, a, b, d in res.bus_trace] == \
+        [(t, a, b, bytes(d)) for t, a, b, d in ref.bus_trace]
+
+
+# -- time-based clocks with a Python event component ------------------------------------------------------
+class Ticker(EventComponent):
+    """A node whose Tx clock is a time-based input clock of constant interval 2.5 ms: at each
+    tick it sends a Transmit with a 1-byte counter; it counts what it receives."""
+
+    def __init__(self, name, interval=2.5e-3):
+        self.name = name
+        self.event_ports = Ports(
+            clocks={"Tx_Clock": Clock("Tx_Clock", "input", "constant", interval),
+                    "Rx_Clock": Clock("Rx_Clock", "input", "triggered")},
+            binaries={"Tx_Data": Binary("Tx_Data", "output", ("Tx_Clock",), "application/org.fmi-standard.fmi-ls-bus.can"),
+                      "Rx_Data": Binary("Rx_Data", "input", ("Rx_Clock",), "application/org.fmi-standard.fmi-ls-bus.can")},
+            terminals={"Can": Terminal("Can", "org.fmi-ls-bus.network-terminal",
+                                       {"Tx_Data": "Tx_Data", "Tx_Clock": "Tx_Clock", "Rx_Data": "Rx_Data",
+                                        "Rx_Clock": "Rx_Clock"})})
+        self.variables = {"Tx_Clock": Variable("Tx_Clock", "input", "Clock"),
+                          "Rx_Clock": Variable("Rx_Clock", "input", "Clock"),
+                          "Tx_Data": Variable("Tx_Data", "output", "Binary"),
+                          "Rx_Data": Variable("Rx_Data", "input", "Binary"),
+                          "received": Variable("received", "output", "Integer")}
+
+    def setup(self, start_time, stop_time=None):
+        super().setup(start_time, stop_time)
+        self.sent, self.got = 0, []
+
+    def do_step(self, t, h):
+        self.time = t + h
+        self.set_output("received", len(self.got))
+
+    def tx(self, n):
+        from co_sim.lsbus import can_transmit
+        self.sent += 1
+        return can_transmit(0x100, bytes([self.sent % 256]))
+
+    def on_event(self, t, rx):
+        for d in rx.values():
+            self.got += [(t, op) for op in read_ops(d)]
+        self.set_output("received", len(self.got))
+        return False
+
+
+def test_time_based_clock_ticks_and_python_components():
+    s = System("py")
+    a, b = Ticker("a"), Ticker("b", interval=4e-3)
+    s.add_component(a)
+    s.add_component(b)
+    s.connect_bus("a", "b")
+    s.build()
+    res = s.run(stop=0.02, step=1e-3)
+    # a ticks every 2.5 ms (off the 1 ms grid), b every 4 ms; each frame reaches the other at its tick
+    ta = [t for t, op in b.got]
+    assert ta == pytest.approx([2.5e-3 * k for k in range(1, 9)], abs=1e-12)
+    assert [op for t, op in b.got] == [("T", 0x100, bytes([k])) for k in range(1, 9)]
+    assert [t for t, op in a.got] == pytest.approx([4e-3 * k for k in range(1, 6)], abs=1e-12)
+    assert res["b.received"][-1] == 8 and res["a.received"][-1] == 5
