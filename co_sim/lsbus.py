@@ -140,6 +140,13 @@ def can_transmit(can_id: int, data: bytes, ide: bool = False, rtr: bool = False)
     return struct.pack("<IIIBBH", OP_CAN_TRANSMIT, 16 + len(data), can_id, int(ide), int(rtr), len(data)) + data
 
 
+def can_fd_transmit(can_id: int, data: bytes, ide: bool = False, brs: bool = False, esi: bool = False) -> bytes:
+    """A CAN FD Transmit operation (opCode 0x11): header, id, ide, brs, esi, dataLength, data."""
+    data = bytes(data)
+    return struct.pack("<IIIBBBH", OP_CANFD_TRANSMIT, 17 + len(data), can_id, int(ide), int(brs), int(esi),
+                       len(data)) + data
+
+
 def can_confirm(can_id: int) -> bytes:
     return struct.pack("<III", OP_CONFIRM, 12, can_id)
 
@@ -166,6 +173,9 @@ def parse_can(buf: bytes) -> list[dict]:
         if code == OP_CAN_TRANSMIT and len(body) >= 8:
             op.update(zip(("id", "ide", "rtr", "data_length"), struct.unpack_from("<IBBH", body)))
             op["data"] = body[8:8 + op["data_length"]]
+        elif code == OP_CANFD_TRANSMIT and len(body) >= 9:
+            op.update(zip(("id", "ide", "brs", "esi", "data_length"), struct.unpack_from("<IBBBH", body)))
+            op["data"] = body[9:9 + op["data_length"]]
         elif code in (OP_CONFIRM, OP_ARBITRATION_LOST) and len(body) >= 4:
             op["id"] = struct.unpack_from("<I", body)[0]
         elif code == OP_BUS_ERROR and len(body) >= 7:

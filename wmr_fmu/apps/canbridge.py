@@ -180,6 +180,10 @@ def hil_main(argv) -> int:
     p.add_argument("--step", type=float, help="base step [s] (default: the SSP's)")
     p.add_argument("--rt-factor", type=float, default=1.0)
     p.add_argument("--out", help="result CSV")
+    p.add_argument("--lsbus", metavar="INST[.TERMINAL]",
+                   help="the SSP is a system of FMI-LS-BUS FMUs: join this CAN terminal (a node's, or a free "
+                        "terminal of its bus simulation FMU) to the bus through can_bridge.lsbus_gateway "
+                        "instead of the encoder/motor mapping")
     a = p.parse_args(argv)
     import can
 
@@ -190,6 +194,8 @@ def hil_main(argv) -> int:
     except ValueError as e:
         p.error(str(e))
     _interface_ok(p, cfg)
+    if a.lsbus:
+        return _hil_lsbus(p, a, cfg)
     try:
         rep, res = hil.run(a.ssp, bmap, cfg, a.encoder, a.command, stop=a.stop, step=a.step,
                            rt_factor=a.rt_factor, out=a.out)
@@ -211,6 +217,32 @@ def hil_main(argv) -> int:
           f"{rep['command_latency']['p50'] * 1e3:.3f} ms p99 {rep['command_latency']['p99'] * 1e3:.3f} ms")
     if getattr(res, "realtime", None):
         print(f"master: {res.realtime}")
+    return EXIT_OK
+
+
+def _hil_lsbus(p, a, cfg) -> int:
+    """`can-bridge hil SYSTEM.ssp --lsbus INST[.TERMINAL] --channel vcan0`: an LS-BUS system on a bus."""
+    import can
+
+    from can_bridge import lsbus_gateway
+    from co_sim.component import StepFailed
+    if a.encoder or a.command:
+        p.error("--lsbus runs the FMUs' own CAN terminals: --encoder/--command do not apply")
+    try:
+        rep, res = lsbus_gateway.run(a.ssp, cfg, a.lsbus, stop=a.stop, step=a.step, rt_factor=a.rt_factor,
+                                     out=a.out)
+    except (ValueError, FileNotFoundError, KeyError) as e:
+        p.error(str(e).strip("'\""))
+    except (can.CanError, OSError) as e:
+        p.error(f"bus {cfg.get('interface', '?')}:{cfg.get('channel', '?')}: {e}")
+    except StepFailed as e:
+        lines = str(e).splitlines()
+        print(f"can-bridge hil: {'; '.join(lines[:1] + [ln.strip() for ln in lines[1:] if 'ERROR' in ln])}",
+              file=sys.stderr)
+        return EXIT_BUS
+    print(f"hil --lsbus {a.lsbus}: {rep['frames_sent']} frames sent, {rep['frames_received']} received, "
+          f"{rep['ignored_operations']} other operations, {rep['deadline_misses']} deadline misses; "
+          f"lateness p50 {rep['lateness']['p50'] * 1e3:.3f} ms p99 {rep['lateness']['p99'] * 1e3:.3f} ms")
     return EXIT_OK
 
 

@@ -1,0 +1,134 @@
+"""The LS-BUS gateway: an FMI-LS-BUS CAN node in co_sim <-> a python-can bus.
+
+The node is the LS-BUS examples' can-node-triggered-output FMU (built from the fetched sources,
+tests/cosim/lsbus_examples.py): it sends id 0x1, data 01 02 03 04 every 0.3 s (App.c) and logs
+each CAN frame it receives. The bus side is a python-can virtual bus read by a second handle.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import can
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "tests" / "cosim"))
+import lsbus_examples  # noqa: E402
+
+from can_bridge.lsbus_gateway import LsBusGateway  # noqa: E402
+from co_sim.system import System  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def node_fmu():
+    if lsbus_examples.compiler() is None:
+        pytest.skip("no C compiler (cc/gcc) to build the FMI-LS-BUS examples")
+    return lsbus_examples.build(ROOT / "tmp" / "cache")["can-node-triggered-output"]
+
+
+def app_c_times(h, stop):
+    """Grid times at which App.c sends (NextTransmitTime += 0.3 while <= the step's end)."""
+    out, nxt = [], 0.3
+    for k in range(1, int(round(stop / h)) + 1):
+        if nxt <= k * h:
+            out.append(k * h)
+            while nxt <= k * h:
+                nxt += 0.3
+    return out
+
+
+def drain(bus):
+    out = []
+    while (m := bus.recv(timeout=0.05)) is not None:
+        out.append(m)
+    return out
+
+
+def test_node_frames_reach_the_bus_and_bus_frames_reach_the_node(node_fmu):
+    ch = f"lsgw-{uuid.uuid4().hex[:8]}"
+    gw_bus = can.Bus(interface="virtual", channel=ch)
+    peer = can.Bus(interface="virtual", channel=ch)
+    try:
+        peer.send(can.Message(arbitration_id=0x123, data=b"\xaa\xbb", is_extended_id=False))
+        peer.send(can.Message(arbitration_id=0x1ABCDE, data=bytes(range(8)), is_extended_id=True))
+        s = System("gw")
+        s.add_fmu("node", node_fmu)
+        import collections
+        s.instances["node"].component._log = collections.deque()  # the whole FMU log (Trace floods 200 lines)
+        gw = LsBusGateway("gw", bus=gw_bus)
+        s.add_component(gw)
+        s.connect_bus("gw", "node")
+        h, stop = 1e-3, 1.0
+        res = s.run(stop=stop, step=h)
+        got = drain(peer)
+    finally:
+        gw_bus.shutdown()
+        peer.shutdown()
+    times = app_c_times(h, stop)
+    assert len(times) == 3
+    assert [(m.arbitration_id, m.is_extended_id, bytes(m.data)) for m in got] == [(1, False, b"\x01\x02\x03\x04")] * 3
+    assert [round(t, 12) for t, *_ in gw.sent] == [round(t, 12) for t in times]
+    # each sent frame is confirmed to the node in the same event; configuration ops are not forwarded
+    from co_sim.lsbus import parse_can
+    to_node = [(t, parse_can(d)) for t, src, dst, d in res.bus_trace if dst == "node.CanChannel.Rx_Data"]
+    confirms = [t for t, ops in to_node for op in ops if op["op"] == 0x20 and op["id"] == 1]
+    assert [round(t, 12) for t in confirms] == [round(t, 12) for t in times]
+    assert gw.counters["ignored_operations"] == 2  # baud rate + arbitration-lost behaviour (App_Instantiate)
+    # the two frames from the bus reach the node after the first step, as Transmit operations
+    frames = [(t, op["id"], op["ide"], op["data"]) for t, ops in to_node for op in ops if op["op"] == 0x10]
+    assert frames == [(pytest.approx(h), 0x123, 0, b"\xaa\xbb"), (pytest.approx(h), 0x1ABCDE, 1, bytes(range(8)))]
+    log = s.instances["node"].component.log()
+    assert "Received CAN frame with ID 291 and length 2" in log
+    assert "Received CAN frame with ID 1752286 and length 8" in log
+    assert res["gw.frames_sent"][-1] == 3 and res["gw.frames_received"][-1] == 2
+
+
+def test_paced_run_follows_the_wall_clock(node_fmu):
+    ch = f"lsgw-{uuid.uuid4().hex[:8]}"
+    peer = can.Bus(interface="virtual", channel=ch)
+    try:
+        s = System("gw")
+        s.add_fmu("node", node_fmu)
+        gw = LsBusGateway("gw", config={"interface": "virtual", "channel": ch}, pace=True, rt_factor=2.0)
+        s.add_component(gw)
+        s.connect_bus("gw", "node")
+        w0 = time.perf_counter()
+        s.run(stop=0.7, step=1e-2)
+        wall = time.perf_counter() - w0
+        got = drain(peer)
+    finally:
+        peer.shutdown()
+    assert wall >= 0.35 - 1e-3  # 0.7 s simulated at twice real time
+    assert len(got) == 2
+    # the frame of simulation time t went out at wall time t / rt_factor after the start
+    walls = [w for t, w, *_ in gw.sent]
+    assert walls[1] - walls[0] == pytest.approx(0.3 / 2.0, abs=0.05)
+
+
+def test_hil_cli_runs_an_lsbus_system_against_a_bus(node_fmu, tmp_path, capsys):
+    from co_sim.ssp import export_ssp
+    from wmr_fmu.apps.canbridge import main
+    s = System("one")
+    s.add_fmu("node", node_fmu)
+    ssp = export_ssp(s, tmp_path / "one.ssp", step=1e-3, stop=0.7)
+    ch = f"lsgw-{uuid.uuid4().hex[:8]}"
+    peer = can.Bus(interface="virtual", channel=ch)
+    try:
+        rc = main(["hil", str(ssp), "--lsbus", "node", "--interface", "virtual", "--channel", ch,
+                   "--rt-factor", "100"])
+        got = drain(peer)
+    finally:
+        peer.shutdown()
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    assert [(m.arbitration_id, bytes(m.data)) for m in got] == [(1, b"\x01\x02\x03\x04")] * 2
+    assert "2 frames sent" in out.out
+    with pytest.raises(SystemExit) as e:
+        main(["hil", str(ssp), "--lsbus", "node.Nope", "--interface", "virtual", "--channel", ch])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "--lsbus node.Nope" in err and "no terminal 'Nope'" in err and "Traceback" not in err
