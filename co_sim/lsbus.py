@@ -424,6 +424,11 @@ class EventNet:
                               if ck.causality == "output"]
         self.timed = [f"{n}.{c}" for n in self.members for c, ck in self.ports[n].clocks.items()
                       if ck.causality == "input" and ck.time_based]
+        self.fixed_step = [n for n in self.members
+                           if getattr(getattr(system.instances[n].component, "md", None), "coSimulation", None)
+                           is not None and not system.instances[n].component.md.coSimulation.
+                           canHandleVariableCommunicationStepSize]
+        self.flags: list[str] = []  # what may make the result wrong
         self.trace: list[tuple[float, str, str, bytes]] = []  # (t [s], source, destination, operations)
         self.events = 0
         self.iterations = 0
@@ -454,6 +459,12 @@ class EventNet:
                 tn = tend
             needs = False
             if tn > tc + _eps(tc):
+                if self.fixed_step and (abs(tc - t) > _eps(t) or abs(tn - tend) > _eps(tend)):
+                    for n in self.fixed_step:
+                        self.flags.append(f"instance {n!r} declares canHandleVariableCommunicationStepSize=false "
+                                          f"but a bus event at t = {tn if tn < tend else tc:.9g} s split its "
+                                          f"step [{t:.9g}, {tend:.9g}] s")
+                    self.fixed_step = []
                 for n in self.members:
                     c = self.comps[n]
                     try:
@@ -666,5 +677,6 @@ def run_loop(sim, comps, z, recorder, rec_idx, result, t0, h, n_steps, realtime,
                 while (now := _time.perf_counter()) < target:
                     _time.sleep(min(target - now, 1e-3) if target - now > 2e-4 else 0)
     result.wall_time = _time.perf_counter() - wall0
+    result.flags += net.flags
     if realtime:
         result.realtime = {"steps": n_steps, "deadline_misses": misses, "max_lateness_s": late_max}

@@ -235,3 +235,21 @@ def test_time_based_clock_ticks_and_python_components():
     assert [op for t, op in b.got] == [("T", 0x100, bytes([k])) for k in range(1, 9)]
     assert [t for t, op in a.got] == pytest.approx([4e-3 * k for k in range(1, 6)], abs=1e-12)
     assert res["b.received"][-1] == 8 and res["a.received"][-1] == 5
+
+
+def test_co_sim_operations_match_the_header_layout():
+    from co_sim.lsbus import can_confirm, can_transmit, parse_can
+    buf = can_transmit(0x7FF, b"\x10\x20\x30") + can_confirm(0x42) + can_transmit(0x1FFFFFFF, b"", ide=True)
+    assert read_ops(buf) == [("T", 0x7FF, b"\x10\x20\x30"), ("C", 0x42), ("T", 0x1FFFFFFF, b"")]
+    assert [op["id"] for op in parse_can(buf)] == [0x7FF, 0x42, 0x1FFFFFFF]
+    with pytest.raises(ValueError, match="at byte 19: length 12 does not fit the 11 bytes left"):
+        parse_can(buf[:30])
+
+
+def test_a_networked_instance_must_step_at_rate_1():
+    s = System("rate")
+    s.add_component(Ticker("a"), rate=2)
+    s.add_component(Ticker("b"))
+    s.connect_bus("a", "b")
+    with pytest.raises(SystemDefinitionError, match="instance 'a' has clock/Binary connections.*rate must be 1, got 2"):
+        s.build()
