@@ -451,7 +451,9 @@ class EventNet:
         return min(list(self.ticks.values()) + list(self.next_event.values()), default=math.inf)
 
     def advance(self, t, tend):
-        """Step the members from t to tend [s], stopping at every event on the way."""
+        """Step the members from t to tend [s], handling every event on the way; returns True
+        if an event is due at tend itself: the caller exchanges the values of tend first (in
+        Event Mode the inputs are those at the event time) and then calls ``event(tend)``."""
         tc = t
         while True:
             tn = self.next_time()
@@ -475,10 +477,14 @@ class EventNet:
                         raise StepFailed(n, tc, f"{type(e).__name__}: {e}", c.log()) from e
                     needs = needs or bool(getattr(c, "event_needed", False))
                 tc = tn
-            if needs or self.next_time() <= tc + _eps(tc):
-                self._event(tc)
+            due = needs or self.next_time() <= tc + _eps(tc)
             if tc >= tend - _eps(tend):
-                return
+                return due
+            if due:
+                self._event(tc)
+
+    def event(self, t):
+        self._event(t)
 
     def _event(self, t, initial=False):
         comps = self.comps
@@ -605,6 +611,16 @@ class EventNet:
         return out
 
 
+def _event_at(net, plan, t):
+    """An event at a communication point: the networked instances get the values of t (their
+    inputs are set in Event Mode), handle the event, and publish what it changed."""
+    for m in net.members:
+        plan[m][2]()
+    net.event(t)
+    for m in net.members:
+        plan[m][4]()
+
+
 def run_loop(sim, comps, z, recorder, rec_idx, result, t0, h, n_steps, realtime, rt_factor, every):
     """The stepping loop of a system with an EventNet (Simulation._loop for LS-BUS systems).
 
@@ -622,6 +638,16 @@ def run_loop(sim, comps, z, recorder, rec_idx, result, t0, h, n_steps, realtime,
     members = set(net.members)
     order = [m[4] for m in flat]
     jacobi = sim.algorithm == "jacobi"
+    # Gauss–Seidel: the networked instances step as one block (None), after the last instance
+    # outside it that feeds it (else at the place of its first member)
+    feeders = {src.split(".", 1)[0] for src, dst in sim.system.value_connections()
+               if dst.split(".", 1)[0] in members and src.split(".", 1)[0] not in members}
+    gs_order = [n for n in order if n not in members]
+    at = max((gs_order.index(n) + 1 for n in feeders), default=None)
+    if at is None:
+        first = next(i for i, n in enumerate(order) if n in members)
+        at = sum(1 for n in order[:first] if n not in members)
+    gs_order.insert(at, None)
     rbuf, chunk = recorder.buf, recorder.chunk
     i = recorder.i
     wall0 = _time.perf_counter()
@@ -636,23 +662,24 @@ def run_loop(sim, comps, z, recorder, rec_idx, result, t0, h, n_steps, realtime,
                 r, rh, pull, step, push = plan[n]
                 if n not in members and k % r == 0:
                     step(t, rh)
-            net.advance(t, tend)
+            at_end = net.advance(t, tend)
             for n in order:
                 if (k + 1) % plan[n][0] == 0:
                     plan[n][4]()
+            if at_end:
+                _event_at(net, plan, tend)
         else:
-            net_done = False
-            for n in order:
-                r, rh, pull, step, push = plan[n]
-                if n in members:
-                    if not net_done:
-                        for m in net.members:
-                            plan[m][2]()
-                        net.advance(t, tend)
-                        for m in net.members:
-                            plan[m][4]()
-                        net_done = True
+            for n in gs_order:
+                if n is None:
+                    for m in net.members:
+                        plan[m][2]()
+                    at_end = net.advance(t, tend)
+                    for m in net.members:
+                        plan[m][4]()
+                    if at_end:
+                        _event_at(net, plan, tend)
                     continue
+                r, rh, pull, step, push = plan[n]
                 if k % r == 0:
                     pull()
                     step(t, rh)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from co_sim.component import Variable
+from co_sim.component import Component, Variable
 from co_sim.lsbus import Binary, Clock, EventComponent, Ports, Terminal
 from co_sim.ssp import export_ssp, import_ssp
 from co_sim.system import System, SystemDefinitionError
@@ -253,3 +253,41 @@ def test_a_networked_instance_must_step_at_rate_1():
     s.connect_bus("a", "b")
     with pytest.raises(SystemDefinitionError, match="instance 'a' has clock/Binary connections.*rate must be 1, got 2"):
         s.build()
+
+
+class TimeSource(Component):
+    """A plain co_sim component: y = t at the end of each step [s]."""
+    name = "src"
+    variables = {"y": Variable("y", "output", "Real", "s", depends_on=())}
+
+    def do_step(self, t, h):
+        self.set_output("y", t + h)
+
+
+class Sampler(Ticker):
+    """Sends its Real input u (float64) at each tick of its time-based clock."""
+
+    def __init__(self, name, interval):
+        super().__init__(name, interval)
+        self.variables = {**self.variables, "u": Variable("u", "input", "Real", "s")}
+
+    def tx(self, n):
+        import struct
+        from co_sim.lsbus import can_transmit
+        return can_transmit(0x200, struct.pack("<d", self.input("u")))
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_an_event_at_a_communication_point_sees_the_inputs_of_that_time(algorithm):
+    import struct
+    s = System("sample")
+    s.add_component(TimeSource())
+    a, b = Sampler("a", 2e-3), Ticker("b", interval=1.0)
+    s.add_component(a)
+    s.add_component(b)
+    s.connect("src.y", "a.u")
+    s.connect_bus("a", "b")
+    s.run(stop=0.01, step=1e-3, algorithm=algorithm)
+    got = [(t, struct.unpack("<d", op[2])[0]) for t, op in b.got]
+    assert [t for t, _ in got] == pytest.approx([2e-3 * k for k in range(1, 6)], abs=1e-12)
+    assert [u for _, u in got] == pytest.approx([t for t, _ in got], abs=1e-12)
