@@ -444,7 +444,7 @@ class EventNet:
             ck = self.ports[i].clocks[c]
             if ck.interval_variability == "constant" and ck.interval:
                 self.interval[ref] = ck.interval
-                self.ticks[ref] = t0 + ck.shift if ck.shift > 0 else t0 + ck.interval
+                self.ticks[ref] = t0 + ck.shift  # FMI 3: ticks at shiftDecimal (default 0) + k intervalDecimal
         self._event(t0, initial=True)
 
     def next_time(self):

@@ -229,12 +229,13 @@ def test_time_based_clock_ticks_and_python_components():
     s.connect_bus("a", "b")
     s.build()
     res = s.run(stop=0.02, step=1e-3)
-    # a ticks every 2.5 ms (off the 1 ms grid), b every 4 ms; each frame reaches the other at its tick
+    # a ticks every 2.5 ms (off the 1 ms grid), b every 4 ms, both from t = 0 (shiftDecimal 0);
+    # each frame reaches the other at its tick
     ta = [t for t, op in b.got]
-    assert ta == pytest.approx([2.5e-3 * k for k in range(1, 9)], abs=1e-12)
-    assert [op for t, op in b.got] == [("T", 0x100, bytes([k])) for k in range(1, 9)]
-    assert [t for t, op in a.got] == pytest.approx([4e-3 * k for k in range(1, 6)], abs=1e-12)
-    assert res["b.received"][-1] == 8 and res["a.received"][-1] == 5
+    assert ta == pytest.approx([2.5e-3 * k for k in range(0, 9)], abs=1e-12)
+    assert [op for t, op in b.got] == [("T", 0x100, bytes([k])) for k in range(1, 10)]
+    assert [t for t, op in a.got] == pytest.approx([4e-3 * k for k in range(0, 6)], abs=1e-12)
+    assert res["b.received"][-1] == 9 and res["a.received"][-1] == 6
 
 
 def test_co_sim_operations_match_the_header_layout():
@@ -289,5 +290,101 @@ def test_an_event_at_a_communication_point_sees_the_inputs_of_that_time(algorith
     s.connect_bus("a", "b")
     s.run(stop=0.01, step=1e-3, algorithm=algorithm)
     got = [(t, struct.unpack("<d", op[2])[0]) for t, op in b.got]
-    assert [t for t, _ in got] == pytest.approx([2e-3 * k for k in range(1, 6)], abs=1e-12)
+    assert [t for t, _ in got] == pytest.approx([2e-3 * k for k in range(0, 6)], abs=1e-12)
     assert [u for _, u in got] == pytest.approx([t for t, _ in got], abs=1e-12)
+
+
+# -- our LS-BUS FMUs (lsfmu16: WheelEncoderCan, CanBus, DiffDriveOdometryCan) ------------------------------
+@pytest.fixture(scope="module")
+def ours():
+    from wmr_fmu.native import build
+    if lsbus_examples.compiler() is None:
+        pytest.skip("no C compiler to build the native FMUs")
+    out = build.DIST.parent / "native-lsbus-linux64" / "fmi3"
+    return {n: build.build_one(n, 3, out=out, platforms="linux64")
+            for n in ("WheelEncoderCan", "CanBus", "DiffDriveOdometryCan", "WheelEncoder", "DiffDriveOdometry")}
+
+
+def wheel_angles(t):
+    """Wheel angles [rad] of a turning robot (the right 16-bit counter wraps after ~2.5 s)."""
+    return 40.0 * t + 3.0 * math.sin(2.0 * t), 62.0 * t + 0.1 * t * t
+
+
+class Wheels(Component):
+    """theta_L, theta_R = wheel_angles(t + h) at the end of each step [t, t + h]; with lag,
+    wheel_angles(t) (the value one step old)."""
+
+    name = "wheels"
+    variables = {"theta_L": Variable("theta_L", "output", "Real", "rad", depends_on=()),
+                 "theta_R": Variable("theta_R", "output", "Real", "rad", depends_on=())}
+
+    def __init__(self, lag=False):
+        self.lag = lag
+
+    def do_step(self, t, h):
+        a, b = wheel_angles(t if self.lag else t + h)
+        self.set_output("theta_L", a)
+        self.set_output("theta_R", b)
+
+
+POSE = ("x", "y", "phi", "v", "omega", "var_x", "var_y", "var_phi")  # odometry_outputs of both FMUs
+
+
+def same(got, want, name):
+    """Pose and variances bit for bit; the rates v, omega divide by the time between two frames as the
+    node sees it (event times), the reference by its step: equal up to that rounding (a few ulp)."""
+    if name in ("v", "omega"):
+        np.testing.assert_allclose(got, want, rtol=4e-15, atol=0, err_msg=name)
+    else:
+        np.testing.assert_array_equal(got, want, err_msg=name)
+
+
+def can_chain(ours, bus=True, **bus_params):
+    s = System("can")
+    s.add_component(Wheels())
+    s.add_fmu("enc", ours["WheelEncoderCan"])
+    s.add_fmu("odo", ours["DiffDriveOdometryCan"])
+    s.connect("wheels.theta_L", "enc.theta_0")
+    s.connect("wheels.theta_R", "enc.theta_1")
+    if bus:
+        s.add_fmu("bus", ours["CanBus"], parameters=bus_params)
+        s.connect_bus("bus", "enc", "odo")
+    else:
+        s.connect_bus("enc", "odo")
+    return s
+
+
+def test_encoder_canbus_odometry_equals_the_non_can_odometry(ours):
+    """WheelEncoderCan -> CanBus -> DiffDriveOdometryCan in co_sim gives the DiffDriveOdometry FMU's pose
+    on WheelEncoder counts of the same wheel angles, sampled at the frame times (10 ms)."""
+    T = 3.0
+    s = can_chain(ours)
+    s.record(*[f"odo.{n}" for n in POSE], "odo.accepted", "bus.frames_delivered", "bus.last_id")
+    res = s.run(stop=T, step=1e-3, algorithm="gauss-seidel")
+    ref = System("ref")
+    ref.add_component(Wheels(lag=True))  # its step [t_j, t_j+1] integrates the counts of theta(t_j)
+    ref.add_fmu("encL", ours["WheelEncoder"])
+    ref.add_fmu("encR", ours["WheelEncoder"])
+    ref.add_fmu("odo", ours["DiffDriveOdometry"])
+    ref.connect("wheels.theta_L", "encL.theta")
+    ref.connect("wheels.theta_R", "encR.theta")
+    ref.connect("encL.count", "odo.count_L")
+    ref.connect("encR.count", "odo.count_R")
+    ref.record(*[f"odo.{n}" for n in POSE])
+    want = ref.run(stop=T, step=0.01, algorithm="gauss-seidel")
+    # the frame of t_j (counts of theta(t_j)) reaches the odometry 0.27 ms later (135 bits at 500 kbit/s):
+    # CAN row t_j + 1 ms holds what the reference has after its step [t_j, t_j+1]
+    n = int(round(T / 0.01))
+    assert res["odo.accepted"][-1] == n  # frames of 0, 10 ms, ..., 2.99 s; the one of 3 s arrives after the stop
+    for name in POSE:
+        same(res[f"odo.{name}"][1::10][:n], want[f"odo.{name}"][1:n + 1], name)
+    assert abs(want["odo.phi"][-1]) > 0.5 and want["odo.x"][-1] != 0.0
+
+
+def test_encoder_direct_to_odometry_equals_the_bus_run(ours):
+    res_d = can_chain(ours, bus=False).run(stop=0.5, step=1e-3, algorithm="gauss-seidel")
+    res_b = can_chain(ours).run(stop=0.5, step=1e-3, algorithm="gauss-seidel")
+    for name in POSE:
+        # direct: delivered at the frame time itself (row t_j); via the bus 0.27 ms later (row t_j + 1 ms)
+        same(res_b[f"odo.{name}"][1:], res_d[f"odo.{name}"][:-1], name)
+    assert res_d["odo.x"][-1] != 0.0
