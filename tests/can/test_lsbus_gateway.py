@@ -13,6 +13,7 @@ import uuid
 from pathlib import Path
 
 import can
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -132,3 +133,67 @@ def test_hil_cli_runs_an_lsbus_system_against_a_bus(node_fmu, tmp_path, capsys):
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert "--lsbus node.Nope" in err and "no terminal 'Nope'" in err and "Traceback" not in err
+
+
+# -- our nodes (lsfmu16): WheelEncoderCan on CanBus, through the gateway to can_bridge's estimator ---------
+@pytest.fixture(scope="module")
+def ours():
+    from wmr_fmu.native import build
+    if lsbus_examples.compiler() is None:
+        pytest.skip("no C compiler to build the native FMUs")
+    out = build.DIST.parent / "native-lsbus-linux64" / "fmi3"
+    return {n: build.build_one(n, 3, out=out, platforms="linux64")
+            for n in ("WheelEncoderCan", "CanBus", "DiffDriveOdometryCan")}
+
+
+def test_encoder_frames_through_the_gateway_give_the_bridge_the_in_fmu_odometry(ours):
+    """WheelEncoderCan -> CanBus -> {DiffDriveOdometryCan, gateway -> virtual bus -> OdometryBridge}:
+    the bridge (can_bridge/maps/diffdrive.toml) ends on the pose of the odometry node."""
+    import math
+
+    from can_bridge import mapping
+    from can_bridge.bridge import OdometryBridge
+    from co_sim.component import Component, Variable
+
+    class Wheels(Component):
+        name = "wheels"
+        variables = {"theta_L": Variable("theta_L", "output", "Real", "rad", depends_on=()),
+                     "theta_R": Variable("theta_R", "output", "Real", "rad", depends_on=())}
+
+        def do_step(self, t, h):
+            t = t + h  # below the map's 40 rad/s plausibility bound
+            self.set_output("theta_L", 10.0 * t + math.sin(2.0 * t))
+            self.set_output("theta_R", 15.0 * t + 0.5 * t * t)
+
+    bmap = mapping.load(mapping.builtin("diffdrive"))
+    cpr = 4096
+    ch = f"lsgw-{uuid.uuid4().hex[:8]}"
+    gw_bus = can.Bus(interface="virtual", channel=ch)
+    peer = can.Bus(interface="virtual", channel=ch)
+    bridge = OdometryBridge(bmap)
+    try:
+        s = System("enc_gw")
+        s.add_component(Wheels())
+        s.add_fmu("enc", ours["WheelEncoderCan"], parameters={"cpr": cpr})
+        s.add_fmu("odo", ours["DiffDriveOdometryCan"], parameters={"cpr": cpr, "r": 0.05, "L": 0.3})
+        s.add_fmu("bus", ours["CanBus"])
+        s.add_component(LsBusGateway("gw", bus=gw_bus))
+        s.connect("wheels.theta_L", "enc.theta_0")
+        s.connect("wheels.theta_R", "enc.theta_1")
+        s.connect_bus("bus", "enc", "odo", "gw")
+        s.record("odo.x", "odo.y", "odo.phi", "odo.accepted", "gw.frames_sent")
+        res = s.run(stop=2.0, step=1e-3, algorithm="gauss-seidel")
+        for m in drain(peer):
+            bridge.on_message_received(m)
+            bridge.drain()
+    finally:
+        gw_bus.shutdown()
+        peer.shutdown()
+    n = int(res["odo.accepted"][-1])
+    assert n == 200  # frames of 0 .. 1.99 s delivered before the stop
+    assert bridge.counters.updates == n and bridge.counters.bad_checksum == 0 and bridge.counters.implausible == 0
+    x, y, phi = (float(a) for a in np.asarray(bridge.pose, dtype=float).ravel()[:3])
+    assert abs(res["odo.x"][-1]) > 0.5
+    assert x == pytest.approx(res["odo.x"][-1], rel=1e-12, abs=1e-12)
+    assert y == pytest.approx(res["odo.y"][-1], rel=1e-12, abs=1e-12)
+    assert phi == pytest.approx(res["odo.phi"][-1], rel=1e-12, abs=1e-12)
