@@ -388,3 +388,25 @@ def test_encoder_direct_to_odometry_equals_the_bus_run(ours):
         # direct: delivered at the frame time itself (row t_j); via the bus 0.27 ms later (row t_j + 1 ms)
         same(res_b[f"odo.{name}"][1:], res_d[f"odo.{name}"][:-1], name)
     assert res_d["odo.x"][-1] != 0.0
+
+
+def test_the_reference_lsbus_ssp(tmp_path):
+    """examples/lsbus_reference.ssp (examples/make_lsbus_ssp.py): the demo robot with its encoder and
+    odometry on CanBus. The CAN odometry is the plain one on the same wheels, shifted by the frame
+    delivery (one 10 ms row) and by the first 10 ms interval that the plain odometry never sees (it
+    latches its first reading after its first step, the CAN node the frame of t = 0)."""
+    ssp = ROOT / "examples" / "lsbus_reference.ssp"
+    with import_ssp(ssp) as ss:
+        assert (ss.step, ss.algorithm) == (0.01, "gauss-seidel")
+        assert len(ss.system.event_connections()) == 8
+        s = ss.system
+        s.record("odo.x", "odo.y", "odo.phi", "odo_ref.x", "odo_ref.y", "odo_ref.phi", "odo.accepted",
+                 "odo.counter_gap", "enc.frames_sent", "bus.frames_delivered")
+        res = s.run(2.0, ss.step, algorithm=ss.algorithm)
+    assert res["odo.accepted"][-1] == 200 and res["odo.counter_gap"][-1] == 0
+    assert res["enc.frames_sent"][-1] == 201
+    for n in ("phi",):
+        d = res[f"odo.{n}"][2:] - res[f"odo_ref.{n}"][1:-1]
+        assert d[0] == res["odo.phi"][2]  # the first interval, integrated by the CAN node only
+        np.testing.assert_allclose(d, d[0], rtol=0, atol=1e-12)
+    assert abs(res["odo.phi"][-1]) > 0.5
