@@ -197,3 +197,30 @@ def test_encoder_frames_through_the_gateway_give_the_bridge_the_in_fmu_odometry(
     assert x == pytest.approx(res["odo.x"][-1], rel=1e-12, abs=1e-12)
     assert y == pytest.approx(res["odo.y"][-1], rel=1e-12, abs=1e-12)
     assert phi == pytest.approx(res["odo.phi"][-1], rel=1e-12, abs=1e-12)
+
+
+def test_hil_cli_puts_the_reference_lsbus_ssp_on_a_bus(capsys):
+    """can-bridge hil examples/lsbus_reference.ssp --lsbus bus: the gateway takes the bus simulation's
+    next free terminal; the encoder and odometry frames reach a python-can bus, decodable with wmr.dbc."""
+    import cantools
+
+    from wmr_fmu.apps.canbridge import main
+    db = cantools.database.load_file(str(ROOT / "can_bridge" / "dbc" / "wmr.dbc"))
+    ch = f"lsgw-{uuid.uuid4().hex[:8]}"
+    peer = can.Bus(interface="virtual", channel=ch)
+    try:
+        rc = main(["hil", str(ROOT / "examples" / "lsbus_reference.ssp"), "--lsbus", "bus", "--interface", "virtual",
+                   "--channel", ch, "--stop", "1.0", "--rt-factor", "50"])
+        got = drain(peer)
+    finally:
+        peer.shutdown()
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    names = [db.get_message_by_frame_id(m.arbitration_id).name for m in got]
+    assert names.count("WMR_ENC_01") == 100  # frames of 0 .. 0.99 s (the one of 1 s is on the wire at the stop)
+    # pose and twist every 20 ms from 20 ms (at t = 0 the node has no frame yet, the one of 1 s is on the wire)
+    assert names.count("WMR_ODOM_POSE") == 49 and names.count("WMR_ODOM_TWIST") == 49
+    enc = [db.decode_message("WMR_ENC_01", bytes(m.data)) for m in got if m.arbitration_id == 0x100]
+    assert [e["Counter"] for e in enc] == [k % 16 for k in range(100)]
+    assert [e["SensorTime"] for e in enc] == pytest.approx([0.01 * k for k in range(100)], abs=1e-9)
+    assert "hil --lsbus bus: 198 frames sent, 0 received" in out.out  # 100 + 49 + 49
