@@ -13,7 +13,11 @@ the role of the importer's bus (the third topology of the standard) towards the 
 - Frames received from the bus (polled after every step) -> Transmit operations on ``Tx_Data``
   with ``Tx_Clock`` raised at the end of that step. ``received`` keeps the python-can messages
   (their timestamps) with the simulation time they were delivered at.
-- Other operations (Configuration, Status, ...) are counted and not forwarded.
+- Other operations (Configuration, Status, Confirm of what the gateway put into the system, ...)
+  are counted and not forwarded.
+- A bus that hands the sender its own frames back (python-can's udp_multicast does) would feed
+  them into the system again: a received frame equal to one the gateway sent less than
+  ``echo_window`` seconds ago (wall clock) is dropped once and counted as ``own_echoes``.
 
 With ``pace=True`` each step waits for the wall clock (``rt_factor`` times faster), as
 ``can_bridge.hil`` does; steps that end more than one step late count as deadline misses.
@@ -22,6 +26,7 @@ With ``pace=True`` each step waits for the wall clock (``rt_factor`` times faste
 from __future__ import annotations
 
 import time
+from collections import deque
 
 import can
 
@@ -32,6 +37,11 @@ from co_sim.lsbus import (MIME_CAN, OP_CAN_TRANSMIT, OP_CANFD_TRANSMIT, Binary, 
 TERMINAL = "Can"
 
 
+def _key(msg):
+    return (msg.arbitration_id, bool(msg.is_extended_id), bool(msg.is_fd), bool(msg.is_remote_frame),
+            bytes(msg.data))
+
+
 class LsBusGateway(EventComponent):
     """One LS-BUS CAN terminal <-> one python-can bus (see the module docstring).
 
@@ -39,13 +49,14 @@ class LsBusGateway(EventComponent):
     """
 
     def __init__(self, name: str = "gw", *, bus=None, config: dict | None = None, pace: bool = False,
-                 rt_factor: float = 1.0, terminal: str = TERMINAL):
+                 rt_factor: float = 1.0, terminal: str = TERMINAL, echo_window: float = 1.0):
         if bus is None and config is None:
             raise ValueError("LsBusGateway needs bus (an open python-can bus) or config (can.Bus arguments)")
         if not rt_factor > 0:
             raise ValueError(f"rt_factor must be > 0, got {rt_factor!r}")
         self.name, self.bus, self.config = name, bus, config
         self.pace, self.rt_factor = bool(pace), float(rt_factor)
+        self.echo_window = float(echo_window)
         t = terminal
         m = {k: f"{t}.{k}" for k in ("Tx_Data", "Tx_Clock", "Rx_Data", "Rx_Clock")}
         self.event_ports = Ports(
@@ -77,7 +88,8 @@ class LsBusGateway(EventComponent):
         self.sent: list[tuple] = []
         self.received: list[tuple] = []  # (simulation time [s], can.Message)
         self.counters = {"frames_sent": 0, "frames_received": 0, "send_errors": 0, "ignored_operations": 0,
-                         "error_frames": 0, "deadline_misses": 0}
+                         "error_frames": 0, "deadline_misses": 0, "own_echoes": 0}
+        self._recent: deque = deque(maxlen=4096)  # (wall time [s], frame key) of frames sent
         self.lateness: list[float] = []
         self._start, self._wall0 = start_time, time.perf_counter()
         self._outputs()
@@ -103,6 +115,9 @@ class LsBusGateway(EventComponent):
             if msg.is_error_frame:
                 self.counters["error_frames"] += 1
                 continue
+            if self._own_echo(msg):
+                self.counters["own_echoes"] += 1
+                continue
             if msg.is_fd:
                 self._out += can_fd_transmit(msg.arbitration_id, msg.data, msg.is_extended_id,
                                              msg.bitrate_switch, msg.error_state_indicator)
@@ -117,6 +132,16 @@ class LsBusGateway(EventComponent):
         else:
             self.event_needed = False
         self._outputs()
+
+    def _own_echo(self, msg) -> bool:
+        now, key = time.monotonic(), _key(msg)
+        while self._recent and now - self._recent[0][0] > self.echo_window:
+            self._recent.popleft()
+        for i, (_, k) in enumerate(self._recent):
+            if k == key:
+                del self._recent[i]
+                return True
+        return False
 
     def tx(self, n):
         out, self._out = bytes(self._out), bytearray()
@@ -140,6 +165,7 @@ class LsBusGateway(EventComponent):
                 self.counters["send_errors"] += 1
                 raise StepFailed(self.name, t, f"sending frame 0x{op['id']:x} failed: {e}") from e
             self.sent.append((t, msg.timestamp, op["id"], bytes(op["data"])))
+            self._recent.append((time.monotonic(), _key(msg)))
             self.counters["frames_sent"] += 1
             self._out += can_confirm(op["id"])
         self._outputs()

@@ -577,8 +577,10 @@ class EventNet:
                         raise StepFailed(i, t, f"getIntervalDecimal({c}) gave {iv!r} s (expected a finite "
                                          f"interval >= 0)", comps[i].log())
                     self.interval[ref] = iv
-                    if ck.interval_variability in ("countdown", "changing") or ref not in self.ticks:
+                    if ck.interval_variability in ("countdown", "changing"):
                         self.ticks[ref] = t + iv
+                    elif ref not in self.ticks:  # periodic: from shiftDecimal (modelDescription, default 0)
+                        self.ticks[ref] = t + (ck.shift if initial else iv)
             due = any(tt <= t + _eps(t) for tt in self.ticks.values())
             if not (need or pending or due):
                 break

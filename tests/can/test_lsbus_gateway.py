@@ -224,3 +224,62 @@ def test_hil_cli_puts_the_reference_lsbus_ssp_on_a_bus(capsys):
     assert [e["Counter"] for e in enc] == [k % 16 for k in range(100)]
     assert [e["SensorTime"] for e in enc] == pytest.approx([0.01 * k for k in range(100)], abs=1e-9)
     assert "hil --lsbus bus: 198 frames sent, 0 received" in out.out  # 100 + 49 + 49
+
+
+def _netns_ok():
+    import shutil
+    import subprocess
+    if not shutil.which("unshare") or not shutil.which("ip"):
+        return False
+    return subprocess.run(["unshare", "--net", "true"], capture_output=True).returncode == 0
+
+
+@pytest.mark.skipif(not _netns_ok(), reason="needs unshare --net and ip (root) for a loopback-only namespace")
+def test_hil_lsbus_over_udp_multicast(tmp_path):
+    """The reference LS-BUS SSP on python-can's udp_multicast, inside a loopback-only network namespace:
+    a listener process gets the encoder frames and sends one frame back, which the gateway delivers."""
+    import json
+    import subprocess
+    import textwrap
+    group = "239.74.163.3"
+    got = tmp_path / "got.json"
+    listener = textwrap.dedent(f"""
+        import can, json, time
+        bus = can.Bus(interface="udp_multicast", channel="{group}")
+        ids, t_end, replied = [], time.time() + 60, False
+        last = None
+        while time.time() < t_end:
+            m = bus.recv(timeout=0.2)
+            if m is None:
+                if last is not None and time.time() - last > 3.0:
+                    break
+                continue
+            last = time.time()
+            ids.append(m.arbitration_id)
+            if not replied:
+                bus.send(can.Message(arbitration_id=0x7F0, data=b"\\x01\\x02", is_extended_id=False))
+                replied = True
+        json.dump(ids, open("{got}", "w"))
+        bus.shutdown()
+    """)
+    (tmp_path / "listen.py").write_text(listener)
+    py = sys.executable
+    script = textwrap.dedent(f"""
+        set -e
+        ip link set lo up
+        ip link set lo multicast on
+        ip route add 224.0.0.0/4 dev lo
+        {py} {tmp_path}/listen.py &
+        L=$!
+        sleep 1.0
+        {py} -m wmr_fmu.apps.canbridge hil {ROOT}/examples/lsbus_reference.ssp --lsbus bus \\
+            --interface udp_multicast --channel {group} --stop 1.0 --rt-factor 1
+        wait $L
+    """)
+    r = subprocess.run(["unshare", "--net", "bash", "-c", script], capture_output=True, text=True, timeout=120,
+                       cwd=ROOT, env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
+    assert r.returncode == 0, r.stderr[-3000:]
+    ids = json.loads(got.read_text())
+    assert ids.count(0x100) == 100 and ids.count(0x300) == 49
+    # udp_multicast hands the gateway its own 198 frames back: dropped, not fed into the system again
+    assert "198 frames sent, 1 received" in r.stdout and "198 own echoes dropped" in r.stdout, r.stdout

@@ -241,7 +241,8 @@ def _hil_lsbus(p, a, cfg) -> int:
               file=sys.stderr)
         return EXIT_BUS
     print(f"hil --lsbus {a.lsbus}: {rep['frames_sent']} frames sent, {rep['frames_received']} received, "
-          f"{rep['ignored_operations']} other operations, {rep['deadline_misses']} deadline misses; "
+          f"{rep['ignored_operations']} other operations, {rep['own_echoes']} own echoes dropped, "
+          f"{rep['deadline_misses']} deadline misses; "
           f"lateness p50 {rep['lateness']['p50'] * 1e3:.3f} ms p99 {rep['lateness']['p99'] * 1e3:.3f} ms")
     return EXIT_OK
 
