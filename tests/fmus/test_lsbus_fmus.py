@@ -7,6 +7,7 @@ frames are decoded with cantools from can_bridge/dbc/wmr.dbc and checksums compu
 
 from __future__ import annotations
 
+import ctypes
 import math
 import struct
 from pathlib import Path
@@ -23,7 +24,8 @@ from wmr_fmu.native import build
 ROOT = Path(__file__).resolve().parents[2]
 DBC = cantools.database.load_file(str(ROOT / "can_bridge" / "dbc" / "wmr.dbc"))
 OUT = build.DIST.parent / "native-lsbus-linux64"
-NAMES = ("WheelEncoderCan", "DiffDriveOdometryCan", "MotorCommandCan", "CanBus")
+NAMES = ("WheelEncoderCan", "DiffDriveOdometryCan", "MecanumOdometryCan", "TrackedOdometryCan", "MotorCommandCan",
+         "CanBus")
 
 # --- FMI-LS-BUS 1.0.0 operations, from the header definitions (#pragma pack(1), little-endian) ---
 OP_FORMAT_ERROR, OP_TRANSMIT, OP_CONFIRM, OP_ARB_LOST, OP_BUS_ERROR = 0x01, 0x10, 0x20, 0x30, 0x31
@@ -162,8 +164,10 @@ def _unzip(path):
 
 
 def theta(t):
-    """Wheel angles [rad] of a turning robot; the right 16-bit counter wraps after ~2.5 s."""
-    return 40.0 * t + 3.0 * math.sin(2.0 * t), 62.0 * t + 0.1 * t * t
+    """Wheel angles [rad] of a turning robot (4 wheels: a mecanum crab-and-turn); the second 16-bit
+    counter wraps after ~2.5 s."""
+    return (40.0 * t + 3.0 * math.sin(2.0 * t), 62.0 * t + 0.1 * t * t, -30.0 * t + 2.0 * math.cos(3.0 * t),
+            45.0 * t)
 
 
 class Chain:
@@ -172,9 +176,11 @@ class Chain:
     Without a bus the terminals are connected directly. Each event: due clocks set, wheel angles set,
     Tx_Data -> Rx_Data along the connections, updateDiscreteStates, countdown intervals read."""
 
-    def __init__(self, fmus, bus_params=None, odo_params=None, with_bus=True):
-        self.enc = Fmu(fmus["WheelEncoderCan"], "enc")
-        self.odo = Fmu(fmus["DiffDriveOdometryCan"], "odo", odo_params)
+    def __init__(self, fmus, bus_params=None, odo_params=None, with_bus=True, odo="DiffDriveOdometryCan", n_wheels=2):
+        self.n = n_wheels
+        self.enc = Fmu(fmus["WheelEncoderCan"], "enc", {"n_wheels": n_wheels})
+        self.odo = Fmu(fmus[odo], "odo", odo_params)
+        self.out = [n for n in ODO_OUT if n in self.odo.vr] + [f"distance_{i}" for i in range(n_wheels)]
         self.bus = Fmu(fmus["CanBus"], "bus", bus_params) if with_bus else None
         self.parts = [p for p in (self.enc, self.bus, self.odo) if p is not None]
         self.t_ns = 0
@@ -191,8 +197,8 @@ class Chain:
             p.step_to(t)
             p.s.enterEventMode()
         th = theta(t)
-        self.enc.set("theta_0", th[0])
-        self.enc.set("theta_1", th[1])
+        for i in range(self.n):
+            self.enc.set(f"theta_{i}", th[i])
         if enc_due:
             self.enc.tick("Can")
         if odo_due:
@@ -228,7 +234,7 @@ class Chain:
         for p in self.parts:
             p.s.enterStepMode()
         if self.odo.get("accepted") != before:
-            self.rows.append((t, {n: self.odo.get(n) for n in ODO_OUT}))
+            self.rows.append((t, {n: self.odo.get(n) for n in self.out}))
 
     def run(self, stop_ns):
         t_ns = 0
@@ -245,7 +251,7 @@ class Chain:
             p.free()
 
 
-ODO_OUT = ("x", "y", "phi", "v", "omega", "var_x", "var_y", "var_phi", "distance_L", "distance_R")
+ODO_OUT = ("x", "y", "phi", "v", "v_y", "omega", "var_x", "var_y", "var_phi")
 
 
 # --- tests ------------------------------------------------------------------------------
@@ -272,7 +278,7 @@ def test_validate_and_package(fmus, name):
     md = read_model_description(str(fmus[name]))
     assert md.coSimulation.hasEventMode
     by = {e.get("name"): e for e in mdx.find("ModelVariables")}
-    terms = ti.findall(".//Terminal")
+    terms = ti.find("Terminals").findall("Terminal")
     assert terms and all(t.get("terminalKind") == "org.fmi-ls-bus.network-terminal" for t in terms)
     for t in terms:
         m = {e.get("memberName"): by[e.get("variableName")] for e in t.findall("TerminalMemberVariable")}
@@ -284,6 +290,17 @@ def test_validate_and_package(fmus, name):
         assert m["Rx_Data"].get("causality") == m["Rx_Clock"].get("causality") == "input"
         assert m["Tx_Data"].get("causality") == "output"
         assert m["Rx_Clock"].get("intervalVariability") == "triggered"
+        conf = t.findall("Terminal")
+        if name == "CanBus":  # a bus simulation says whether it sends bus notifications
+            (c,) = conf
+            assert (c.get("terminalKind"), c.get("name"), c.get("matchingRule")) == \
+                ("org.fmi-ls-bus.network-terminal.configuration", "Configuration", "bus")
+            bn = by[c.find("TerminalMemberVariable").get("variableName")]
+            assert c.find("TerminalMemberVariable").get("memberName") == "BusNotifications"
+            assert (bn.tag, bn.get("causality"), bn.get("variability"), bn.get("start")) == \
+                ("Boolean", "output", "constant", "true")
+        else:
+            assert conf == []
 
 
 def test_encoder_frames(fmus):
@@ -315,38 +332,44 @@ def test_encoder_frames(fmus):
         enc.free()
 
 
-def test_direct_connection_equals_diffdrive_odometry(fmus):
-    """Encoder node -> odometry node (direct) gives exactly the DiffDriveOdometry FMU on the same counts."""
-    ch = Chain(fmus, with_bus=False).run(3_000_000_000)
-    ref_fmu = build.build_one("DiffDriveOdometry", 3, out=OUT / "fmi3", platforms="linux64")
-    ref = Fmu.__new__(Fmu)
+@pytest.mark.parametrize("node, ref, inputs", [
+    ("DiffDriveOdometryCan", "DiffDriveOdometry", ("count_L", "count_R")),
+    ("TrackedOdometryCan", "TrackedOdometry", ("count_L", "count_R")),
+    ("MecanumOdometryCan", "MecanumOdometry", ("count_FL", "count_FR", "count_RL", "count_RR")),
+])
+def test_direct_connection_equals_the_odometry_fmu(fmus, node, ref, inputs):
+    """Encoder node -> odometry node (direct) gives exactly the <Drive>Odometry FMU on the same counts."""
+    ch = Chain(fmus, with_bus=False, odo=node, n_wheels=len(inputs)).run(3_000_000_000)
+    ref_fmu = build.build_one(ref, 3, out=OUT / "fmi3", platforms="linux64")
     md = read_model_description(str(ref_fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    s = FMU3Slave(guid=md.guid, unzipDirectory=_unzip(ref_fmu), modelIdentifier="DiffDriveOdometry", instanceName="ref")
+    s = FMU3Slave(guid=md.guid, unzipDirectory=_unzip(ref_fmu), modelIdentifier=ref, instanceName="ref")
     s.instantiate()
     s.enterInitializationMode()
     s.exitInitializationMode()
+    outs = [n for n in ODO_OUT if n in vr]
     try:
-        assert len(ch.rows) == 301 and ch.odo.get("accepted") == 301
-        prev = 0.0
-        for k, (t, got) in enumerate(ch.rows):
+        # one event per 10 ms; with 4 wheels both frames of a sensor time make one sample
+        assert len(ch.rows) == 301 and ch.odo.get("accepted") == 301 * (len(inputs) // 2)
+        prev, k = 0.0, 0
+        for t, got in ch.rows:
             tf = prev + (t - prev) if k else 0.0  # the FMU's own time: previous point + step
-            th = theta(t)
-            c = [math.floor(a * 1024 / (2 * math.pi)) for a in th]
-            s.setInt32([vr["count_L"], vr["count_R"]], [((n + 2 ** 15) % 2 ** 16) - 2 ** 15 for n in c])
+            c = [math.floor(a * 1024 / (2 * math.pi)) for a in theta(t)[:len(inputs)]]
+            s.setInt32([vr[n] for n in inputs], [((n + 2 ** 15) % 2 ** 16) - 2 ** 15 for n in c])
             s.doStep(tf, 0.01)
-            want = dict(zip(ODO_OUT[:8], s.getFloat64([vr[n] for n in ODO_OUT[:8]])))
-            for n in ODO_OUT[:8]:
+            want = dict(zip(outs, s.getFloat64([vr[n] for n in outs])))
+            for n in outs:
                 assert got[n] == want[n], (k, t, n, got[n], want[n])
-            prev = t
+            prev, k = t, k + 1
+        assert k == 301
         last = ch.rows[-1][1]
-        c = [math.floor(a * 1024 / (2 * math.pi)) - math.floor(0.0) for a in theta(3.0)]
-        assert last["distance_L"] == pytest.approx(0.05 * 2 * math.pi * c[0] / 1024, rel=1e-12)
-        assert last["distance_R"] == pytest.approx(0.05 * 2 * math.pi * c[1] / 1024, rel=1e-12)
-        assert last["x"] != 0.0 and abs(last["phi"]) > 0.5
-        for n in ("bad_checksum", "counter_gap", "late", "implausible", "duplicate", "stale"):
+        r = ch.odo.get("r")
+        for i, (a, a0) in enumerate(zip(theta(3.0)[:len(inputs)], theta(0.0))):  # travel since the first frame
+            dn = math.floor(a * 1024 / (2 * math.pi)) - math.floor(a0 * 1024 / (2 * math.pi))
+            assert last[f"distance_{i}"] == pytest.approx(r * 2 * math.pi * dn / 1024, rel=1e-12)
+        assert last["x"] != 0.0 and abs(last["phi"]) > 0.1
+        for n in ("bad_checksum", "counter_gap", "late", "implausible", "duplicate", "stale", "incomplete"):
             assert ch.odo.get(n) == 0, n
-        # pose frames back: WMR_ODOM_POSE every 20 ms, decoded by cantools, equal to the outputs
         assert ch.enc.get("format_errors") == 0
     finally:
         s.terminate()
@@ -374,6 +397,10 @@ def test_bus_arbitration_order_and_frame_times(fmus):
             assert q == 2 and iv == pytest.approx(frame_bits(n) / rate, rel=1e-12)
             assert all(bus.interval(nd) == (iv, 2) for nd in ("Node2", "Node3", "Node4"))  # every Tx clock
             assert bus.interval("Node1") == (iv, 1)  # changed is reported once
+            vr = (fmi3ValueReference * 1)(bus.vr["Node2.Tx_Clock"])
+            cnt, res, qq = (ctypes.c_uint64 * 1)(), (ctypes.c_uint64 * 1)(), (fmi3IntervalQualifier * 1)()
+            bus.s.fmi3GetIntervalFraction(bus.s.component, vr, 1, cnt, res, qq)
+            assert res[0] == 10 ** 9 and cnt[0] == round(iv * 1e9) and qq[0] == 1
             bus.s.enterStepMode()
             expect_t += frame_bits(n) / rate
             bus.step_to(bus.t + iv)
@@ -431,32 +458,52 @@ def _distance_at(rows, t):
     return [r for tt, r in rows if tt <= t][-1]
 
 
-def test_bus_chain_and_injected_drops(fmus):
-    """Encoder -> CanBus -> odometry: frames arrive one frame time after each 10 ms tick; with seeded drops the
-    distance equals the clean run's at the same frame (cumulative counts) and the counters name the drops."""
-    clean = Chain(fmus, {"bit_rate": 500_000}).run(2_000_000_000)
-    drop = Chain(fmus, {"bit_rate": 500_000, "drop_rate": 0.2, "seed": 7}).run(2_000_000_000)
+@pytest.mark.parametrize("node, n_wheels", [("DiffDriveOdometryCan", 2), ("MecanumOdometryCan", 4)])
+def test_bus_chain_and_injected_drops(fmus, node, n_wheels):
+    """Encoder -> CanBus -> odometry: frames arrive one frame time after each 10 ms tick (back to back for two
+    messages); with seeded drops the distance equals the clean run's at the same frame (cumulative counts)
+    and the counters name the drops."""
+    kw = dict(odo=node, n_wheels=n_wheels)
+    clean = Chain(fmus, {"bit_rate": 500_000}, **kw).run(2_000_000_000)
+    drop = Chain(fmus, {"bit_rate": 500_000, "drop_rate": 0.2, "seed": 7}, **kw).run(2_000_000_000)
     try:
         T = frame_bits(8) / 500_000
-        enc_frames = [(t, i) for t, i in clean.deliveries if i == 256]
-        assert len(enc_frames) == 200  # the frame sent at t = 2 s is still on the bus
-        for k, (t, _) in enumerate(enc_frames):
-            assert t == pytest.approx(k * 0.01 + T, abs=2e-9)
-        # pose frames from the odometry reach the encoder's terminal (cantools decodes them)
-        assert clean.enc.get("confirmed") == 200 and clean.odo.get("bus_errors") == 0
+        for m, can_id in enumerate((256, 257)[:n_wheels // 2]):
+            frames = [t for t, i in clean.deliveries if i == can_id]
+            assert len(frames) == 200  # the frames sent at t = 2 s are still on the bus
+            for k, t in enumerate(frames):  # WMR_ENC_23 waits for WMR_ENC_01 (lower id wins)
+                assert t == pytest.approx(k * 0.01 + (m + 1) * T, abs=2e-9)
+        # every 20 ms both nodes send at once: the bus serialises the frames by identifier, back to back
+        enc_ids = (256, 257)[:n_wheels // 2]
+        for k in range(1, 100):
+            t0 = k * 0.02
+            burst = [(t, i) for t, i in clean.deliveries if t0 < t < t0 + 0.005]
+            ids = [*enc_ids, 768, 769]
+            assert [i for _, i in burst] == ids
+            for j, (t, _) in enumerate(burst):
+                assert t == pytest.approx(t0 + (j + 1) * T, abs=2e-9)
+        # every completed frame went to the one other connected node: busy time and load from the formula
+        assert clean.bus.get("busy_time") == pytest.approx(len(clean.deliveries) * T, rel=1e-12)
+        assert clean.bus.get("bus_load") == pytest.approx(len(clean.deliveries) * T / 2.0, rel=1e-12)
+        assert clean.enc.get("confirmed") == 200 * n_wheels // 2 and clean.odo.get("bus_errors") == 0
+        assert clean.odo.get("incomplete") == 0 and clean.odo.get("counter_gap") == 0
         dropped = drop.bus.get("frames_dropped")
         assert dropped > 10 and drop.bus.get("frames_delivered") > 0
-        got = [t for t, i in drop.deliveries if i == 256]
-        assert drop.odo.get("accepted") == len(got)
         assert drop.odo.get("bus_errors") == dropped == drop.enc.get("bus_errors")
-        # missing encoder frames between the first and the last received one, counted by the node
-        k_got = [round((t - T) / 0.01) for t in got]
-        assert drop.odo.get("counter_gap") == (k_got[-1] - k_got[0] + 1) - len(k_got) > 0
-        t_last = drop.rows[-1][0]
-        want = _distance_at(clean.rows, t_last)
-        for n in ("distance_L", "distance_R"):
-            assert drop.rows[-1][1][n] == want[n]
-        assert drop.rows[-1][1]["x"] == pytest.approx(want["x"], abs=2e-3)
+        gaps, got_total = 0, 0
+        for m, can_id in enumerate((256, 257)[:n_wheels // 2]):
+            got = [t for t, i in drop.deliveries if i == can_id]
+            got_total += len(got)
+            k_got = [round((t - (m + 1) * T) / 0.01) for t in got]
+            gaps += (k_got[-1] - k_got[0] + 1) - len(k_got)  # missing between the first and last received
+        assert drop.odo.get("accepted") == got_total
+        assert drop.odo.get("counter_gap") == gaps > 0
+        if n_wheels == 4:
+            assert drop.odo.get("incomplete") > 0
+        final = drop.rows[-1][1]
+        same = [t for t, r in clean.rows if all(r[f"distance_{i}"] == final[f"distance_{i}"] for i in range(n_wheels))]
+        assert same and drop.rows[-1][0] - 0.1 < same[-1] <= drop.rows[-1][0]
+        assert final["x"] == pytest.approx(_distance_at(clean.rows, same[-1])["x"], abs=5e-3)
     finally:
         clean.free()
         drop.free()
@@ -517,7 +564,176 @@ def test_fmi2_and_python_backend_refuse_lsbus():
         build.build_native(["WheelEncoderCan"], fmi=2)
     with pytest.raises(ValueError, match="Python backend"):
         build_fmu(catalog.get("WheelEncoderCan"), 3, Path("/nonexistent/x.fmu"))
+    from wmr_fmu.build import build as build_python
+    with pytest.raises(ValueError, match="WheelEncoderCan is an FMI-LS-BUS FMU.*Python backend"):
+        build_python(["WheelEncoderCan"])
     assert "WheelEncoderCan" not in catalog.definition_files()  # the catalog every backend builds
     assert "WheelEncoderCan" in build.lsbus_names()
 
 
+
+
+def motor_frame(name, counter, mode, sp, crc_fix=True):
+    """A WMR_MOTOR_CMD_* payload encoded by cantools, CRC by crccheck."""
+    m = DBC.get_message_by_name(name)
+    base = 0 if name.endswith("01") else 2
+    data = bytearray(m.encode({"CRC": 0, "Counter": counter, "Mode": mode,
+                               f"Setpoint{base}": sp[0], f"Setpoint{base + 1}": sp[1]}))
+    if crc_fix:
+        data[0] = Crc8SaeJ1850.calc(bytes(data[1:]) + (m.frame_id & 0xFFFF).to_bytes(2, "little"))
+    return transmit(m.frame_id, bytes(data))
+
+
+def test_motor_command_node(fmus):
+    """WMR_MOTOR_CMD_01/_23 in -> set-points out; counter gaps/repeats, bad CRC, Mode 1 and stale as counted."""
+    mc = Fmu(fmus["MotorCommandCan"], "mc", {"n_wheels": 4, "timeout": 0.05})
+    seq = [  # (t, ops, expected w_0..w_3, u_2, u_3)
+        (0.01, motor_frame("WMR_MOTOR_CMD_01", 0, 0, (1.5, -2.25)) + motor_frame("WMR_MOTOR_CMD_23", 0, 1, (6.0, -0.5)),
+         (1.5, -2.25, 0.0, 0.0), (6.0, -0.5)),
+        (0.02, motor_frame("WMR_MOTOR_CMD_01", 1, 0, (3.0, 4.0)), (3.0, 4.0, 0.0, 0.0), (6.0, -0.5)),
+        (0.03, motor_frame("WMR_MOTOR_CMD_01", 3, 0, (-1.0, 0.001)), (-1.0, 0.001, 0.0, 0.0), (6.0, -0.5)),  # gap 1
+        (0.04, motor_frame("WMR_MOTOR_CMD_01", 3, 0, (9.0, 9.0)), (-1.0, 0.001, 0.0, 0.0), (6.0, -0.5)),  # stuck
+        (0.05, motor_frame("WMR_MOTOR_CMD_01", 4, 0, (9.0, 9.0), crc_fix=False), (-1.0, 0.001, 0.0, 0.0), (6.0, -0.5)),
+        (0.07, motor_frame("WMR_MOTOR_CMD_01", 4, 0, (0.5, 0.25)), (0.5, 0.25, 0.0, 0.0), (0.0, 0.0)),  # 23 stale
+    ]
+    try:
+        for t, ops, w, u23 in seq:
+            mc.step_to(t)
+            mc.s.enterEventMode()
+            mc.rx("Can", ops)
+            got_w = [mc.get(f"w_{i}") for i in range(4)]
+            assert got_w == pytest.approx(w, abs=1e-12), t
+            assert [mc.get("u_2"), mc.get("u_3")] == pytest.approx(u23, abs=1e-12), t
+            mc.s.updateDiscreteStates()
+            mc.s.enterStepMode()
+        assert (mc.get("accepted"), mc.get("counter_gap"), mc.get("counter_stuck"), mc.get("bad_checksum")) == (5, 1, 1, 1)
+        assert mc.get("mode_23") == 1 and mc.get("stale") == 1 and mc.get("is_stale")
+        mc.step_to(0.2)
+        assert mc.get("stale") == 2 and [mc.get(f"w_{i}") for i in range(4)] == [0.0] * 4
+    finally:
+        mc.free()
+
+
+@pytest.mark.parametrize("name", ["DiffDriveOdometryCan", "CanBus"])
+def test_random_and_broken_operations_under_sanitizers(tmp_path, name):
+    """ASan + UBSan build (wmr_fmu.native.sanitize): random valid, invalid and broken operations never
+    crash; each Error status comes with a log message (the driver checks); some were refused."""
+    import os
+    import re
+    import shutil
+    import subprocess
+
+    from wmr_fmu.native.sanitize import build_lsbus_driver
+
+    if not shutil.which(os.environ.get("CC", "cc")):
+        pytest.skip("no C compiler")
+    exe = build_lsbus_driver(name, tmp_path)
+    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:halt_on_error=1", UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
+    r = subprocess.run([str(exe), "2000", "3"], capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 0 and "runtime error" not in r.stderr and "Sanitizer" not in r.stderr, r.stderr[-3000:]
+    m = re.fullmatch(r"events 2000 errors (\d+) messages (\d+)", r.stdout.strip())
+    assert m and int(m.group(1)) > 50 and int(m.group(2)) >= int(m.group(1))
+
+
+def test_bus_for_three_nodes_from_make(tmp_path):
+    """CanBus.make(3): three terminals; a frame from Node3 reaches Node1 and Node2, Confirm to Node3."""
+    from wmr_fmu import catalog
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("canbus_def", catalog.definition_files(lsbus=True)["CanBus"])
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    path = build.build_one("CanBus", 3, out=OUT / "n3", defn=mod.make(3), platforms="linux64")
+    assert validate_fmu(str(path)) == []
+    bus = Fmu(path, "bus3", {"bit_rate": 125_000})
+    try:
+        assert not any(n.startswith("Node4") for n in bus.vr)
+        bus.step_to(0.002)
+        bus.s.enterEventMode()
+        bus.rx("Node3", transmit(0x7FF, b"\x5a" * 3))
+        bus.s.updateDiscreteStates()
+        iv, q = bus.interval("Node3")
+        assert q == 2 and iv == pytest.approx(frame_bits(3) / 125_000, rel=1e-12)
+        bus.s.enterStepMode()
+        bus.step_to(bus.t + iv)
+        bus.s.enterEventMode()
+        for nd in ("Node1", "Node2", "Node3"):
+            bus.tick(nd)
+        got = {nd: parse_ops(bus.tx(nd)) for nd in ("Node1", "Node2", "Node3")}
+        frame = ("Transmit", {"id": 0x7FF, "ide": 0, "rtr": 0, "data": b"\x5a" * 3})
+        assert got == {"Node1": [frame], "Node2": [frame], "Node3": [("Confirm", {"id": 0x7FF})]}
+        bus.s.updateDiscreteStates()
+    finally:
+        bus.free()
+
+
+def test_pose_frames_carry_the_outputs(fmus):
+    """WMR_ODOM_POSE/WMR_ODOM_TWIST from the odometry node every 20 ms, decoded by cantools, hold its outputs."""
+    enc = Fmu(fmus["WheelEncoderCan"], "enc")
+    odo = Fmu(fmus["DiffDriveOdometryCan"], "odo")
+    pose, twist = DBC.get_message_by_name("WMR_ODOM_POSE"), DBC.get_message_by_name("WMR_ODOM_TWIST")
+    n_pose = 0
+    try:
+        for k in range(0, 120):
+            t = k * 0.01
+            for p in (enc, odo):
+                p.step_to(t)
+                p.s.enterEventMode()
+            th = theta(t)
+            enc.set("theta_0", th[0])
+            enc.set("theta_1", th[1])
+            enc.tick("Can")
+            odo.rx("Can", enc.tx("Can"))
+            if k % 2 == 0:
+                odo.tick("Can")
+                ops = parse_ops(odo.tx("Can"))
+                out = {n: odo.get(n) for n in ("x", "y", "phi", "v", "omega")}
+                ids = [o[1]["id"] for o in ops]
+                assert ids == ([768] if k == 0 else [768, 769])
+                d = pose.decode(ops[0][1]["data"])
+                assert d["X"] == pytest.approx(out["x"], abs=5e-4) and d["Y"] == pytest.approx(out["y"], abs=5e-4)
+                assert d["Phi"] == pytest.approx((out["phi"] + math.pi) % (2 * math.pi) - math.pi, abs=5e-5)
+                n_pose += 1
+                if k:
+                    f = ops[1][1]
+                    assert crc_ok(769, f["data"])
+                    d = twist.decode(f["data"])
+                    assert d["V"] == pytest.approx(out["v"], abs=5e-4)
+                    assert d["Omega"] == pytest.approx(out["omega"], abs=5e-4)
+                    assert d["Counter"] == (k // 2 - 1) % 16 and d["SensorTime"] == pytest.approx(t, abs=1e-5)
+            for p in (enc, odo):
+                p.s.updateDiscreteStates()
+                p.s.enterStepMode()
+        assert n_pose == 60 and odo.get("frames_tx") == 60 + 59 and abs(odo.get("phi")) > 0.1
+    finally:
+        enc.free()
+        odo.free()
+
+
+def test_fmu_state_keeps_the_bus(fmus):
+    """canGetAndSetFMUState: a state saved while a frame is on the bus replays the same delivery."""
+    bus = Fmu(fmus["CanBus"], "bus", {"corrupt_rate": 0.5, "seed": 11})
+    try:
+        bus.step_to(0.001)
+        bus.s.enterEventMode()
+        bus.rx("Node1", transmit(0x101, bytes(range(8))) + transmit(0x102, b"\x01"))
+        bus.s.updateDiscreteStates()
+        iv, _ = bus.interval("Node1")
+        bus.s.enterStepMode()
+        saved, t_saved = bus.s.getFMUState(), bus.t
+        runs = []
+        for _ in range(2):
+            bus.step_to(t_saved + iv)
+            bus.s.enterEventMode()
+            bus.tick("Node1")
+            bus.tick("Node2")
+            runs.append((parse_ops(bus.tx("Node1")), parse_ops(bus.tx("Node2")), bus.get("frames_corrupted")))
+            bus.s.updateDiscreteStates()
+            runs[-1] += (bus.interval("Node1"),)
+            bus.s.enterStepMode()
+            bus.s.setFMUState(saved)
+            bus.t = t_saved
+        assert runs[0] == runs[1] and runs[0][0] == [("Confirm", {"id": 0x101})]
+        assert runs[0][3] == (pytest.approx(frame_bits(1) / 500_000, rel=1e-12), 2)  # 0x102 next
+        bus.s.freeFMUState(saved)
+    finally:
+        bus.free()

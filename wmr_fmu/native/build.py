@@ -47,7 +47,7 @@ ROOT = Path(__file__).resolve().parents[2]
 FMUS = ROOT / "fmus"
 COMMON = FMUS / "_native"
 INCLUDE = ROOT / "third_party" / "fmi"
-LSBUS_INCLUDE = ROOT / "third_party" / "fmi-ls-bus"
+LSBUS_INCLUDE = ROOT / "third_party" / "fmi_ls_bus"
 LSBUS_HEADERS = ("fmi3LsBus.h", "fmi3LsBusCan.h", "fmi3LsBusUtil.h", "fmi3LsBusUtilCan.h")
 PROJECT_DBC = ROOT / "can_bridge" / "dbc" / "wmr.dbc"
 LSBUS_EXTRA = "extra/org.fmi-standard.fmi-ls-bus"
@@ -99,7 +99,7 @@ def value_references(defn, fmi: int) -> dict:
 
 def _c_name(name: str) -> str:
     m = re.fullmatch(r"der\((\w+)\)", name)
-    c = f"der_{m.group(1)}" if m else name
+    c = f"der_{m.group(1)}" if m else name.replace(".", "_")  # LS-BUS structured names: Node1.X -> Node1_X
     if not re.fullmatch(r"[A-Za-z_]\w*", c):
         raise ValueError(f"variable name {name!r} is not usable from C")
     return c
@@ -276,6 +276,13 @@ def terminals_and_icons(defn) -> bytes:
         for member in ("Rx_Clock", "Rx_Data", "Tx_Clock", "Tx_Data"):
             etree.SubElement(t, "TerminalMemberVariable", variableKind="signal",
                              variableName=members[member], memberName=member)
+        extra = [m for m in members if m not in ("Rx_Clock", "Rx_Data", "Tx_Clock", "Tx_Data")]
+        if extra:
+            c = etree.SubElement(t, "Terminal", terminalKind="org.fmi-ls-bus.network-terminal.configuration",
+                                 name="Configuration", matchingRule="bus")
+            for member in extra:
+                etree.SubElement(c, "TerminalMemberVariable", variableKind="signal",
+                                 variableName=members[member], memberName=member)
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
@@ -572,7 +579,7 @@ def build_native(names=None, fmi=(2, 3), out=None, cc=None, force=False, platfor
     for v in versions:
         if v not in (2, 3):
             raise ValueError(f"fmi must be 2 or 3, got {v!r}")
-    if 2 in versions:
+    if versions == (2,):  # an LS-BUS FMU asked for FMI 2 alone; with both versions it gets FMI 3
         for n in names:
             if n in ls:
                 load(n).refuse_lsbus("FMI 2")
@@ -581,7 +588,7 @@ def build_native(names=None, fmi=(2, 3), out=None, cc=None, force=False, platfor
         _compiler_version(k)  # once, before the threads
     base = Path(out) if out else DIST
     defs = {n: load(n) for n in names}  # imports stay in this thread
-    jobs = [(n, v) for n in names for v in versions]
+    jobs = [(n, v) for n in names for v in versions if not (v == 2 and n in ls)]
     with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as ex:  # gcc runs in subprocesses
         return list(ex.map(lambda job: build_one(job[0], job[1], base / f"fmi{job[1]}", cc=cc,
                                                     force=force, defn=defs[job[0]], platforms=keys),
