@@ -20,7 +20,8 @@ the role of the importer's bus (the third topology of the standard) towards the 
   ``echo_window`` seconds ago (wall clock) is dropped once and counted as ``own_echoes``.
 
 With ``pace=True`` each step waits for the wall clock (``rt_factor`` times faster), as
-``can_bridge.hil`` does; steps that end more than one step late count as deadline misses.
+``can_bridge.hil`` does; a step (the gateway also steps between the bus events of a base step)
+that ends later than its own length counts as a deadline miss.
 """
 
 from __future__ import annotations
