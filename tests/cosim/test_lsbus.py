@@ -410,3 +410,22 @@ def test_the_reference_lsbus_ssp(tmp_path):
         assert d[0] == res["odo.phi"][2]  # the first interval, integrated by the CAN node only
         np.testing.assert_allclose(d, d[0], rtol=0, atol=1e-12)
     assert abs(res["odo.phi"][-1]) > 0.5
+
+
+def test_a_failed_run_keeps_the_bus_operations_so_far():
+    from co_sim.component import StepFailed
+
+    class Breaks(Ticker):
+        def on_event(self, t, rx):
+            if t > 4e-3:
+                raise StepFailed(self.name, t, "refuses the frame")
+            return super().on_event(t, rx)
+
+    s = System("fail")
+    s.add_component(Ticker("a", interval=2e-3))
+    s.add_component(Breaks("b", interval=1.0))
+    s.connect_bus("a", "b")
+    with pytest.raises(StepFailed, match="instance 'b' failed its step at t = 0.006 s: refuses the frame") as e:
+        s.run(stop=0.01, step=1e-3)
+    kept = [(round(t, 9), src) for t, src, dst, d in e.value.result.bus_trace if src == "a.Tx_Data"]
+    assert kept == [(0.0, "a.Tx_Data"), (0.002, "a.Tx_Data"), (0.004, "a.Tx_Data"), (0.006, "a.Tx_Data")]
