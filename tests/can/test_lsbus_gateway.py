@@ -283,3 +283,54 @@ def test_hil_lsbus_over_udp_multicast(tmp_path):
     assert ids.count(0x100) == 100 and ids.count(0x300) == 49
     # udp_multicast hands the gateway its own 198 frames back: dropped, not fed into the system again
     assert "198 frames sent, 1 received" in r.stdout and "198 own echoes dropped" in r.stdout, r.stdout
+
+
+@pytest.mark.vm
+def test_hil_lsbus_on_vcan0_in_a_vm():
+    """The reference LS-BUS SSP on the kernel's SocketCAN (vcan0) inside a virtme-ng VM
+    (tests/can/vm/guest_lsbus.py; the boot as in tests/can/test_can_vm.py)."""
+    import glob
+    import json
+    import os
+    import shutil
+    import signal
+    import subprocess
+    import sysconfig
+    import tempfile
+    import textwrap
+    vng = shutil.which("vng")
+    ks = sorted(glob.glob("/boot/vmlinuz-*"))
+    if not (vng and ks and shutil.which("qemu-system-x86_64")):
+        pytest.skip("needs vng (virtme-ng), a kernel in /boot and qemu-system-x86_64 (bash .ci/run installs them)")
+    here = ROOT / "tests" / "can"
+    out = Path(tempfile.mkdtemp(prefix="wmr-lsbus-vm-"))
+    try:
+        (out / "guest.sh").write_text(textwrap.dedent(f"""\
+            exec > {out}/guest.log 2>&1
+            set -x
+            modprobe vcan && ip link add dev vcan0 type vcan && ip link set up vcan0
+            cd {ROOT} && PYTHONPATH={ROOT}:{sysconfig.get_paths()["purelib"]}:{sysconfig.get_paths()["platlib"]} \
+                {sys.executable} -S -B {here}/vm/guest_lsbus.py {out}
+            echo guest-exit $?
+            """))
+        cmd = [vng, "--run", ks[-1], "--disable-kvm", "--memory", "1G", "--cpus", "2", "--rwdir", str(out),
+               "--append", "rootflags=version=9p2000.L,trans=virtio,access=any,msize=524288,cache=loose",
+               "--exec", f"sh {out}/guest.sh"]
+        p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                             start_new_session=True, cwd=out)
+        try:
+            host_log, _ = p.communicate(timeout=float(os.environ.get("WMR_VM_TIMEOUT", 400)))
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            host_log, _ = p.communicate()
+            pytest.fail(f"VM did not finish in time\n{host_log[-3000:]}")
+        log = (out / "guest.log").read_text()[-4000:] if (out / "guest.log").exists() else "(no guest log)"
+        assert (out / "result.json").exists(), f"no result (vng exit {p.returncode})\n{host_log[-3000:]}\n{log}"
+        res = json.loads((out / "result.json").read_text())
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+    assert "error" not in res, res.get("error", "") + log
+    assert res["bus"] == "SocketcanBus" and res["rc"] == 0, res["stderr"]
+    # frames of 0 .. 0.49 s: 50 WMR_ENC_01, 24 WMR_ODOM_POSE (20 ms from 20 ms); the frame sent back arrives
+    assert res["ids"].count(0x100) == 50 and res["ids"].count(0x300) == 24
+    assert "98 frames sent, 1 received" in res["stdout"]
