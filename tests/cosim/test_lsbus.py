@@ -429,3 +429,26 @@ def test_a_failed_run_keeps_the_bus_operations_so_far():
         s.run(stop=0.01, step=1e-3)
     kept = [(round(t, 9), src) for t, src, dst, d in e.value.result.bus_trace if src == "a.Tx_Data"]
     assert kept == [(0.0, "a.Tx_Data"), (0.002, "a.Tx_Data"), (0.004, "a.Tx_Data"), (0.006, "a.Tx_Data")]
+
+
+def test_dropped_frames_keep_the_distance_and_are_counted(ours):
+    """CanBus drop_rate: the odometry integrates cumulative counts, so after the next frame that gets
+    through its wheel travel equals the clean run's; its counter_gap counts the frames the bus dropped."""
+    rec = ("odo.distance_0", "odo.distance_1", "odo.accepted", "odo.counter_gap", "bus.frames_dropped")
+    clean = can_chain(ours)
+    clean.record(*rec)
+    a = clean.run(stop=1.0, step=1e-3, algorithm="gauss-seidel")
+    lossy = can_chain(ours, drop_rate=0.2, seed=7)
+    lossy.record(*rec)
+    b = lossy.run(stop=1.0, step=1e-3, algorithm="gauss-seidel")
+    dropped = int(b["bus.frames_dropped"][-1])
+    assert dropped > 5
+    # the encoder's frames dropped: the odometry's 100 minus what it accepted (pose frames may be dropped too)
+    lost = 100 - int(b["odo.accepted"][-1])
+    assert 0 < lost <= dropped and b["odo.counter_gap"][-1] == lost
+    # rows just after a frame was accepted in the lossy run: the same travel as the clean run
+    got = np.flatnonzero(np.diff(b["odo.accepted"]) > 0) + 1
+    assert len(got) == 100 - lost
+    for n in ("odo.distance_0", "odo.distance_1"):
+        np.testing.assert_array_equal(b[n][got], a[n][got], err_msg=n)
+    assert a["odo.distance_1"][-1] > 1.0
