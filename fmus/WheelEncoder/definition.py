@@ -1,8 +1,9 @@
-"""WheelEncoder: count = floor(cpr theta / 2 pi) wrapped to a bits-wide signed counter (docs/models.md §11, §4),
-with the error model of ``wmr_fmu.models.sensors.WheelEncoder`` (radius bias, slip, missing counts, noise)."""
+"""WheelEncoder: count = floor(cpr theta / 2 pi) in a bits-wide counter register (docs/models.md §11, §4),
+with the error model of ``wmr_fmu.models.sensors.WheelEncoder`` (radius bias, slip, missing counts, noise).
+The register n mod 2^bits is an FMI 3 UInt64; in FMI 2 its signed reading (docs/fmus_counters.md)."""
 
 from wmr_fmu.fmi.definition import Adapter as _Adapter
-from wmr_fmu.fmi.definition import Definition, input_, int_output, int_parameter, parameter, piecewise
+from wmr_fmu.fmi.definition import Definition, counter_output, input_, int_parameter, parameter, piecewise
 from wmr_fmu.models.sensors import WheelEncoder
 
 _ERRORS = ("radius_bias", "slip_sigma", "slip_gain", "count_noise", "miss_every", "miss_prob")
@@ -10,7 +11,7 @@ _ERRORS = ("radius_bias", "slip_sigma", "slip_gain", "count_noise", "miss_every"
 
 class Adapter(_Adapter):
     def build(self, p):
-        self.model = WheelEncoder(cpr=p["cpr"], bits=p["bits"], signed=True, seed=p["seed"],
+        self.model = WheelEncoder(cpr=p["cpr"], bits=p["bits"], signed=False, seed=p["seed"],
                                   **{k: p[k] for k in _ERRORS})
         return {"st": dict(self.model.st, started=0), "rng": self.model.rng.bit_generator.state}
 
@@ -28,11 +29,11 @@ class Adapter(_Adapter):
 
 DEFINITION = Definition(
     name="WheelEncoder",
-    description="Incremental wheel encoder with a wrapping two's-complement counter and an error model "
+    description="Incremental wheel encoder with a wrapping bits-wide counter register and an error model "
                 "(radius bias, slip, missing counts, count noise; docs/models.md §11)",
     variables=[
         int_parameter("cpr", 1024, "counts per wheel revolution", min=1),
-        int_parameter("bits", 16, "counter width (2..32, a signed FMI Integer)", min=2, max=32),
+        int_parameter("bits", 16, "counter width (2..32: the register is a signed FMI 2 Integer)", min=2, max=32),
         parameter("radius_bias", 0.0, "1", "actual wheel radius r(1+radius_bias) for the nominal r that "
                   "theta assumes: the encoder turns theta/(1+radius_bias)", min=-0.5, max=0.5),
         parameter("slip_sigma", 0.0, "1", "random longitudinal slip: std of kappa per step (the step's "
@@ -43,7 +44,8 @@ DEFINITION = Definition(
         parameter("miss_prob", 0.0, "1", "probability that any other count edge is lost (seeded)", min=0.0, max=1.0),
         int_parameter("seed", 0, "noise generator seed (same seed, same sequence)", min=0),
         input_("theta", 0.0, "rad", "wheel angle"),
-        int_output("count", "counter reading, wraps at 2^(bits-1)", depends=("theta",)),
+        counter_output("count", "counter register: FMI 3 the count modulo 2^bits (0..2^bits-1); FMI 2 its "
+                       "signed reading, wrapping at 2^(bits-1)", depends=("theta",)),
     ],
     adapter=Adapter,
     script=piecewise((0.0, {"theta": 0.0}), (0.3, {"theta": 1.0}), (1.0, {"theta": 250.0}),

@@ -1,6 +1,6 @@
-/* Incremental wheel encoder (docs/models.md §11, wmr_fmu.models.sensors.WheelEncoder, signed):
- * count = floor(cpr theta_e/(2 pi)) wrapped to a bits-wide two's-complement counter,
- * ((n + 2^(bits-1)) mod 2^bits) - 2^(bits-1).
+/* Incremental wheel encoder (docs/models.md §11, wmr_fmu.models.sensors.WheelEncoder):
+ * n = floor(cpr theta_e/(2 pi)) in a bits-wide counter register: FMI 3 outputs n mod 2^bits (UInt64),
+ * FMI 2 the signed reading ((n + 2^(bits-1)) mod 2^bits) - 2^(bits-1) (docs/fmus_counters.md).
  *
  * Error model (as the Python model): theta_e = theta/(1+radius_bias) without slip, noise or
  * missing counts (then the count follows theta directly). Otherwise the encoder keeps a
@@ -57,7 +57,10 @@ static uint64_t binomial(Instance *inst, uint64_t n, double p) {
     return !(m > 0.0) ? 0 : m >= dn ? n : (uint64_t)m;
 }
 
-/* a count (modulo 2^64) wrapped to the bits-wide two's-complement counter */
+/* a count (modulo 2^64) in the bits-wide counter register: n mod 2^bits */
+static uint64_t reg(const Instance *inst, uint64_t n) { return n & (((uint64_t)1 << I(bits)) - 1); }
+
+/* a count (modulo 2^64) wrapped to the bits-wide two's-complement counter (the FMI 2 reading) */
 static int32_t wrap(const Instance *inst, uint64_t n) {
     uint64_t mask = ((uint64_t)1 << I(bits)) - 1, half = (uint64_t)1 << (I(bits) - 1);
     return (int32_t)((int64_t)((n + half) & mask) - (int64_t)half);
@@ -118,7 +121,7 @@ void model_outputs(Instance *inst) {
         Advance a = advance(inst);
         n = (uint64_t)a.n - a.lost + (uint64_t)NOISE;
     }
-    I(count) = wrap(inst, n);
+    SET_COUNTER_count(reg(inst, n), wrap(inst, n));
 }
 
 WmrStatus model_step(Instance *inst, double h) {

@@ -34,7 +34,7 @@ def test_reference_csv_is_the_current_python_model(name):
 @pytest.mark.parametrize("name,fmi", BOTH)
 def test_fmu_matches_python_model_on_scripted_inputs(built_fmus, name, fmi):
     d = catalog.get(name)
-    _, ref = read_reference(d)
+    _, ref = read_reference(d, fmi)
     got = np.array(run_scripted(built_fmus[name, fmi], d), dtype=float)
     assert got.shape == np.shape(ref)
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)

@@ -31,6 +31,8 @@ def test_wheel_encoder_count_is_floor_wrapped(built_fmus, fmi, theta):
     cpr, bits = 1024, 16
     n = math.floor(cpr * theta / (2 * math.pi))
     expected = ((n + 2 ** (bits - 1)) % 2 ** bits) - 2 ** (bits - 1)
+    if fmi == 3:  # the UInt64 register (docs/fmus_counters.md)
+        expected = n % 2 ** bits
     i = run(built_fmus["WheelEncoder", fmi], {"cpr": cpr, "bits": bits}, {"theta": theta}, [0.1])
     assert i.get("count") == [expected]
     i.close()

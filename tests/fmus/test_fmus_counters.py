@@ -149,7 +149,8 @@ def test_model_descriptions_declare_the_counter_types(fmus):
                      ("python", "fmi2wide"): "Real", ("native", "fmi2wide"): "Real"}
 
 
-COUNTER_FMUS = sorted(n for n, d in catalog.catalog().items() if any(v.type == "UInt64" for v in d.variables))
+COUNTER_FMUS = sorted(n for n, d in catalog.catalog().items()
+                      if any(v.type == "UInt64" and v.causality == "input" for v in d.variables))
 
 
 def test_every_odometry_fmu_takes_counters():
@@ -176,3 +177,38 @@ def test_fmpy_validate_every_counter_fmu(built_fmus, native_counter_fmus, name, 
         assert counts and {v.type for v in counts} == {"UInt64" if fmi == 3 else "Integer"}, path
         bits = next(v for v in read_model_description(str(path)).modelVariables if v.name == "bits")
         assert (bits.min, bits.max) == ("2", "64") or (int(bits.min), int(bits.max)) == (2, 64), path
+
+
+@pytest.fixture(scope="module")
+def native_encoder():
+    from wmr_fmu.native.build import build_native
+
+    return {int(p.parent.name[-1]): p for p in build_native(["WheelEncoder"], (2, 3))}
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_wheel_encoder_count_is_a_counter_register(built_fmus, native_encoder, fmi):
+    """FMI 3: the count modulo 2^bits as a UInt64; FMI 2: its signed reading as an Integer, both
+    backends; fmpy validates both; the only counter output of the catalog is the encoder's."""
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    assert [n for n, d in catalog.catalog().items()
+            if any(v.type == "UInt64" and v.causality == "output" for v in d.variables)] == ["WheelEncoder"]
+    cpr, bits = 4096, 12
+    thetas = [0.0, 1.0, -0.001, -7.5, 2 * math.pi * 2047.5 / cpr, 2 * math.pi * 2048.5 / cpr, 2 * math.pi * -2049.5 / cpr,
+              2 * math.pi * 123456.25 / cpr]
+    for path in (built_fmus["WheelEncoder", fmi], native_encoder[fmi]):
+        assert validate_fmu(str(path)) == [], path
+        (count,) = [v for v in read_model_description(str(path)).modelVariables if v.name == "count"]
+        assert count.type == ("UInt64" if fmi == 3 else "Integer") and count.causality == "output", path
+        for theta in thetas:
+            n = math.floor(cpr * theta / (2 * math.pi))
+            want = n % 2 ** bits if fmi == 3 else (n + 2 ** (bits - 1)) % 2 ** bits - 2 ** (bits - 1)
+            i = Instance(path)
+            try:
+                i.initialize({"cpr": cpr, "bits": bits}, {"theta": theta})
+                i.step(0.0, 0.1)
+                assert i.get("count") == [want], (path, theta)
+            finally:
+                i.close()

@@ -112,7 +112,7 @@ def test_every_fmu_runs_with_only_numpy_and_fmpy_from_an_empty_folder(built_fmus
     assert list(empty.iterdir()) == []
     for job in jobs:
         d = catalog.get(job["name"])
-        _, ref = read_reference(d)
+        _, ref = read_reference(d, job["fmi"])
         ref_out = np.array(ref, dtype=float)[:, 1 + len(d.inputs):]
         np.testing.assert_allclose(np.array(got[f'{job["name"]}/{job["fmi"]}'], dtype=float), ref_out,
                                    rtol=0, atol=1e-12, err_msg=f'{job["name"]} FMI {job["fmi"]}')

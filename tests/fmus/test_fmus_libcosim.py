@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from wmr_fmu import catalog
+from wmr_fmu.fmi.reference import fmi_value
 
 libcosim = pytest.importorskip("libcosimpy.CosimExecution")
 from libcosimpy.CosimEnums import CosimVariableType  # noqa: E402
@@ -70,7 +71,9 @@ def test_fmi2_fmu_in_libcosim_matches_python_model(built_fmus, name):
     params.update({n: 0.3 for n in ("x0", "y0") if n in params})
     got, sched = run_in_libcosim(built_fmus[name, 2], d, params)
     raw_to_value = {p.name: p.to_value(params[p.name]) for p in d.parameters if p.name in params}
-    ref = np.array(d.run(raw_to_value, schedule=sched), dtype=float)[1:, 1 + len(d.inputs):]
+    p = {**d.defaults(), **raw_to_value}
+    ref = np.array([[fmi_value(2, v, x, p) for v, x in zip(d.outputs, r[1 + len(d.inputs):])]
+                    for r in d.run(raw_to_value, schedule=sched)], dtype=float)[1:]
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
 
 

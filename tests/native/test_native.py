@@ -19,6 +19,7 @@ from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
+from wmr_fmu.fmi.reference import fmi_value
 from wmr_fmu.native import build, vectors
 from wmr_fmu.native.replay import Fmu, rel_error, replay
 
@@ -348,9 +349,10 @@ def test_matches_python_reference_in_libcosim(native_fmus, name):
     ins = [v.name for v in defn.inputs if v.type == "Real"]
     iins = [v.name for v in defn.inputs if v.type in ("Integer", "UInt64")]  # FMI 2: a counter is an Integer
     outs = [v.name for v in defn.outputs if v.type == "Real"]
-    iouts = [v.name for v in defn.outputs if v.type == "Integer"]
+    iouts = [v.name for v in defn.outputs if v.type in ("Integer", "UInt64")]  # FMI 2: a counter is an Integer
     a = defn.adapter()
-    a.setup({v.name: v.start for v in defn.parameters})
+    params = {v.name: v.start for v in defn.parameters}
+    a.setup(params)
     u0 = {v.name: v.start for v in defn.inputs}
     ns = int(round(h * 1e9))
     ref, got = [], []
@@ -363,7 +365,7 @@ def test_matches_python_reference_in_libcosim(native_fmus, name):
             man.slave_integer_values(idx, [vr[k] for k in iins], [int(u[k]) for k in iins])
         assert ex.step(1)
         y = a.do_step(t, t1 - t, u)
-        ref.append([y[k] for k in outs + iouts])
+        ref.append([fmi_value(2, defn.by_name[k], y[k], params) for k in outs + iouts])
         got.append(obs.last_real_values(idx, [vr[k] for k in outs]) if outs else [])
         if iouts:
             got[-1] = list(got[-1]) + list(obs.last_integer_values(idx, [vr[k] for k in iouts]))

@@ -87,11 +87,14 @@ def hosts(tmp_path_factory):
     return {k: host.build_host(d, platform=k) for k in ("linux64", "win64", "linux-aarch64")}
 
 
-def _reference(name):
+def _reference(name, fmi=3):
+    from wmr_fmu.native.replay import reference_value
+
     header, rows = vectors.read(name)
     defn = build.load(name)
-    onames = [v.name for v in defn.outputs]
-    return rows, {c: np.array([[r[n] for n in onames] for r in rs], dtype=float) for c, rs in split_cases(rows).items()}
+    outs = defn.outputs
+    return rows, {c: np.array([[reference_value(fmi, v, r) for v in outs] for r in rs], dtype=float)
+                  for c, rs in split_cases(rows).items()}
 
 
 def _replay_all(platform, unzipped, exe, env=None):
@@ -118,7 +121,7 @@ def aarch64_results(unzipped, hosts):
 
 
 def _check_vectors(results, name, fmi):
-    _, refs = _reference(name)
+    _, refs = _reference(name, fmi)
     got = results[name, fmi]
     assert set(got) == set(refs) and len(refs) >= 2
     for case, ref in refs.items():

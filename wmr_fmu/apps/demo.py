@@ -101,7 +101,9 @@ def count_lag(res) -> int:
             theta = res[f"robot.theta_{side}"]
             n = res[f"enc_{side}.count"]
             want = _wrap(np.floor(cpr * theta[:len(theta) - lag] / (2 * math.pi)), bits)
-            ok &= bool(np.array_equal(n[lag:].astype(np.int64), want))
+            # FMI 2: the signed reading; FMI 3: the register n mod 2^bits (docs/fmus_counters.md)
+            got = [int(c) for c in n[lag:]]
+            ok &= len(got) == len(want) and all((c - int(w)) % (1 << bits) == 0 for c, w in zip(got, want))
         if ok:
             return lag
     raise RuntimeError("the encoder counts match neither the wheel angles of the same step nor of "

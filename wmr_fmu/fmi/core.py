@@ -101,7 +101,18 @@ class SlaveCore:
         if isinstance(value, float) and not math.isfinite(value):
             self._fail(ValueError(f"output {var.name} is not finite ({value!r}) at t={self._time!r}: "
                                   f"the parameters or inputs are too extreme for the model"), self._status_error)
+        if var.type == "UInt64" and self._fmi == 2:
+            return self._fmi2_counter(var, value)
         return var.to_raw(value)
+
+    _fmi = 3
+
+    def _fmi2_counter(self, var, register):
+        """A counter output in FMI 2: the register's signed reading, an Integer or (wide_counters) a Real."""
+        from .definition import fmi2_counter
+
+        n = fmi2_counter(register, self._raw[var.width])
+        return float(n) if var.fmi2_type == "Real" else n
 
     def _set(self, var, value):
         if var.causality == "parameter" and self._mode not in ("instantiated", "init"):

@@ -105,6 +105,7 @@ class Variable:
     le: float | None = None
     finite: bool | None = None
     fmi2_type: str | None = None
+    width: str | None = None
 
     def __post_init__(self):
         if self.causality not in CAUSALITIES:
@@ -136,10 +137,12 @@ class Variable:
     def _declare_counter(self):
         """A UInt64 counter's FMI 2 type: Integer (default, 32 bits) or Real (wide_counters)."""
         if self.type != "UInt64":
-            if self.fmi2_type is not None:
-                raise ValueError(f"variable {self.name}: fmi2_type is for a UInt64 counter, not a {self.type}")
+            if self.fmi2_type is not None or self.width is not None:
+                raise ValueError(f"variable {self.name}: fmi2_type/width are for a UInt64 counter, not a {self.type}")
             return
         self.fmi2_type = self.fmi2_type or "Integer"
+        if self.causality == "output" and self.width is None:
+            raise ValueError(f"variable {self.name}: a counter output needs width= (its bits parameter)")
         if self.fmi2_type not in COUNTER_FMI2_TYPES:
             raise ValueError(f"variable {self.name}: fmi2_type must be one of {COUNTER_FMI2_TYPES}, "
                              f"got {self.fmi2_type!r}")
@@ -292,6 +295,20 @@ def int_input(name, start, description, **kw):
 def counter_input(name, description, **kw):
     """A raw encoder counter reading: FMI 3 UInt64, FMI 2 Integer (Real with ``wide_counters``)."""
     return Variable(name, "input", type="UInt64", description=description, start=0, **kw)
+
+
+def counter_output(name, description, width="bits", depends=()):
+    """A counter register reading (docs/fmus_counters.md): the count modulo 2^bits of the parameter
+    ``width`` as an FMI 3 UInt64; in FMI 2 the same register as a signed (two's-complement) Integer,
+    or a Real with ``wide_counters``. The adapter gives the register value 0..2^bits-1."""
+    return Variable(name, "output", type="UInt64", description=description, depends=tuple(depends), width=width)
+
+
+def fmi2_counter(register, bits):
+    """The FMI 2 value of a bits-wide counter register: its two's-complement signed reading,
+    ((n + 2^(bits-1)) mod 2^bits) - 2^(bits-1)."""
+    half = 1 << (int(bits) - 1)
+    return (int(register) + half) % (1 << int(bits)) - half
 
 
 def wide_counters(defn):

@@ -34,6 +34,7 @@ class WmrSlave2(SlaveCore):
         self._set(var, value)
 
     _status_error = Fmi2Status.error
+    _fmi = 2
 
     def enter_initialization_mode(self):
         self._core_enter_init()

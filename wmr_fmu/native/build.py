@@ -179,6 +179,11 @@ def counter_macros(defn, fmi, u64s) -> list:
     for v in counters:
         c = _c_name(v.name)
         where = _counter_table(v, fmi)
+        if v.causality == "output":
+            out.append(_counter_setter(c, where))
+            out.append(f'#define WMR_COUNTER_OUT "{v.name}"')  # the vectors' replay (test/sanitize_driver.c)
+            out.append(f'#define WMR_COUNTER_OUT_WIDTH "{v.width}"')
+            continue
         if where == "UInt64":
             out.append(f"#define U_{c} (inst->s.u64[UI_{c}])")
         elif where == "Integer":
@@ -192,6 +197,15 @@ def counter_macros(defn, fmi, u64s) -> list:
     if checks:
         out.append("#define WIDE_COUNTER_CHECKS" + "".join(f" \\\n    {c}" for c in checks))
     return ["", "/* counter inputs (UInt64 in the definition) */", *out]
+
+
+def _counter_setter(c, where) -> str:
+    """SET_COUNTER_<name>(reg, sgn): a counter output gets the register n mod 2^bits (FMI 3 UInt64)
+    or its signed reading (FMI 2 Integer, or Real with wide_counters; docs/fmus_counters.md)."""
+    target = {"UInt64": f"(void)(sgn), inst->s.u64[UI_{c}] = (uint64_t)(reg)",
+              "Integer": f"(void)(reg), inst->s.integer[II_{c}] = (int32_t)(sgn)",
+              "Real": f"(void)(reg), inst->s.real[RI_{c}] = (double)(sgn)"}[where]
+    return f"#define SET_COUNTER_{c}(reg, sgn) ({target})"
 
 
 def u64_tables(u64s, table) -> list:

@@ -75,11 +75,18 @@ def replay(path, header, rows, defn):
             got = f.drive({n: rs[0][n] for n in pnames}, {n: rs[0][n] for n in inames}, steps, onames,
                           rs[0]["time"])
             f.stop()
-            ref = np.array([[r[n] for n in onames] for r in rs], dtype=float)
+            ref = np.array([[reference_value(f.fmi, defn.by_name[n], r) for n in onames] for r in rs], dtype=float)
             result[case] = (ref, np.array(got, dtype=float))
     finally:
         shutil.rmtree(f.dir, ignore_errors=True)
     return result
+
+
+def reference_value(fmi, var, row):
+    """The vectors' value of output ``var`` in ``row`` as an FMI ``fmi`` FMU gives it
+    (``wmr_fmu.fmi.reference.fmi_value``: a counter register is an FMI 2 signed reading)."""
+    from wmr_fmu.fmi.reference import fmi_value
+    return fmi_value(fmi, var, row[var.name], row)
 
 
 def rel_error(ref, got):

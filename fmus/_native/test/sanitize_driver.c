@@ -196,6 +196,16 @@ static double get_value(Comp c, const char *name) {
         return (double)v;
 #endif
     }
+#if WMR_FMI == 3
+    k = find_name(NAME_U64, N_U64, name);
+    if (k >= 0) {
+        unsigned int vr = VR_U64[k];
+        fmi3UInt64 v;
+        st = fmi3GetUInt64(c, &vr, 1, &v, 1);
+        if (st != ST_OK) exit(1);
+        return (double)v;
+    }
+#endif
     k = find_name(NAME_BOOL, N_BOOL, name);
     if (k >= 0) {
         unsigned int vr = VR_BOOL[k];
@@ -304,7 +314,15 @@ static int replay(const Table *t) {
             for (k = 1; k < t->ncol; k++) {
                 if (kind_of(t->names[k]) == 'o') {
                     double ref = cell(t, r, k), got = get_value(c, t->names[k]);
-                    double den = fabs(ref) > scale[k] ? fabs(ref) : scale[k];
+                    double den;
+#if WMR_FMI == 2 && defined(WMR_COUNTER_OUT)
+                    if (strcmp(t->names[k], WMR_COUNTER_OUT) == 0) { /* the register as its FMI 2 signed reading */
+                        int64_t bits = (int64_t)cell(t, r, col_of(t, WMR_COUNTER_OUT_WIDTH));
+                        int64_t half = (int64_t)1 << (bits - 1), n = (int64_t)ref;
+                        ref = (double)((n + half) % ((int64_t)1 << bits) - half);
+                    }
+#endif
+                    den = fabs(ref) > scale[k] ? fabs(ref) : scale[k];
                     if (!(fabs(got - ref) / den <= 1e-12)) {
                         if (failures++ < 10)
                             fprintf(stderr, "mismatch case %s row %d %s: got %.17g expected %.17g\n",
