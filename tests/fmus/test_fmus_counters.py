@@ -212,3 +212,27 @@ def test_wheel_encoder_count_is_a_counter_register(built_fmus, native_encoder, f
                 assert i.get("count") == [want], (path, theta)
             finally:
                 i.close()
+
+
+def test_wide_counters_make_the_wheel_encoder_count_a_real_signed_reading(tmp_path):
+    """FMI 2 wide_counters: count is a Real holding the signed reading, both backends."""
+    from fmpy import read_model_description
+    from wmr_fmu.fmi.package import build_fmu
+    from wmr_fmu.native.build import build_one
+
+    d = wide_counters(catalog.get("WheelEncoder"))
+    paths = [build_fmu(d, 2, tmp_path / "python" / "WheelEncoder.fmu"),
+             build_one("WheelEncoder", 2, tmp_path / "native", defn=d, force=True, platforms="linux64")]
+    cpr, bits = 4096, 12
+    for path in paths:
+        (count,) = [v for v in read_model_description(str(path)).modelVariables if v.name == "count"]
+        assert count.type == "Real", path
+        for theta in (-0.001, 2 * math.pi * 2048.5 / cpr, 1.0):
+            n = math.floor(cpr * theta / (2 * math.pi))
+            i = Instance(path)
+            try:
+                i.initialize({"cpr": cpr, "bits": bits}, {"theta": theta})
+                i.step(0.0, 0.1)
+                assert i.get("count") == [float((n + 2 ** (bits - 1)) % 2 ** bits - 2 ** (bits - 1))], (path, theta)
+            finally:
+                i.close()
