@@ -32,6 +32,7 @@ Counter arithmetic is integer (uint64 modulo 2^bits) for every width up to
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -148,6 +149,124 @@ def step_jacobians(q, dx, dy, dphi, method: str = "exact"):
         flat = np.broadcast_arrays(phi, *(e for row in F for e in row))[1:]
         out.append(np.stack(flat, -1).reshape(phi.shape + (3, 3)))
     return tuple(out)
+
+
+_METHOD = {"euler": 0, "rk2": 1, "exact": 2}
+
+
+def _scalar_step(x, y, phi, P6, dx, dy, dphi, B, Q, method):
+    """One step of pose and covariance in float arithmetic (operations of odometry_kernel.c).
+
+    P6 = [p00, p01, p02, p11, p12, p22]; B: 3 rows of n_wheels; Q: per-wheel variances.
+    Returns ((x, y, phi), P6)."""
+    if method == "euler":
+        ang, s, ds, h = phi, 1.0, 0.0, 0.0
+    elif method == "rk2":
+        ang, s, ds, h = phi + 0.5 * dphi, 1.0, 0.0, 0.5
+    else:
+        ang, h = phi + 0.5 * dphi, 0.5
+        s, ds = sinc_and_derivative(0.5 * dphi)
+        ds = 0.5 * ds
+    c, sn = math.cos(ang), math.sin(ang)
+    gx = c * dx - sn * dy
+    gy = sn * dx + c * dy
+    a = -s * gy
+    b = s * gx
+    f00, f01, f02 = s * c, -s * sn, -h * s * gy + ds * gx
+    f10, f11, f12 = s * sn, s * c, h * s * gx + ds * gy
+    p00, p01, p02, p11, p12, p22 = P6
+    m02 = p02 + a * p22
+    m12 = p12 + b * p22
+    n00 = (p00 + a * p02) + a * m02
+    n01 = (p01 + a * p12) + b * m02
+    n11 = (p11 + b * p12) + b * m12
+    n02, n12, n22 = m02, m12, p22
+    for b0, b1, b2, q in zip(B[0], B[1], B[2], Q):
+        g0 = f00 * b0 + f01 * b1 + f02 * b2
+        g1 = f10 * b0 + f11 * b1 + f12 * b2
+        g2 = b2
+        n00 = n00 + g0 * g0 * q
+        n01 = n01 + g0 * g1 * q
+        n02 = n02 + g0 * g2 * q
+        n11 = n11 + g1 * g1 * q
+        n12 = n12 + g1 * g2 * q
+        n22 = n22 + g2 * g2 * q
+    pose = (x + s * (c * dx - sn * dy), y + s * (sn * dx + c * dy), phi + dphi)
+    return pose, [n00, n01, n02, n11, n12, n22]
+
+
+def _full(P6):
+    """(..., 6) upper triangles to (..., 3, 3) symmetric matrices."""
+    P6 = np.asarray(P6, dtype=float)
+    i = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]])
+    return P6[..., i]
+
+
+_KERNEL = Path(__file__).with_name("odometry_kernel.c")
+_CFLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-ffp-contract=off")
+_lib = None
+_lib_tried = False
+
+
+def _kernel_lib():
+    """The compiled recurrence (built once per source content into the user cache), or None."""
+    global _lib, _lib_tried
+    if _lib is not None or _lib_tried:
+        return _lib
+    _lib_tried = True
+    import ctypes
+    import hashlib
+    import os
+    import shutil
+    import subprocess
+    import tempfile
+    cc = os.environ.get("CC", "cc")
+    try:
+        src = _KERNEL.read_bytes()
+    except OSError:
+        return None
+    key = hashlib.sha256(src + repr((cc, _CFLAGS)).encode()).hexdigest()[:20]
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "wmr_fmu"
+    so = cache / f"odometry-{key}.so"
+    if not so.is_file():
+        if shutil.which(cc) is None:
+            return None
+        try:
+            so.parent.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=so.parent) as d:
+                tmp = Path(d) / so.name
+                r = subprocess.run([cc, *_CFLAGS, "-o", str(tmp), str(_KERNEL), "-lm"], capture_output=True)
+                if r.returncode != 0:
+                    return None
+                os.replace(tmp, so)
+        except OSError:
+            return None
+    lib = ctypes.CDLL(str(so))
+    p, i64 = ctypes.c_void_p, ctypes.c_int64
+    lib.wmr_odometry_run.restype = None
+    lib.wmr_odometry_run.argtypes = [i64, i64, ctypes.c_int, p, p, p, p, i64, p, p, p]
+    _lib = lib
+    return lib
+
+
+def _run_series(n, m, method, pose, P6, d, B, b_step, Q, poses_out, P_out):
+    """The recurrence over n steps: compiled when a C compiler is there, else ``_scalar_step``
+    in a loop (the same numbers). pose (3,), P6 (6,) are updated in place."""
+    lib = _kernel_lib() if n > 8 else None
+    if lib is not None and poses_out.flags.c_contiguous and P_out.flags.c_contiguous:
+        lib.wmr_odometry_run(n, m, method, pose.ctypes.data, P6.ctypes.data, d.ctypes.data, B.ctypes.data,
+                             b_step, Q.ctypes.data, poses_out.ctypes.data, P_out.ctypes.data)
+        return
+    name = {v: k for k, v in _METHOD.items()}[method]
+    x, y, phi = (float(a) for a in pose)
+    p6 = [float(a) for a in P6]
+    Bl = B.reshape(-1, 3, m).tolist() if b_step else [B.tolist()]
+    for k, (dk, qk) in enumerate(zip(d.tolist(), Q.tolist())):
+        (x, y, phi), p6 = _scalar_step(x, y, phi, p6, dk[0], dk[1], dk[2], Bl[k if b_step else 0], qk, name)
+        poses_out[k] = (x, y, phi)
+        P_out[k] = p6
+    pose[:] = (x, y, phi)
+    P6[:] = p6
 
 
 def _scalars(**params):
@@ -279,33 +398,120 @@ class EncoderOdometry:
         ds = self._wheel_travel(u)
         body = self._body(ds, **aux)
         if u.ndim == 1:
-            dx, dy, dphi = (float(a) for a in body)
-        else:
-            dx, dy, dphi = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in body))
+            return self._update_one(ds, [float(a) for a in body], aux, dt, gap)
+        dx, dy, dphi = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in body))
         F_q, F_d = step_jacobians(self.pose, dx, dy, dphi, self.method)
-        if u.ndim == 1 and not self.aux:  # constant: _body is linear and has no other input
-            if self._B is None:
-                self._B = self._wheel_jacobian(ds.shape, aux)
-            B = self._B
-        else:
-            B = self._wheel_jacobian(ds.shape, aux)
+        B = self._wheel_jacobian(ds.shape, aux)
         G = F_d @ B
-        Q = self.k * np.abs(ds)
-        gap = dt if gap is None else gap
-        if gap is not None and self.max_wheel_speed is not None:
-            amb = np.broadcast_to(gap_ambiguous(gap, self.max_wheel_speed, self.cpr, self.bits), ds.shape)
-            if np.any(amb):
-                self.wrap_ambiguous += 1
-                self.distance_uncertain = True
-                reach = tick_bound(self.max_wheel_speed, self.cpr, gap) / float(1 << self.bits)
-                wraps = np.where(np.isfinite(reach), np.maximum(reach, 1.0), 1.0)  # counter ranges possible
-                span = self.r * 2.0 * math.pi * float(1 << self.bits) / self.cpr
-                Q = Q + np.where(amb, (wraps * span) ** 2, 0.0)
+        Q = self._slip_q(ds, dt if gap is None else gap)
         self.P = F_q @ self.P @ np.swapaxes(F_q, -1, -2) + (G * Q[..., None, :]) @ np.swapaxes(G, -1, -2)
         self.pose = body_step(self.pose, dx, dy, dphi, self.method)
         if dt is not None:
             self.v, self.v_y, self.omega = dx / dt, dy / dt, dphi / dt
         return self.pose
+
+    def _slip_q(self, ds, gap):
+        """Per-wheel variance [m²] of a step: slip k|Δs|, plus the unseen counter ranges when
+        ``gap`` [s] is too long for the counters; counts ``wrap_ambiguous`` per ambiguous step.
+        gap: a scalar or None (one step), or (n,) with NaN for none (``run``: row k is step k)."""
+        Q = self.k * np.abs(ds)
+        if gap is None or self.max_wheel_speed is None:
+            return Q
+        series = np.ndim(gap) > 0
+        g = np.asarray(gap, dtype=float)[:, None] if series else gap
+        amb = np.broadcast_to(gap_ambiguous(g, self.max_wheel_speed, self.cpr, self.bits), ds.shape)
+        if np.any(amb):
+            self.wrap_ambiguous += int(np.count_nonzero(amb.any(axis=-1))) if series else 1
+            self.distance_uncertain = True
+            reach = tick_bound(self.max_wheel_speed, self.cpr, g) / float(1 << self.bits)
+            wraps = np.where(np.isfinite(reach), np.maximum(reach, 1.0), 1.0)  # counter ranges possible
+            span = self.r * 2.0 * math.pi * float(1 << self.bits) / self.cpr
+            Q = Q + np.where(amb, (wraps * span) ** 2, 0.0)
+        return Q
+
+    def _const_B(self, aux):
+        if self._B is None:  # constant: _body is linear and has no other input
+            self._B = self._wheel_jacobian((self.n_wheels,), aux)
+        return self._B
+
+    def _update_one(self, ds, body, aux, dt, gap):
+        """One robot's step in scalar float arithmetic (``_scalar_step``; the operations of
+        ``odometry_kernel.c``, so ``run`` gives the same numbers)."""
+        B = self._const_B(aux) if not self.aux else self._wheel_jacobian(ds.shape, aux)
+        Q = self._slip_q(ds, dt if gap is None else gap)
+        P = self.P
+        P6 = [float(P[0, 0]), float(P[0, 1]), float(P[0, 2]), float(P[1, 1]), float(P[1, 2]), float(P[2, 2])]
+        x, y, phi = (float(a) for a in self.pose)
+        dx, dy, dphi = body
+        pose, P6 = _scalar_step(x, y, phi, P6, dx, dy, dphi, B.tolist(), Q.tolist(), self.method)
+        self.P = _full(np.array(P6))
+        self.pose = np.array(pose)
+        if dt is not None:
+            self.v, self.v_y, self.omega = dx / dt, dy / dt, dphi / dt
+        return self.pose
+
+    def run(self, counts, dt=None, gap=None, **aux):
+        """``update`` over a series of n samples of one robot at once; returns (poses (n, 3), P (n, 3, 3)).
+
+        counts: (n, n_wheels) raw readings; dt, gap: (n,) [s] per sample, NaN where ``update``
+        would get None (default: all None); aux: (n,) arrays (or scalars) of the extra signals.
+        Leaves the estimator as n ``update`` calls would, with the same numbers (pose and P
+        through the compiled recurrence ``odometry_kernel.c`` = ``_scalar_step``; the body
+        displacements through ``_body`` on the whole series). ``self.steps`` keeps the series'
+        body displacements dx, dy, dphi [m, m, rad] and cumulative ``total_counts``.
+        """
+        a = np.asarray(counts)
+        m = self.n_wheels
+        if a.ndim != 2 or a.shape[1] != m:
+            raise ValueError(f"counts must have shape (n, {m}) = [{', '.join(self.wheels)}], got shape {a.shape}")
+        n = a.shape[0]
+        if self._last is not None and self._last.shape != (m,):
+            raise ValueError(f"run is for one robot: the estimator is latched with shape {self._last.shape}")
+        dt = np.full(n, np.nan) if dt is None else np.broadcast_to(np.asarray(dt, dtype=float), (n,))
+        gap = np.full(n, np.nan) if gap is None else np.broadcast_to(np.asarray(gap, dtype=float), (n,))
+        if np.any(dt <= 0):
+            raise ValueError(f"dt must be positive (or NaN: none), got {dt[dt <= 0][0]!r}")
+        aux = self._aux(aux)
+        aux = {k: np.broadcast_to(np.asarray(v, dtype=float), (n,)) for k, v in aux.items()}
+        poses, P = np.zeros((n, 3)), np.zeros((n, 6))
+        i0 = 0
+        if n and self._last is None:
+            self.reset(a[0])
+            i0 = 1
+        if n > i0:
+            u = _counter("counts", a[i0:], self.bits)
+            prev = np.concatenate([self._last[None, :], u[:-1]])
+            dn = wrap_delta(u, prev, self.bits)
+            self._last = u[-1].copy()
+            tc = self.total_counts + np.cumsum(dn, axis=0)
+            self.total_counts = tc[-1].copy()
+            ds = self.r * (2.0 * math.pi) * np.asarray(dn, dtype=float) / self.cpr
+            self.path_length = np.cumsum(np.concatenate([self.path_length[None, :], np.abs(ds)]), axis=0)[-1]
+            ax = {k: v[i0:] for k, v in aux.items()}
+            dx, dy, dphi = (np.ascontiguousarray(np.broadcast_to(np.asarray(b, dtype=float), (n - i0,)))
+                            for b in self._body(ds, **ax))
+            if self.aux:
+                B, b_step = np.ascontiguousarray(self._wheel_jacobian(ds.shape, ax)), 3 * m
+            else:
+                B, b_step = np.ascontiguousarray(self._const_B(ax)), 0
+            g = np.where(np.isnan(gap[i0:]), dt[i0:], gap[i0:])
+            Q = np.ascontiguousarray(self._slip_q(ds, g), dtype=float)
+            d = np.ascontiguousarray(np.stack([dx, dy, dphi], -1))
+            P0 = self.P
+            P6 = np.array([P0[0, 0], P0[0, 1], P0[0, 2], P0[1, 1], P0[1, 2], P0[2, 2]], dtype=float)
+            pose = np.array(self.pose, dtype=float)
+            _run_series(n - i0, m, _METHOD[self.method], pose, P6, d, B, b_step, Q, poses[i0:], P[i0:])
+            self.pose, self.P = pose, _full(P6)
+            with_dt = np.flatnonzero(~np.isnan(dt[i0:]))
+            if with_dt.size:
+                j = with_dt[-1]
+                t = float(dt[i0 + j])
+                self.v, self.v_y, self.omega = float(dx[j]) / t, float(dy[j]) / t, float(dphi[j]) / t
+            self.steps = {"dx": dx, "dy": dy, "dphi": dphi, "total_counts": tc}
+        else:
+            self.steps = {"dx": np.zeros(0), "dy": np.zeros(0), "dphi": np.zeros(0),
+                          "total_counts": np.zeros((0, m), dtype=np.int64)}
+        return poses, _full(P)
 
     def _wheel_travel(self, u) -> np.ndarray:
         """Latch the counter readings u (from ``_counts``); the wheels' ground travel since the last
