@@ -403,25 +403,43 @@ class EncoderOdometry:
         F_q, F_d = step_jacobians(self.pose, dx, dy, dphi, self.method)
         B = self._wheel_jacobian(ds.shape, aux)
         G = F_d @ B
-        Q = self._slip_q(ds, dt if gap is None else gap)
+        Q = self.k * np.abs(ds)
+        Q = Q + self._gap_variance(ds.shape, dt if gap is None else gap)
         self.P = F_q @ self.P @ np.swapaxes(F_q, -1, -2) + (G * Q[..., None, :]) @ np.swapaxes(G, -1, -2)
         self.pose = body_step(self.pose, dx, dy, dphi, self.method)
         if dt is not None:
             self.v, self.v_y, self.omega = dx / dt, dy / dt, dphi / dt
         return self.pose
 
+    def _gap_variance(self, shape, gap):
+        """Extra slip variance [m²] per wheel (shape ``shape``) for a reading ``gap`` [s] after the last
+        one: the counter ranges it may have wrapped through unseen (module docstring); counts the
+        step in ``wrap_ambiguous`` and sets ``distance_uncertain``. 0 without gap or max_wheel_speed."""
+        if gap is None or self.max_wheel_speed is None:
+            return 0.0
+        amb = np.broadcast_to(gap_ambiguous(gap, self.max_wheel_speed, self.cpr, self.bits), shape)
+        if not np.any(amb):
+            return 0.0
+        self.wrap_ambiguous += 1
+        self.distance_uncertain = True
+        reach = tick_bound(self.max_wheel_speed, self.cpr, gap) / float(1 << self.bits)
+        wraps = np.where(np.isfinite(reach), np.maximum(reach, 1.0), 1.0)  # counter ranges possible
+        span = self.r * 2.0 * math.pi * float(1 << self.bits) / self.cpr
+        return np.where(amb, (wraps * span) ** 2, 0.0)
+
     def _slip_q(self, ds, gap):
         """Per-wheel variance [m²] of a step: slip k|Δs|, plus the unseen counter ranges when
         ``gap`` [s] is too long for the counters; counts ``wrap_ambiguous`` per ambiguous step.
         gap: a scalar or None (one step), or (n,) with NaN for none (``run``: row k is step k)."""
         Q = self.k * np.abs(ds)
-        if gap is None or self.max_wheel_speed is None:
+        if np.ndim(gap) == 0:
+            return Q + self._gap_variance(ds.shape, gap)
+        if self.max_wheel_speed is None:
             return Q
-        series = np.ndim(gap) > 0
-        g = np.asarray(gap, dtype=float)[:, None] if series else gap
+        g = np.asarray(gap, dtype=float)[:, None]
         amb = np.broadcast_to(gap_ambiguous(g, self.max_wheel_speed, self.cpr, self.bits), ds.shape)
         if np.any(amb):
-            self.wrap_ambiguous += int(np.count_nonzero(amb.any(axis=-1))) if series else 1
+            self.wrap_ambiguous += int(np.count_nonzero(amb.any(axis=-1)))
             self.distance_uncertain = True
             reach = tick_bound(self.max_wheel_speed, self.cpr, g) / float(1 << self.bits)
             wraps = np.where(np.isfinite(reach), np.maximum(reach, 1.0), 1.0)  # counter ranges possible
