@@ -130,19 +130,49 @@ def read_log(log, damage: LogDamage, on_bad_line=None):
 
 
 def replay(log, bmap: BridgeMap, *, realtime: bool = False, csv_path=None, keep_poses: bool = False,
-           limit: int | None = None, observers=(), on_bridge=None, start=None) -> OdometryBridge:
+           limit: int | None = None, observers=(), on_bridge=None, start=None,
+           fast: bool | None = None) -> OdometryBridge:
     """The bridge after every input frame of ``log`` (pose, counters, distance); ``limit`` caps frames.
 
     The bridge's ``log_damage`` (a ``LogDamage``) says what could not be read. ``observers``
     are called with each input frame after the bridge (e.g. a ``plots.TraceRecorder``);
     ``on_bridge(bridge)`` is called once the bridge exists, before the first frame.
     ``start``: pose (x [m], y [m], phi [rad]) at the first sample (default the mapping's ``[start]``).
+
+    The fast path (``fastreplay``, same results, docs/can_speed.md) runs unless ``fast=False``, the
+    mapping needs per-frame work (``fastreplay.supports``), ``realtime`` or observers are given;
+    the bridge's ``replay_path`` ("fast" or "per-frame") and ``replay_path_reason`` say which ran and why.
     """
     log = Path(log)
     if not log.exists():
         raise ValueError(f"log file {log} does not exist")
     if not log.is_file():
         raise ValueError(f"log file {log} is not a file")
+    why = per_frame_reason(bmap, realtime=realtime, observers=observers, on_bridge=on_bridge, fast=fast)
+    if why is None:
+        from .fastreplay import replay_file
+        bridge = replay_file(log, bmap, csv_path=csv_path, keep_poses=keep_poses, limit=limit, start=start)
+        bridge.replay_path, bridge.replay_path_reason = "fast", None
+        return bridge
+    bridge = _replay_per_frame(log, bmap, realtime=realtime, csv_path=csv_path, keep_poses=keep_poses,
+                               limit=limit, observers=observers, on_bridge=on_bridge, start=start)
+    bridge.replay_path, bridge.replay_path_reason = "per-frame", why
+    return bridge
+
+
+def per_frame_reason(bmap: BridgeMap, *, realtime=False, observers=(), on_bridge=None, fast=None) -> str | None:
+    """Why ``replay`` takes the per-frame path for these arguments (None: the fast path runs)."""
+    if fast is False:
+        return "fast=False"
+    if realtime:
+        return "--realtime paces frame by frame"
+    if observers or on_bridge is not None:
+        return "observers (e.g. --plot) see every frame"
+    from .fastreplay import supports
+    return supports(bmap)
+
+
+def _replay_per_frame(log, bmap, *, realtime, csv_path, keep_poses, limit, observers, on_bridge, start):
     own = {(bmap.message(m).frame_id, bmap.message(m).is_extended_frame) for m in bmap.output.values()}
     now = [0.0]
     bridge = OdometryBridge(bmap, csv_path=csv_path, keep_poses=keep_poses, clock=lambda: now[0], start=start)

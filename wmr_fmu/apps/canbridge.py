@@ -178,7 +178,8 @@ def replay_main(argv) -> int:
     if recorder:
         _write_plot(recorder[0], a.plot, str(Path(a.out).with_suffix(".png")) if a.out else Path(a.log).stem + ".png",
                     f"replay of {Path(a.log).name}")
-    _print_counters(bridge, bad_log_lines_at=d.lines, log_error=d.error)
+    _print_counters(bridge, bad_log_lines_at=d.lines, log_error=d.error, replay_path=bridge.replay_path,
+                    replay_path_reason=bridge.replay_path_reason)
     if d.lines:
         print(f"can-bridge: {a.log}: {bridge.counters.bad_log_lines} unreadable line(s) skipped, first at "
               f"line {', '.join(map(str, d.lines))}", file=sys.stderr)

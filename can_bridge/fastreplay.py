@@ -1,0 +1,652 @@
+"""Fast replay: a whole log through the bridge's checks and the estimator in vectorised passes.
+
+``replay_fast`` gives what ``replay.replay`` gives frame by frame (the bridge, its counters,
+flags, CSV rows, poses, covariance) for mappings ``supports`` accepts:
+
+1. the log is read once (``replay.read_log``: the same damage reporting) and the frames are
+   grouped by arbitration id;
+2. per message, the length and checksum checks run on all frames at once
+   (``Codec.check_many``) and the payloads are decoded at once (``fastdecode.MessageDecoder``);
+3. the gate is evaluated on a run of frames under the hypothesis that every earlier frame of the
+   run was accepted (sensor-clock unwrapping, duplicate, late, time step, reception gap, speed
+   and tick bounds, counter gaps, stale transitions, grouping into samples, sample-and-hold of
+   aux signals). The run ends at the first frame the hypothesis fails for; that frame and the
+   ones after it go through the bridge's own sequential code (``on_message_received``) until
+   the gate holds no rejected candidates and no pending resync gap, then the next run starts
+   from the bridge's state: rejections, resyncs, clock jumps and outages are resolved by the
+   very code of the live path;
+4. the samples of a run go to ``EncoderOdometry.run``: poses and covariance through the
+   compiled recurrence, which does the operations of the per-sample ``update`` in the same
+   order (bit-equal results, see docs/can_speed.md).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from wmr_fmu.models.odometry import EncoderOdometry, tick_bound
+
+from .bridge import CAN_ERR_BUSOFF, _MAX_PENDING, OdometryBridge
+from .fastdecode import MessageDecoder
+from .mapping import BridgeMap
+
+CHUNK = 16384        # frames evaluated per vectorised run (a run ends earlier at a rejected frame)
+SEQUENTIAL_MIN = 8   # frames given to the sequential code after a rejected one before the next run
+
+
+def supports(bmap: BridgeMap, estimator=None) -> str | None:
+    """None if the fast path can replay ``bmap``, else why not (one line)."""
+    est = bmap.estimator() if estimator is None else estimator
+    if not isinstance(est, EncoderOdometry):
+        return f"the estimator {type(est).__name__} has no series update (fusion runs per sample)"
+    if getattr(bmap, "gyro", None) is not None:
+        return "the mapping has a [gyro] (the fused estimator runs per sample)"
+    for w in bmap.wheels:
+        if getattr(w, "direction", None) is not None:
+            return f"wheel {w.name!r} has a direction signal (signed per frame)"
+    for m in bmap.input_messages:
+        msg = bmap.message(m)
+        if msg.is_multiplexed():
+            return f"message {m} is multiplexed (decoded frame by frame)"
+        if any(s.is_float for s in msg.signals if s.name in _used(bmap, m)):
+            return f"message {m} has an IEEE float input signal"
+    if est.bits > 62:
+        return f"counters of {est.bits} bits (the vectorised tick gate works in int64)"
+    return None
+
+
+def _used(bmap, m) -> set:
+    p = bmap.protection[m]
+    out = {w.signal for w in bmap.wheels if w.message == m} | {a.signal for a in bmap.aux if a.message == m}
+    return out | {s for s in (p.counter, p.timestamp) if s}
+
+
+def _wd(d, bits):
+    """Signed wrap of integer differences to [-2^(bits-1), 2^(bits-1)) (int64 arrays)."""
+    half = np.int64(1 << (bits - 1))
+    return ((d + half) & np.int64((1 << bits) - 1)) - half
+
+
+class _Msg:
+    """The valid frames (known id, right length, right checksum) of one rule, decoded."""
+
+    def __init__(self, rule, idx, raw):
+        self.rule, self.idx, self.raw = rule, idx, raw
+        self.names = list(raw)
+
+    def raw_dict(self, j):
+        return {k: self.raw[k][j].item() for k in self.names}
+
+
+def replay_fast(msgs, bridge: OdometryBridge, now: list) -> None:
+    """Feed the frames ``msgs`` (a list of can.Message, own output frames removed) to ``bridge``
+    (replay mode: no coalescing, clock ``now[0]``), vectorised where the gate allows."""
+    n = len(msgs)
+    if n == 0:
+        return
+    ts = np.fromiter((m.timestamp for m in msgs), dtype=float, count=n)
+    rules = list(bridge._rules.values())
+    index = {k: i for i, k in enumerate(bridge._rules)}
+    rid = np.fromiter((-2 if m.is_error_frame else -1 if m.is_remote_frame
+                       else index.get((m.arbitration_id, m.is_extended_id), -1) for m in msgs),
+                      dtype=np.int64, count=n)
+    err_idx = np.flatnonzero(rid == -2)
+    busoff = np.zeros(n, dtype=bool)
+    if err_idx.size:
+        busoff[err_idx] = [bool(msgs[j].arbitration_id & CAN_ERR_BUSOFF) for j in err_idx]
+    status = np.zeros(n, dtype=np.int8)  # 0 valid, 1 error frame, 2 unknown, 3 bad length, 4 bad checksum
+    status[rid == -2] = 1
+    status[rid == -1] = 2
+    decoded = []
+    for r_i, rule in enumerate(rules):
+        idx = np.flatnonzero(rid == r_i)
+        L = rule.codec.length
+        lens = np.fromiter((len(msgs[j].data) for j in idx), dtype=np.int64, count=idx.size)
+        status[idx[lens != L]] = 3
+        idx = idx[lens == L]
+        pay = np.frombuffer(b"".join(msgs[j].data for j in idx), dtype=np.uint8).reshape(idx.size, L)
+        ok = np.asarray(rule.codec.check_many(pay), dtype=bool) if idx.size else np.zeros(0, dtype=bool)
+        status[idx[~ok]] = 4
+        idx, pay = idx[ok], pay[ok]
+        raw = MessageDecoder(rule.codec.message).raw(pay) if idx.size else {
+            s.name: np.zeros(0, dtype=np.int64) for s in rule.codec.message.signals}
+        decoded.append(_Msg(rule, idx, {k: (v.astype(np.int64) if v.dtype.kind in "ui" else v)
+                                        for k, v in raw.items()}))
+    run = _Run(bridge, rules, decoded, ts, status, busoff)
+    pos = 0
+    while pos < n:
+        if _quiet(bridge):
+            pos = run.advance(pos, min(n, pos + CHUNK))
+            if pos >= n:
+                break
+        stop = min(n, pos + SEQUENTIAL_MIN)
+        while pos < n and (pos < stop or not _quiet(bridge)):
+            msg = msgs[pos]
+            now[0] = msg.timestamp
+            bridge.check_stale(msg.timestamp)
+            bridge.on_message_received(msg)
+            pos += 1
+    bridge.counters.wrap_ambiguous = getattr(bridge.estimator, "wrap_ambiguous", 0)
+
+
+def _quiet(bridge) -> bool:
+    return bridge._gap_override is None and not any(r.candidates for r in bridge._rules.values())
+
+
+class _Run:
+    """Vectorised evaluation of frames [p, e) from the bridge's state, written back to it."""
+
+    def __init__(self, bridge, rules, decoded, ts, status, busoff):
+        self.b, self.rules, self.dec, self.ts, self.status, self.busoff = bridge, rules, decoded, ts, status, busoff
+        self.aux_names = [a.name for a in bridge.map.aux]
+
+    def advance(self, p: int, e: int) -> int:
+        """Apply frames p.. up to the first one the gate may reject (or e); returns where it stopped."""
+        b = self.b
+        seg = {}
+        stop = e
+        for d in self.dec:
+            lo, hi = np.searchsorted(d.idx, [p, e])
+            seg[d.rule.name] = (d, lo, hi)
+        clocks = self._unwrap(seg)
+        self._cur = {name: (d, lo) for name, (d, lo, hi) in seg.items()}
+        own = {}
+        for name, (d, lo, hi) in seg.items():
+            ev = self._own(d, lo, hi, clocks.get(name))
+            own[name] = ev
+            if ev["bad"].size:
+                stop = min(stop, int(ev["bad"][0]))
+        samples, stop = self._group(own, stop)
+        stop = self._tick_gate(own, samples, stop)
+        self._apply(p, stop, own, samples)
+        return stop
+
+    # ---------------------------------------------------------------- per rule, own history
+    def _unwrap(self, seg):
+        """Sensor times (raw ticks, int64) of each timed rule's frames, per shared clock in log order."""
+        out = {}
+        by_clock = {}
+        for name, (d, lo, hi) in seg.items():
+            if d.rule.clock is not None:
+                by_clock.setdefault(d.rule.clock, []).append((name, d, lo, hi))
+        for clock, members in by_clock.items():
+            bits = clock[0]
+            idx = np.concatenate([d.idx[lo:hi] for _, d, lo, hi in members])
+            raw = np.concatenate([d.raw[d.rule.p.timestamp][lo:hi] for _, d, lo, hi in members])
+            order = np.argsort(idx, kind="stable")
+            raw_o = raw[order]
+            ref = self.b._clocks.get(clock)
+            t = np.empty(raw_o.size, dtype=np.int64)
+            if raw_o.size:
+                if ref is None:
+                    first = np.int64(raw_o[0])
+                    inc = _wd(np.diff(raw_o), bits)
+                    t = np.concatenate([[first], first + np.cumsum(inc)])
+                else:
+                    inc = _wd(np.diff(np.concatenate([[np.int64(ref[0])], raw_o])), bits)
+                    t = np.int64(ref[1]) + np.cumsum(inc)
+            back = np.empty_like(t)
+            back[order] = t
+            pos = 0
+            for name, d, lo, hi in members:
+                out[name] = back[pos:pos + hi - lo]
+                pos += hi - lo
+        return out
+
+    def _own(self, d, lo, hi, t):
+        """Per frame of one rule: the checks that need only the rule's own previous frame."""
+        rule, b = d.rule, self.b
+        p = rule.p
+        idx = d.idx[lo:hi]
+        rx = self.ts[idx]
+        nr = idx.size
+        timed = bool(p.timestamp)
+        if not timed:
+            t = rx.copy()
+        has_prev = np.ones(nr, dtype=bool)
+        prev_t = np.empty(nr, dtype=t.dtype)
+        prev_rx = np.empty(nr)
+        if nr:
+            prev_t[1:], prev_rx[1:] = t[:-1], rx[:-1]
+            prev_rx[0] = rule.last_rx if rule.last_rx is not None else np.nan
+            if rule.last_t is None:
+                has_prev[0] = False
+                prev_t[0] = t[0]
+            else:
+                prev_t[0] = rule.last_t
+        bad = np.zeros(nr, dtype=bool)
+        k = prev_k = None
+        if p.counter:
+            k = d.raw[p.counter][lo:hi]
+            prev_k = np.empty(nr, dtype=np.int64)
+            has_k = np.ones(nr, dtype=bool)
+            if nr:
+                prev_k[1:] = k[:-1]
+                if rule.last_counter is None:
+                    has_k[0] = False
+                    prev_k[0] = -1
+                else:
+                    prev_k[0] = rule.last_counter
+            same = has_k & (k == prev_k)
+            bad |= same & ((t == prev_t) | (not timed))   # duplicate
+        else:
+            has_k = np.zeros(nr, dtype=bool)
+        bad |= has_prev & ~(t > prev_t)                   # late against the rule's own last frame
+        step_t = t - prev_t
+        dt = step_t * p.timestamp_scale if timed else step_t.astype(float)
+        if timed:
+            bad |= has_prev & (step_t > rule.max_step)
+            if math.isfinite(rule.max_step):
+                half = (1 << (p.timestamp_bits - 1)) * p.timestamp_scale
+                lim = np.maximum(half, dt + rule.max_step * p.timestamp_scale)
+                bad |= has_prev & (rx - prev_rx > lim)
+        for i, sig, speed in rule.wheels:
+            if speed is not None:
+                s = rule.codec.message.get_signal_by_name(sig)
+                w = (d.raw[sig][lo:hi] * s.scale + s.offset) * speed + b._w_offset[i]
+                bad |= np.abs(w) > b.max_speed[i] + abs(s.scale * speed)
+        gap_c = np.zeros(nr, dtype=np.int64)
+        stuck = np.zeros(nr, dtype=bool)
+        if p.counter:
+            if rule.cycle and timed:
+                gap_c = np.where(has_k, np.maximum(0, np.rint(dt / rule.cycle).astype(np.int64) - 1), 0)
+            else:
+                gap_c = np.where(has_k, (k - prev_k - 1) % (1 << p.counter_bits), 0)
+            stuck = has_k & (k == prev_k)
+        return {"d": d, "lo": lo, "hi": hi, "idx": idx, "rx": rx, "t": t, "dt": dt, "has_prev": has_prev,
+                "prev_rx": prev_rx, "bad": idx[bad], "gap_c": gap_c, "stuck": stuck}
+
+    # ---------------------------------------------------------------- samples
+    def _group(self, own, stop):
+        """Samples completed by the wheel frames before ``stop``: [(t, frame index, {rule: j})].
+
+        Also per wheel frame: the sample time before it (``ts_before``) and the number of samples
+        completed before it (``n_before``). Stops at a late wheel frame, an incomplete sample or a
+        pending overflow (those go to the sequential code)."""
+        b = self.b
+        wheel = [own[r.name] for r in b._wheel_rules]
+        for ev in wheel:
+            m = ev["idx"] < stop
+            ev["ts_before"] = np.full(ev["idx"].size, -np.inf)
+            ev["n_before"] = np.zeros(ev["idx"].size, dtype=np.int64)
+            ev["in"] = int(np.count_nonzero(m))
+        samples = []
+        t_sample = b._t_sample
+        if len(wheel) == 1:
+            ev = wheel[0]
+            nin = ev["in"]
+            t = ev["t"][:nin]
+            tb = np.concatenate([[t_sample], t[:-1]]) if nin else np.zeros(0)
+            late = np.flatnonzero(~(t > tb))
+            if late.size:
+                nin = int(late[0])
+                stop = min(stop, int(ev["idx"][nin]))
+            ev["ts_before"][:nin] = tb[:nin]
+            ev["n_before"][:nin] = np.arange(nin)
+            name = b._wheel_rules[0].name
+            ev["samples"] = np.arange(nin)
+            return {"t": t[:nin], "at": ev["idx"][:nin], "groups": {name: np.arange(nin)}, "n": nin,
+                    "pending": {}}, stop
+        # several wheel messages: group by sensor time, in log order
+        order = []
+        for w_i, ev in enumerate(wheel):
+            order.extend((int(j), w_i, k) for k, j in enumerate(ev["idx"][:ev["in"]]))
+        order.sort()
+        n_w = len(wheel)
+        names = [r.name for r in b._wheel_rules]
+        pending = {tp: {nm: ("init", raw) for nm, raw in got.items()} for tp, got in b._pending.items()}
+        groups = {nm: [] for nm in names}
+        s_t, s_at = [], []
+        for j, w_i, k in order:
+            if j >= stop:
+                break
+            ev = wheel[w_i]
+            t = ev["t"][k].item()
+            if t <= t_sample:
+                stop = j
+                break
+            ev["ts_before"][k] = t_sample
+            ev["n_before"][k] = len(s_t)
+            got = pending.setdefault(t, {})
+            got[names[w_i]] = ("seg", k)
+            if len(got) < n_w:
+                if len(pending) > _MAX_PENDING:
+                    stop = j
+                    break
+                continue
+            if any(tp < t for tp in pending):
+                stop = j
+                break
+            del pending[t]
+            t_sample = t
+            s_t.append(t)
+            s_at.append(j)
+            for nm in names:
+                groups[nm].append(got[nm])
+        return {"t": np.array(s_t, dtype=np.int64 if b._tick is not None else float), "at": np.array(s_at, dtype=np.int64),
+                "groups": groups, "n": len(s_t), "pending": pending}, stop
+
+    def _tick_gate(self, own, samples, stop):
+        """First wheel frame before ``stop`` whose tick increment the gate rejects."""
+        b = self.b
+        if not b._ticks_gate:
+            return stop
+        est = b.estimator
+        counts_after = self._sample_counts(samples, ticks_only=True)
+        for r in b._wheel_rules:
+            ev = own[r.name]
+            nin = int(np.count_nonzero(ev["idx"] < stop))
+            if not nin:
+                continue
+            tb = ev["ts_before"][:nin]
+            check = ev["has_prev"][:nin] & (tb != -np.inf)
+            dt = ev["dt"][:nin].astype(float)
+            if not r.p.timestamp and r.cycle:
+                dt = np.maximum(dt, r.cycle)
+            if b._tick is not None:
+                with np.errstate(invalid="ignore"):
+                    dt = np.maximum(dt, (ev["t"][:nin] - np.where(check, tb, 0)) * b._tick)
+            nb = ev["n_before"][:nin]
+            d = ev["d"]
+            bad = np.zeros(nin, dtype=bool)
+            for i, sig, speed in r.wheels:
+                if speed is not None:
+                    continue
+                init = np.int64(b._counts[i])
+                col = np.concatenate([[init], counts_after[:, i]]) if counts_after.size else np.array([init])
+                prev = col[nb]
+                dn = _wd(d.raw[sig][ev["lo"]:ev["lo"] + nin] - prev, est.bits)
+                bound = tick_bound(b.max_speed[i], est.cpr, dt) + b.gate.tick_margin
+                bad |= check & (np.abs(dn) > bound)
+            hit = np.flatnonzero(bad)
+            if hit.size:
+                stop = min(stop, int(ev["idx"][hit[0]]))
+        return stop
+
+    def _group_values(self, samples, name, sig, init_key):
+        """Raw values of ``sig`` of rule ``name``'s frame in each sample."""
+        d, lo = self._seg_of(name)
+        g = samples["groups"][name]
+        if isinstance(g, np.ndarray):
+            return d.raw[sig][lo + g]
+        out = np.empty(len(g), dtype=np.int64 if d.raw[sig].dtype.kind == "i" else float)
+        for q, (where, v) in enumerate(g):
+            out[q] = d.raw[sig][lo + v] if where == "seg" else v[sig]
+        return out
+
+    def _seg_of(self, name):
+        return self._cur[name]
+
+    def _sample_counts(self, samples, ticks_only=False):
+        """(n_samples, n_wheels) counts after each sample (tick wheels; speed wheels integrated
+        unless ``ticks_only``)."""
+        b = self.b
+        ns = samples["n"]
+        out = np.zeros((ns, len(b.map.wheels)), dtype=np.int64)
+        if ns == 0:
+            return out
+        for r in b._wheel_rules:
+            for i, sig, speed in r.wheels:
+                if speed is None:
+                    out[:, i] = self._group_values(samples, r.name, sig, None)
+                elif not ticks_only:
+                    out[:, i] = self._speed_counts(samples, r, i, sig, speed)
+        return out
+
+    def _speed_counts(self, samples, r, i, sig, speed):
+        b = self.b
+        s = r.codec.message.get_signal_by_name(sig)
+        w = (self._group_values(samples, r.name, sig, None) * s.scale + s.offset) * speed + b._w_offset[i]
+        t = samples["t"]
+        tsec = t * b._tick if b._tick is not None else t.astype(float)
+        prev = b._speed.get(i)
+        ang = np.empty(t.size)
+        if prev is None:
+            inc = 0.5 * (w[:-1] + w[1:]) * (tsec[1:] - tsec[:-1])
+            ang = np.cumsum(np.concatenate([[0.0], inc]))
+        else:
+            pw = np.concatenate([[prev[1]], w[:-1]])
+            pt = np.concatenate([[prev[0]], tsec[:-1]])
+            inc = 0.5 * (pw + w) * (tsec - pt)
+            ang = np.cumsum(np.concatenate([[prev[2]], inc]))[1:]
+        self._speed_state = getattr(self, "_speed_state", {})
+        self._speed_state[i] = (tsec[-1].item(), w[-1].item(), ang[-1].item())
+        return np.floor(ang * b.estimator.cpr / (2.0 * math.pi)).astype(np.int64)
+
+    # ---------------------------------------------------------------- write back
+    def _apply(self, p, stop, own, samples):
+        b, c = self.b, self.b.counters
+        self._speed_state = {}
+        st = self.status[p:stop]
+        c.frames_rx += stop - p
+        c.error_frames += int(np.count_nonzero(st == 1))
+        c.bus_off += int(np.count_nonzero(self.busoff[p:stop]))
+        c.unknown_id += int(np.count_nonzero(st == 2))
+        c.bad_length += int(np.count_nonzero(st == 3))
+        c.bad_checksum += int(np.count_nonzero(st == 4))
+        # samples before stop
+        ns = int(np.searchsorted(samples["at"], stop)) if samples["n"] else 0
+        samples = self._cut(samples, ns)
+        # per rule: accepted frames, counters, stale, last state
+        hold_at = {}
+        for name, ev in own.items():
+            nin = int(np.count_nonzero(ev["idx"] < stop))
+            self._stale(ev["d"].rule, ev["idx"][:nin], p, stop)
+            if not nin:
+                continue
+            rule, d, lo = ev["d"].rule, ev["d"], ev["lo"]
+            c.accepted += nin
+            c.counter_gap += int(ev["gap_c"][:nin].sum())
+            c.counter_stuck += int(np.count_nonzero(ev["stuck"][:nin]))
+            if rule.p.counter:
+                rule.last_counter = int(d.raw[rule.p.counter][lo + nin - 1])
+            if nin >= 2:
+                rule.before = (ev["t"][nin - 2].item(), d.raw_dict(lo + nin - 2), float(ev["rx"][nin - 2]))
+            else:
+                rule.before = None if rule.last_t is None or rule.last_rx is None else \
+                    (rule.last_t, rule.last_raw, rule.last_rx)
+            rule.last_raw = d.raw_dict(lo + nin - 1)
+            rule.last_t = ev["t"][nin - 1].item()
+            rule.last_rx = float(ev["rx"][nin - 1])
+            for a_name, sig, scale in rule.aux:
+                s = rule.codec.message.get_signal_by_name(sig)
+                v = (d.raw[sig][lo:lo + nin] * s.scale + s.offset) * scale + b._aux_offset[a_name]
+                hold_at[a_name] = (ev["idx"][:nin], v)
+        # clocks shared by rules: the newest accepted frame of the clock sets the reference
+        newest = {}
+        for name, ev in own.items():
+            rule = ev["d"].rule
+            nin = int(np.count_nonzero(ev["idx"] < stop))
+            if nin and rule.clock is not None:
+                j = int(ev["idx"][nin - 1])
+                if rule.clock not in newest or j > newest[rule.clock][0]:
+                    newest[rule.clock] = (j, (int(ev["d"].raw[rule.p.timestamp][ev["lo"] + nin - 1]),
+                                              ev["t"][nin - 1].item()))
+        for clock, (_, ref) in newest.items():
+            b._clocks[clock] = ref
+        if samples["n"]:
+            self._samples(samples, hold_at, own)
+        b._pending = {tp: {nm: (v if w == "init" else self._cur[nm][0].raw_dict(self._cur[nm][1] + v))
+                           for nm, (w, v) in got.items()}
+                      for tp, got in self._pending_at(samples, own, stop).items()}
+        if stop > p:
+            b._last_offer = (float(self.ts[stop - 1]), float(self.ts[stop - 1]))
+
+    def _cut(self, samples, ns):
+        g = {k: v[:ns] for k, v in samples["groups"].items()}
+        return {"t": samples["t"][:ns], "at": samples["at"][:ns], "groups": g, "n": ns}
+
+    def _pending_at(self, samples, own, stop):
+        """Wheel frames before ``stop`` not in a completed sample, by sensor time (with the
+        bridge's earlier pending ones)."""
+        b = self.b
+        if b._n_wheel_msgs == 1:
+            return {}
+        used = {nm: set() for nm in own}
+        for nm, g in samples["groups"].items():
+            used[nm] = {v for w, v in g if w == "seg"}
+        t_last = samples["t"][-1].item() if samples["n"] else None
+        out = {tp: dict(got) for tp, got in b._pending.items()
+               if t_last is None or tp > t_last}
+        out = {tp: {nm: ("init", raw) for nm, raw in got.items()} for tp, got in out.items()}
+        for r in b._wheel_rules:
+            ev = own[r.name]
+            nin = int(np.count_nonzero(ev["idx"] < stop))
+            for k in range(nin):
+                if k in used[r.name]:
+                    continue
+                out.setdefault(ev["t"][k].item(), {})[r.name] = ("seg", k)
+        return out
+
+    def _stale(self, rule, acc_idx, p, stop):
+        """Stale transitions of ``rule`` over frames [p, stop) (``check_stale`` before each frame):
+        between two accepted frames (and after the last) at most one, if any frame's time is more
+        than the timeout after the earlier accepted frame's."""
+        if stop <= p or not math.isfinite(rule.timeout):
+            if acc_idx.size:
+                rule.stale = False
+            return
+        ts = self.ts[p:stop]
+        starts = np.concatenate([[p], acc_idx + 1]) - p       # windows tile [p, stop); only the
+        L = np.concatenate([[rule.last_rx if rule.last_rx is not None else np.nan], self.ts[acc_idx]])
+        mx = np.full(starts.size, -np.inf)                    # last one may be empty
+        ne = starts < ts.size
+        mx[ne] = np.maximum.reduceat(ts, starts[ne])
+        stale0 = np.zeros(starts.size, dtype=bool)
+        stale0[0] = rule.stale
+        with np.errstate(invalid="ignore"):
+            goes = ~np.isnan(L) & ~stale0 & (mx - L > rule.timeout + 1e-6)
+        self.b.counters.stale += int(np.count_nonzero(goes))
+        rule.stale = bool(goes[-1] or stale0[-1])
+
+    def _samples(self, samples, hold_at, own):
+        """Hold, gap, update and output of the completed samples."""
+        b, c = self.b, self.b.counters
+        ns = samples["n"]
+        at = samples["at"]
+        t_raw = samples["t"]
+        counts = self._sample_counts(samples)
+        # aux held at each sample's completing frame
+        aux = {}
+        have = np.ones(ns, dtype=bool)
+        for name in self.aux_names:
+            v = np.full(ns, np.nan)
+            okn = np.zeros(ns, dtype=bool)
+            if name in b._hold:
+                v[:] = b._hold[name]
+                okn[:] = True
+            if name in hold_at:
+                idx, vals = hold_at[name]
+                q = np.searchsorted(idx, at, side="right") - 1
+                got = q >= 0
+                v[got] = vals[q[got]]
+                okn |= got
+            aux[name] = v
+            have &= okn
+        # the sample times [s] and gaps (as _sample)
+        tick = b._tick
+        tsec = t_raw * tick if tick is not None else t_raw.astype(float)
+        t0 = b._t_sample
+        prev = np.concatenate([[t0 * tick if (tick is not None and t0 != -math.inf) else t0], tsec[:-1]])
+        with np.errstate(invalid="ignore"):
+            gap = np.where(prev == -np.inf, np.nan, tsec - prev)
+        gap_rx = np.full(ns, np.nan)
+        for r in b._wheel_rules:
+            ev = own[r.name]
+            pos = np.searchsorted(ev["idx"], at)
+            mine = (pos < ev["idx"].size) & (ev["idx"][np.minimum(pos, ev["idx"].size - 1)] == at)
+            if np.any(mine):
+                k = pos[mine]
+                gap_rx[mine] = ev["rx"][k] - ev["prev_rx"][k]
+        use = ~np.isnan(gap_rx) & (gap_rx > 0)
+        gap = np.where(use, np.where(np.isnan(gap), gap_rx, np.maximum(gap, gap_rx)), gap)
+        # state after the samples
+        b._t_sample = t_raw[-1].item()
+        last_counts = counts[-1].tolist()
+        for i in range(len(b._counts)):
+            b._counts[i] = last_counts[i]
+        b._speed.update(self._speed_state)
+        for name in self.aux_names:
+            if name in hold_at:
+                b._hold[name] = float(hold_at[name][1][-1])
+        c.waiting_aux += int(np.count_nonzero(~have))
+        sel = np.flatnonzero(have)
+        if not sel.size:
+            return
+        c.samples += sel.size
+        tu = tsec[sel]
+        cu = counts[sel]
+        gu = gap[sel]
+        au = {k: v[sel] for k, v in aux.items()}
+        prev_u = np.concatenate([[np.nan if b._t_update is None else b._t_update], tu[:-1]])
+        with np.errstate(invalid="ignore"):
+            dt = tu - prev_u
+        dt = np.where(dt > 0, dt, np.nan)
+        est = b.estimator
+        poses = np.zeros((sel.size, 3))
+        dist = np.zeros((sel.size, len(b._counts)))
+        vv = np.full(sel.size, np.nan)
+        ww = np.full(sel.size, np.nan)
+        i0 = 0
+        if b._t_update is None and b.start is not None:
+            poses[0] = est.reset(cu[0], b.start)
+            i0 = 1
+        if sel.size > i0:
+            latched = est._last is not None
+            poses[i0:], _ = est.run(cu[i0:], dt[i0:], **{"gap": gu[i0:]}, **{k: v[i0:] for k, v in au.items()})
+            st = est.steps
+            off = i0 + (0 if latched else 1)
+            if not latched:
+                dist[i0] = 0.0
+            tc = st["total_counts"]
+            if tc.size:
+                dist[off:] = est.r * (2.0 * math.pi) * tc / est.cpr
+            with np.errstate(invalid="ignore"):
+                vv[off:] = st["dx"] / dt[off:]
+                ww[off:] = st["dphi"] / dt[off:]
+        b._t_update = tu[-1].item()
+        c.updates += sel.size
+        c.wrap_ambiguous = getattr(est, "wrap_ambiguous", 0)
+        b.latencies.extend([0.0] * sel.size)
+        if b.poses is not None:
+            b.poses.extend(zip(tu.tolist(), poses[:, 0].tolist(), poses[:, 1].tolist(), poses[:, 2].tolist()))
+        if b._csv_file is not None:
+            nod = np.isnan(dt)
+            rows = []
+            for q, (tq, x, y, ph, v, w, dq) in enumerate(zip(tu.tolist(), poses[:, 0].tolist(),
+                                                          poses[:, 1].tolist(), poses[:, 2].tolist(),
+                                                          vv.tolist(), ww.tolist(), dist.tolist())):
+                vs = "" if nod[q] else repr(v)
+                wsr = "" if nod[q] else repr(w)
+                rows.append(",".join([repr(tq), repr(x), repr(y), repr(ph), vs, wsr, *map(repr, dq)]))
+            b._csv_file.write("\r\n".join(rows) + "\r\n")
+
+
+def replay_file(log, bmap: BridgeMap, *, csv_path=None, keep_poses: bool = False, limit: int | None = None,
+                start=None) -> OdometryBridge:
+    """``replay.replay`` through the fast path (the caller checked ``supports``)."""
+    from .replay import LogDamage, read_log
+    log = Path(log)
+    own = {(bmap.message(m).frame_id, bmap.message(m).is_extended_frame) for m in bmap.output.values()}
+    now = [0.0]
+    bridge = OdometryBridge(bmap, csv_path=csv_path, keep_poses=keep_poses, clock=lambda: now[0], start=start)
+    damage = bridge.log_damage = LogDamage()
+
+    def counted(_n):
+        bridge.counters.bad_log_lines += 1
+
+    try:
+        msgs = []
+        for msg in read_log(log, damage, counted):
+            if (msg.arbitration_id, msg.is_extended_id) in own:
+                continue
+            msgs.append(msg)
+            if limit is not None and len(msgs) >= limit:
+                break
+        replay_fast(msgs, bridge, now)
+    finally:
+        bridge.stop()
+    return bridge

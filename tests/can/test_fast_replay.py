@@ -1,0 +1,334 @@
+"""Fast replay (can_bridge.fastreplay) against the per-frame replay on the same logs.
+
+The reference is ``replay(..., fast=False)``: the live path's code frame by frame. The fast
+path must give the same counters, flags, CSV bytes, kept poses, final pose, covariance and
+distance, bit for bit, on clean logs and on logs with every fault the gate handles (drops,
+duplicates, swapped frames, bad CRC, short frames, unknown ids, error and bus-off frames,
+rolling-counter jumps, sensor-clock jumps, outages longer than the counters span, counter
+resets, forged frames, stale gaps, damaged log lines) for the built-in mappings, a 4-wheel
+robot over two messages and the car mappings (pulse counters + steering, wheel speeds).
+"""
+
+import math
+import time
+
+import can
+import numpy as np
+import pytest
+
+from can_bridge import mapping
+from can_bridge.codec import Codec, EncoderFrames
+from can_bridge.fastreplay import supports
+from can_bridge.replay import replay
+from wmr_fmu.apps import canbridge as cli
+
+T = 0.01
+
+
+def diffdrive():
+    return mapping.load(mapping.builtin("diffdrive"))
+
+
+FOUR_WHEEL = """
+dbc = "{dbc}"
+[drive]
+odometry = "MecanumOdometry"
+params = {{ r = 0.05, l_x = 0.2, l_y = 0.25, cpr = 4096, bits = 16 }}
+max_wheel_speed = 40.0
+[[wheel]]
+name = "FL"
+message = "WMR_ENC_01"
+signal = "Ticks0"
+[[wheel]]
+name = "FR"
+message = "WMR_ENC_01"
+signal = "Ticks1"
+[[wheel]]
+name = "RL"
+message = "WMR_ENC_23"
+signal = "Ticks2"
+[[wheel]]
+name = "RR"
+message = "WMR_ENC_23"
+signal = "Ticks3"
+[message.WMR_ENC_01]
+counter = "Counter"
+checksum = "CRC"
+timestamp = "SensorTime"
+[message.WMR_ENC_23]
+counter = "Counter"
+checksum = "CRC"
+timestamp = "SensorTime"
+[output]
+pose = "WMR_ODOM_POSE"
+"""
+
+
+def four_wheel(tmp_path):
+    p = tmp_path / "four.toml"
+    p.write_text(FOUR_WHEEL.format(dbc=mapping.DEFAULT_DBC.as_posix()))
+    return mapping.load(p)
+
+
+def wheel_counts(n, m, seed=0):
+    """Unwrapped counts (n, m): wheels at 6..14 rad/s with a wobble, sample k at k·T."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * T
+    w = rng.uniform(6, 14, m)
+    theta = w * t[:, None] + 1.5 * np.sin(np.outer(t, rng.uniform(0.3, 1.5, m)))
+    return np.floor(4096 * theta / (2 * np.pi)).astype(np.int64) + 60000
+
+
+def stream(bm, n, seed=0, t0=50.0):
+    """One frame per wheel message per sample, sensor time = reception time = t0 + k·T."""
+    enc = EncoderFrames(bm)
+    c = wheel_counts(n, len(bm.wheels), seed)
+    out = []
+    for k in range(n):
+        for f in enc.frames(c[k], t0 + k * T, timestamp=t0 + k * T):
+            out.append(f)
+    return out
+
+
+def clone(f, **kw):
+    a = dict(arbitration_id=f.arbitration_id, is_extended_id=f.is_extended_id, data=bytes(f.data),
+             timestamp=f.timestamp, is_error_frame=f.is_error_frame, channel=0)
+    a.update(kw)
+    return can.Message(**a)
+
+
+def inject(frames, rng, rate=0.08):
+    """Seeded faults on a frame list (timestamps kept): drop, dup, swap, crc, short, unknown id,
+    error and bus-off frames."""
+    out = []
+    k = 0
+    while k < len(frames):
+        f = frames[k]
+        u = rng.random()
+        if rng.random() < 0.02:
+            out.append(can.Message(arbitration_id=0x555, data=b"\x01\x02", timestamp=f.timestamp, channel=0))
+        if rng.random() < 0.01:
+            out.append(can.Message(arbitration_id=0x40 if rng.random() < 0.5 else 0x4, is_error_frame=True,
+                                   data=bytes(8), timestamp=f.timestamp, channel=0))
+        if u < rate * 0.4:
+            pass                                         # dropped
+        elif u < rate * 0.55:
+            out += [f, clone(f)]                         # duplicate
+        elif u < rate * 0.7 and k + 1 < len(frames):
+            out += [frames[k + 1], f]                    # swapped: late
+            k += 1
+        elif u < rate * 0.85:
+            d = bytearray(f.data)
+            d[-1] ^= 1 << int(rng.integers(0, 8))
+            out.append(clone(f, data=bytes(d)))          # bad checksum
+        elif u < rate:
+            out.append(clone(f, data=bytes(f.data[:-2])))  # short
+        else:
+            out.append(f)
+        k += 1
+    return out
+
+
+def write(path, frames):
+    with can.Logger(str(path)) as w:
+        for f in frames:
+            f.channel = 0
+            w.on_message_received(f)
+    return path
+
+
+def same(log, bm, tmp_path, **kw):
+    """Replay ``log`` both ways; assert identical results; returns (per-frame, fast) bridges."""
+    a = replay(log, bm, csv_path=tmp_path / "a.csv", keep_poses=True, fast=False, **kw)
+    b = replay(log, bm, csv_path=tmp_path / "b.csv", keep_poses=True, **kw)
+    assert b.replay_path == "fast" and a.replay_path == "per-frame"
+    assert b.counters.as_dict() == a.counters.as_dict()
+    assert (tmp_path / "b.csv").read_bytes() == (tmp_path / "a.csv").read_bytes()
+    assert b.poses == a.poses
+    assert b.latencies == a.latencies
+    if a.estimator.pose is None:
+        assert b.estimator.pose is None
+    else:
+        np.testing.assert_array_equal(b.estimator.pose, a.estimator.pose)
+        np.testing.assert_array_equal(b.estimator.P, a.estimator.P)
+        np.testing.assert_array_equal(b.distance, a.distance)
+        np.testing.assert_array_equal(b.estimator.path_length, a.estimator.path_length)
+    assert (b.distance_uncertain, b.estimator.v, b.estimator.omega) == \
+        (a.distance_uncertain, a.estimator.v, a.estimator.omega)
+    assert (b.log_damage.lines, b.log_damage.error) == (a.log_damage.lines, a.log_damage.error)
+    assert [r.stale for r in b._rules.values()] == [r.stale for r in a._rules.values()]
+    return a, b
+
+
+# ---------------------------------------------------------------------------- clean and faulty logs
+@pytest.mark.parametrize("suffix", [".blf", ".log", ".asc"])
+def test_clean_log_fast_equals_per_frame(tmp_path, suffix):
+    bm = diffdrive()
+    log = write(tmp_path / f"clean{suffix}", stream(bm, 1500))
+    a, b = same(log, bm, tmp_path)
+    assert a.counters.updates == 1500 and a.counters.accepted == 1500
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_injected_faults_fast_equals_per_frame(tmp_path, seed):
+    bm = diffdrive()
+    rng = np.random.default_rng(seed)
+    log = write(tmp_path / "faults.blf", inject(stream(bm, 2000, seed), rng))
+    a, _ = same(log, bm, tmp_path)
+    c = a.counters
+    assert c.duplicate and c.late and c.bad_checksum and c.bad_length and c.unknown_id and c.error_frames
+    assert c.counter_gap and c.accepted < 2000
+
+
+@pytest.mark.parametrize("seed", [4, 5])
+def test_four_wheel_robot_over_two_messages(tmp_path, seed):
+    bm = four_wheel(tmp_path)
+    frames = stream(bm, 1500, seed)
+    # some samples arrive in the other order, some lose one of their two frames (incomplete)
+    for k in range(40, 1400, 97):
+        frames[2 * k], frames[2 * k + 1] = frames[2 * k + 1], frames[2 * k]
+    frames = [f for i, f in enumerate(frames) if i % 211 != 5]
+    frames = inject(frames, np.random.default_rng(seed), rate=0.03)
+    log = write(tmp_path / "four.blf", frames)
+    a, _ = same(log, bm, tmp_path)
+    assert a.counters.incomplete > 0 and a.counters.updates > 1000
+
+
+def test_clock_jump_outage_counter_reset_and_forged_frames(tmp_path):
+    bm = diffdrive()
+    frames = stream(bm, 3000, 7)
+    enc = EncoderFrames(bm)
+    c = wheel_counts(3000, 2, 7)
+    out = []
+    for k, f in enumerate(frames):
+        if 500 <= k < 505:
+            continue                                   # 50 ms gap: stale
+        if 1000 <= k < 1200:
+            continue                                   # 2 s outage: more than the counters span at 40 rad/s
+        if k >= 1600:                                  # sensor clock jumps by 3.3 s
+            f = enc.frames(c[k], 50 + k * T + 3.3, timestamp=f.timestamp)[0]
+        if k >= 2200:                                  # the encoder counters reset by 12345 counts
+            f = enc.frames(c[k] - 12345, 50 + k * T + 3.3, timestamp=f.timestamp)[0]
+        out.append(f)
+        if k in (700, 1900):                           # a CRC-valid forged frame 2 s ahead
+            codec = Codec(bm.message("WMR_ENC_01"), bm.protection["WMR_ENC_01"])
+            raw = {"Ticks0": 1234, "Ticks1": 4321, "SensorTime": int(round((50 + k * T + 2.0) / 1e-5)) % (1 << 20)}
+            out.append(can.Message(arbitration_id=0x100, data=codec.pack(raw, scaling=False, counter=3),
+                                   timestamp=f.timestamp + 0.001))
+        if k == 2600:                                  # a frame just ahead, then the stream goes on
+            out.append(enc.frames(c[k + 2], 50 + (k + 2) * T + 3.3, timestamp=f.timestamp + 0.002)[0])
+    log = write(tmp_path / "jumps.log", out)
+    a, _ = same(log, bm, tmp_path)
+    k = a.counters
+    assert k.clock_resync >= 2 and k.wrap_ambiguous >= 1 and k.stale >= 2 and k.implausible > 0
+    assert a.distance_uncertain
+
+
+def test_sensor_clock_wraps_and_rolling_counter_jumps(tmp_path):
+    bm = diffdrive()
+    frames = stream(bm, 2500, 9, t0=8.0)             # SensorTime wraps at 10.48576 s
+    codec = Codec(bm.message("WMR_ENC_01"), bm.protection["WMR_ENC_01"])
+    out = []
+    for k, f in enumerate(frames):
+        if k % 53 == 7:                               # the rolling counter skips 3 values
+            raw = codec.unpack(f.data)
+            raw["Counter"] = (raw["Counter"] + 3) % 16
+            f = clone(f, data=codec.pack(raw, scaling=False, counter=raw["Counter"]))
+        out.append(f)
+    log = write(tmp_path / "wrap.blf", out)
+    a, _ = same(log, bm, tmp_path)
+    assert a.counters.accepted == 2500 and a.last_sample_time > 10.5
+
+
+def car_log(bm, n, rng, speeds=False):
+    """The car's steering and wheel frames at 50 Hz (reception time), with faults."""
+    db = bm.db
+    sas = db.get_message_by_name("SAS_STEERING")
+    esc = db.get_message_by_name("ESC_WHEEL_SPEED" if speeds else "ESC_WHEEL_PULSE")
+    c_esc = Codec(esc, bm.protection.get(esc.name))
+    c_sas = Codec(sas, bm.protection.get(sas.name))
+    k = np.arange(n)
+    deg = 200 * np.sin(0.01 * k)
+    out = []
+    rl = np.cumsum(9 + (k % 5))
+    rr = np.cumsum(10 + (k % 3))
+    for i in range(n):
+        out.append(c_sas.frame({"SAS_Angle": round(float(deg[i]), 1), "SAS_Speed": 0}, timestamp=i * 0.02))
+        if speeds:
+            v = {"WHL_SPD_FL": 0, "WHL_SPD_FR": 0, "WHL_SPD_RL": 30 + 0.03125 * (i % 40),
+                 "WHL_SPD_RR": 31 + 0.03125 * (i % 30), "WHL_SPD_ALIVE_LO": 0, "WHL_SPD_ALIVE_HI": 0}
+        else:
+            v = {"WHL_PUL_FL": 0, "WHL_PUL_FR": 0, "WHL_PUL_RL": int(rl[i]) % 256, "WHL_PUL_RR": int(rr[i]) % 256}
+        out.append(c_esc.frame(v, timestamp=i * 0.02 + 0.001))
+    return inject(out, rng, rate=0.05)
+
+
+@pytest.mark.parametrize("name,speeds", [("example_car", False), ("example_car_speeds", True)])
+def test_car_logs_fast_equal_per_frame(tmp_path, name, speeds):
+    bm = mapping.load(mapping.MAPS / f"{name}.toml")
+    assert supports(bm) is None
+    log = write(tmp_path / "car.blf", car_log(bm, 2500, np.random.default_rng(11), speeds))
+    a, _ = same(log, bm, tmp_path)
+    assert a.counters.updates > 2000 and np.ptp([q[3] for q in a.poses]) > 0.1  # it turned
+
+
+def test_start_pose_and_limit(tmp_path):
+    bm = diffdrive()
+    log = write(tmp_path / "s.blf", stream(bm, 800))
+    a, _ = same(log, bm, tmp_path, start=(1.0, -2.0, 0.5))
+    assert a.poses[0][1:] == (1.0, -2.0, 0.5)
+    a, _ = same(log, bm, tmp_path, limit=333)
+    assert a.counters.frames_rx == 333
+
+
+def test_damaged_text_log(tmp_path):
+    bm = diffdrive()
+    good = write(tmp_path / "g.log", stream(bm, 600))
+    lines = good.read_bytes().splitlines(keepends=True)
+    bad = tmp_path / "bad.log"
+    bad.write_bytes(b"".join(lines[:100] + [b"not a frame\n", b"\xff\xfe\n"] + lines[100:-1]) + lines[-1][:9])
+    a, _ = same(bad, bm, tmp_path)
+    assert a.counters.bad_log_lines >= 2 and a.log_damage.lines
+
+
+def test_own_output_frames_are_skipped_alike(tmp_path):
+    bm = diffdrive()
+    frames = stream(bm, 500)
+    pose = Codec(bm.message("WMR_ODOM_POSE"))
+    out = []
+    for f in frames:
+        out += [f, pose.frame({"X": 1.0, "Y": 2.0, "Phi": 0.1}, timestamp=f.timestamp)]
+    log = write(tmp_path / "own.blf", out)
+    a, _ = same(log, bm, tmp_path)
+    assert a.counters.frames_rx == 500
+
+
+# ---------------------------------------------------------------------------- dispatch and speed
+def test_per_frame_path_runs_with_observers_and_says_why(tmp_path):
+    bm = diffdrive()
+    log = write(tmp_path / "s.blf", stream(bm, 50))
+    b = replay(log, bm, observers=[lambda m: None])
+    assert b.replay_path == "per-frame" and "observers" in b.replay_path_reason
+    b = replay(log, bm, realtime=False, fast=False)
+    assert b.replay_path == "per-frame" and b.replay_path_reason == "fast=False"
+
+
+def test_cli_summary_names_the_path(tmp_path, capsys):
+    import json
+    bm = diffdrive()
+    log = write(tmp_path / "s.blf", stream(bm, 50))
+    assert cli.main(["replay", str(log)]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["replay_path"] == "fast" and rep["counters"]["updates"] == 50
+
+
+def test_fast_path_is_much_faster_than_per_frame(tmp_path):
+    """A loose ratio in one process (the benchmark measures the real one)."""
+    bm = diffdrive()
+    log = write(tmp_path / "s.blf", stream(bm, 3000))
+    t0 = time.process_time()
+    replay(log, bm, fast=False)
+    t1 = time.process_time()
+    replay(log, bm)
+    t2 = time.process_time()
+    assert (t1 - t0) > 5 * (t2 - t1)
