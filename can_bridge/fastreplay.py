@@ -290,44 +290,69 @@ class _Run:
             ev["samples"] = np.arange(nin)
             return {"t": t[:nin], "at": ev["idx"][:nin], "groups": {name: np.arange(nin)}, "n": nin,
                     "pending": {}}, stop
-        # several wheel messages: group by sensor time, in log order
-        order = []
-        for w_i, ev in enumerate(wheel):
-            order.extend((int(j), w_i, k) for k, j in enumerate(ev["idx"][:ev["in"]]))
-        order.sort()
-        n_w = len(wheel)
+        # several wheel messages: group by sensor time (each message at most once per time: a
+        # second frame of one message at one time is late); a time is complete with all of them
         names = [r.name for r in b._wheel_rules]
-        pending = {tp: {nm: ("init", raw) for nm, raw in got.items()} for tp, got in b._pending.items()}
-        groups = {nm: [] for nm in names}
-        s_t, s_at = [], []
-        for j, w_i, k in order:
-            if j >= stop:
-                break
-            ev = wheel[w_i]
-            t = ev["t"][k].item()
-            if t <= t_sample:
-                stop = j
-                break
-            ev["ts_before"][k] = t_sample
-            ev["n_before"][k] = len(s_t)
-            got = pending.setdefault(t, {})
-            got[names[w_i]] = ("seg", k)
-            if len(got) < n_w:
-                if len(pending) > _MAX_PENDING:
-                    stop = j
-                    break
-                continue
-            if any(tp < t for tp in pending):
-                stop = j
-                break
-            del pending[t]
-            t_sample = t
-            s_t.append(t)
-            s_at.append(j)
-            for nm in names:
-                groups[nm].append(got[nm])
-        return {"t": np.array(s_t, dtype=np.int64 if b._tick is not None else float), "at": np.array(s_at, dtype=np.int64),
-                "groups": groups, "n": len(s_t), "pending": pending}, stop
+        n_w = len(names)
+        idx = np.concatenate([ev["idx"][:ev["in"]] for ev in wheel])
+        tt = np.concatenate([ev["t"][:ev["in"]] for ev in wheel])
+        who = np.concatenate([np.full(ev["in"], w_i) for w_i, ev in enumerate(wheel)])
+        loc = np.concatenate([np.arange(ev["in"]) for ev in wheel])
+        init = [(tp, nm) for tp, got in b._pending.items() for nm in got]
+        it = np.array([tp for tp, _ in init], dtype=tt.dtype)
+        iw = np.array([names.index(nm) for _, nm in init], dtype=np.int64)
+        all_t = np.concatenate([it, tt])
+        all_i = np.concatenate([np.full(it.size, -1), idx])
+        all_w = np.concatenate([iw, who])
+        all_l = np.concatenate([np.full(it.size, -1), loc])
+        u, inv, cnt = np.unique(all_t, return_inverse=True, return_counts=True)
+        first = np.full(u.size, np.iinfo(np.int64).max)
+        np.minimum.at(first, inv, all_i)
+        last = np.full(u.size, -2)
+        np.maximum.at(last, inv, all_i)
+        done = cnt == n_w
+        c_u = np.where(done, last, np.iinfo(np.int64).max)      # completion frame of each time
+        order = np.argsort(c_u[done], kind="stable")
+        comp_t, comp_i = u[done][order], c_u[done][order]
+        # late: a wheel frame no newer than the newest completed time before it
+        ts_run = np.maximum.accumulate(np.concatenate([[t_sample], comp_t.astype(float)]))
+        nb = np.searchsorted(comp_i, idx, side="left")         # completions before frame idx
+        tb = ts_run[nb]
+        late = idx[~(tt > tb)]
+        stop_late = int(late.min()) if late.size else stop
+        bad = [late]
+        # incomplete: a newer time completes while an older one waits. Completions before the
+        # first late frame come in increasing time order (else the later one's last frame is late)
+        nc = int(np.searchsorted(comp_i, stop_late))
+        ct, ci = comp_t[:nc], comp_i[:nc]
+        if nc:
+            q = np.maximum(np.searchsorted(ct, u, side="right"), np.searchsorted(ci, first, side="right"))
+            qq = np.minimum(q, nc - 1)
+            viol = (q < nc) & (ci[qq] < c_u) & (first < stop_late)
+            bad.append(ci[qq][viol])
+        # overflow: more than _MAX_PENDING times waiting after a frame
+        ev_i = np.concatenate([first[first >= 0], c_u[done]])
+        ev_d = np.concatenate([np.ones(np.count_nonzero(first >= 0), dtype=np.int64),
+                               -np.ones(np.count_nonzero(done), dtype=np.int64)])
+        o = np.lexsort((-ev_d, ev_i))
+        open_n = np.count_nonzero(first < 0) + np.cumsum(ev_d[o])
+        bad.append(ev_i[o][open_n > _MAX_PENDING])
+        bad = np.concatenate(bad)
+        if bad.size:
+            stop = min(stop, int(bad.min()))
+        for w_i, ev in enumerate(wheel):
+            sel = who == w_i
+            ev["ts_before"][:ev["in"]] = tb[sel]
+            ev["n_before"][:ev["in"]] = nb[sel]
+        # each completed time's frame of every wheel message (-1: one the bridge held before)
+        groups = {}
+        slot = np.full((u.size, n_w), -1, dtype=np.int64)
+        slot[inv, all_w] = all_l
+        cs = np.flatnonzero(done)[order]
+        for w_i, nm in enumerate(names):
+            groups[nm] = slot[cs, w_i]
+        self._init_pending = {tp: dict(got) for tp, got in b._pending.items()}
+        return {"t": comp_t, "at": comp_i, "groups": groups, "n": int(comp_t.size), "pending": None}, stop
 
     def _tick_gate(self, own, samples, stop):
         """First wheel frame before ``stop`` whose tick increment the gate rejects."""
@@ -370,11 +395,13 @@ class _Run:
         """Raw values of ``sig`` of rule ``name``'s frame in each sample."""
         d, lo = self._seg_of(name)
         g = samples["groups"][name]
-        if isinstance(g, np.ndarray):
-            return d.raw[sig][lo + g]
-        out = np.empty(len(g), dtype=np.int64 if d.raw[sig].dtype.kind == "i" else float)
-        for q, (where, v) in enumerate(g):
-            out[q] = d.raw[sig][lo + v] if where == "seg" else v[sig]
+        col = d.raw[sig]
+        out = col[np.minimum(lo + np.maximum(g, 0), col.size - 1)] if col.size else np.zeros(g.size, dtype=np.int64)
+        held = np.flatnonzero(g < 0)
+        if held.size:
+            out = out.copy()
+            for q in held:
+                out[q] = self._init_pending[samples["t"][q].item()][name][sig]
         return out
 
     def _seg_of(self, name):
@@ -476,29 +503,27 @@ class _Run:
             b._last_offer = (float(self.ts[stop - 1]), float(self.ts[stop - 1]))
 
     def _cut(self, samples, ns):
-        g = {k: v[:ns] for k, v in samples["groups"].items()}
+        g = {k: v[:ns] for k, v in samples["groups"].items()}  # arrays of local indices
         return {"t": samples["t"][:ns], "at": samples["at"][:ns], "groups": g, "n": ns}
 
     def _pending_at(self, samples, own, stop):
         """Wheel frames before ``stop`` not in a completed sample, by sensor time (with the
-        bridge's earlier pending ones)."""
+        bridge's earlier pending ones): {t: {rule: ("init", raw) or ("seg", local index)}}."""
         b = self.b
         if b._n_wheel_msgs == 1:
             return {}
-        used = {nm: set() for nm in own}
-        for nm, g in samples["groups"].items():
-            used[nm] = {v for w, v in g if w == "seg"}
-        t_last = samples["t"][-1].item() if samples["n"] else None
-        out = {tp: dict(got) for tp, got in b._pending.items()
-               if t_last is None or tp > t_last}
-        out = {tp: {nm: ("init", raw) for nm, raw in got.items()} for tp, got in out.items()}
+        done_t = samples["t"]
+        out = {tp: {nm: ("init", raw) for nm, raw in got.items()}
+               for tp, got in b._pending.items() if not np.any(done_t == tp)}
         for r in b._wheel_rules:
             ev = own[r.name]
             nin = int(np.count_nonzero(ev["idx"] < stop))
-            for k in range(nin):
-                if k in used[r.name]:
-                    continue
-                out.setdefault(ev["t"][k].item(), {})[r.name] = ("seg", k)
+            t = ev["t"][:nin]
+            # completed times increase in log order, and every frame of a time no newer than the
+            # last completed one belongs to a completed sample (else the run would have stopped)
+            newer = t > done_t[-1] if done_t.size else np.ones(t.size, dtype=bool)
+            for k in np.flatnonzero(newer).tolist():   # few: times not yet complete
+                out.setdefault(t[k].item(), {})[r.name] = ("seg", k)
         return out
 
     def _stale(self, rule, acc_idx, p, stop):

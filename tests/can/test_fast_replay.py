@@ -187,6 +187,8 @@ def test_four_wheel_robot_over_two_messages(tmp_path, seed):
     # some samples arrive in the other order, some lose one of their two frames (incomplete)
     for k in range(40, 1400, 97):
         frames[2 * k], frames[2 * k + 1] = frames[2 * k + 1], frames[2 * k]
+    for k in range(60, 1400, 89):                   # the next sample's first frame overtakes
+        frames[2 * k + 1], frames[2 * k + 2] = frames[2 * k + 2], frames[2 * k + 1]
     frames = [f for i, f in enumerate(frames) if i % 211 != 5]
     frames = inject(frames, np.random.default_rng(seed), rate=0.03)
     log = write(tmp_path / "four.blf", frames)
