@@ -45,6 +45,7 @@ def _reflect(x: int, width: int) -> int:
 
 
 _REF8 = np.array([_reflect(i, 8) for i in range(256)], dtype=np.uint8)
+_REF8_BYTES = bytes(_REF8.tolist())
 
 
 @dataclass(frozen=True)
@@ -105,12 +106,15 @@ class Algorithm:
             for b in data:
                 reg ^= b
             return reg ^ self.xorout
-        table, mask, shift, reg = self._list, self.mask, self.width - 8, self.init
-        ref = _REF8 if self.refin else None
-        for b in data:
-            if ref is not None:
-                b = int(ref[b])
-            reg = ((reg << 8) & mask) ^ table[((reg >> shift) ^ b) & 0xFF]
+        table, reg = self._list, self.init
+        if self.refin:
+            data = bytes(data).translate(_REF8_BYTES)
+        if self.width == 8:
+            for b in data:
+                reg = table[reg ^ b]
+        else:
+            for b in data:
+                reg = ((reg << 8) & 0xFFFF) ^ table[(reg >> 8) ^ b]
         if self.refout:
             reg = _reflect(reg, self.width)
         return reg ^ self.xorout
@@ -124,10 +128,18 @@ class Algorithm:
         if self.kind == "xor":
             x = np.bitwise_xor.reduce(cols, axis=1) if cols.shape[1] else np.zeros(n, np.uint8)
             return x.astype(np.uint32) ^ (self.init ^ self.xorout)
+        if self.width == 8:  # uint8 register: one lookup per column
+            t8 = self._table.astype(np.uint8)
+            reg = np.full(n, self.init, dtype=np.uint8)
+            for col in np.ascontiguousarray(cols.T):
+                reg = t8[reg ^ (_REF8[col] if self.refin else col)]
+            if self.refout:
+                reg = _REF8[reg]
+            return reg.astype(np.uint32) ^ np.uint32(self.xorout)
         mask, shift = np.uint32(self.mask), np.uint32(self.width - 8)
         reg = np.full(n, self.init, dtype=np.uint32)
-        for j in range(cols.shape[1]):
-            b = _REF8[cols[:, j]] if self.refin else cols[:, j]
+        for col in np.ascontiguousarray(cols.T):
+            b = _REF8[col] if self.refin else col
             reg = ((reg << np.uint32(8)) & mask) ^ self._table[((reg >> shift) ^ b) & np.uint32(0xFF)]
         if self.refout:
             if self.width == 8:
@@ -237,7 +249,6 @@ class Checksum:
         self.length = message.length
         self.arbitration_id = message.frame_id
         pos = _positions(signal)
-        nbytes = signal.length // 8
         msb = [p // 8 for p in pos[::8]]  # byte of each 8-bit group, most significant first
         if signal.length not in (8, 16) or any(pos[8 * i:8 * i + 8] != [8 * b + 7 - j for j in range(8)]
                                                for i, b in enumerate(msb)):
@@ -248,7 +259,7 @@ class Checksum:
         self.width = signal.length
         width = getattr(alg, "width", None)
         if width is not None and width != self.width:
-            raise ValueError(f"checksum algorithm {alg.name} is {width} bits wide, the signal "
+            raise ValueError(f"checksum_algorithm {alg.name} is {width} bits wide, the signal "
                              f"{signal.name!r} {self.width}")
         if covers is None:
             covers = [i for i in range(self.length) if i not in msb]
@@ -257,6 +268,13 @@ class Checksum:
                 raise ValueError(f"checksum_bytes must list payload bytes 0..{self.length - 1} other than the "
                                  f"checksum's own {sorted(msb)}, got {list(covers)!r}")
         self.covers = list(covers)
+        runs = []                           # the covered bytes as slices of contiguous runs
+        for i in self.covers:
+            if runs and runs[-1][1] == i:
+                runs[-1][1] = i + 1
+            else:
+                runs.append([i, i + 1])
+        self._runs = [slice(a, b) for a, b in runs]
         self.counter = counter              # cantools signal of the rolling counter (or None)
         self._counter_pos = _positions(counter) if counter is not None else None
         self.position = data_id_position
@@ -275,7 +293,7 @@ class Checksum:
             self.id_list = bytes(data_id)
             self.id_bytes = b""
         elif need_list:
-            raise ValueError(f"checksum algorithm {alg.name} needs data_id = [...] (the E2E Profile 2 data-id "
+            raise ValueError(f"checksum_algorithm {alg.name} needs data_id = [...] (the E2E Profile 2 data-id "
                              f"list, one byte per counter value)")
         elif data_id is True:
             self.id_bytes = (self.arbitration_id & 0xFFFF).to_bytes(2, "little")
@@ -291,10 +309,11 @@ class Checksum:
                 v = alg.function(bytes(self.length), arbitration_id=self.arbitration_id,
                                  counter=0 if counter is not None else None)
             except Exception as e:
-                raise ValueError(f"checksum plug-in {alg.name!r} fails on an all-zero payload: "
+                raise ValueError(f"checksum_algorithm = {alg.name!r}: the plug-in fails on an all-zero payload: "
                                  f"{type(e).__name__}: {e}") from None
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 0 <= v < 1 << self.width:
-                raise ValueError(f"checksum plug-in {alg.name!r} must return an int 0..{(1 << self.width) - 1}, "
+                raise ValueError(f"checksum_algorithm = {alg.name!r}: the plug-in must return an int "
+                                 f"0..{(1 << self.width) - 1}, "
                                  f"got {v!r}")
 
     def counter_value(self, data) -> int | None:
@@ -307,7 +326,8 @@ class Checksum:
 
     def covered(self, data) -> bytes:
         """The bytes the algorithm runs over: data id (start), covered payload bytes, data id (end)."""
-        body = bytes(data[i] for i in self.covers)
+        data = bytes(data)
+        body = b"".join([data[r] for r in self._runs]) if len(self._runs) != 1 else data[self._runs[0]]
         ident = self.id_bytes if self.id_list is None else bytes([self.id_list[self.counter_value(data)]])
         return ident + body if self.position == "start" else body + ident
 
@@ -317,16 +337,17 @@ class Checksum:
             d = bytearray(data)
             for i in self.bytes:
                 d[i] = 0
-            return int(self.alg.function(bytes(d), arbitration_id=self.arbitration_id,
-                                         counter=self.counter_value(data)))
+            v = self.alg.function(bytes(d), arbitration_id=self.arbitration_id, counter=self.counter_value(data))
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                raise TypeError(f"returned {type(v).__name__} {v!r}, not an int")
+            return int(v)
         return self.alg(self.covered(data))
 
     def read(self, data) -> int:
         """The checksum ``data`` carries."""
-        v = 0
-        for i in self.bytes:
-            v = (v << 8) | data[i]
-        return v
+        if len(self.bytes) == 1:
+            return data[self.bytes[0]]
+        return (data[self.bytes[0]] << 8) | data[self.bytes[1]]
 
     def write(self, data: bytearray) -> None:
         """Fill in the checksum of ``data`` (in place)."""
@@ -335,7 +356,26 @@ class Checksum:
             data[i] = (v >> (8 * k)) & 0xFF
 
     def check(self, data) -> bool:
-        return self.read(data) == self.compute(data)
+        """The checksum is right. A plug-in that raises or returns a non-int rejects the frame;
+        ``plugin_errors`` counts those and the first one is warned about (RuntimeWarning)."""
+        if not isinstance(self.alg, Plugin):
+            return self.read(data) == self.compute(data)
+        try:
+            v = self.compute(data)
+        except Exception as e:
+            self._plugin_failed(data, f"{type(e).__name__}: {e}")
+            return False
+        return self.read(data) == v
+
+    plugin_errors = 0
+
+    def _plugin_failed(self, data, why):
+        self.plugin_errors += 1
+        if self.plugin_errors == 1:
+            import warnings
+            warnings.warn(f"checksum plug-in {self.alg.name!r} failed on {self.message.name} frame "
+                          f"{bytes(data).hex()}: {why}; such frames count as bad checksums", RuntimeWarning,
+                          stacklevel=3)
 
     def check_many(self, payloads) -> np.ndarray:
         """bool per row of an (n, >= dlc) uint8 array: its checksum is right (vectorised for
