@@ -1,141 +1,360 @@
-"""CAN bridge benchmarks: the live path at a saturated classic CAN bus, and offline replay.
+"""CAN bridge benchmarks: offline replay against can.LogReader, and the live path at a saturated bus.
 
-Live: a sender thread puts WMR_ENC_01 frames on a python-can virtual bus at
-9,009 frames/s (8-byte frames, 11-bit ids, 1 Mbit/s: 111 bits worst case with
-stuffing, so 1e6/111 frames/s); ``BridgeRunner`` receives them and runs
-DiffDriveOdometry, one update each time the bus has no frame waiting (samples
-that arrived meanwhile are folded in). Prints drops (frames not received, rejected or with a counter gap) and the
-p50/p99 frame-to-pose latency (frame timestamp at send to estimator update done).
+Modes (ratios are measured in one run and printed):
 
-Replay: a BLF log of the same frames is read by ``can.LogReader`` alone and by
-``can_bridge.replay`` (one estimator update per sample, as the live path without
-folding); prints frames/s of both and their ratio, and the bridge's own per-frame
-cost without estimator updates (checks, decode, grouping) for the breakdown.
+- ``replay-robot``: a 4-wheel (Mecanum) robot, two encoder messages per 10 ms sample, >= 100 k
+  frames, as BLF and as candump .log: ``can.LogReader`` alone (iterating the log), the fast
+  replay (``can_bridge.replay``) and the per-frame replay (on the first frames, as a rate).
+- ``replay-car``: a car at 50 Hz with wheel speeds, steering angle, yaw rate and gear
+  (``can_bridge/dbc/car.dbc``): the same three timings, for a wheel-speed + steering mapping
+  (fast path) and for the shipped ``car_speeds`` mapping with [gyro] and [direction] (the per-frame
+  path: fusion runs per sample).
+- ``live``: a sender process puts WMR_ENC_01 frames on python-can's ``udp_multicast`` at 9,009
+  frames/s (8-byte frames, 11-bit ids, 1 Mbit/s: 111 bits worst case with stuffing) inside a
+  loopback-only network namespace (``unshare --net``); ``BridgeRunner`` in another process
+  receives them and runs DiffDriveOdometry. Prints drops (frames not received, rejected or with a
+  counter gap), the p50/p99 frame-to-pose latency (kernel receive stamp of the frame to the
+  estimator update done) and the machine's steal time over the run (/proc/stat).
 
-    python benchmarks/bench_can.py [--seconds 3] [--frames 20000]
+    python benchmarks/bench_can.py [replay-robot|replay-car|live|all] [--frames 100000] [--seconds 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
 import tempfile
-import threading
+import textwrap
 import time
-import uuid
 from pathlib import Path
 
 import can
 import numpy as np
 
 from can_bridge import mapping
-from can_bridge.bridge import OdometryBridge, stats
-from can_bridge.codec import EncoderFrames
-from can_bridge.replay import replay
-from can_bridge.runner import BridgeRunner
+from can_bridge.codec import Codec
+from can_bridge.fastdecode import bit_positions
 
 RATE = 1_000_000 / 111  # frames/s of a saturated 1 Mbit/s bus with 8-byte, 11-bit-id frames
+GROUP, PORT = "239.74.163.2", 43119
+
+FOUR_WHEEL = """
+dbc = "{dbc}"
+[drive]
+odometry = "MecanumOdometry"
+params = {{ r = 0.05, l_x = 0.2, l_y = 0.25, cpr = 4096, bits = 16 }}
+max_wheel_speed = 40.0
+[[wheel]]
+name = "FL"
+message = "WMR_ENC_01"
+signal = "Ticks0"
+[[wheel]]
+name = "FR"
+message = "WMR_ENC_01"
+signal = "Ticks1"
+[[wheel]]
+name = "RL"
+message = "WMR_ENC_23"
+signal = "Ticks2"
+[[wheel]]
+name = "RR"
+message = "WMR_ENC_23"
+signal = "Ticks3"
+[message.WMR_ENC_01]
+counter = "Counter"
+checksum = "CRC"
+timestamp = "SensorTime"
+[message.WMR_ENC_23]
+counter = "Counter"
+checksum = "CRC"
+timestamp = "SensorTime"
+"""
+
+CAR_NO_FUSION = """
+dbc = "{dbc}"
+[drive]
+odometry = "AckermannOdometry"
+params = {{ d = 2.7, l = 1.6, r = 0.32, cpr = 65536, bits = 32, alpha_max = 0.6, k = 1e-3 }}
+[[wheel]]
+name = "RL"
+message = "WHL_SPD"
+signal = "WHL_SPD_RL"
+kind = "speed"
+scale = 0.8680555555555555
+[[wheel]]
+name = "RR"
+message = "WHL_SPD"
+signal = "WHL_SPD_RR"
+kind = "speed"
+scale = 0.8680555555555555
+[[aux]]
+name = "alpha"
+message = "SAS_STEERING"
+signal = "SAS_Angle"
+scale = -0.0011260188722544062
+offset = 0.003941066052890421
+[message.SAS_STEERING]
+counter = "SAS_MsgCount"
+"""
 
 
-def frames_for(bm, n, T=1 / RATE):
+def encode_many(message, raw: dict, n: int) -> np.ndarray:
+    """(n, length) payloads of ``message`` with raw integer signal values (arrays or scalars)."""
+    bits = np.zeros((n, 8 * message.length), dtype=np.uint8)
+    for s in message.signals:
+        v = np.broadcast_to(np.asarray(raw.get(s.name, 0), dtype=np.int64), (n,)).astype(np.uint64)
+        for i, pos in enumerate(bit_positions(s.start, s.length, s.byte_order)):
+            bits[:, pos] = (v >> np.uint64(s.length - 1 - i)) & np.uint64(1)
+    return np.packbits(bits, axis=1, bitorder="little")
+
+
+def messages(msg, payloads, stamps, codec=None):
+    out = []
+    for p, t in zip(payloads, stamps.tolist()):
+        d = bytearray(p.tobytes())
+        if codec is not None and codec.p.checksum:
+            codec._crc.write(d)
+        out.append(can.Message(arbitration_id=msg.frame_id, is_extended_id=msg.is_extended_frame,
+                               data=bytes(d), timestamp=t, channel=0))
+    return out
+
+
+def robot_frames(bm, n_samples, T=0.01, t0=100.0):
+    """Two encoder frames per sample of a 4-wheel robot (ticks with a wobble)."""
+    k = np.arange(n_samples)
+    t = t0 + k * T
+    w = np.array([9.0, 11.0, 10.0, 12.0])
+    theta = w * (k * T)[:, None] + 0.7 * np.sin(np.outer(k * T, [0.3, 0.5, 0.7, 0.9]))
+    ticks = (np.floor(4096 * theta / (2 * np.pi)).astype(np.int64) + 60000) % 65536
+    st = np.round(t / 1e-5).astype(np.int64) % (1 << 20)
+    out = []
+    for name, sigs, cols in (("WMR_ENC_01", ("Ticks0", "Ticks1"), (0, 1)), ("WMR_ENC_23", ("Ticks2", "Ticks3"), (2, 3))):
+        msg = bm.message(name)
+        pay = encode_many(msg, {"Counter": k % 16, "SensorTime": st, sigs[0]: ticks[:, cols[0]],
+                                sigs[1]: ticks[:, cols[1]]}, n_samples)
+        out.append(messages(msg, pay, t + (0.0002 if name == "WMR_ENC_23" else 0.0),
+                            Codec(msg, bm.protection[name])))
+    return [f for pair in zip(*out) for f in pair]
+
+
+def car_frames(db, n_samples, T=0.02):
+    """A car at 50 Hz: wheel speeds, steering-wheel angle, yaw rate, gear (car.dbc)."""
+    k = np.arange(n_samples)
+    t = k * T
+    v = 40 + 10 * np.sin(0.05 * t)                        # km/h
+    swa = 90 * np.sin(0.2 * t)                            # deg
+    yaw = 5 * np.sin(0.2 * t)                             # deg/s
+    spd = db.get_message_by_name("WHL_SPD")
+    sas = db.get_message_by_name("SAS_STEERING")
+    yrs = db.get_message_by_name("YRS_YAW")
+    tcu = db.get_message_by_name("TCU_GEAR")
+    q = np.round(v / 0.03125).astype(np.int64)
+    out = [messages(spd, encode_many(spd, {"WHL_SPD_FL": q, "WHL_SPD_FR": q, "WHL_SPD_RL": q, "WHL_SPD_RR": q + 3},
+                                     n_samples), t + 0.001),
+           messages(sas, encode_many(sas, {"SAS_Angle": np.round(swa / 0.1).astype(np.int64) & 0xFFFF,
+                                           "SAS_MsgCount": k % 16}, n_samples), t + 0.002),
+           messages(yrs, encode_many(yrs, {"YAW_RATE": np.round((yaw + 163.84) / 0.005).astype(np.int64),
+                                           "YRS_ALIVE": k % 16}, n_samples), t + 0.003),
+           messages(tcu, encode_many(tcu, {"GEAR_POS": 4, "GEAR_R": 0, "TCU_ALIVE": k % 16}, n_samples), t + 0.004)]
+    return [f for group in zip(*out) for f in group]
+
+
+def write(path, frames):
+    with can.Logger(str(path)) as w:
+        for f in frames:
+            w.on_message_received(f)
+    return path
+
+
+def reader_time(log) -> tuple[int, float]:
+    t0 = time.perf_counter()
+    with can.LogReader(str(log)) as r:
+        n = sum(1 for _ in r)
+    return n, time.perf_counter() - t0
+
+
+def time_replay(log, bm, n, per_frame_frames):
+    from can_bridge.replay import per_frame_reason, replay
+    m = min(n, per_frame_frames)
+    t0 = time.perf_counter()
+    b = replay(log, bm, limit=None if per_frame_reason(bm) is None else m)  # the per-frame path: a rate
+    t_fast = (time.perf_counter() - t0) * n / b.counters.frames_rx
+    t0 = time.perf_counter()
+    replay(log, bm, fast=False, limit=m)
+    t_slow = time.perf_counter() - t0
+    return b, t_fast, m / t_slow
+
+
+def replay_mode(kind, frames_target, per_frame_frames=4000):
+    d = Path(tempfile.mkdtemp(prefix="bench-can-"))
+    try:
+        rows = []
+        if kind == "robot":
+            (d / "four.toml").write_text(FOUR_WHEEL.format(dbc=mapping.DEFAULT_DBC.as_posix()))
+            maps = {"4-wheel robot": mapping.load(d / "four.toml")}
+            t0 = time.perf_counter()
+            frames = robot_frames(maps["4-wheel robot"], frames_target // 2)
+        else:
+            car_dbc = mapping.HERE / "dbc" / "car.dbc"
+            (d / "car.toml").write_text(CAR_NO_FUSION.format(dbc=car_dbc.as_posix()))
+            maps = {"car, speeds+steering": mapping.load(d / "car.toml"),
+                    "car, car_speeds.toml ([gyro], [direction])": mapping.load(mapping.MAPS / "car_speeds.toml")}
+            t0 = time.perf_counter()
+            frames = car_frames(maps["car, speeds+steering"].db, frames_target // 4)
+        t_gen = time.perf_counter() - t0
+        for suffix in (".blf", ".log"):
+            log = write(d / f"{kind}{suffix}", frames)
+            n, t_reader = reader_time(log)
+            for label, bm in maps.items():
+                b, t_fast, pf_fps = time_replay(log, bm, n, per_frame_frames)
+                rows.append({"log": suffix, "mapping": label, "frames": n, "reader_fps": n / t_reader,
+                             "replay_fps": n / t_fast, "ratio": t_reader / t_fast, "path": b.replay_path,
+                             "why": b.replay_path_reason, "per_frame_fps": pf_fps,
+                             "per_frame_ratio": pf_fps * t_reader / n, "updates": b.counters.updates,
+                             "accepted": b.counters.accepted})
+        return rows, t_gen
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+# ---------------------------------------------------------------------------- live
+def steal() -> tuple[int, int]:
+    """(steal, total) jiffies of all CPUs from /proc/stat."""
+    with open("/proc/stat") as f:
+        v = [int(x) for x in f.readline().split()[1:]]
+    return v[7] if len(v) > 7 else 0, sum(v[:8])
+
+
+def live_tx(n, rate, ready):
+    """Sender process: n WMR_ENC_01 frames at ``rate`` frames/s on udp_multicast."""
+    from can_bridge.codec import EncoderFrames
+    bm = mapping.load(mapping.builtin("diffdrive"))
     enc = EncoderFrames(bm)
     k = np.arange(n)
     cL, cR = 1000 + 3 * k + (k % 5), 1000 + 4 * k
-    return [enc.frames((int(cL[i]), int(cR[i])), i * T)[0] for i in range(n)]
-
-
-def live(bm, seconds: float, rate: float = RATE) -> dict:
-    n = int(seconds * rate)
-    frames = frames_for(bm, n, 1 / rate)
-    ch = f"bench-{uuid.uuid4().hex}"
-    tx = can.Bus(interface="virtual", channel=ch)
-    runner = BridgeRunner(bm, {"interface": "virtual", "channel": ch}, coalesce=True).start()
-    bridge = runner.bridge
+    frames = [enc.frames((int(cL[i]), int(cR[i])), i / rate)[0] for i in range(n)]
+    while not Path(ready).exists():
+        time.sleep(0.01)
     late = []
-
-    def send():
+    with can.Bus(interface="udp_multicast", channel=GROUP, port=PORT) as bus:
         t0 = time.perf_counter()
         for i, f in enumerate(frames):
             due = t0 + i / rate
             d = due - time.perf_counter()
             if d > 0.0005:
-                time.sleep(d)
+                time.sleep(d - 0.0002)
+            while time.perf_counter() < due:
+                pass
             late.append(time.perf_counter() - due)
-            tx.send(f)
+            bus.send(f)
+        took = time.perf_counter() - t0
+    print(json.dumps({"sent": n, "rate": n / took, "lateness_p99": float(np.percentile(late, 99))}))
 
-    th = threading.Thread(target=send)
-    t0 = time.perf_counter()
-    th.start()
-    th.join()
-    took = time.perf_counter() - t0
-    end = time.monotonic() + 30
-    while bridge.counters.frames_rx < n and time.monotonic() < end:
-        time.sleep(0.001)
+
+def live_rx(n, seconds, ready, out):
+    """Receiver process: BridgeRunner on udp_multicast until n frames or a timeout."""
+    from can_bridge.bridge import stats
+    from can_bridge.runner import BridgeRunner
+    bm = mapping.load(mapping.builtin("diffdrive"))
+    runner = BridgeRunner(bm, {"interface": "udp_multicast", "channel": GROUP, "port": PORT}, coalesce=True,
+                          heartbeat=False).start()
+    b = runner.bridge
+    time.sleep(0.3)
+    s0 = steal()
+    Path(ready).touch()
+    end = time.monotonic() + seconds + 20
+    while b.counters.frames_rx < n and time.monotonic() < end:
+        time.sleep(0.005)
+    time.sleep(0.05)
+    s1 = steal()
     runner.stop()
-    tx.shutdown()
-    c = bridge.counters
-    drops = (n - c.frames_rx) + (c.frames_rx - c.accepted) + c.counter_gap
-    lat = stats(bridge.latencies)
-    return {"frames": n, "rate_achieved": n / took, "drops": drops, "updates": c.updates,
-            "coalesced": c.coalesced, "samples": c.samples, "latency": lat,
-            "sender_lateness_p99": float(np.percentile(late, 99))}
+    c = b.counters
+    res = {"frames": n, "frames_rx": c.frames_rx, "accepted": c.accepted, "counter_gap": c.counter_gap,
+           "drops": (n - c.frames_rx) + (c.frames_rx - c.accepted) + c.counter_gap, "updates": c.updates,
+           "coalesced": c.coalesced, "latency": stats(b.latencies),
+           "steal_percent": 100.0 * (s1[0] - s0[0]) / max(1, s1[1] - s0[1])}
+    Path(out).write_text(json.dumps(res))
 
 
-class _NoEstimator:
-    """Stands in for the odometry to time the bridge's own per-frame work."""
-    wheels = ("count_L", "count_R")
-    aux = ()
-    pose = distance = v = omega = None
+def live_mode(seconds, rate=RATE):
+    if not shutil.which("unshare") or subprocess.run(["unshare", "--net", "true"], capture_output=True).returncode:
+        raise SystemExit("live: needs unshare --net (root) for a loopback-only network namespace")
+    n = int(seconds * rate)
+    d = Path(tempfile.mkdtemp(prefix="bench-can-live-"))
+    py, me = sys.executable, Path(__file__).resolve()
+    env = f"PYTHONPATH={os.environ.get('PYTHONPATH', '')}"
+    script = textwrap.dedent(f"""
+        set -e
+        ip link set lo up
+        ip link set lo multicast on
+        ip route add 224.0.0.0/4 dev lo
+        {env} {py} {me} _rx {n} {seconds} {d}/ready {d}/rx.json &
+        RX=$!
+        {env} {py} {me} _tx {n} {rate} {d}/ready > {d}/tx.json
+        wait $RX
+    """)
+    try:
+        r = subprocess.run(["unshare", "--net", "bash", "-c", script], capture_output=True, text=True,
+                           timeout=seconds + 120)
+        if r.returncode != 0:
+            raise SystemExit(f"live: the namespace run failed: {r.stderr[-2000:]}")
+        rx = json.loads((d / "rx.json").read_text())
+        tx = json.loads((d / "tx.json").read_text())
+        return rx, tx
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
 
-    def update(self, counts, dt=None):
-        return np.zeros(3)
 
-
-def replay_throughput(bm, n: int) -> dict:
-    with tempfile.TemporaryDirectory() as d:
-        log = Path(d) / "bench.blf"
-        with can.Logger(str(log)) as w:
-            for i, f in enumerate(frames_for(bm, n)):
-                f.timestamp = 1000.0 + i / RATE
-                w.on_message_received(f)
-        t0 = time.perf_counter()
-        with can.LogReader(str(log)) as r:
-            m = sum(1 for _ in r)
-        t_reader = time.perf_counter() - t0
-        assert m == n
-        t0 = time.perf_counter()
-        b = replay(log, bm)
-        t_replay = time.perf_counter() - t0
-        assert b.counters.accepted == n and b.counters.updates == n
-        fake = OdometryBridge(bm, estimator=_NoEstimator(), clock=lambda: 0.0)
-        t0 = time.perf_counter()
-        with can.LogReader(str(log)) as r:
-            for msg in r:
-                fake.on_message_received(msg)
-        t_frames = time.perf_counter() - t0
-    return {"frames": n, "reader_fps": n / t_reader, "replay_fps": n / t_replay,
-            "ratio": t_reader / t_replay, "bridge_without_estimator_fps": n / t_frames,
-            "estimator_update_us": 1e6 * (t_replay - t_frames) / n}
+def print_replay(rows, t_gen, kind):
+    print(f"replay, {kind} (log generated in {t_gen:.1f} s):")
+    for r in rows:
+        print(f"  {r['log']:5s} {r['mapping']}: {r['frames']} frames; can.LogReader {r['reader_fps']:.0f} frames/s, "
+              f"replay {r['replay_fps']:.0f} frames/s ({r['path']} path{'' if r['why'] is None else ': ' + r['why']}), "
+              f"ratio {r['ratio']:.2f}; per-frame path {r['per_frame_fps']:.0f} frames/s, "
+              f"ratio {r['per_frame_ratio']:.3f}; {r['updates']} updates")
 
 
 def main(argv=None) -> int:
+    if argv is None:
+        argv = sys.argv[1:]
+    if argv[:1] == ["_tx"]:
+        live_tx(int(argv[1]), float(argv[2]), argv[3])
+        return 0
+    if argv[:1] == ["_rx"]:
+        live_rx(int(argv[1]), float(argv[2]), argv[3], argv[4])
+        return 0
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("mode", nargs="?", default="all", choices=("replay-robot", "replay-car", "live", "all"))
+    p.add_argument("--frames", type=int, default=100_000, help="frames per replay log")
     p.add_argument("--seconds", type=float, default=3.0, help="live run length [s]")
-    p.add_argument("--frames", type=int, default=20000, help="frames in the replay log")
     a = p.parse_args(argv)
-    bm = mapping.load(mapping.builtin("diffdrive"))
-    lv = live(bm, a.seconds)
-    lat = lv["latency"]
-    print(f"live, virtual bus: {lv['frames']} frames at {lv['rate_achieved']:.0f} frames/s "
-          f"(target {RATE:.0f}); drops {lv['drops']}; {lv['updates']} estimator updates, "
-          f"{lv['coalesced']} samples folded")
-    print(f"  frame-to-pose latency: p50 {lat['p50'] * 1e3:.3f} ms, p99 {lat['p99'] * 1e3:.3f} ms, "
-          f"max {lat['max'] * 1e3:.3f} ms (sender lateness p99 {lv['sender_lateness_p99'] * 1e3:.3f} ms)")
-    rp = replay_throughput(bm, a.frames)
-    print(f"replay, BLF, {rp['frames']} frames: can.LogReader alone {rp['reader_fps']:.0f} frames/s, "
-          f"can-bridge replay {rp['replay_fps']:.0f} frames/s, ratio {rp['ratio']:.3f}")
-    print(f"  bridge checks+decode+grouping alone {rp['bridge_without_estimator_fps']:.0f} frames/s; "
-          f"estimator update {rp['estimator_update_us']:.0f} us per sample")
-    return 0 if lv["drops"] == 0 else 1
+    ok = True
+    print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}, python {sys.version.split()[0]}, "
+          f"python-can {can.__version__}")
+    if a.mode in ("replay-robot", "all"):
+        rows, t_gen = replay_mode("robot", a.frames)
+        print_replay(rows, t_gen, "4-wheel robot")
+        ok &= all(r["ratio"] >= 0.5 for r in rows if r["path"] == "fast")
+    if a.mode in ("replay-car", "all"):
+        rows, t_gen = replay_mode("car", a.frames)
+        print_replay(rows, t_gen, "car at 50 Hz")
+        ok &= all(r["ratio"] >= 0.5 for r in rows if r["path"] == "fast")
+    if a.mode in ("live", "all"):
+        rx, tx = live_mode(a.seconds)
+        lat = rx["latency"]
+        print(f"live, udp_multicast, sender in another process: {rx['frames']} frames at {tx['rate']:.0f} frames/s "
+              f"(target {RATE:.0f}; sender lateness p99 {tx['lateness_p99'] * 1e3:.3f} ms); drops {rx['drops']} "
+              f"(received {rx['frames_rx']}, accepted {rx['accepted']}, counter gap {rx['counter_gap']}); "
+              f"{rx['updates']} updates, {rx['coalesced']} samples folded")
+        print(f"  frame-to-pose latency p50 {lat['p50'] * 1e3:.3f} ms, p99 {lat['p99'] * 1e3:.3f} ms, "
+              f"max {lat['max'] * 1e3:.3f} ms; steal time {rx['steal_percent']:.2f} % of CPU time over the run")
+        ok &= rx["drops"] == 0 and lat["p99"] <= 2e-3
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":
