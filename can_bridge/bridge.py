@@ -53,9 +53,10 @@ import can
 import numpy as np
 
 from wmr_fmu.models.integrate import wrap_angle
-from wmr_fmu.models.odometry import EncoderOdometry, tick_bound, wrap_delta
+from wmr_fmu.models.odometry import EncoderOdometry, _wrap, tick_bound
 
 from .codec import Codec
+from .fastdecode import FrameDecoder
 from .mapping import DEFAULT_RIM_SPEED, BridgeMap
 
 CAN_ERR_BUSOFF = 0x00000040  # linux/can/error.h: error class of a bus-off error frame
@@ -175,6 +176,7 @@ class OdometryBridge(can.Listener):
             if bmap.gyro is not None and bmap.gyro.message == m:
                 rule.gyro = bmap.gyro.signal
         self._init_signs(bmap)
+        self._init_decoders()
         self._wheel_rules = [r for r in self._rules.values() if r.is_wheel]
         self._n_wheel_msgs = len(self._wheel_rules)
         self._clocks: dict = {}
@@ -229,7 +231,7 @@ class OdometryBridge(can.Listener):
         if bad == "checksum":
             c.bad_checksum += 1
             return
-        raw = rule.codec.message.decode(bytes(msg.data), decode_choices=False, scaling=False)
+        raw = rule.codec.raw_of(msg.data)
         p = rule.p
         if p.timestamp:
             t = self._sensor_time(rule.clock, raw[p.timestamp])
@@ -292,7 +294,7 @@ class OdometryBridge(can.Listener):
             if ref is None and rule.is_wheel and self._tick is not None:
                 dt = max(dt, (t - self._t_sample) * self._tick)
             dn = self._tick_step(i, raw[sig], None if ref is None else ref[1][sig])
-            if abs(dn) > tick_bound(self.max_speed[i], self.estimator.cpr, dt) + self.gate.tick_margin:
+            if abs(dn) > self._tick_bound(i, dt) + self.gate.tick_margin:
                 return False
         return True
 
@@ -472,6 +474,24 @@ class OdometryBridge(can.Listener):
         else:
             self._update(s)
 
+    # ------------------------------------------------------------------ live-path speed
+    def _init_decoders(self):
+        """Each rule's codec decodes raw values with ``fastdecode.FrameDecoder`` (Python ints,
+        equal to cantools' unscaled decode) where the message allows, else with cantools."""
+        for r in self._rules.values():
+            try:
+                r.codec.raw_of = FrameDecoder(r.codec.message).raw
+            except ValueError:
+                m = r.codec.message
+                r.codec.raw_of = lambda data, m=m: m.decode(bytes(data), decode_choices=False, scaling=False)
+        est = getattr(self.estimator, "odo", self.estimator)
+        cpr = getattr(est, "cpr", 1.0)
+        self._tick_rate = [float(np.asarray(w, dtype=float) * cpr / (2.0 * math.pi)) for w in self.max_speed]
+
+    def _tick_bound(self, i, dt) -> float:
+        """``tick_bound(max_speed[i], cpr, dt)`` [counts] in float arithmetic (the same operations)."""
+        return self._tick_rate[i] * dt
+
     # ------------------------------------------------------------------ direction, offsets, gyro
     def _init_signs(self, bmap):
         self._w_offset = [w.offset for w in bmap.wheels]
@@ -520,7 +540,7 @@ class OdometryBridge(can.Listener):
     def _tick_step(self, i, n, ref=None) -> int:
         """Counts from the last reading of wheel i (or from raw reading ``ref``) to raw reading n."""
         if self._w_dir[i] is None:
-            return int(wrap_delta(n, self._counts[i] if ref is None else ref, self.estimator.bits))
+            return _wrap(int(n), int(self._counts[i] if ref is None else ref), self.estimator.bits, int)
         prev = self._raw_prev[i] if ref is None else ref
         return 0 if prev is None else (int(n) - int(prev)) % self._cmod
 

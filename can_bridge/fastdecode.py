@@ -120,3 +120,35 @@ def _exact_linear(v, length, signed, scale: int, offset: int):
         u = v.astype(np.uint64) * np.uint64(scale % (1 << 64)) + np.uint64(offset % (1 << 64))
         return u if lo >= 0 and hi >= 1 << 63 else u.view(np.int64)
     return np.array([int(i) * scale + offset for i in v.tolist()], dtype=object)
+
+
+class FrameDecoder:
+    """One frame's raw integer signal values with Python int arithmetic, for the live path:
+    ``FrameDecoder(message).raw(data)`` equals cantools' ``decode(data, decode_choices=False,
+    scaling=False)`` (every signal, unscaled, in the message's order). Messages with float or
+    multiplexed signals are refused (ValueError): decode those with cantools."""
+
+    def __init__(self, message):
+        if message.is_multiplexed() or any(s.is_float for s in message.signals):
+            raise ValueError(f"message {message.name}: float or multiplexed signals are decoded by cantools")
+        self.length = message.length
+        self.fields = []  # (name, big endian, shift, mask, sign bit or 0)
+        for s in message.signals:
+            mask, sign = (1 << s.length) - 1, (1 << (s.length - 1)) if s.is_signed else 0
+            if s.byte_order == "little_endian":
+                self.fields.append((s.name, False, s.start, mask, sign))
+            else:
+                msb = (self.length - 1 - s.start // 8) * 8 + s.start % 8
+                self.fields.append((s.name, True, msb - s.length + 1, mask, sign))
+        self.need_big = any(f[1] for f in self.fields)
+        self.need_little = not all(f[1] for f in self.fields)
+
+    def raw(self, data) -> dict:
+        d = data[:self.length]
+        le = int.from_bytes(d, "little") if self.need_little else 0
+        be = int.from_bytes(d, "big") if self.need_big else 0
+        out = {}
+        for name, big, shift, mask, sign in self.fields:
+            x = ((be if big else le) >> shift) & mask
+            out[name] = x - (sign << 1) if sign and x & sign else x
+        return out

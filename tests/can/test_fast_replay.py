@@ -334,3 +334,22 @@ def test_fast_path_is_much_faster_than_per_frame(tmp_path):
     replay(log, bm)
     t2 = time.process_time()
     assert (t1 - t0) > 5 * (t2 - t1)
+
+
+def test_frame_decoder_equals_cantools_on_every_package_message():
+    """The live path's scalar decoder against cantools' unscaled decode (random payloads)."""
+    import cantools
+
+    from can_bridge.fastdecode import FrameDecoder
+    rng = np.random.default_rng(0)
+    n = 0
+    for f in sorted(mapping.HERE.rglob("*.dbc")):
+        for m in cantools.database.load_file(str(f)).messages:
+            d = FrameDecoder(m)
+            for _ in range(200):
+                data = bytes(rng.integers(0, 256, m.length, dtype=np.uint8))
+                want = m.decode(data, decode_choices=False, scaling=False)
+                got = d.raw(data)
+                assert got == want and list(got) == list(want), (f.name, m.name)
+                n += 1
+    assert n >= 200 * 15
