@@ -433,6 +433,8 @@ class EncoderOdometry:
         gap: a scalar or None (one step), or (n,) with NaN for none (``run``: row k is step k)."""
         Q = self.k * np.abs(ds)
         if np.ndim(gap) == 0:
+            if gap is None or self.max_wheel_speed is None or not self._maybe_ambiguous(gap):
+                return Q  # = Q + 0.0 of _gap_variance
             return Q + self._gap_variance(ds.shape, gap)
         if self.max_wheel_speed is None:
             return Q
@@ -446,6 +448,15 @@ class EncoderOdometry:
             span = self.r * 2.0 * math.pi * float(1 << self.bits) / self.cpr
             Q = Q + np.where(amb, (wraps * span) ** 2, 0.0)
         return Q
+
+    def _maybe_ambiguous(self, gap) -> bool:
+        """``gap_ambiguous`` for any wheel, in float arithmetic (the same operations)."""
+        w = self.max_wheel_speed
+        half = float(1 << (self.bits - 1))
+        ws = w.tolist() if isinstance(w, np.ndarray) else w
+        if isinstance(ws, (list, tuple)):
+            return any(float(x) * self.cpr / (2.0 * math.pi) * gap >= half for x in ws)
+        return float(ws) * self.cpr / (2.0 * math.pi) * gap >= half
 
     def _const_B(self, aux):
         if self._B is None:  # constant: _body is linear and has no other input
