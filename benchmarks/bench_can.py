@@ -26,6 +26,7 @@ import json
 import math
 import os
 import shutil
+import socket
 import subprocess
 import sys
 import tempfile
@@ -42,6 +43,7 @@ from can_bridge.fastdecode import bit_positions
 
 RATE = 1_000_000 / 111  # frames/s of a saturated 1 Mbit/s bus with 8-byte, 11-bit-id frames
 GROUP, PORT = "239.74.163.2", 43119
+RCVBUF = 4 << 20  # [bytes] receive buffer of the live receiver's socket
 
 FOUR_WHEEL = """
 dbc = "{dbc}"
@@ -261,8 +263,13 @@ def live_rx(n, seconds, ready, out):
     from can_bridge.bridge import stats
     from can_bridge.runner import BridgeRunner
     bm = mapping.load(mapping.builtin("diffdrive"))
+
+    def bus_factory(**cfg):  # a 4 MiB socket receive buffer, as a host sets net.core.rmem_max for a busy bus
+        bus = can.Bus(**cfg)
+        bus._multicast._socket.setsockopt(socket.SOL_SOCKET, getattr(socket, "SO_RCVBUFFORCE", 33), RCVBUF)
+        return bus
     runner = BridgeRunner(bm, {"interface": "udp_multicast", "channel": GROUP, "port": PORT}, coalesce=True,
-                          heartbeat=False).start()
+                          heartbeat=False, bus_factory=bus_factory).start()
     b = runner.bridge
     time.sleep(0.3)
     s0 = steal()
@@ -351,7 +358,7 @@ def main(argv=None) -> int:
               f"(target {RATE:.0f}; sender lateness p99 {tx['lateness_p99'] * 1e3:.3f} ms); drops {rx['drops']} "
               f"(received {rx['frames_rx']}, accepted {rx['accepted']}, counter gap {rx['counter_gap']}); "
               f"{rx['updates']} updates, {rx['coalesced']} samples folded")
-        print(f"  frame-to-pose latency p50 {lat['p50'] * 1e3:.3f} ms, p99 {lat['p99'] * 1e3:.3f} ms, "
+        print(f"  receiver socket buffer {RCVBUF >> 20} MiB; frame-to-pose latency p50 {lat['p50'] * 1e3:.3f} ms, p99 {lat['p99'] * 1e3:.3f} ms, "
               f"max {lat['max'] * 1e3:.3f} ms; steal time {rx['steal_percent']:.2f} % of CPU time over the run")
         ok &= rx["drops"] == 0 and lat["p99"] <= 2e-3
     return 0 if ok else 1
