@@ -22,7 +22,9 @@ flags, CSV rows, poses, covariance) for mappings ``supports`` accepts:
 
 from __future__ import annotations
 
+import itertools
 import math
+import operator
 from pathlib import Path
 
 import numpy as np
@@ -64,6 +66,31 @@ def _used(bmap, m) -> set:
     return out | {s for s in (p.counter, p.timestamp) if s}
 
 
+def _decode(message, pay) -> dict:
+    """{signal: raw int64 (or float) array} of the (n, length) payloads, like cantools'
+    unscaled decode: classic frames through one 64-bit word per frame, others bit by bit."""
+    n, L = pay.shape
+    if L > 8 or any(s.is_float for s in message.signals) or any(s.length > 63 for s in message.signals):
+        raw = MessageDecoder(message).raw(pay)
+        return {k: (v.astype(np.int64) if v.dtype.kind in "ui" else v) for k, v in raw.items()}
+    full = np.zeros((n, 8), dtype=np.uint8)
+    full[:, :L] = pay
+    le = full.view("<u8").ravel()
+    be = full.view(">u8").ravel() >> np.uint64(8 * (8 - L))
+    out = {}
+    for s in message.signals:
+        if s.byte_order == "little_endian":
+            shift, word = s.start, le
+        else:
+            shift, word = (L - 1 - s.start // 8) * 8 + s.start % 8 - s.length + 1, be
+        v = ((word >> np.uint64(shift)) & np.uint64((1 << s.length) - 1)).astype(np.int64)
+        if s.is_signed:
+            k = np.int64(64 - s.length)
+            v = (v << k) >> k
+        out[s.name] = v
+    return out
+
+
 def _wd(d, bits):
     """Signed wrap of integer differences to [-2^(bits-1), 2^(bits-1)) (int64 arrays)."""
     half = np.int64(1 << (bits - 1))
@@ -100,21 +127,20 @@ def replay_fast(msgs, bridge: OdometryBridge, now: list) -> None:
     status = np.zeros(n, dtype=np.int8)  # 0 valid, 1 error frame, 2 unknown, 3 bad length, 4 bad checksum
     status[rid == -2] = 1
     status[rid == -1] = 2
+    datas = [m.data for m in msgs]
+    lens = np.fromiter(map(len, datas), dtype=np.int64, count=n)
     decoded = []
     for r_i, rule in enumerate(rules):
         idx = np.flatnonzero(rid == r_i)
         L = rule.codec.length
-        lens = np.fromiter((len(msgs[j].data) for j in idx), dtype=np.int64, count=idx.size)
-        status[idx[lens != L]] = 3
-        idx = idx[lens == L]
-        pay = np.frombuffer(b"".join(msgs[j].data for j in idx), dtype=np.uint8).reshape(idx.size, L)
+        status[idx[lens[idx] != L]] = 3
+        idx = idx[lens[idx] == L]
+        sel = operator.itemgetter(*idx.tolist())(datas) if idx.size > 1 else [datas[j] for j in idx]
+        pay = np.frombuffer(b"".join(sel), dtype=np.uint8).reshape(idx.size, L)
         ok = np.asarray(rule.codec.check_many(pay), dtype=bool) if idx.size else np.zeros(0, dtype=bool)
         status[idx[~ok]] = 4
         idx, pay = idx[ok], pay[ok]
-        raw = MessageDecoder(rule.codec.message).raw(pay) if idx.size else {
-            s.name: np.zeros(0, dtype=np.int64) for s in rule.codec.message.signals}
-        decoded.append(_Msg(rule, idx, {k: (v.astype(np.int64) if v.dtype.kind in "ui" else v)
-                                        for k, v in raw.items()}))
+        decoded.append(_Msg(rule, idx, _decode(rule.codec.message, pay)))
     run = _Run(bridge, rules, decoded, ts, status, busoff)
     pos = 0
     while pos < n:
@@ -664,13 +690,11 @@ def replay_file(log, bmap: BridgeMap, *, csv_path=None, keep_poses: bool = False
         bridge.counters.bad_log_lines += 1
 
     try:
-        msgs = []
-        for msg in read_log(log, damage, counted):
-            if (msg.arbitration_id, msg.is_extended_id) in own:
-                continue
-            msgs.append(msg)
-            if limit is not None and len(msgs) >= limit:
-                break
+        frames = read_log(log, damage, counted)
+        if own:
+            ids = {i for i, _ in own}
+            frames = (m for m in frames if m.arbitration_id not in ids or (m.arbitration_id, m.is_extended_id) not in own)
+        msgs = list(frames if limit is None else itertools.islice(frames, limit))
         replay_fast(msgs, bridge, now)
     finally:
         bridge.stop()
