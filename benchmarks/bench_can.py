@@ -282,7 +282,7 @@ def live_rx(n, seconds, ready, out):
     runner.stop()
     c = b.counters
     res = {"frames": n, "frames_rx": c.frames_rx, "accepted": c.accepted, "counter_gap": c.counter_gap,
-           "drops": (n - c.frames_rx) + (c.frames_rx - c.accepted) + c.counter_gap, "updates": c.updates,
+           "drops": (n - c.accepted) + c.counter_gap, "updates": c.updates,  # (own pose frames loop back)
            "coalesced": c.coalesced, "latency": stats(b.latencies),
            "steal_percent": 100.0 * (s1[0] - s0[0]) / max(1, s1[1] - s0[1])}
     Path(out).write_text(json.dumps(res))
