@@ -515,7 +515,13 @@ class OdometryBridge(can.Listener):
             self._yaw = raw_phys(rule.codec.message, rule.gyro, raw[rule.gyro]) * g.scale + g.offset
 
     def _held_all(self) -> bool:
-        return (self.map.gyro is None or self._yaw is not None) and all(k in self._dir_hold for k in self._need)
+        """Every held direction signal and the gyro have a value (checked until they do)."""
+        if self._need is None:
+            return True
+        if (self.map.gyro is None or self._yaw is not None) and all(k in self._dir_hold for k in self._need):
+            self._need = None
+            return True
+        return False
 
     def _sign(self, i, rule, vals) -> int:
         """Sign of wheel i: its direction signal in this frame (same message) or the held one."""
@@ -589,8 +595,8 @@ class OdometryBridge(can.Listener):
         gap = {"gap": s.gap} if self._ticks_gate else {}
         if self._t_update is None and self.start is not None:
             pose = est.reset(np.asarray(s.counts, dtype=np.int64), self.start)
-        elif dt is None and "gyro_rate" in s.aux:  # no time step to turn the rate into an angle:
-            return                                 # the counts stay for the next sample
+        elif dt is None and self._t_update is not None and "gyro_rate" in s.aux:
+            return  # no time step to turn the rate into an angle: the counts stay for the next sample
         else:
             pose = est.update(np.asarray(s.counts, dtype=np.int64), dt=dt, **gap, **s.aux)
         self._t_update = s.t
