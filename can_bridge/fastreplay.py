@@ -171,7 +171,6 @@ class _Run:
 
     def advance(self, p: int, e: int) -> int:
         """Apply frames p.. up to the first one the gate may reject (or e); returns where it stopped."""
-        b = self.b
         seg = {}
         stop = e
         for d in self.dec:
@@ -299,7 +298,6 @@ class _Run:
             ev["ts_before"] = np.full(ev["idx"].size, -np.inf)
             ev["n_before"] = np.zeros(ev["idx"].size, dtype=np.int64)
             ev["in"] = int(np.count_nonzero(m))
-        samples = []
         t_sample = b._t_sample
         if len(wheel) == 1:
             ev = wheel[0]

@@ -9,7 +9,6 @@ resets, forged frames, stale gaps, damaged log lines) for the built-in mappings,
 robot over two messages and the car mappings (pulse counters + steering, wheel speeds).
 """
 
-import math
 import time
 
 import can
