@@ -143,6 +143,7 @@ def replay_fast(msgs, bridge: OdometryBridge, now: list) -> None:
         decoded.append(_Msg(rule, idx, _decode(rule.codec.message, pay)))
     run = _Run(bridge, rules, decoded, ts, status, busoff)
     pos = 0
+    sequential = 0
     while pos < n:
         if _quiet(bridge):
             pos = run.advance(pos, min(n, pos + CHUNK))
@@ -155,6 +156,8 @@ def replay_fast(msgs, bridge: OdometryBridge, now: list) -> None:
             bridge.check_stale(msg.timestamp)
             bridge.on_message_received(msg)
             pos += 1
+            sequential += 1
+    bridge.replay_frames = {"vectorised": n - sequential, "sequential": sequential}
     bridge.counters.wrap_ambiguous = getattr(bridge.estimator, "wrap_ambiguous", 0)
 
 
@@ -683,6 +686,7 @@ def replay_file(log, bmap: BridgeMap, *, csv_path=None, keep_poses: bool = False
     now = [0.0]
     bridge = OdometryBridge(bmap, csv_path=csv_path, keep_poses=keep_poses, clock=lambda: now[0], start=start)
     damage = bridge.log_damage = LogDamage()
+    bridge.replay_frames = {"vectorised": 0, "sequential": 0}
 
     def counted(_n):
         bridge.counters.bad_log_lines += 1
@@ -692,7 +696,7 @@ def replay_file(log, bmap: BridgeMap, *, csv_path=None, keep_poses: bool = False
         if own:
             ids = {i for i, _ in own}
             frames = (m for m in frames if m.arbitration_id not in ids or (m.arbitration_id, m.is_extended_id) not in own)
-        msgs = list(frames if limit is None else itertools.islice(frames, limit))
+        msgs = list(frames if limit is None else itertools.islice(frames, max(1, limit)))  # as the per-frame loop
         replay_fast(msgs, bridge, now)
     finally:
         bridge.stop()

@@ -173,7 +173,8 @@ def test_injected_faults_fast_equals_per_frame(tmp_path, seed):
     bm = diffdrive()
     rng = np.random.default_rng(seed)
     log = write(tmp_path / "faults.blf", inject(stream(bm, 2000, seed), rng))
-    a, _ = same(log, bm, tmp_path)
+    a, b = same(log, bm, tmp_path)
+    assert b.replay_frames["vectorised"] > 0.5 * b.counters.frames_rx  # faults do not make it all sequential
     c = a.counters
     assert c.duplicate and c.late and c.bad_checksum and c.bad_length and c.unknown_id and c.error_frames
     assert c.counter_gap and c.accepted < 2000

@@ -181,7 +181,7 @@ def replay_main(argv) -> int:
         _write_plot(recorder[0], a.plot, str(Path(a.out).with_suffix(".png")) if a.out else Path(a.log).stem + ".png",
                     f"replay of {Path(a.log).name}")
     _print_counters(bridge, bad_log_lines_at=d.lines, log_error=d.error, replay_path=bridge.replay_path,
-                    replay_path_reason=bridge.replay_path_reason)
+                    replay_path_reason=bridge.replay_path_reason, replay_frames=getattr(bridge, "replay_frames", None))
     if d.lines:
         print(f"can-bridge: {a.log}: {bridge.counters.bad_log_lines} unreadable line(s) skipped, first at "
               f"line {', '.join(map(str, d.lines))}", file=sys.stderr)
