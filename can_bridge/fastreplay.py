@@ -314,9 +314,7 @@ class _Run:
             ev["ts_before"][:nin] = tb[:nin]
             ev["n_before"][:nin] = np.arange(nin)
             name = b._wheel_rules[0].name
-            ev["samples"] = np.arange(nin)
-            return {"t": t[:nin], "at": ev["idx"][:nin], "groups": {name: np.arange(nin)}, "n": nin,
-                    "pending": {}}, stop
+            return {"t": t[:nin], "at": ev["idx"][:nin], "groups": {name: np.arange(nin)}, "n": nin}, stop
         # several wheel messages: group by sensor time (each message at most once per time: a
         # second frame of one message at one time is late); a time is complete with all of them
         names = [r.name for r in b._wheel_rules]
@@ -379,7 +377,7 @@ class _Run:
         for w_i, nm in enumerate(names):
             groups[nm] = slot[cs, w_i]
         self._init_pending = {tp: dict(got) for tp, got in b._pending.items()}
-        return {"t": comp_t, "at": comp_i, "groups": groups, "n": int(comp_t.size), "pending": None}, stop
+        return {"t": comp_t, "at": comp_i, "groups": groups, "n": int(comp_t.size)}, stop
 
     def _tick_gate(self, own, samples, stop):
         """First wheel frame before ``stop`` whose tick increment the gate rejects."""
@@ -418,7 +416,7 @@ class _Run:
                 stop = min(stop, int(ev["idx"][hit[0]]))
         return stop
 
-    def _group_values(self, samples, name, sig, init_key):
+    def _group_values(self, samples, name, sig):
         """Raw values of ``sig`` of rule ``name``'s frame in each sample."""
         d, lo = self._seg_of(name)
         g = samples["groups"][name]
@@ -445,7 +443,7 @@ class _Run:
         for r in b._wheel_rules:
             for i, sig, speed in r.wheels:
                 if speed is None:
-                    out[:, i] = self._group_values(samples, r.name, sig, None)
+                    out[:, i] = self._group_values(samples, r.name, sig)
                 elif not ticks_only:
                     out[:, i] = self._speed_counts(samples, r, i, sig, speed)
         return out
@@ -453,7 +451,7 @@ class _Run:
     def _speed_counts(self, samples, r, i, sig, speed):
         b = self.b
         s = r.codec.message.get_signal_by_name(sig)
-        w = (self._group_values(samples, r.name, sig, None) * s.scale + s.offset) * speed + b._w_offset[i]
+        w = (self._group_values(samples, r.name, sig) * s.scale + s.offset) * speed + b._w_offset[i]
         t = samples["t"]
         tsec = t * b._tick if b._tick is not None else t.astype(float)
         prev = b._speed.get(i)
@@ -466,7 +464,6 @@ class _Run:
             pt = np.concatenate([[prev[0]], tsec[:-1]])
             inc = 0.5 * (pw + w) * (tsec - pt)
             ang = np.cumsum(np.concatenate([[prev[2]], inc]))[1:]
-        self._speed_state = getattr(self, "_speed_state", {})
         self._speed_state[i] = (tsec[-1].item(), w[-1].item(), ang[-1].item())
         return np.floor(ang * b.estimator.cpr / (2.0 * math.pi)).astype(np.int64)
 
