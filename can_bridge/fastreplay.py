@@ -31,7 +31,7 @@ import numpy as np
 
 from wmr_fmu.models.odometry import EncoderOdometry, tick_bound
 
-from .bridge import CAN_ERR_BUSOFF, _MAX_PENDING, OdometryBridge
+from .bridge import CAN_ERR_BUSOFF, _MAX_PENDING, OdometryBridge, Sample
 from .fastdecode import MessageDecoder
 from .mapping import BridgeMap
 
@@ -42,21 +42,22 @@ SEQUENTIAL_MIN = 8   # frames given to the sequential code after a rejected one 
 def supports(bmap: BridgeMap, estimator=None) -> str | None:
     """None if the fast path can replay ``bmap``, else why not (one line)."""
     est = bmap.estimator() if estimator is None else estimator
-    if not isinstance(est, EncoderOdometry):
-        return f"the estimator {type(est).__name__} has no series update (fusion runs per sample)"
-    if getattr(bmap, "gyro", None) is not None:
-        return "the mapping has a [gyro] (the fused estimator runs per sample)"
+    base = getattr(est, "odo", est)
+    if not isinstance(base, EncoderOdometry):
+        return f"the estimator {type(est).__name__} is not wheel odometry"
+    if not isinstance(est, EncoderOdometry) and getattr(bmap, "gyro", None) is None:
+        return f"the estimator {type(est).__name__} without a [gyro]"
     for w in bmap.wheels:
-        if getattr(w, "direction", None) is not None:
-            return f"wheel {w.name!r} has a direction signal (signed per frame)"
+        if getattr(w, "direction", None) is not None and w.kind != "speed":
+            return f"wheel {w.name!r} is a pulse counter with a direction signal (signed pulse by pulse)"
     for m in bmap.input_messages:
         msg = bmap.message(m)
         if msg.is_multiplexed():
             return f"message {m} is multiplexed (decoded frame by frame)"
         if any(s.is_float for s in msg.signals if s.name in _used(bmap, m)):
             return f"message {m} has an IEEE float input signal"
-    if est.bits > 62:
-        return f"counters of {est.bits} bits (the vectorised tick gate works in int64)"
+    if base.bits > 62:
+        return f"counters of {base.bits} bits (the vectorised tick gate works in int64)"
     return None
 
 
@@ -142,6 +143,7 @@ def replay_fast(msgs, bridge: OdometryBridge, now: list) -> None:
         idx, pay = idx[ok], pay[ok]
         decoded.append(_Msg(rule, idx, _decode(rule.codec.message, pay)))
     run = _Run(bridge, rules, decoded, ts, status, busoff)
+    run.now = now
     pos = 0
     sequential = 0
     while pos < n:
@@ -452,6 +454,24 @@ class _Run:
         b = self.b
         s = r.codec.message.get_signal_by_name(sig)
         w = (self._group_values(samples, r.name, sig) * s.scale + s.offset) * speed + b._w_offset[i]
+        d = b._w_dir[i]
+        if d is not None:                            # _sign: this frame's direction or the held one
+            if d.message == r.name:
+                v = self._group_values(samples, r.name, d.signal).astype(object)
+                ok = np.ones(v.size, dtype=bool)
+            else:
+                v, ok = self._held(("dir", d.message, d.signal), b._dir_hold.get((d.message, d.signal)),
+                                   samples["at"])
+            vl = v.tolist()
+            code = np.array([0 if not o else -1 if x in d.reverse else 1 if (x in d.forward or not d.forward)
+                             else 0 for x, o in zip(vl, ok.tolist())], dtype=np.int64)
+            b.counters.direction_unknown += sum(1 for x, o in zip(vl, ok.tolist())
+                                                if o and x not in d.reverse and d.forward and x not in d.forward)
+            pos = np.where(code != 0, np.arange(code.size), -1)
+            pos = np.maximum.accumulate(pos)
+            sign = np.where(pos >= 0, code[np.maximum(pos, 0)], b._w_sign[i])
+            b._w_sign[i] = int(sign[-1])
+            w = w * sign
         t = samples["t"]
         tsec = t * b._tick if b._tick is not None else t.astype(float)
         prev = b._speed.get(i)
@@ -502,6 +522,12 @@ class _Run:
             rule.last_raw = d.raw_dict(lo + nin - 1)
             rule.last_t = ev["t"][nin - 1].item()
             rule.last_rx = float(ev["rx"][nin - 1])
+            for sig in rule.dirs:
+                hold_at[("dir", rule.name, sig)] = (ev["idx"][:nin], d.raw[sig][lo:lo + nin])
+            if rule.gyro is not None:
+                g, s = b.map.gyro, rule.codec.message.get_signal_by_name(rule.gyro)
+                v = (d.raw[rule.gyro][lo:lo + nin] * s.scale + s.offset) * g.scale + g.offset
+                hold_at[("gyro",)] = (ev["idx"][:nin], v)
             for a_name, sig, scale in rule.aux:
                 s = rule.codec.message.get_signal_by_name(sig)
                 v = (d.raw[sig][lo:lo + nin] * s.scale + s.offset) * scale + b._aux_offset[a_name]
@@ -518,8 +544,16 @@ class _Run:
                                               ev["t"][nin - 1].item()))
         for clock, (_, ref) in newest.items():
             b._clocks[clock] = ref
+        self._hold_at = hold_at
         if samples["n"]:
             self._samples(samples, hold_at, own)
+        for key, (idx, vals) in hold_at.items():   # aux, direction and yaw values held after the run
+            if isinstance(key, str):
+                b._hold[key] = float(vals[-1])
+            elif key[0] == "dir":
+                b._dir_hold[key[1:]] = vals[-1].item()
+            elif key[0] == "gyro":
+                b._yaw = float(vals[-1])
         b._pending = {tp: {nm: (v if w == "init" else self._cur[nm][0].raw_dict(self._cur[nm][1] + v))
                            for nm, (w, v) in got.items()}
                       for tp, got in self._pending_at(samples, own, stop).items()}
@@ -571,6 +605,41 @@ class _Run:
         self.b.counters.stale += int(np.count_nonzero(goes))
         rule.stale = bool(goes[-1] or stale0[-1])
 
+    def _per_sample(self, samples, sel, tu, cu, gu, au):
+        """Samples through ``OdometryBridge._update`` one by one (estimators without a series
+        form), with the yaw rate held at each sample (``_gyro_step``)."""
+        b = self.b
+        at = samples["at"][sel]
+        yaw = self._held(("gyro",), b._yaw, at)[0] if b.map.gyro is not None else None
+        rx = self.ts[at].tolist()
+        counts = cu.tolist()
+        aux = {k: v.tolist() for k, v in au.items()}
+        for q in range(sel.size):
+            s = Sample(tu[q].item(), tuple(counts[q]), {k: v[q] for k, v in aux.items()}, rx[q],
+                       None if math.isnan(gu[q]) else gu[q].item())
+            if yaw is not None:
+                b._yaw = float(yaw[q])
+                s.aux["gyro_rate"] = b._gyro_step()
+            self.now[0] = rx[q]
+            b._update(s)
+        b.counters.wrap_ambiguous = getattr(b.estimator, "wrap_ambiguous", 0)
+
+    def _held(self, key, init, at):
+        """(values, ok) of a held signal at the frames ``at``: the newest accepted value at or
+        before each, else ``init`` (None: not held yet)."""
+        v = np.zeros(at.size, dtype=object)
+        ok = np.zeros(at.size, dtype=bool)
+        if init is not None:
+            v[:] = init
+            ok[:] = True
+        if key in self._hold_at:
+            idx, vals = self._hold_at[key]
+            q = np.searchsorted(idx, at, side="right") - 1
+            got = q >= 0
+            v[got] = vals[q[got]].tolist() if got.any() else []
+            ok |= got
+        return v, ok
+
     def _samples(self, samples, hold_at, own):
         """Hold, gap, update and output of the completed samples."""
         b, c = self.b, self.b.counters
@@ -595,6 +664,11 @@ class _Run:
                 okn |= got
             aux[name] = v
             have &= okn
+        if b._need is not None:                      # _held_all: direction signals and the gyro
+            for key in b._need:
+                have &= self._held(("dir",) + tuple(key), b._dir_hold.get(key), at)[1]
+            if b.map.gyro is not None:
+                have &= self._held(("gyro",), b._yaw, at)[1]
         # the sample times [s] and gaps (as _sample)
         tick = b._tick
         tsec = t_raw * tick if tick is not None else t_raw.astype(float)
@@ -618,9 +692,6 @@ class _Run:
         for i in range(len(b._counts)):
             b._counts[i] = last_counts[i]
         b._speed.update(self._speed_state)
-        for name in self.aux_names:
-            if name in hold_at:
-                b._hold[name] = float(hold_at[name][1][-1])
         c.waiting_aux += int(np.count_nonzero(~have))
         sel = np.flatnonzero(have)
         if not sel.size:
@@ -635,6 +706,9 @@ class _Run:
             dt = tu - prev_u
         dt = np.where(dt > 0, dt, np.nan)
         est = b.estimator
+        if not isinstance(est, EncoderOdometry):    # the fused EKF: the bridge's own update per sample
+            self._per_sample(samples, sel, tu, cu, gu, au)
+            return
         poses = np.zeros((sel.size, 3))
         dist = np.zeros((sel.size, len(b._counts)))
         vv = np.full(sel.size, np.nan)

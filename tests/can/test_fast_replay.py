@@ -353,3 +353,50 @@ def test_frame_decoder_equals_cantools_on_every_package_message():
                 assert got == want and list(got) == list(want), (f.name, m.name)
                 n += 1
     assert n >= 200 * 15
+
+
+def test_fused_car_mapping_with_gear_direction_and_gyro(tmp_path):
+    """car_speeds.toml: wheel speeds signed by the gear, steering with an offset, a fused yaw-rate
+    gyro and a start pose: the gate runs vectorised, the EKF per sample through the bridge's own
+    update, with the same results as the per-frame path."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    import bench_can
+    bm = mapping.load(mapping.MAPS / "car_speeds.toml")
+    assert supports(bm) is None
+    frames = bench_can.car_frames(bm.db, 1500)
+    tcu = bm.db.get_message_by_name("TCU_GEAR")
+    for k in range(len(frames)):                   # reverse gear for a while: the speeds turn negative
+        f = frames[k]
+        if f.arbitration_id == tcu.frame_id and 2400 <= k < 3600:
+            raw = tcu.decode(f.data, decode_choices=False, scaling=False)
+            raw["GEAR_R"] = 1
+            frames[k] = clone(f, data=tcu.encode(raw, scaling=False))
+    log = write(tmp_path / "car.blf", inject(frames, np.random.default_rng(3), rate=0.04))
+    a, b = same(log, bm, tmp_path)
+    assert a.counters.updates > 1000 and b.replay_frames["vectorised"] > 0.5 * b.counters.frames_rx
+    assert b.estimator.P.shape == (4, 4) and b.estimator.bias == a.estimator.bias
+    import csv
+    with open(tmp_path / "b.csv") as f:
+        v = [float(r[4]) for r in list(csv.reader(f))[1:] if r[4]]
+    assert min(v) < -5 and max(v) > 5               # forward and, in reverse gear, backwards
+
+
+@pytest.mark.parametrize("name,seed", [("car_speeds", 302), ("car_speeds", 305), ("example_car", 7)])
+def test_heavy_faults_and_jittered_stamps(tmp_path, name, seed):
+    """30 % faults and reception stamps jittered by 3 ms (frames out of order): many short runs
+    between sequential stretches; aux, direction and yaw values held across runs without samples."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    import bench_can
+    bm = mapping.load(mapping.MAPS / f"{name}.toml")
+    rng = np.random.default_rng(seed)
+    frames = bench_can.car_frames(bm.db, 700) if name == "car_speeds" else car_log(bm, 700, rng)
+    frames = inject(frames, rng, rate=0.3)
+    for f in frames:
+        f.timestamp += float(rng.normal(0, 0.003))
+    log = write(tmp_path / "heavy.log", frames)
+    a, b = same(log, bm, tmp_path)
+    assert b.replay_frames["sequential"] > 0 and b.replay_frames["vectorised"] > 0 and a.counters.updates > 300
