@@ -116,17 +116,26 @@ static WmrStatus core_check_got(Instance *inst, const unsigned int *table, int k
 #define CORE_GET(TABLE_VR, N, FIELD, CAST, FILTER)                                            \
     {                                                                                         \
         size_t j;                                                                             \
-        if (inst->isDirty && inst->initialized) core_refresh(inst, 0);                        \
+        ModelState keep_;                                                                     \
+        int preview_ = inst->state == MODE_INIT;                                              \
+        if (preview_) {                                                                       \
+            if (core_init_preview(inst, &keep_) != WMR_OK) return CORE_ERROR;                  \
+        } else if (inst->isDirty && inst->initialized) core_refresh(inst, 0);                 \
         for (j = 0; j < nvr; j++) {                                                           \
             int k = core_find(TABLE_VR, N, vr[j]);                                            \
             if (k < 0 || !FILTER(k)) {                                                                      \
                 core_log(inst, WMR_ERROR, "logStatusError",                                   \
                          "get: no variable of this type with value reference %u", vr[j]);     \
+                if (preview_) inst->s = keep_;                                                \
                 return CORE_ERROR;                                                             \
             }                                                                                 \
             value[j] = CAST(inst->s.FIELD[k]);                                                \
-            if (core_check_got(inst, TABLE_VR, k) != WMR_OK) return CORE_ERROR;                \
+            if (core_check_got(inst, TABLE_VR, k) != WMR_OK) {                                \
+                if (preview_) inst->s = keep_;                                                \
+                return CORE_ERROR;                                                             \
+            }                                                                                 \
         }                                                                                     \
+        if (preview_) inst->s = keep_;                                                        \
         return CORE_OK;                                                                        \
     }
 
@@ -192,6 +201,21 @@ static WmrStatus core_refresh(Instance *inst, int check_inputs) {
         core_log(inst, WMR_ERROR, "logStatusError", "%s", inst->message);
         return WMR_ERROR;
     }
+    return WMR_OK;
+}
+
+/* A getter in initialization mode: the values exitInitializationMode would give from the
+ * current parameters and inputs (model_init + model_outputs), computed in place with the state
+ * saved in *keep, which the getter puts back: initialization mode keeps no trace of it. */
+static WmrStatus core_init_preview(Instance *inst, ModelState *keep) {
+    *keep = inst->s;
+    if (core_check_all(inst) != WMR_OK) {
+        core_log(inst, WMR_ERROR, "logStatusError", "get in initialization mode: %s", inst->message);
+        return WMR_ERROR;
+    }
+    model_init(inst);
+    model_outputs(inst);
+    core_store_derivatives(inst);
     return WMR_OK;
 }
 
