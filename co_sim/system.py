@@ -410,14 +410,18 @@ class Simulation:
     # -- run -----------------------------------------------------------------------------------
     def run(self, stop: float, step: float, start: float = 0.0, realtime: bool = False,
             rt_factor: float = 1.0, out: str | Path | None = None, profile: bool = False,
-            init_exchange: bool = True, record_every: int = 1) -> Result:
+            init_exchange: bool | str = True, record_every: int = 1) -> Result:
         """Run from start to stop [s] with base step [s]; stop - start must be a whole number of steps.
 
         realtime: pace each step to the wall clock (rt_factor times faster); the result's
         ``realtime`` reports deadline misses. profile: the result's ``profile`` gives each
         instance's own doStep time [s] and step count. init_exchange: the first step's inputs
         are the outputs after initialisation (as libcosim); False starts every connection at 0
-        (as fmpy.ssp.simulate_ssp). record_every: keep every n-th step (and the last).
+        (as fmpy.ssp.simulate_ssp); "propagate": after initialisation, one Gauss-Seidel sweep in
+        instance order sets each instance's connected inputs and reads its outputs again, so an
+        output at t = start that depends directly on a connected input sees the connected value
+        (as FMU Manipulation Toolbox's container, see docs/export.md). record_every: keep every
+        n-th step (and the last).
 
         Recording streams: rows go to a bounded buffer, full buffers to a temporary file that
         the result maps (``Result.values`` is then a numpy memmap). The result's ``flags`` list
@@ -432,6 +436,8 @@ class Simulation:
             raise ValueError(f"stop ({stop!r}) must be after start ({start!r})")
         if realtime and not (rt_factor > 0 and math.isfinite(rt_factor)):
             raise ValueError(f"rt_factor must be a finite number > 0, got {rt_factor!r}")
+        if init_exchange not in (True, False, "propagate"):
+            raise ValueError(f"init_exchange must be True, False or 'propagate', got {init_exchange!r}")
         if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 1:
             raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
         record_every = int(record_every)
@@ -490,6 +496,8 @@ class Simulation:
                 c.setup(start, stop)
             for n in self.names:
                 z[out_slice[n]] = comps[n].get_outputs()
+            if init_exchange == "propagate":
+                self._propagate_init(comps, z, gather, out_slice)
             self._plan(comps, rates, gather, out_slice, profile)
             recorder.add(start, z[rec_idx])
             if not init_exchange:
@@ -519,6 +527,17 @@ class Simulation:
         if out is not None:
             result.to_csv(out)
         return result
+
+    def _propagate_init(self, comps, z, gather, out_slice):
+        """One Gauss-Seidel sweep at t = start: each instance in order takes its connected inputs
+        from z (through its linear transformations) and its outputs are read into z."""
+        for n in self.names:
+            if len(gather[n]):
+                u = z[gather[n]]
+                if n in self._affine:
+                    u = u * self._affine[n][0] + self._affine[n][1]
+                comps[n].set_inputs(u)
+            z[out_slice[n]] = comps[n].get_outputs()
 
     def _plan(self, comps, rates, gather, out_slice, profile=False):
         self._steps = []
