@@ -3,14 +3,17 @@
 The FMU is an ``fmucontainer`` of the FMU Manipulation Toolbox (``fmu_manipulation_toolbox``:
 a C runtime that loads the inner FMUs from ``resources/`` and steps them with one fixed
 step). Its stepping is co_sim's Jacobi exactly: at every base step all instances get their
-inputs, all step [t, t + h], then all outputs are read. Its initialisation propagates the
-connections (outputs after initialisation are recomputed from the connected inputs), which
-equals co_sim's init exchange (each instance initialises on its own start values, the outputs
-after initialisation feed the first step) when no output after initialisation depends on a
-connected input; see docs/export.md for when it does not.
+inputs, all step [t, t + h], then all outputs are read. Its initialisation is co_sim's
+``run(init_exchange="propagate")``: every instance initialises, then one Gauss–Seidel sweep in
+instance order sets the connected inputs and reads the outputs again. co_sim's default
+(``init_exchange=True``: the outputs after each instance's own initialisation feed the first
+step) gives the same result unless an output at the start time depends directly on a
+connected input whose start value is not the connected value; the export then warns
+(ExportWarning, naming the signal). See docs/export.md.
 
 What the engine cannot carry is refused with the instance/connection named: Gauss–Seidel,
-rates other than 1, SSP linear transformations, type-changing connections.
+rates other than 1 (one internal step for all FMUs), SSP linear transformations,
+type-changing connections.
 """
 
 from __future__ import annotations
@@ -32,6 +35,30 @@ class ExportError(SystemDefinitionError):
     """The system cannot be exported as one FMU as asked (names the instance/variable)."""
 
 
+class ExportWarning(UserWarning):
+    """The exported FMU's result will differ from co_sim's default run of the system."""
+
+
+def init_difference(system, step: float, start: float = 0.0):
+    """(signal, default value, propagated value, time) of the first output at which co_sim's default
+    initialisation and the container's (``init_exchange="propagate"``) differ over the first
+    step, or None when they agree bit for bit (co_sim runs the system for one step both ways)."""
+    import numpy as np
+    saved = system.recorded
+    system.recorded = None
+    try:
+        a = system.run(stop=start + step, step=step, start=start)
+        b = system.run(stop=start + step, step=step, start=start, init_exchange="propagate")
+    finally:
+        system.recorded = saved
+    for row in range(min(a.n_rows, b.n_rows)):
+        for name in a.names:
+            x, y = float(np.asarray(a[name])[row]), float(np.asarray(b[name])[row])
+            if not (x == y or (x != x and y != y)):
+                return name, x, y, float(np.asarray(a["time"])[row])
+    return None
+
+
 def _value_text(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
@@ -41,7 +68,7 @@ def _value_text(value) -> str:
 def export_fmu(system, path, fmi: int = 2, step: float | None = None, inputs: Sequence[str] | None = None,
                outputs: Sequence[str] | None = None, parameters: Sequence[str] | None = None,
                algorithm: str = "jacobi", start: float = 0.0, stop: float | None = None,
-               name: str | None = None) -> Path:
+               name: str | None = None, check_init: bool = True) -> Path:
     """Write system as the FMU path (FMI fmi = 2 or 3) stepping every instance every step [s].
 
     inputs: unconnected inner inputs to expose ('instance.variable'; default all of them).
@@ -49,7 +76,9 @@ def export_fmu(system, path, fmi: int = 2, step: float | None = None, inputs: Se
     parameters: inner parameters to expose (default those the system sets; the others keep
     the system's values inside). Names, units, descriptions,
     variability and start values come from the inner modelDescriptions. start/stop [s] go
-    to the DefaultExperiment. Returns the path.
+    to the DefaultExperiment. check_init: run co_sim for one step both ways and warn
+    (ExportWarning) when the FMU's initialisation will give another result than co_sim's
+    default (see init_difference). Returns the path.
     """
     from .fmu import FmuComponent
 
@@ -68,7 +97,8 @@ def export_fmu(system, path, fmi: int = 2, step: float | None = None, inputs: Se
             raise ExportError(f"instance {n!r} is not an FMU (only FMU instances can be packed)")
         if inst.rate != 1:
             raise ExportError(f"instance {n!r} steps every {inst.rate} base steps: the container engine "
-                              f"steps every instance every step (give it rate 1)")
+                              f"(FMU Manipulation Toolbox 2.0) has one internal step for all its FMUs, "
+                              f"so multi-rate systems cannot be exported (give every instance rate 1)")
     for dst, (f, o) in system.transforms.items():
         raise ExportError(f"connection into {dst} has a linear transformation (factor {f:g}, offset {o:g}): "
                           f"the container engine copies values unchanged")
@@ -164,6 +194,21 @@ def export_fmu(system, path, fmi: int = 2, step: float | None = None, inputs: Se
     finally:
         log.setLevel(level)
         shutil.rmtree(work, ignore_errors=True)
+    if check_init:
+        import warnings
+        try:
+            diff = init_difference(system, float(step), float(start))
+        except Exception as e:  # the FMU is written; co_sim could not run the system to compare
+            warnings.warn(ExportWarning(f"system {system.name!r}: co_sim could not run one step to check the "
+                                        f"initialisation ({type(e).__name__}: {e})"), stacklevel=3)
+            diff = None
+        if diff is not None:
+            ref, x, y, t = diff
+            warnings.warn(ExportWarning(
+                f"system {system.name!r}: the exported FMU initialises as co_sim's "
+                f"run(init_exchange='propagate'), not as its default: {ref} at t={t:g} s is {y!r} "
+                f"there and {x!r} by default (an output that depends directly on a connected input whose "
+                f"start value is not the connected value; docs/export.md)"), stacklevel=3)
     return path
 
 

@@ -1,9 +1,8 @@
-"""System.export_fmu / `co-sim export`: one Co-Simulation FMU (FMPy container engine) of a system.
+"""System.export_fmu / `co-sim export`: one Co-Simulation FMU (FMU Manipulation Toolbox container) of a system.
 
-Checked against co_sim's own run of the same system (1e-9), against the Jacobi delay in
-closed form, and run in fmpy, libcosim (FMI 2) and Reference-FMUs' fmusim. The system of
-Reference FMUs needs them built (REFERENCE_FMUS=<dir with fmi2/ and fmi3/>, default
-/tmp/reference_fmus) and fmusim (FMUSIM=<path>, default /tmp/fmusim_build/b/fmusim).
+Checked against co_sim's own run of the same system (1e-9; the full reference system against
+co_sim's run(init_exchange="propagate"), the container's initialisation), and run in fmpy,
+libcosim (FMI 2) and Reference-FMUs' fmusim (FMUSIM=<path>, default /tmp/fmusim_build/b/fmusim).
 """
 
 from __future__ import annotations
@@ -17,7 +16,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from co_sim.export import ExportError
+from co_sim.export import ExportError, ExportWarning, init_difference
 from co_sim.system import System
 from wmr_fmu.apps import demo
 from wmr_fmu.native.build import build_native
@@ -115,7 +114,8 @@ def test_exposed_parameter_and_input_act_like_co_sim(native, fmi, tmp_path):
 @pytest.mark.parametrize("fmi", (2, 3))
 def test_units_and_descriptions_from_the_inner_fmus(native, fmi, tmp_path):
     s = native_reference(native, fmi)
-    path = s.export_fmu(tmp_path / "robot.fmu", fmi=fmi, step=1e-2)
+    with pytest.warns(ExportWarning):
+        path = s.export_fmu(tmp_path / "robot.fmu", fmi=fmi, step=1e-2)
     assert validate_fmu(str(path)) == []
     md = read_model_description(str(path))
     vs = {v.name: v for v in md.modelVariables}
@@ -132,15 +132,82 @@ def test_units_and_descriptions_from_the_inner_fmus(native, fmi, tmp_path):
     assert defs["m/s"].baseUnit.m == 1 and defs["m/s"].baseUnit.s == -1
 
 
-@pytest.mark.xfail(strict=True, reason="the engine propagates the connections during initialisation: the PIs' "
-                   "u(0) is computed from the trajectory's speeds, co_sim's from their start values (docs/export.md)")
+@pytest.mark.xfail(strict=True, reason="after initialisation the container sets every FMU's connected inputs "
+                   "and reads its outputs again (container.c, container_update_discrete_state): the PIs' u(0) "
+                   "is computed from the trajectory's speeds, co_sim's default from their start values "
+                   "(docs/export.md)")
 @pytest.mark.parametrize("fmi", (2, 3))
 def test_native_reference_system_reproduces_co_sim(native, fmi, tmp_path):
     s = native_reference(native, fmi)
-    path = s.export_fmu(tmp_path / "robot.fmu", fmi=fmi, step=1e-3)
+    with pytest.warns(ExportWarning):
+        path = s.export_fmu(tmp_path / "robot.fmu", fmi=fmi, step=1e-3)
     out = run_fmpy(path, s.recorded, 2.0, 1e-3)
     ref = s.run(stop=2.0, step=1e-3)
     assert max_diff(ref, out, s.recorded) <= 1e-9
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_native_reference_system_reproduces_co_sim_with_propagated_initialisation(native, fmi, tmp_path):
+    s = native_reference(native, fmi)
+    with pytest.warns(ExportWarning, match=r"pi_L\.u at t=0 s is 8\.5 there and 0\.0 by default"):
+        path = s.export_fmu(tmp_path / "robot.fmu", fmi=fmi, step=1e-3, stop=2.0)
+    assert validate_fmu(str(path)) == []
+    out = run_fmpy(path, s.recorded, 2.0, 1e-3)
+    ref = s.run(stop=2.0, step=1e-3, init_exchange="propagate")
+    assert len(out) == ref.n_rows == 2001
+    assert max_diff(ref, out, s.recorded) <= 1e-9
+    # the propagated t = 0: the PI law u = K_p (omega_ref - omega_meas) + z0 on the trajectory's speeds
+    assert out["pi_L.u"][0] == pytest.approx(demo.PI["K_p"] * OMEGA_REF["pi_L"], abs=1e-12)
+    default = s.run(stop=2.0, step=1e-3)
+    assert default["pi_L.u"][0] == 0.0 and max_diff(default, out, ["robot.x"]) > 1e-5  # the two semantics differ
+    if FMUSIM.is_file():
+        csv = tmp_path / "out.csv"
+        r = subprocess.run([str(FMUSIM), "--interface-type", "cs", "--stop-time", "2", "--output-interval", "1e-3",
+                            "--output-file", str(csv), str(path)], capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        data = np.genfromtxt(csv, delimiter=",", names=True, deletechars="", dtype=float)
+        assert len(data) == ref.n_rows
+        assert max_diff(ref, data, [n for n in s.recorded if n in data.dtype.names]) <= 1e-9
+
+
+def test_libcosim_runs_the_exported_reference_system(native, tmp_path):
+    pytest.importorskip("libcosimpy")
+    from co_sim.reference import run_libcosim
+    from co_sim.ssp import export_ssp
+    s = native_reference(native, 2)
+    ref = s.run(stop=1.0, step=1e-3, init_exchange="propagate")
+    with pytest.warns(ExportWarning):
+        path = s.export_fmu(tmp_path / "robot.fmu", fmi=2, step=1e-3)
+    outer = System("outer")
+    outer.add_fmu("sys", path)
+    ssp = export_ssp(outer, tmp_path / "outer.ssp", step=1e-3, stop=1.0)
+    names = ["robot.x", "robot.y", "robot.phi", "pi_L.u", "motor_R.tau", "enc_L.count", "odo_exact.x"]
+    t, out, _ = run_libcosim(ssp, 1.0, 1e-3, [f"sys.{n}" for n in names])
+    for n in names:
+        got = out[f"sys.{n}"]
+        assert len(got) == ref.n_rows - 1
+        assert np.max(np.abs(got - np.asarray(ref[n], float)[1:])) <= 1e-9, n
+
+
+def test_init_difference_names_the_first_signal_and_is_none_when_consistent(native):
+    s = native_reference(native, 2)
+    name, default, propagated, t = init_difference(s, 1e-3)
+    assert (name, default, propagated, t) == ("pi_L.u", 0.0, 8.5, 0.0)
+    s = closed_loop(native, 2)          # the PIs' references are start values: nothing to propagate
+    assert init_difference(s, 1e-3) is None
+    with pytest.raises(ValueError, match="init_exchange must be True, False or 'propagate', got 'sweep'"):
+        s.run(stop=1e-3, step=1e-3, init_exchange="sweep")
+
+
+def test_cli_export_warns_in_one_line_when_the_initialisation_differs(native, tmp_path, capsys):
+    from co_sim.ssp import export_ssp
+    from wmr_fmu.apps.cosim import main
+    ssp = export_ssp(native_reference(native, 2), tmp_path / "robot.ssp", step=1e-3, stop=0.1)
+    capsys.readouterr()
+    assert main(["export", str(ssp), "--fmu", str(tmp_path / "robot.fmu")]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("co-sim: warning: system 'wmr_reference'") and "pi_L.u" in err[0]
+    assert (tmp_path / "robot.fmu").is_file()
 
 
 def test_libcosim_runs_the_exported_fmu(native, tmp_path):
@@ -180,7 +247,8 @@ def test_fmusim_runs_the_exported_fmu(native, fmi, tmp_path):
 
 def test_refusals_name_what_the_engine_cannot_carry(native, tmp_path):
     s = native_reference(native, 2, odo_rate=10)
-    with pytest.raises(ExportError, match="instance 'odo_euler' steps every 10 base steps"):
+    with pytest.raises(ExportError, match="instance 'odo_euler' steps every 10 base steps: the container engine "
+                       r"\(FMU Manipulation Toolbox 2.0\) has one internal step for all its FMUs"):
         s.export_fmu(tmp_path / "x.fmu", step=1e-3)
     s = native_reference(native, 2)
     with pytest.raises(ExportError, match="algorithm 'gauss-seidel'"):

@@ -150,10 +150,19 @@ def export_main(argv) -> int:
         if step is None:
             print("co-sim: give --step (the SSP does not define a base step)", file=sys.stderr)
             return 2
+        import warnings
+        from co_sim.export import ExportWarning
         try:
-            out = ssp.system.export_fmu(a.fmu, fmi=a.fmi, step=step, inputs=a.input, outputs=a.output,
-                                        parameters=a.parameter, algorithm=ssp.algorithm or "jacobi",
-                                        start=ssp.start or 0.0, stop=ssp.stop)
+            with warnings.catch_warnings(record=True) as notes:
+                warnings.simplefilter("always", ExportWarning)
+                out = ssp.system.export_fmu(a.fmu, fmi=a.fmi, step=step, inputs=a.input, outputs=a.output,
+                                            parameters=a.parameter, algorithm=ssp.algorithm or "jacobi",
+                                            start=ssp.start or 0.0, stop=ssp.stop)
+            for w in notes:
+                if issubclass(w.category, ExportWarning):
+                    print(f"co-sim: warning: {w.message}", file=sys.stderr)
+                else:
+                    warnings.showwarning(w.message, w.category, w.filename, w.lineno)
         except (SystemDefinitionError, ValueError) as e:
             print(f"co-sim: {a.ssp}: {e}", file=sys.stderr)
             return 2
