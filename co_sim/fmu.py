@@ -193,12 +193,14 @@ class FmuComponent(Component):
     def _logger3(self, env, status, category, message):
         self._logger2(env, None, status, category, message)
 
-    def setup(self, start_time: float, stop_time: float | None = None) -> None:
+    def setup(self, start_time: float, stop_time: float | None = None, stay_in_init: bool = False) -> None:
         """Instantiate and initialise at start_time [s] with the parameters set; with ``reuse``
-        an instance kept from the last run is reset instead (instantiated anew if that fails)."""
+        an instance kept from the last run is reset instead (instantiated anew if that fails).
+        stay_in_init: leave the instance in initialisation mode (inputs may be set and outputs
+        read there); ``exit_initialisation`` ends it."""
         if self.fmu is not None and self.reuse:
             try:
-                self.reset(start_time, stop_time)
+                self.reset(start_time, stop_time, stay_in_init)
                 return
             except StepFailed:
                 self.free()
@@ -239,9 +241,9 @@ class FmuComponent(Component):
             self._flag_refs = [byref(x) for x in self._flags]
         self.counts["instantiations"] += 1
         self._comp = self.fmu.component
-        self._initialise(start_time, stop_time)
+        self._initialise(start_time, stop_time, stay_in_init)
 
-    def reset(self, start_time: float, stop_time: float | None = None) -> None:
+    def reset(self, start_time: float, stop_time: float | None = None, stay_in_init: bool = False) -> None:
         """fmi2Reset/fmi3Reset the instance, then initialise it again at start_time [s] with the
         parameters set now (the FMU's start values for the others).
 
@@ -258,9 +260,9 @@ class FmuComponent(Component):
             self._status(st)
             raise StepFailed(self.name, start_time, f"reset returned {_LABEL[st] if st < 6 else st}", self.log())
         self.counts["resets"] += 1
-        self._initialise(start_time, stop_time)
+        self._initialise(start_time, stop_time, stay_in_init)
 
-    def _initialise(self, start_time, stop_time):
+    def _initialise(self, start_time, stop_time, stay_in_init=False):
         if self.fmi == 2:
             self._call(lambda: self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time),
                        "setupExperiment", start_time)
@@ -270,10 +272,16 @@ class FmuComponent(Component):
             self._set_named(self._params)
             self._call(lambda: self.fmu.enterInitializationMode(startTime=start_time, stopTime=stop_time),
                        "enterInitializationMode", start_time)
-        self._call(self.fmu.exitInitializationMode, "exitInitializationMode", start_time)
         self._fast_in = [(self._c_set[g[0]],) + g for g in self._in]
         self._fast_out = [(self._c_get[g[0]],) + g for g in self._out]
         self._specialise()
+        self._init_time = start_time
+        if not stay_in_init:
+            self.exit_initialisation()
+
+    def exit_initialisation(self) -> None:
+        """exitInitializationMode after ``setup(..., stay_in_init=True)``."""
+        self._call(self.fmu.exitInitializationMode, "exitInitializationMode", self._init_time)
 
     def _specialise(self):
         """Per-instance closures for the common all-Real case: one copy and one C call."""

@@ -31,6 +31,7 @@ import difflib
 import math
 import shutil
 import time as _time
+import warnings
 import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +44,7 @@ from .component import Component, StepFailed, Variable
 from .results import Recorder, Result
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
+INIT_EXCHANGES = ("consistent", "none", "propagate")
 _WIDENS = {("Boolean", "Integer"), ("Boolean", "Real"), ("Integer", "Real")}
 
 
@@ -415,13 +417,17 @@ class Simulation:
 
         realtime: pace each step to the wall clock (rt_factor times faster); the result's
         ``realtime`` reports deadline misses. profile: the result's ``profile`` gives each
-        instance's own doStep time [s] and step count. init_exchange: the first step's inputs
-        are the outputs after initialisation (as libcosim); False starts every connection at 0
-        (as fmpy.ssp.simulate_ssp); "propagate": after initialisation, one Gauss-Seidel sweep in
-        instance order sets each instance's connected inputs and reads its outputs again, so an
-        output at t = start that depends directly on a connected input sees the connected value
-        (as FMU Manipulation Toolbox's container, see docs/export.md). record_every: keep every
-        n-th step (and the last).
+        instance's own doStep time [s] and step count. init_exchange: "consistent" (default;
+        True is the same): in initialisation mode every connected input is set from its
+        source's output in dependency order, algebraic loops iterated to loop_tol (within
+        loop_max_iter sweeps, else the result is flagged), so at t = start every connected
+        input equals its source's output (as libcosim and FMI importers, see docs/cosim.md
+        "Initialisation"); "none": every instance initialises on its own start values and the
+        outputs after that feed the first step (co_sim before, kept for comparison); False:
+        as "none", but every connection starts at 0 (as fmpy.ssp.simulate_ssp); "propagate":
+        as "none", then one Gauss-Seidel sweep in instance order sets each instance's connected
+        inputs and reads its outputs again (as FMU Manipulation Toolbox's container, see
+        docs/export.md). record_every: keep every n-th step (and the last).
 
         Recording streams: rows go to a bounded buffer, full buffers to a temporary file that
         the result maps (``Result.values`` is then a numpy memmap). The result's ``flags`` list
@@ -436,8 +442,11 @@ class Simulation:
             raise ValueError(f"stop ({stop!r}) must be after start ({start!r})")
         if realtime and not (rt_factor > 0 and math.isfinite(rt_factor)):
             raise ValueError(f"rt_factor must be a finite number > 0, got {rt_factor!r}")
-        if init_exchange not in (True, False, "propagate"):
-            raise ValueError(f"init_exchange must be True, False or 'propagate', got {init_exchange!r}")
+        if init_exchange is True:
+            init_exchange = "consistent"
+        if init_exchange is not False and init_exchange not in INIT_EXCHANGES:
+            raise ValueError(f"init_exchange must be one of {', '.join(map(repr, INIT_EXCHANGES))} or False, "
+                             f"got {init_exchange!r}")
         if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 1:
             raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
         record_every = int(record_every)
@@ -489,13 +498,20 @@ class Simulation:
         loop_idx = np.array(sorted({z_index[r] for c in self.loops for r in c if r in z_index}), dtype=np.intp)
         started = []
         try:
+            in_init = []
             for n in self.names:
                 c = comps[n]
                 c.bind(inputs[n], reads[n])
                 started.append(c)
-                c.setup(start, stop)
+                if init_exchange == "consistent" and hasattr(c, "exit_initialisation"):
+                    c.setup(start, stop, stay_in_init=True)
+                    in_init.append(c)
+                else:
+                    c.setup(start, stop)
             for n in self.names:
                 z[out_slice[n]] = comps[n].get_outputs()
+            if init_exchange == "consistent":
+                self._consistent_init(comps, z, gather, out_slice, in_init, result, start)
             if init_exchange == "propagate":
                 self._propagate_init(comps, z, gather, out_slice)
             self._plan(comps, rates, gather, out_slice, profile)
@@ -527,6 +543,73 @@ class Simulation:
         if out is not None:
             result.to_csv(out)
         return result
+
+    def _init_groups(self):
+        """Instance groups in initialisation order: topological over the connections whose
+        source depends directly on a connected input of its instance; a group of more than
+        one instance is a cycle of such connections, swept to a fixed point."""
+        sysm, names = self.system, self.names
+        fed = {dst for _, dst in sysm.connections}
+        edges: dict[str, set[str]] = {n: set() for n in names}
+        for src, dst in sysm.connections:
+            a, b = src.split(".", 1)[0], dst.split(".", 1)[0]
+            if any(u in fed for u in sysm.feedthrough(src)):
+                edges[a].add(b)
+        groups = []
+        for scc in reversed(_sccs({n: sorted(edges[n]) for n in names})):
+            if len(scc) == 1 and scc[0] not in edges[scc[0]]:
+                groups.append(scc)
+            else:
+                groups.append(sorted(scc, key=names.index))
+        return groups
+
+    def _init_sweep(self, members, comps, z, gather, out_slice):
+        for n in members:
+            if len(gather[n]):
+                u = z[gather[n]]
+                if n in self._affine:
+                    u = u * self._affine[n][0] + self._affine[n][1]
+                comps[n].set_inputs(u)
+            z[out_slice[n]] = comps[n].get_outputs()
+
+    def _init_exchange(self, comps, z, gather, out_slice, t, flags, when):
+        """Connected inputs from their sources' outputs, in initialisation order (see
+        _init_groups); a cycle is swept until its outputs change by at most loop_tol
+        (relative), else a flag is added to ``flags``."""
+        for g in self._init_groups():
+            if len(g) == 1:
+                self._init_sweep(g, comps, z, gather, out_slice)
+                continue
+            idx = np.concatenate([np.arange(len(z))[out_slice[n]] for n in g])
+            prev = z[idx].copy()
+            for it in range(self.loop_max_iter):
+                self._init_sweep(g, comps, z, gather, out_slice)
+                cur = z[idx]
+                if np.all(np.abs(cur - prev) <= self.loop_tol * (1.0 + np.abs(cur))):
+                    break
+                prev = cur.copy()
+            else:
+                msg = (f"initialisation {when}: the loop {' -> '.join(g)} did not converge at t = {t:.9g} s "
+                       f"within {self.loop_max_iter} sweeps (tolerance {self.loop_tol:g}, last change "
+                       f"{float(np.max(np.abs(cur - prev))):.3g}): the t = {t:.9g} s values are not consistent")
+                warnings.warn(msg, RuntimeWarning, stacklevel=4)
+                flags.append(msg)
+
+    def _consistent_init(self, comps, z, gather, out_slice, in_init, result, t):
+        """init_exchange="consistent": the exchange in initialisation mode, then every instance
+        leaves it; an FMU whose outputs change on leaving (one that answers getters in
+        initialisation mode with start values) gets the exchange again at t before its first step."""
+        flags = []
+        self._init_exchange(comps, z, gather, out_slice, t, flags, "in initialisation mode")
+        before = z.copy()
+        for c in in_init:
+            c.exit_initialisation()
+        for n in self.names:
+            z[out_slice[n]] = comps[n].get_outputs()
+        if not np.array_equal(before, z):
+            flags = []
+            self._init_exchange(comps, z, gather, out_slice, t, flags, "after initialisation mode")
+        result.flags.extend(flags)
 
     def _propagate_init(self, comps, z, gather, out_slice):
         """One Gauss-Seidel sweep at t = start: each instance in order takes its connected inputs

@@ -88,6 +88,8 @@ class SlaveCore:
         if var.causality in ("parameter", "input"):
             return self._raw[var.name]
         if self._adapter is None:
+            if self._mode == "init":
+                return var.to_raw(self._core_init_output(var))
             return var.to_raw(0.0 if var.type != "Enumeration" else var.items[0])
         if self._mode == "error":
             self._fail(RuntimeError(f"get {var.name}: the outputs are not finite after the failed step "
@@ -108,8 +110,29 @@ class SlaveCore:
             self._fail(RuntimeError(f"{var.name} is a fixed parameter and cannot be set {_WHERE[self._mode]}"),
                        self._status_error)
         self._raw[var.name] = value
+        self._init_cache = None
         if var.causality == "input":
             self._cache = None
+
+    def _core_init_output(self, var):
+        """An output in initialisation mode: what exitInitializationMode would give from the
+        current parameters and inputs, on a throw-away adapter (the instance keeps no trace);
+        cached until a parameter or input is set. Refused values fail as exitInitializationMode."""
+        y = getattr(self, "_init_cache", None)
+        if y is None:
+            try:
+                a = self._def.adapter()
+                a.setup({v.name: v.to_value(self._raw[v.name]) for v in self._def.parameters})
+                u = self._inputs()
+                bad = next((k for k, v in u.items() if isinstance(v, float) and not math.isfinite(v)), None)
+                if bad is not None:
+                    raise ValueError(f"input {bad} is not finite ({u[bad]!r}) at t={self._time!r}")
+                y = a.outputs(u)
+                self._check_outputs(y, "at the end of initialisation")
+            except (ValueError, ArithmeticError) as e:
+                self._fail(self._numerical(e, "initialisation"), self._status_error)
+            self._init_cache = y
+        return y[var.name]
 
     def _inputs(self):
         return {v.name: v.to_value(self._raw[v.name]) for v in self._def.inputs}
@@ -225,6 +248,7 @@ class SlaveCore:
         except (ValueError, ArithmeticError) as e:
             self._fail(self._numerical(e, "setFMUState"), self._status_error)
         self._raw = dict(state["raw"])
+        self._init_cache = None
         self._time = state["time"]
         self._adapter = adapter
         self._mode = state.get("mode", "instantiated" if adapter is None else "step")
