@@ -6,10 +6,10 @@ step). Its stepping is co_sim's Jacobi exactly: at every base step all instances
 inputs, all step [t, t + h], then all outputs are read. Its initialisation is co_sim's
 ``run(init_exchange="propagate")``: every instance initialises, then one Gauss–Seidel sweep in
 instance order sets the connected inputs and reads the outputs again. co_sim's default
-(``init_exchange=True``: the outputs after each instance's own initialisation feed the first
-step) gives the same result unless an output at the start time depends directly on a
-connected input whose start value is not the connected value; the export then warns
-(ExportWarning, naming the signal). See docs/export.md.
+(``init_exchange="consistent"``: the connected values exchanged in initialisation mode in
+dependency order) gives the same result unless one sweep in instance order does not reach
+the consistent values (a chain of direct feedthroughs against the instance order, an
+algebraic loop); the export then warns (ExportWarning, naming the signal). See docs/export.md.
 
 What the engine cannot carry is refused with the instance/connection named: Gauss–Seidel,
 rates other than 1 (one internal step for all FMUs), SSP linear transformations,
@@ -207,8 +207,9 @@ def export_fmu(system, path, fmi: int = 2, step: float | None = None, inputs: Se
             warnings.warn(ExportWarning(
                 f"system {system.name!r}: the exported FMU initialises as co_sim's "
                 f"run(init_exchange='propagate'), not as its default: {ref} at t={t:g} s is {y!r} "
-                f"there and {x!r} by default (an output that depends directly on a connected input whose "
-                f"start value is not the connected value; docs/export.md)"), stacklevel=3)
+                f"there and {x!r} by default (one sweep in instance order does not reach the consistent "
+                f"initial values, e.g. a chain of direct feedthroughs against the instance order; "
+                f"docs/export.md)"), stacklevel=3)
     return path
 
 

@@ -129,6 +129,9 @@ class FmuComponent(Component):
         self._mv = {v.name: v for v in self.md.modelVariables}
         self.variables = variables_of(self.md)
         self.can_get_set_state = bool(self.md.coSimulation.canGetAndSetFMUstate)
+        # ModelStructure InitialUnknowns: output -> the variables it depends on in initialisation
+        self.init_depends = {u.variable.name: None if u.dependencies is None else
+                             tuple(x.name for x in u.dependencies) for u in (self.md.initialUnknowns or [])}
         self.fmu = None
         self._fatal_box = [False]
         self._params: dict[str, Any] = {}

@@ -553,7 +553,7 @@ class Simulation:
         edges: dict[str, set[str]] = {n: set() for n in names}
         for src, dst in sysm.connections:
             a, b = src.split(".", 1)[0], dst.split(".", 1)[0]
-            if any(u in fed for u in sysm.feedthrough(src)):
+            if any(u in fed for u in self._init_feedthrough(src)):
                 edges[a].add(b)
         groups = []
         for scc in reversed(_sccs({n: sorted(edges[n]) for n in names})):
@@ -562,6 +562,19 @@ class Simulation:
             else:
                 groups.append(sorted(scc, key=names.index))
         return groups
+
+    def _init_feedthrough(self, ref):
+        """Inputs that output ref depends on at t = start: its direct feedthrough and its
+        InitialUnknowns dependencies (an FMU's output may depend on an input only there)."""
+        inst, var = ref.split(".", 1)
+        comp = self.system.instances[inst].component
+        deps = set(self.system.feedthrough(ref))
+        init = getattr(comp, "init_depends", {})
+        if var in init:
+            d = init[var]
+            ins = [n for n, v in comp.variables.items() if v.causality == "input"]
+            deps |= {f"{inst}.{n}" for n in (ins if d is None else d) if n in ins}
+        return deps
 
     def _init_sweep(self, members, comps, z, gather, out_slice):
         for n in members:

@@ -340,8 +340,13 @@ def test_python_component_one_set_step_get_per_step_and_fmu_batches_by_type(fmus
     s.add_fmu("src", fmus["Integrator"], parameters={"x0": 1.0, "u": 0.5})
     p = s.add_component(Counter("p"))
     s.connect("src.y", "p.u")
-    r = s.run(stop=1.0, step=0.1, algorithm="gauss-seidel")
+    r = s.run(stop=1.0, step=0.1, algorithm="gauss-seidel", init_exchange="none")
     assert p.calls == {"set": 10, "step": 10, "get": 11}  # plus the initial read
+    p.calls = {"set": 0, "step": 0, "get": 0}
+    s.run(stop=1.0, step=0.1, algorithm="gauss-seidel")
+    # the default initialisation adds its exchange: in initialisation mode, and once more after
+    # it because the Integrator's y changes on leaving it (pythonfmu answers 0 there)
+    assert p.calls == {"set": 12, "step": 10, "get": 14}
     np.testing.assert_allclose(r["p.y"][1:], 2.0 * (1.0 + 0.5 * r["time"][1:]), atol=1e-14)
     f = s.instances["src"].component
     assert [g[0] for g in f._in] == [] and [g[0] for g in f._out] == ["Real"]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import subprocess
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -56,7 +57,7 @@ def max_diff(ref, out, names, rows=slice(None)):
 
 @pytest.fixture(scope="module")
 def native():
-    paths = build_native(list(demo.FMU_NAMES), (2, 3))
+    paths = build_native(list(demo.FMU_NAMES) + ["Gyro"], (2, 3))
     return {(p.stem, int(p.parent.name[-1])): p for p in paths}
 
 
@@ -114,7 +115,8 @@ def test_exposed_parameter_and_input_act_like_co_sim(native, fmi, tmp_path):
 @pytest.mark.parametrize("fmi", (2, 3))
 def test_units_and_descriptions_from_the_inner_fmus(native, fmi, tmp_path):
     s = native_reference(native, fmi)
-    with pytest.warns(ExportWarning):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ExportWarning)
         path = s.export_fmu(tmp_path / "robot.fmu", fmi=fmi, step=1e-2)
     assert validate_fmu(str(path)) == []
     md = read_model_description(str(path))
@@ -132,25 +134,25 @@ def test_units_and_descriptions_from_the_inner_fmus(native, fmi, tmp_path):
     assert defs["m/s"].baseUnit.m == 1 and defs["m/s"].baseUnit.s == -1
 
 
-@pytest.mark.xfail(strict=True, reason="after initialisation the container sets every FMU's connected inputs "
-                   "and reads its outputs again (container.c, container_update_discrete_state): the PIs' u(0) "
-                   "is computed from the trajectory's speeds, co_sim's default from their start values "
-                   "(docs/export.md)")
 @pytest.mark.parametrize("fmi", (2, 3))
 def test_native_reference_system_reproduces_co_sim(native, fmi, tmp_path):
+    # co_sim's default initialisation is consistent (docs/cosim.md "Initialisation"), and so is the
+    # container's: the PIs' u(0) comes from the trajectory's speeds in both
     s = native_reference(native, fmi)
-    with pytest.warns(ExportWarning):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ExportWarning)
         path = s.export_fmu(tmp_path / "robot.fmu", fmi=fmi, step=1e-3)
     out = run_fmpy(path, s.recorded, 2.0, 1e-3)
     ref = s.run(stop=2.0, step=1e-3)
+    assert len(out) == ref.n_rows == 2001
     assert max_diff(ref, out, s.recorded) <= 1e-9
+    assert out["pi_L.u"][0] == pytest.approx(demo.PI["K_p"] * OMEGA_REF["pi_L"], abs=1e-12)
 
 
 @pytest.mark.parametrize("fmi", (2, 3))
 def test_native_reference_system_reproduces_co_sim_with_propagated_initialisation(native, fmi, tmp_path):
     s = native_reference(native, fmi)
-    with pytest.warns(ExportWarning, match=r"pi_L\.u at t=0 s is 8\.5 there and 0\.0 by default"):
-        path = s.export_fmu(tmp_path / "robot.fmu", fmi=fmi, step=1e-3, stop=2.0)
+    path = s.export_fmu(tmp_path / "robot.fmu", fmi=fmi, step=1e-3, stop=2.0)
     assert validate_fmu(str(path)) == []
     out = run_fmpy(path, s.recorded, 2.0, 1e-3)
     ref = s.run(stop=2.0, step=1e-3, init_exchange="propagate")
@@ -158,8 +160,8 @@ def test_native_reference_system_reproduces_co_sim_with_propagated_initialisatio
     assert max_diff(ref, out, s.recorded) <= 1e-9
     # the propagated t = 0: the PI law u = K_p (omega_ref - omega_meas) + z0 on the trajectory's speeds
     assert out["pi_L.u"][0] == pytest.approx(demo.PI["K_p"] * OMEGA_REF["pi_L"], abs=1e-12)
-    default = s.run(stop=2.0, step=1e-3)
-    assert default["pi_L.u"][0] == 0.0 and max_diff(default, out, ["robot.x"]) > 1e-5  # the two semantics differ
+    old = s.run(stop=2.0, step=1e-3, init_exchange="none")
+    assert old["pi_L.u"][0] == 0.0 and max_diff(old, out, ["robot.x"]) > 1e-5  # co_sim's old default differs
     if FMUSIM.is_file():
         csv = tmp_path / "out.csv"
         r = subprocess.run([str(FMUSIM), "--interface-type", "cs", "--stop-time", "2", "--output-interval", "1e-3",
@@ -175,9 +177,8 @@ def test_libcosim_runs_the_exported_reference_system(native, tmp_path):
     from co_sim.reference import run_libcosim
     from co_sim.ssp import export_ssp
     s = native_reference(native, 2)
-    ref = s.run(stop=1.0, step=1e-3, init_exchange="propagate")
-    with pytest.warns(ExportWarning):
-        path = s.export_fmu(tmp_path / "robot.fmu", fmi=2, step=1e-3)
+    ref = s.run(stop=1.0, step=1e-3)
+    path = s.export_fmu(tmp_path / "robot.fmu", fmi=2, step=1e-3)
     outer = System("outer")
     outer.add_fmu("sys", path)
     ssp = export_ssp(outer, tmp_path / "outer.ssp", step=1e-3, stop=1.0)
@@ -189,24 +190,38 @@ def test_libcosim_runs_the_exported_reference_system(native, tmp_path):
         assert np.max(np.abs(got - np.asarray(ref[n], float)[1:])) <= 1e-9, n
 
 
+def gyro_chain(native, fmi=2):
+    """traj -> gyro -> pi, added against that order: two direct feedthroughs at t = 0 (the gyro's
+    omega_meas = omega + bias there, an InitialUnknowns dependency), which one sweep in instance
+    order does not pass on."""
+    s = System("gyro_chain")
+    s.add_fmu("pi", native["WheelSpeedPI", fmi], parameters=demo.PI)
+    s.add_fmu("gyro", native["Gyro", fmi], parameters={"bias": 0.25})
+    s.add_fmu("traj", native["Trajectory", fmi], parameters=dict(r=demo.ROBOT["r"], L=demo.ROBOT["b"],
+                                                                  **demo.PATH))
+    s.connect("traj.omega_L_ref", "gyro.omega")
+    s.connect("gyro.omega_meas", "pi.omega_ref")
+    s.record("pi.u", "gyro.omega_meas", "traj.omega_L_ref")
+    return s
+
+
 def test_init_difference_names_the_first_signal_and_is_none_when_consistent(native):
-    s = native_reference(native, 2)
+    s = gyro_chain(native)
     name, default, propagated, t = init_difference(s, 1e-3)
-    assert (name, default, propagated, t) == ("pi_L.u", 0.0, 8.5, 0.0)
-    s = closed_loop(native, 2)          # the PIs' references are start values: nothing to propagate
-    assert init_difference(s, 1e-3) is None
-    with pytest.raises(ValueError, match="init_exchange must be True, False or 'propagate', got 'sweep'"):
-        s.run(stop=1e-3, step=1e-3, init_exchange="sweep")
+    # default: u = K_p (omega_L_ref + bias); the sweep in instance order gives the PI the gyro's 0 + bias
+    assert (name, default, propagated, t) == ("pi.u", 8.5 + 0.25, 0.25, 0.0)
+    assert init_difference(native_reference(native, 2), 1e-3) is None
+    assert init_difference(closed_loop(native, 2), 1e-3) is None
 
 
 def test_cli_export_warns_in_one_line_when_the_initialisation_differs(native, tmp_path, capsys):
     from co_sim.ssp import export_ssp
     from wmr_fmu.apps.cosim import main
-    ssp = export_ssp(native_reference(native, 2), tmp_path / "robot.ssp", step=1e-3, stop=0.1)
+    ssp = export_ssp(gyro_chain(native), tmp_path / "robot.ssp", step=1e-3, stop=0.1)
     capsys.readouterr()
     assert main(["export", str(ssp), "--fmu", str(tmp_path / "robot.fmu")]) == 0
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("co-sim: warning: system 'wmr_reference'") and "pi_L.u" in err[0]
+    assert len(err) == 1 and err[0].startswith("co-sim: warning: system 'gyro_chain'") and "pi.u" in err[0]
     assert (tmp_path / "robot.fmu").is_file()
 
 

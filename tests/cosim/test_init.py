@@ -1,0 +1,136 @@
+"""co_sim's initialisation: at t = start every connected input equals its source's output
+(factor/offset applied), as FMI importers (libcosim) make it, for native, Python and mixed systems."""
+
+import numpy as np
+import pytest
+
+from co_sim.component import Component, Variable
+from co_sim.system import System
+from wmr_fmu.apps import demo
+from wmr_fmu.native.build import build_native
+
+INPUTS = ("pi_L.omega_ref", "pi_L.omega_meas", "pi_R.omega_ref", "pi_R.omega_meas", "motor_L.u",
+          "motor_L.omega_w", "robot.tau_L", "robot.tau_R", "enc_L.theta", "odo_exact.count_L")
+
+
+@pytest.fixture(scope="module")
+def native():
+    paths = build_native(list(demo.FMU_NAMES), (2, 3))
+    return {(p.stem, int(p.parent.name[-1])): p for p in paths}
+
+
+def reference(fmus, fmi, python=()):
+    """The reference system, the FMUs named in ``python`` from the pythonfmu catalog."""
+    native, built = fmus
+    paths = {n: (built[n, fmi] if n in python else native[n, fmi]) for n in demo.FMU_NAMES}
+    s = demo.reference_system(paths)
+    s.record(*s.recorded, *INPUTS)
+    return s
+
+
+def pi_law(res, side, row=0):
+    """u = K_p (omega_ref - omega_meas) + z, z = 0 at t = 0, clipped to [u_min, u_max] [V]."""
+    e = res[f"pi_{side}.omega_ref"][row] - res[f"pi_{side}.omega_meas"][row]
+    return float(np.clip(demo.PI["K_p"] * e, demo.PI["u_min"], demo.PI["u_max"]))
+
+
+def assert_consistent(s, res):
+    src_of = {dst: src for src, dst in s.connections}
+    for dst in INPUTS:
+        src = src_of[dst]
+        f, o = s.transforms.get(dst, (1.0, 0.0))
+        assert res[dst][0] == f * res[src][0] + o, (dst, src)
+    for side in "LR":
+        assert res[f"pi_{side}.u"][0] == pytest.approx(pi_law(res, side), abs=1e-12)
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+@pytest.mark.parametrize("python", [(), demo.FMU_NAMES, ("WheelSpeedPI", "Trajectory")],
+                         ids=["native", "python", "mixed"])
+def test_default_t0_row_is_consistent(native, built_fmus, fmi, python):
+    s = reference((native, built_fmus), fmi, python)
+    res = s.run(stop=0.05, step=1e-3)
+    assert res.flags == []
+    assert_consistent(s, res)
+    # the circle's wheel speeds reach the PIs at t = 0
+    assert res["pi_L.omega_ref"][0] == pytest.approx(8.5, abs=1e-12)
+    assert res["pi_L.u"][0] == pytest.approx(8.5, abs=1e-12)
+    assert res["pi_R.u"][0] == pytest.approx(11.5, abs=1e-12)
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_old_initialisation_is_kept_as_none(native, built_fmus, fmi):
+    s = reference((native, built_fmus), fmi)
+    old = s.run(stop=0.05, step=1e-3, init_exchange="none")
+    # every instance on its own start values: the PIs saw omega_ref = 0, u(0) = 0
+    assert old["pi_L.omega_ref"][0] == 0.0 and old["traj.x_ref"][0] == pytest.approx(0.0, abs=1e-12)
+    assert old["pi_L.u"][0] == 0.0 != pi_law(old, "L")
+    new = s.run(stop=0.05, step=1e-3)
+    assert abs(new["motor_L.tau"][1] - old["motor_L.tau"][1]) > 0.1    # the first step's voltage differs
+    assert s.run(stop=0.05, step=1e-3, init_exchange=True)["pi_L.u"][0] == new["pi_L.u"][0]
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_native_default_equals_propagate_in_the_kernel_and_the_python_loop(native, fmi, monkeypatch):
+    # the container's initialisation (docs/export.md) reaches the same consistent t = 0 state
+    from co_sim import kernel
+    s = demo.reference_system({n: native[n, fmi] for n in demo.FMU_NAMES}, odo_rate=1)
+    b = s.run(stop=0.2, step=1e-3, init_exchange="propagate")
+    flags = ("0", "1") if kernel.library() is not None else ("0",)
+    for flag in flags:
+        monkeypatch.setenv("CO_SIM_KERNEL", flag)
+        sim = s.build()
+        a = sim.run(stop=0.2, step=1e-3)
+        assert sim.kernel_used == (flag == "1")
+        np.testing.assert_array_equal(a.values[:a.n_rows], b.values[:b.n_rows])
+    assert b["pi_R.u"][0] == pytest.approx(11.5, abs=1e-12)
+
+
+class Affine(Component):
+    """y = k u + b, evaluated when the input is set (an algebraic element with no state)."""
+
+    def __init__(self, name, k, b):
+        self.name, self.k, self.b = name, k, b
+        self.variables = {"u": Variable("u", "input"), "y": Variable("y", "output", depends_on=("u",))}
+
+    def set_inputs(self, values):
+        super().set_inputs(values)
+        self.set_output("y", self.k * self.input("u") + self.b)
+
+    def do_step(self, t, h):
+        self.set_output("y", self.k * self.input("u") + self.b)
+
+
+def loop(ka, ba, kb, bb, factor=1.0, offset=0.0):
+    s = System("loop")
+    s.add_component(Affine("a", ka, ba))
+    s.add_component(Affine("b", kb, bb))
+    s.connect("a.y", "b.u", factor=factor, offset=offset)
+    s.connect("b.y", "a.u")
+    s.record("a.y", "b.y", "a.u", "b.u")
+    return s
+
+
+def test_algebraic_loop_is_iterated_to_its_fixed_point_at_t0():
+    ka, ba, kb, bb, f, o = 0.5, 1.0, -0.8, 0.25, 2.0, 0.1
+    res = loop(ka, ba, kb, bb, f, o).run(stop=0.1, step=0.1, loop_tol=1e-14)
+    # y_a = ka (kb (f y_a + o) + bb) + ba
+    ya = (ka * (kb * o + bb) + ba) / (1 - ka * kb * f)
+    assert res["a.y"][0] == pytest.approx(ya, rel=1e-12)
+    assert res["b.u"][0] == pytest.approx(f * ya + o, rel=1e-12)
+    assert res["b.y"][0] == pytest.approx(kb * (f * ya + o) + bb, rel=1e-12)
+    assert res.flags == []
+
+
+def test_diverging_loop_at_t0_is_flagged_and_warned():
+    with pytest.warns(RuntimeWarning, match=r"initialisation in initialisation mode: the loop a -> b did not "
+                                            r"converge at t = 0 s within 7 sweeps"):
+        res = loop(2.0, 1.0, 1.5, 0.0).run(stop=0.1, step=0.1, loop_max_iter=7)
+    assert len(res.flags) == 1 and "not consistent" in res.flags[0]
+
+
+def test_init_exchange_refuses_unknown_values(native):
+    s = demo.reference_system({n: native[n, 2] for n in demo.FMU_NAMES})
+    with pytest.raises(ValueError, match=r"init_exchange must be one of 'consistent', 'none', 'propagate' or "
+                                         r"False, got 'sweep'"):
+        s.run(stop=1e-3, step=1e-3, init_exchange="sweep")
