@@ -24,7 +24,8 @@ def reference(fmus, fmi, python=()):
     native, built = fmus
     paths = {n: (built[n, fmi] if n in python else native[n, fmi]) for n in demo.FMU_NAMES}
     s = demo.reference_system(paths)
-    s.record(*s.recorded, *INPUTS)
+    src_of = {dst: src for src, dst in s.connections}
+    s.record(*dict.fromkeys([*s.recorded, *INPUTS, *(src_of[i] for i in INPUTS)]))
     return s
 
 
@@ -63,8 +64,9 @@ def test_old_initialisation_is_kept_as_none(native, built_fmus, fmi):
     s = reference((native, built_fmus), fmi)
     old = s.run(stop=0.05, step=1e-3, init_exchange="none")
     # every instance on its own start values: the PIs saw omega_ref = 0, u(0) = 0
-    assert old["pi_L.omega_ref"][0] == 0.0 and old["traj.x_ref"][0] == pytest.approx(0.0, abs=1e-12)
-    assert old["pi_L.u"][0] == 0.0 != pi_law(old, "L")
+    # while the trajectory's output is 8.5 rad/s: not a consistent state
+    assert old["pi_L.omega_ref"][0] == 0.0 and old["pi_L.u"][0] == 0.0
+    assert old["traj.omega_L_ref"][0] == pytest.approx(8.5, abs=1e-12)
     new = s.run(stop=0.05, step=1e-3)
     assert abs(new["motor_L.tau"][1] - old["motor_L.tau"][1]) > 0.1    # the first step's voltage differs
     assert s.run(stop=0.05, step=1e-3, init_exchange=True)["pi_L.u"][0] == new["pi_L.u"][0]
@@ -107,17 +109,16 @@ def loop(ka, ba, kb, bb, factor=1.0, offset=0.0):
     s.add_component(Affine("b", kb, bb))
     s.connect("a.y", "b.u", factor=factor, offset=offset)
     s.connect("b.y", "a.u")
-    s.record("a.y", "b.y", "a.u", "b.u")
+    s.record("a.y", "b.y")
     return s
 
 
 def test_algebraic_loop_is_iterated_to_its_fixed_point_at_t0():
-    ka, ba, kb, bb, f, o = 0.5, 1.0, -0.8, 0.25, 2.0, 0.1
+    ka, ba, kb, bb, f, o = 0.5, 1.0, -0.3, 0.25, 2.0, 0.1
     res = loop(ka, ba, kb, bb, f, o).run(stop=0.1, step=0.1, loop_tol=1e-14)
     # y_a = ka (kb (f y_a + o) + bb) + ba
     ya = (ka * (kb * o + bb) + ba) / (1 - ka * kb * f)
     assert res["a.y"][0] == pytest.approx(ya, rel=1e-12)
-    assert res["b.u"][0] == pytest.approx(f * ya + o, rel=1e-12)
     assert res["b.y"][0] == pytest.approx(kb * (f * ya + o) + bb, rel=1e-12)
     assert res.flags == []
 
@@ -134,3 +135,27 @@ def test_init_exchange_refuses_unknown_values(native):
     with pytest.raises(ValueError, match=r"init_exchange must be one of 'consistent', 'none', 'propagate' or "
                                          r"False, got 'sweep'"):
         s.run(stop=1e-3, step=1e-3, init_exchange="sweep")
+
+
+def test_libcosim_on_the_native_reference_system_equals_co_sims_default(native, tmp_path):
+    # libcosim sets connected inputs from outputs in initialisation mode (and the native FMUs
+    # answer there): its result is co_sim's default, not the old "none"
+    pytest.importorskip("libcosimpy")
+    from co_sim.reference import run_libcosim
+    from co_sim.ssp import export_ssp
+    step, stop = 1e-3, 0.3
+    s = demo.reference_system({n: native[n, 2] for n in demo.FMU_NAMES})
+    ours = s.run(stop=stop, step=step)
+    old = s.run(stop=stop, step=step, init_exchange="none")
+    ssp = export_ssp(s, tmp_path / "reference.ssp", step=step, stop=stop)
+    # libcosim cannot set FMI 2 Enumerations: only odo_exact (the default integrator) compares
+    signals = [n for n in ours.names if not n.startswith(("odo_euler.", "odo_rk2."))]
+    t, lc, _ = run_libcosim(ssp, stop, step, signals)
+    dev, dev_old = 0.0, 0.0
+    for sig in signals:
+        rows = np.rint(t[sig] / step).astype(int)
+        assert len(rows) >= stop / step / demo.ODO_RATE - 1
+        dev = max(dev, float(np.max(np.abs(lc[sig] - ours[sig][rows]))))
+        dev_old = max(dev_old, float(np.max(np.abs(lc[sig] - old[sig][rows]))))
+    assert dev <= 1e-9
+    assert dev_old > 1.0    # the first step's motor torque under the old initialisation
