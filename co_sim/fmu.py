@@ -9,7 +9,9 @@ set per type, one doStep and one batched get per type, each a single C call.
 from __future__ import annotations
 
 import ctypes
+import itertools
 import math
+import weakref
 import re
 import shutil
 from collections import deque
@@ -28,6 +30,10 @@ _TYPE = {"Real": "Real", "Float64": "Real", "Float32": "Real", "Integer": "Integ
          "UInt16": "Integer", "UInt32": "Integer", "UInt64": "Integer", "Boolean": "Boolean",
          "Enumeration": "Integer", "String": "String"}
 _LABEL = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+# componentEnvironment -> the log of the instance it was given to: fmpy's FMI 2 logger proxy
+# keeps one Python logger for all instances, so a message is routed by its environment
+_LOGS: "weakref.WeakValueDictionary[int, deque]" = weakref.WeakValueDictionary()
+_ENV = itertools.count(1)
 # FMI get/set function suffix -> (numpy dtype, ctypes type) of the value buffer
 _FMI2 = {"Real": (np.float64, c_double), "Integer": (np.int32, c_int), "Boolean": (np.int32, c_int)}
 _FMI3 = {"Float64": (np.float64, c_double), "Float32": (np.float32, ctypes.c_float),
@@ -189,7 +195,8 @@ class FmuComponent(Component):
         return groups
 
     def _logger2(self, env, instance, status, category, message):
-        self._log.append(f"[{_LABEL[status] if 0 <= status < 6 else status}] "
+        log = _LOGS.get(env) if env else None
+        (self._log if log is None else log).append(f"[{_LABEL[status] if 0 <= status < 6 else status}] "
                          f"{(category or b'').decode(errors='replace')}: "
                          f"{(message or b'').decode(errors='replace')}")
 
@@ -220,6 +227,9 @@ class FmuComponent(Component):
             cb.logger = fmi2CallbackLoggerTYPE(self._logger2)
             cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            env = next(_ENV)
+            _LOGS[env] = self._log
+            cb.componentEnvironment = env
             try:
                 from fmpy.logging import addLoggerProxy
                 addLoggerProxy(byref(cb))

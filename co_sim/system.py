@@ -508,10 +508,10 @@ class Simulation:
                     in_init.append(c)
                 else:
                     c.setup(start, stop)
-            for n in self.names:
-                z[out_slice[n]] = comps[n].get_outputs()
             if init_exchange == "consistent":
                 self._consistent_init(comps, z, gather, out_slice, in_init, result, start)
+            for n in self.names:
+                z[out_slice[n]] = comps[n].get_outputs()
             if init_exchange == "propagate":
                 self._propagate_init(comps, z, gather, out_slice)
             self._plan(comps, rates, gather, out_slice, profile)
@@ -613,13 +613,21 @@ class Simulation:
         leaves it; an FMU whose outputs change on leaving (one that answers getters in
         initialisation mode with start values) gets the exchange again at t before its first step."""
         flags = []
-        self._init_exchange(comps, z, gather, out_slice, t, flags, "in initialisation mode")
+        try:
+            for n in self.names:
+                z[out_slice[n]] = comps[n].get_outputs()
+            self._init_exchange(comps, z, gather, out_slice, t, flags, "in initialisation mode")
+        except StepFailed as e:
+            if not math.isnan(e.time):
+                raise
+            what = str(e).split(": ", 1)[1].split(f"\n--- log of {e.instance!r}", 1)[0]
+            raise StepFailed(e.instance, t, f"in initialisation mode, {what}", e.log) from None
         before = z.copy()
         for c in in_init:
             c.exit_initialisation()
         for n in self.names:
             z[out_slice[n]] = comps[n].get_outputs()
-        if not np.array_equal(before, z):
+        if not np.array_equal(before, z, equal_nan=True):
             flags = []
             self._init_exchange(comps, z, gather, out_slice, t, flags, "after initialisation mode")
         result.flags.extend(flags)

@@ -159,3 +159,16 @@ def test_libcosim_on_the_native_reference_system_equals_co_sims_default(native, 
         dev_old = max(dev_old, float(np.max(np.abs(lc[sig] - old[sig][rows]))))
     assert dev <= 1e-9
     assert dev_old > 1.0    # the first step's motor torque under the old initialisation
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_invalid_parameter_fails_in_initialisation_mode_naming_instance_time_and_reason(native, fmi):
+    from co_sim.component import StepFailed
+    s = demo.reference_system({n: native[n, fmi] for n in demo.FMU_NAMES})
+    s.set_parameters("motor_L", {"R_a": -1.0})
+    with pytest.raises(StepFailed, match=r"(?s)instance 'motor_L' failed its step at t = 0 s: in initialisation "
+                                         r"mode, getting outputs returned status 3.*R_a must be > 0, got -1") as e:
+        s.run(stop=0.01, step=1e-3)
+    assert e.value.instance == "motor_L" and e.value.time == 0.0
+    # the message is in motor_L's log only (fmpy's FMI 2 logger proxy is shared by all instances)
+    assert [n for n, i in s.instances.items() if "R_a must be" in i.component.log()] == ["motor_L"]
