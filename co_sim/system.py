@@ -510,8 +510,9 @@ class Simulation:
                     c.setup(start, stop)
             if init_exchange == "consistent":
                 self._consistent_init(comps, z, gather, out_slice, in_init, result, start)
-            for n in self.names:
-                z[out_slice[n]] = comps[n].get_outputs()
+            else:
+                for n in self.names:
+                    z[out_slice[n]] = comps[n].get_outputs()
             if init_exchange == "propagate":
                 self._propagate_init(comps, z, gather, out_slice)
             self._plan(comps, rates, gather, out_slice, profile)
