@@ -172,3 +172,43 @@ def test_invalid_parameter_fails_in_initialisation_mode_naming_instance_time_and
     assert e.value.instance == "motor_L" and e.value.time == 0.0
     # the message is in motor_L's log only (fmpy's FMI 2 logger proxy is shared by all instances)
     assert [n for n, i in s.instances.items() if "R_a must be" in i.component.log()] == ["motor_L"]
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_python_fmu_getters_in_initialisation_mode_leave_no_trace(built_fmus, fmi):
+    from co_sim.component import StepFailed
+    from co_sim.fmu import FmuComponent
+
+    def pi(stay):
+        c = FmuComponent("pi", built_fmus["WheelSpeedPI", fmi])
+        c.set_parameters(demo.PI)
+        c.bind(["omega_ref", "omega_meas"], ["u"])
+        c.setup(0.0, 1.0, stay_in_init=stay)
+        return c
+    a = pi(True)
+    try:
+        a.set_inputs(np.array([3.0, 1.0]))
+        assert a.get_outputs()[0] == demo.PI["K_p"] * 2.0        # from the current inputs
+        a.set_inputs(np.array([5.0, 0.5]))
+        assert a.get_outputs()[0] == demo.PI["K_p"] * 4.5        # recomputed after a set
+        a.exit_initialisation()
+        assert a.get_outputs()[0] == demo.PI["K_p"] * 4.5
+        a.do_step(0.0, 0.01)
+        b = pi(False)                                             # never asked in initialisation mode
+        try:
+            b.set_inputs(np.array([5.0, 0.5]))
+            b.do_step(0.0, 0.01)
+            assert a.get_outputs()[0] == b.get_outputs()[0] != demo.PI["K_p"] * 4.5  # same state: the integral
+        finally:
+            b.terminate()
+    finally:
+        a.terminate()
+    m = FmuComponent("motor", built_fmus["DCMotor", fmi])
+    m.set_parameters({**demo.MOTOR, "R_a": -1.0})
+    m.bind(["u", "omega_w"], ["tau"])
+    m.setup(0.0, 1.0, stay_in_init=True)
+    try:
+        with pytest.raises(StepFailed, match=r"(?s)getting outputs returned status 3.*R_a"):
+            m.get_outputs()
+    finally:
+        m.terminate()
