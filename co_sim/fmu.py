@@ -9,7 +9,9 @@ set per type, one doStep and one batched get per type, each a single C call.
 from __future__ import annotations
 
 import ctypes
+import itertools
 import math
+import weakref
 import re
 import shutil
 from collections import deque
@@ -28,6 +30,10 @@ _TYPE = {"Real": "Real", "Float64": "Real", "Float32": "Real", "Integer": "Integ
          "UInt16": "Integer", "UInt32": "Integer", "UInt64": "Integer", "Boolean": "Boolean",
          "Enumeration": "Integer", "String": "String", "Binary": "Binary", "Clock": "Clock"}
 _LABEL = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+# componentEnvironment -> the log of the instance it was given to: fmpy's FMI 2 logger proxy
+# keeps one Python logger for all instances, so a message is routed by its environment
+_LOGS: "weakref.WeakValueDictionary[int, deque]" = weakref.WeakValueDictionary()
+_ENV = itertools.count(1)
 # FMI get/set function suffix -> (numpy dtype, ctypes type) of the value buffer
 _FMI2 = {"Real": (np.float64, c_double), "Integer": (np.int32, c_int), "Boolean": (np.int32, c_int)}
 _FMI3 = {"Float64": (np.float64, c_double), "Float32": (np.float32, ctypes.c_float),
@@ -129,6 +135,9 @@ class FmuComponent(Component):
         self._mv = {v.name: v for v in self.md.modelVariables}
         self.variables = variables_of(self.md)
         self.can_get_set_state = bool(self.md.coSimulation.canGetAndSetFMUstate)
+        # ModelStructure InitialUnknowns: output -> the variables it depends on in initialisation
+        self.init_depends = {u.variable.name: None if u.dependencies is None else
+                             tuple(x.name for x in u.dependencies) for u in (self.md.initialUnknowns or [])}
         self.fmu = None
         self._fatal_box = [False]
         self._params: dict[str, Any] = {}
@@ -188,19 +197,22 @@ class FmuComponent(Component):
         return groups
 
     def _logger2(self, env, instance, status, category, message):
-        self._log.append(f"[{_LABEL[status] if 0 <= status < 6 else status}] "
+        log = _LOGS.get(env) if env else None
+        (self._log if log is None else log).append(f"[{_LABEL[status] if 0 <= status < 6 else status}] "
                          f"{(category or b'').decode(errors='replace')}: "
                          f"{(message or b'').decode(errors='replace')}")
 
     def _logger3(self, env, status, category, message):
         self._logger2(env, None, status, category, message)
 
-    def setup(self, start_time: float, stop_time: float | None = None) -> None:
+    def setup(self, start_time: float, stop_time: float | None = None, stay_in_init: bool = False) -> None:
         """Instantiate and initialise at start_time [s] with the parameters set; with ``reuse``
-        an instance kept from the last run is reset instead (instantiated anew if that fails)."""
+        an instance kept from the last run is reset instead (instantiated anew if that fails).
+        stay_in_init: leave the instance in initialisation mode (inputs may be set and outputs
+        read there); ``exit_initialisation`` ends it."""
         if self.fmu is not None and self.reuse:
             try:
-                self.reset(start_time, stop_time)
+                self.reset(start_time, stop_time, stay_in_init)
                 return
             except StepFailed:
                 self.free()
@@ -217,6 +229,9 @@ class FmuComponent(Component):
             cb.logger = fmi2CallbackLoggerTYPE(self._logger2)
             cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            env = next(_ENV)
+            _LOGS[env] = self._log
+            cb.componentEnvironment = env
             try:
                 from fmpy.logging import addLoggerProxy
                 addLoggerProxy(byref(cb))
@@ -242,9 +257,9 @@ class FmuComponent(Component):
             self._flag_refs = [byref(x) for x in self._flags]
         self.counts["instantiations"] += 1
         self._comp = self.fmu.component
-        self._initialise(start_time, stop_time)
+        self._initialise(start_time, stop_time, stay_in_init)
 
-    def reset(self, start_time: float, stop_time: float | None = None) -> None:
+    def reset(self, start_time: float, stop_time: float | None = None, stay_in_init: bool = False) -> None:
         """fmi2Reset/fmi3Reset the instance, then initialise it again at start_time [s] with the
         parameters set now (the FMU's start values for the others).
 
@@ -261,9 +276,9 @@ class FmuComponent(Component):
             self._status(st)
             raise StepFailed(self.name, start_time, f"reset returned {_LABEL[st] if st < 6 else st}", self.log())
         self.counts["resets"] += 1
-        self._initialise(start_time, stop_time)
+        self._initialise(start_time, stop_time, stay_in_init)
 
-    def _initialise(self, start_time, stop_time):
+    def _initialise(self, start_time, stop_time, stay_in_init=False):
         if self.fmi == 2:
             self._call(lambda: self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time),
                        "setupExperiment", start_time)
@@ -273,10 +288,16 @@ class FmuComponent(Component):
             self._set_named(self._params)
             self._call(lambda: self.fmu.enterInitializationMode(startTime=start_time, stopTime=stop_time),
                        "enterInitializationMode", start_time)
-        self._call(self.fmu.exitInitializationMode, "exitInitializationMode", start_time)
         self._fast_in = [(self._c_set[g[0]],) + g for g in self._in]
         self._fast_out = [(self._c_get[g[0]],) + g for g in self._out]
         self._specialise()
+        self._init_time = start_time
+        if not stay_in_init:
+            self.exit_initialisation()
+
+    def exit_initialisation(self) -> None:
+        """exitInitializationMode after ``setup(..., stay_in_init=True)``."""
+        self._call(self.fmu.exitInitializationMode, "exitInitializationMode", self._init_time)
 
     def _specialise(self):
         """Per-instance closures for the common all-Real case: one copy and one C call."""
