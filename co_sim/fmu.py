@@ -22,6 +22,7 @@ from fmpy import read_model_description
 
 from .archive import parse_xml, safe_extract
 from .component import Component, StepFailed, Variable
+from . import exchange
 
 _TYPE = {"Real": "Real", "Float64": "Real", "Float32": "Real", "Integer": "Integer", "Int32": "Integer",
          "Int8": "Integer", "Int16": "Integer", "Int64": "Integer", "UInt8": "Integer",
@@ -341,6 +342,8 @@ class FmuComponent(Component):
             idx = gather[pos]
             if t in _REAL and contiguous(idx):
                 pulls.append((fn, call_args(p_vr, n, ctypes.cast(base + 8 * int(idx[0]), dptr)), None, None))
+            elif buf.dtype in exchange._IN:
+                pulls.append((self._checked_pull(fn, call_args(p_vr, n, p_buf), buf, idx, z, pos, t), (), None, None))
             else:
                 pulls.append((fn, call_args(p_vr, n, p_buf), buf, idx))
         for fn, t, pos, vr, buf, p_vr, p_buf, n in self._fast_out:
@@ -348,6 +351,8 @@ class FmuComponent(Component):
             idx = out_slice.start + pos
             if t in _REAL and contiguous(idx):
                 pushes.append((fn, call_args(p_vr, n, ctypes.cast(base + 8 * int(idx[0]), dptr)), None, None))
+            elif buf.dtype in exchange.WIDE:
+                pushes.append((self._checked_push(fn, call_args(p_vr, n, p_buf), buf, idx, z, pos, t), (), None, None))
             else:
                 pushes.append((fn, call_args(p_vr, n, p_buf), buf, idx))
 
@@ -399,6 +404,34 @@ class FmuComponent(Component):
         else:
             step = self.do_step
         return pull, step, push
+
+    def _checked_pull(self, fn, args, buf, idx, z, pos, ftype):
+        """A pull entry of an integer group: z[idx] set only when exact in the input type."""
+        name, names, dtype = self.name, self.bound_inputs, buf.dtype
+
+        def pull(fn=fn, args=args, buf=buf, idx=idx, z=z):
+            v = z[idx]
+            j = exchange.bad_input(v, dtype)
+            if j >= 0:
+                raise exchange.refuse_input(name, names, pos, v, dtype, ftype, j)
+            buf[:] = v
+            return fn(*args)
+        return pull
+
+    def _checked_push(self, fn, args, buf, idx, z, pos, ftype):
+        """A push entry of an Int64/UInt64 group: z[idx] written only when exact in float64."""
+        name, names = self.name, self.bound_outputs
+
+        def push(fn=fn, args=args, buf=buf, idx=idx, z=z):
+            st = fn(*args)
+            if st > 1:
+                return st
+            j = exchange.bad_output(buf)
+            if j >= 0:
+                raise exchange.refuse_output(name, names, pos, buf, ftype, j)
+            z[idx] = buf
+            return st
+        return push
 
     def _call(self, fn, what, t):
         try:
@@ -491,6 +524,12 @@ class FmuComponent(Component):
         for fn, t, pos, vr, buf, p_vr, p_buf, n in self._fast_in:
             if self._real_only_in:
                 buf[:] = values
+            elif buf.dtype in exchange._IN:
+                v = values[pos]
+                j = exchange.bad_input(v, buf.dtype)
+                if j >= 0:
+                    raise exchange.refuse_input(self.name, self.bound_inputs, pos, v, buf.dtype, t, j)
+                buf[:] = v
             else:
                 buf[:] = values[pos]
             st = fn(self._comp, p_vr, n, p_buf) if self.fmi == 2 else fn(self._comp, p_vr, n, p_buf, n)
@@ -520,6 +559,10 @@ class FmuComponent(Component):
             if self._real_only_out:
                 self._y[:] = buf
             else:
+                if buf.dtype in exchange.WIDE:
+                    j = exchange.bad_output(buf)
+                    if j >= 0:
+                        raise exchange.refuse_output(self.name, self.bound_outputs, pos, buf, t, j)
                 self._y[pos] = buf
         return self._y
 

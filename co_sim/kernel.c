@@ -52,7 +52,15 @@ typedef struct {
     double tolerance;  /* a step is a deadline miss when its lateness exceeds this [s] (>= 0) */
     double spin;       /* sleep to this long before each deadline, then spin to it [s] */
     double *wake;      /* optional, n_steps: when the next step started minus its start time [s] */
+    int64_t bad;       /* status EXCHANGE: which value of the failed op is not exact */
 } Run;
+
+/* A value the float64 exchange cannot carry exactly (co_sim/exchange.py: the same rules):
+ * into an integer input, a whole number inside the type's range; out of an Int64/UInt64
+ * output, a magnitude below 2^53. */
+enum { EXCHANGE = 101 };
+#define FITS(v, lo, hi) ((v) >= (lo) && (v) <= (hi) && (v) == trunc(v))
+#define FITS_BELOW(v, lo, hi) ((v) >= (lo) && (v) < (hi) && (v) == trunc(v))
 
 static double now_s(void) {
     struct timespec ts;
@@ -72,27 +80,39 @@ static void sleep_until(double t) {
     while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR) {}
 }
 
-static void to_buf(const Op *op, const double *z) {
+/* Returns -1, or the index of the first value that does not fit its integer type. */
+static int64_t to_buf(const Op *op, const double *z) {
     for (int64_t j = 0; j < op->n; j++) {
         double v = z[op->idx[j]];
         if (op->factor) { v = v * op->factor[j]; v = v + op->offset[j]; }
         switch (op->type) {
         case T_F64: ((double *)op->buf)[j] = v; break;
         case T_F32: ((float *)op->buf)[j] = (float)v; break;
-        case T_I8: ((int8_t *)op->buf)[j] = (int8_t)v; break;
-        case T_U8: ((uint8_t *)op->buf)[j] = (uint8_t)v; break;
-        case T_I16: ((int16_t *)op->buf)[j] = (int16_t)v; break;
-        case T_U16: ((uint16_t *)op->buf)[j] = (uint16_t)v; break;
-        case T_I32: ((int32_t *)op->buf)[j] = (int32_t)v; break;
-        case T_U32: ((uint32_t *)op->buf)[j] = (uint32_t)v; break;
-        case T_I64: ((int64_t *)op->buf)[j] = (int64_t)v; break;
-        case T_U64: ((uint64_t *)op->buf)[j] = (uint64_t)v; break;
+        case T_I8: if (!FITS(v, -128.0, 127.0)) return j; ((int8_t *)op->buf)[j] = (int8_t)v; break;
+        case T_U8: if (!FITS(v, 0.0, 255.0)) return j; ((uint8_t *)op->buf)[j] = (uint8_t)v; break;
+        case T_I16: if (!FITS(v, -32768.0, 32767.0)) return j; ((int16_t *)op->buf)[j] = (int16_t)v; break;
+        case T_U16: if (!FITS(v, 0.0, 65535.0)) return j; ((uint16_t *)op->buf)[j] = (uint16_t)v; break;
+        case T_I32: if (!FITS(v, -2147483648.0, 2147483647.0)) return j; ((int32_t *)op->buf)[j] = (int32_t)v; break;
+        case T_U32: if (!FITS(v, 0.0, 4294967295.0)) return j; ((uint32_t *)op->buf)[j] = (uint32_t)v; break;
+        case T_I64: if (!FITS_BELOW(v, -9223372036854775808.0, 9223372036854775808.0)) return j;
+            ((int64_t *)op->buf)[j] = (int64_t)v; break;
+        case T_U64: if (!FITS_BELOW(v, 0.0, 18446744073709551616.0)) return j;
+            ((uint64_t *)op->buf)[j] = (uint64_t)v; break;
         default: ((bool *)op->buf)[j] = v != 0.0; break;
         }
     }
+    return -1;
 }
 
-static void from_buf(const Op *op, double *z) {
+/* Returns -1, or the index of the first Int64/UInt64 value of magnitude >= 2^53. */
+static int64_t from_buf(const Op *op, double *z) {
+    if (op->type == T_I64 || op->type == T_U64) {
+        for (int64_t j = 0; j < op->n; j++) {
+            if (op->type == T_U64 ? ((uint64_t *)op->buf)[j] >= (1ULL << 53)
+                                  : ((int64_t *)op->buf)[j] >= (1LL << 53) || ((int64_t *)op->buf)[j] <= -(1LL << 53))
+                return j;
+        }
+    }
     for (int64_t j = 0; j < op->n; j++) {
         double v;
         switch (op->type) {
@@ -110,16 +130,17 @@ static void from_buf(const Op *op, double *z) {
         }
         z[op->idx[j]] = v;
     }
+    return -1;
 }
 
-static int call(const Op *op, double *z, double t) {
+static int call(const Op *op, double *z, double t, int64_t *bad) {
     bool event = false, term = false, early = false;
     double last = 0.0;
     int st;
     switch (op->kind) {
     case OP_SET: {
         void *p = op->buf ? op->buf : (void *)(z + op->idx[0]);
-        if (op->buf) to_buf(op, z);
+        if (op->buf && (*bad = to_buf(op, z)) >= 0) return EXCHANGE;
         st = op->fmi3 ? ((set_get3)op->fn)(op->comp, op->vr, (size_t)op->n, p, (size_t)op->n)
                       : ((set_get2)op->fn)(op->comp, op->vr, (size_t)op->n, p);
         return st;
@@ -128,7 +149,7 @@ static int call(const Op *op, double *z, double t) {
         void *p = op->buf ? op->buf : (void *)(z + op->idx[0]);
         st = op->fmi3 ? ((set_get3)op->fn)(op->comp, op->vr, (size_t)op->n, p, (size_t)op->n)
                       : ((set_get2)op->fn)(op->comp, op->vr, (size_t)op->n, p);
-        if (st <= 1 && op->buf) from_buf(op, z);
+        if (st <= 1 && op->buf && (*bad = from_buf(op, z)) >= 0) return EXCHANGE;
         return st;
     }
     case OP_STEP2:
@@ -151,7 +172,7 @@ int wmr_kernel_run(const Op *ops, int64_t n_ops, double *z, double *rec, int64_t
             const Op *op = &ops[i];
             int due = op->kind == OP_GET ? (k + 1) % op->rate == 0 : k % op->rate == 0;
             if (!due) continue;
-            int st = call(op, z, t);
+            int st = call(op, z, t, &run->bad);
             if (st > 1) { run->k = k; run->failed_op = i; run->status = st; return 2; }
         }
         for (int64_t j = 0; j < n_watch; j++) {

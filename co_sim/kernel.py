@@ -35,6 +35,7 @@ _TYPES = {np.dtype(np.float64): 0, np.dtype(np.float32): 1, np.dtype(np.int8): 2
           np.dtype(np.int16): 4, np.dtype(np.uint16): 5, np.dtype(np.int32): 6, np.dtype(np.uint32): 7,
           np.dtype(np.int64): 8, np.dtype(np.uint64): 9, np.dtype(np.bool_): 10}
 TERMINATE = 100
+EXCHANGE = 101  # a value not exact in the float64 exchange (co_sim.exchange)
 
 
 class Op(ctypes.Structure):
@@ -48,7 +49,7 @@ class Run(ctypes.Structure):
                 ("failed_op", c_int64), ("status", c_int32), ("realtime", c_int32), ("t0", c_double),
                 ("h", c_double), ("rt_factor", c_double), ("wall0", c_double), ("misses", c_int64),
                 ("late_max", c_double), ("peak", c_double), ("lateness", c_void_p), ("tolerance", c_double),
-                ("spin", c_double), ("wake", c_void_p)]
+                ("spin", c_double), ("wake", c_void_p), ("bad", c_int64)]
 
 
 _lib = None
@@ -127,6 +128,7 @@ class Program:
     def __init__(self, members, h: float, jacobi: bool):
         self.keep = []  # numpy arrays the ops point into
         self.names, self.kinds = [], []
+        self.values = {}  # id(op) -> (variable names, FMI type, buffer, z indices, factor, offset)
         ops = []
 
         def arr(a, dtype):
@@ -145,9 +147,12 @@ class Program:
                     op.factor, op.offset = arr(affine[0][pos], np.float64), arr(affine[1][pos], np.float64)
                 self.keep += [vr, buf]
                 sets.append(op)
+                self.values[id(op)] = ([comp.bound_inputs[p] for p in pos], t, buf, gather[pos],
+                                       None if affine is None else affine[0][pos], None if affine is None else affine[1][pos])
             for fn, t, pos, vr, buf, p_vr, p_buf, n in comp._fast_out:
                 gets.append(Op(OP_GET, rate, fmi3, _TYPES[buf.dtype], _fnptr(fn), comp._comp, vr.ctypes.data, n,
                                buf.ctypes.data, arr(out_slice.start + pos, np.int64), None, None, 0.0))
+                self.values[id(gets[-1])] = ([comp.bound_outputs[p] for p in pos], t, buf, None, None, None)
                 self.keep += [vr, buf]
             step = Op(OP_STEP3 if fmi3 else OP_STEP2, rate, fmi3, 0, _fnptr(comp._c_step), comp._comp,
                       None, 0, None, None, None, None, rate * h)
@@ -158,10 +163,13 @@ class Program:
         else:
             order = [x for n, s, st, g in per for x in [(n, "set", o) for o in s] + [(n, "step", st)]
                      + [(n, "get", o) for o in g]]
+        self.meta = []
         for n, kind, op in order:
             self.names.append(n)
             self.kinds.append(kind)
+            self.meta.append(self.values.get(id(op)))
             ops.append(op)
+        del self.values
         self.ops = (Op * max(len(ops), 1))(*ops)
         self.n_ops = len(ops)
 
@@ -278,7 +286,26 @@ def _loop(lib, program, z, recorder, rec_idx, watch, buf, r, lateness, on_failur
             recorder.flush()
             r.row = recorder.i
             continue
+        if rc == 2 and r.status == EXCHANGE:
+            raise _refused(program, int(r.failed_op), int(r.bad), z, r.t0 + int(r.k) * r.h)
         if rc == 2:
             i = int(r.failed_op)
             on_failure(program.names[i], program.kinds[i], int(r.k), int(r.status))
         return int(r.misses), float(r.late_max), float(r.peak), lateness
+
+
+def _refused(program, i, j, z, t):
+    """The ExchangeError of value j of op i (the kernel refused it at time t [s])."""
+    from . import exchange
+    names, ftype, buf, idx, factor, offset = program.meta[i]
+    if program.kinds[i] == "get":
+        e = exchange.refuse_output(program.names[i], names, range(len(names)), buf, ftype, j)
+    else:
+        v = z[idx[j]]
+        if factor is not None:
+            v = v * factor[j]
+            v = v + offset[j]
+        vals = np.zeros(len(names))
+        vals[j] = v
+        e = exchange.refuse_input(program.names[i], names, range(len(names)), vals, buf.dtype, ftype, j)
+    return e.locate(t)

@@ -40,6 +40,7 @@ import numpy as np
 
 from . import kernel
 from .component import Component, StepFailed, Variable
+from .exchange import ExchangeError
 from .results import Recorder, Result
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
@@ -482,6 +483,7 @@ class Simulation:
         recorder = Recorder(result, n_steps // record_every + 2)
         loop_idx = np.array(sorted({z_index[r] for c in self.loops for r in c if r in z_index}), dtype=np.intp)
         started = []
+        self._t = start  # the step under way, for an ExchangeError raised without its time
         try:
             for n in self.names:
                 c = comps[n]
@@ -499,6 +501,8 @@ class Simulation:
                        record_every, loop_idx)
             recorder.finish()
         except BaseException as e:
+            if isinstance(e, ExchangeError):
+                e.locate(self._t, sysm.connections)
             recorder.finish()
             if out is not None:
                 result.to_csv(out)
@@ -632,6 +636,7 @@ class Simulation:
                        [e for r, es in pushes if (k + 1) % r == 0 for e in es]) for k in range(period)]
         for k in range(0 if self.kernel_used else n_steps):
             t = t0 + k * h
+            self._t = t
             if phases is not None:
                 p_in, p_step, p_out = phases[k % period]
                 for fn, args, buf, idx, name in p_in:
