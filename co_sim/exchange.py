@@ -50,19 +50,26 @@ class ExchangeError(StepFailed):
 
 
 def bad_input(values: np.ndarray, dtype) -> int:
-    """Index of the first value not exactly representable in integer dtype (-1: all exact)."""
-    lo, hi, excl = _IN[np.dtype(dtype)]
-    with np.errstate(invalid="ignore"):
-        ok = (values >= lo) & ((values < hi) if excl else (values <= hi)) & (values == np.trunc(values))
-    if ok.all():
-        return -1
-    return int(np.argmin(ok))
+    """Index of the first value not exactly representable in integer dtype (-1: all exact).
+    Plain Python over the few values of a port: a fraction of the cost of numpy's ufuncs."""
+    lo, hi, excl = _IN.get(dtype) or _IN[np.dtype(dtype)]
+    if excl:
+        for j, x in enumerate(values.tolist()):
+            if not (lo <= x < hi and x.is_integer()):
+                return j
+    else:
+        for j, x in enumerate(values.tolist()):
+            if not (lo <= x <= hi and x.is_integer()):
+                return j
+    return -1
 
 
 def bad_output(buf: np.ndarray) -> int:
     """Index of the first Int64/UInt64 value of magnitude >= 2^53 (-1: all exact in float64)."""
-    bad = buf >= EXACT if buf.dtype == np.uint64 else (buf >= EXACT) | (buf <= -EXACT)
-    return int(np.argmax(bad)) if bad.any() else -1
+    for j, x in enumerate(buf.tolist()):
+        if not -EXACT < x < EXACT:
+            return j
+    return -1
 
 
 def input_detail(v: float, dtype) -> str:
