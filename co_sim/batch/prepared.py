@@ -3,8 +3,8 @@
 Its structure (exchange vector, the kernel's operation list, the value-reference tables of
 the parameters) is built once. Each run then only resets every FMU instance and sets it up
 again through raw FMI calls (``fmi2Reset``, ``fmi2SetupExperiment``, the parameters one call
-per value type, ``fmi2EnterInitializationMode``/``ExitInitializationMode``; FMI 3 alike), and
-steps the whole run in the compiled kernel (``co_sim.kernel``).
+per value type, ``fmi2EnterInitializationMode``, the initialisation exchange of ``System.run``,
+``ExitInitializationMode``; FMI 3 alike), and steps the whole run in the compiled kernel (``co_sim.kernel``).
 
 The calls, values and their order per instance are those of ``System.run`` on reused
 instances (``FmuComponent(reuse=True)``), so the results are bit-identical to it. Before its first
@@ -130,7 +130,7 @@ class PreparedSystem:
                 for n in names:
                     comps[n].free()
                     comps[n].bind(self.inputs[n], self.reads[n])
-                    comps[n].setup(self.start, self.stop)
+                    comps[n].setup(self.start, self.stop, stay_in_init=True)
                 self.program = None
             else:
                 for n in names:
@@ -164,9 +164,12 @@ class PreparedSystem:
 
     def _step(self, names, comps) -> Result:
         z = np.zeros(self.n_z)
-        for n in names:
-            z[self.out_slice[n]] = FmuComponent.get_outputs(comps[n])
         result = Result(np.zeros(0), self.recorded, self.units, self.types, np.zeros((0, len(self.recorded))))
+        # System.run's default initialisation (init_exchange="consistent"), on the instances left
+        # in initialisation mode: the same exchange, order and calls (docs/cosim.md, Initialisation)
+        self.sim._affine = self.affine
+        self.sim._consistent_init(comps, z, self.gather, self.out_slice, [comps[n] for n in names], result,
+                                  self.start)
         recorder = Recorder(result, self.n_steps + 2)
         recorder.add(self.start, z[self.rec_idx])
         watch = self.jacobi and len(self.loop_idx) > 0
@@ -306,7 +309,7 @@ def _reset_and_initialise(c: FmuComponent, start: float, stop: float, table: _Pa
         _check(c, _raw(c, "fmi3EnterInitializationMode")(comp, False, 0.0, start, stop_defined,
                                                            stop if stop_defined else 0.0),
                "enterInitializationMode", start)
-    _check(c, _raw(c, f"{v}ExitInitializationMode")(comp), "exitInitializationMode", start)
+    c._init_time = start   # left in initialisation mode: PreparedSystem._step exchanges, then exits
 
 
 def _terminate(c: FmuComponent) -> None:
