@@ -31,11 +31,12 @@ class ExchangeError(StepFailed):
                  connection: str = ""):
         self.variable, self.direction, self.ftype, self.detail = variable, direction, ftype, detail
         self.connection, self.instance, self.time = connection, instance, time
+        self.phase = ""   # "in initialisation mode, " when raised by the initialisation exchange
         StepFailed.__init__(self, instance, time, self._what())
 
     def _what(self) -> str:
         conn = f" (connection {self.connection})" if self.connection else ""
-        return f"{self.direction} {self.instance}.{self.variable} ({self.ftype}){conn}: {self.detail}"
+        return f"{self.phase}{self.direction} {self.instance}.{self.variable} ({self.ftype}){conn}: {self.detail}"
 
     def locate(self, time: float | None = None, connections=()) -> "ExchangeError":
         """Fill in the time [s] (when not known yet) and the connection(s) of the variable, in place."""

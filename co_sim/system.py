@@ -664,6 +664,9 @@ class Simulation:
                 z[out_slice[n]] = comps[n].get_outputs()
             self._init_exchange(comps, z, gather, out_slice, t, flags, "in initialisation mode")
         except StepFailed as e:
+            if isinstance(e, ExchangeError):
+                e.phase = "in initialisation mode, "
+                raise e.locate(t, self.system.connections) from None
             if not math.isnan(e.time):
                 raise
             what = str(e).split(": ", 1)[1].split(f"\n--- log of {e.instance!r}", 1)[0]

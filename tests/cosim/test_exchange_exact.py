@@ -60,7 +60,7 @@ def test_counts_that_fit_pass_unchanged(counter, loop, flag, algorithm, monkeypa
         assert err is None and used == (flag == "1")
         echo = [int(v) for v in res.values[:, 1]]
         lag = 1 if algorithm == "jacobi" else 0   # Jacobi: b sees a's outputs of the previous step
-        want = [0] + [n0 + k + 1 - lag for k in range(5)]
+        want = [n0] + [n0 + k + 1 - lag for k in range(5)]   # t = 0: cnt = a.n(0) = n0 (initialisation exchange)
         assert echo == want
         assert np.array_equal(res.values[:, 0], res.values[:, 1])
 
@@ -73,7 +73,8 @@ def test_kernel_and_python_loop_agree_bit_for_bit(counter, monkeypatch):
     assert [(e, used) for _, e, used in runs] == [(None, False), (None, True)]
     out = [r for r, _, _ in runs]
     assert np.array_equal(out[0].values, out[1].values) and np.array_equal(out[0].time, out[1].time)
-    assert [int(v) for v in out[1].values[:, 1]] == [0] + [2 * (B53 // 2 - 100 + k) - 3 for k in range(5)]
+    # t = 0: b.cnt from a.n(0) in the initialisation exchange; step k: a.n of the previous point (Jacobi)
+    assert [int(v) for v in out[1].values[:, 1]] == [2 * (B53 // 2 - 100) - 3] + [2 * (B53 // 2 - 100 + k) - 3 for k in range(5)]
 
 
 @pytest.mark.parametrize("loop,flag", LOOPS)
@@ -86,7 +87,7 @@ def test_uint64_beyond_2_53_is_refused_in_one_line(counter, loop, flag, monkeypa
     assert msg.startswith("instance 'a' failed its step at t = 0 s: output a.n (UInt64) "
                           "(connection a.n -> b.cnt): the value 9007199254740993 ")
     assert (err.instance, err.variable, err.time) == ("a", "n", 0.0)
-    assert np.array_equal(res.time, [0.0]) and np.array_equal(res.values, [[0.0, 0.0]])  # rows so far kept
+    assert np.array_equal(res.time, [0.0]) and np.array_equal(res.values, [[1.0, 1.0]])  # rows so far kept (t=0: cnt = n0)
 
 
 @pytest.mark.parametrize("loop,flag", LOOPS)
@@ -111,10 +112,11 @@ def test_negative_int32_into_uint64_is_refused(counter, loop, flag, monkeypatch)
     res, err, _ = run(pair(counter, "a.neg", {"k0": -1}), flag, monkeypatch)
     msg = str(err)
     assert "\n" not in msg
-    assert msg == ("instance 'b' failed its step at t = 0 s: input b.cnt (UInt64) (connection a.neg -> b.cnt): "
-                   "the value -1.0 cannot be set exactly: a negative value into an unsigned input; the run stops "
-                   "instead of passing a wrong value")
-    assert np.array_equal(res.values, [[0.0, 0.0]])
+    # the initialisation exchange already carries a.neg(0) = -1 (docs/cosim.md, Initialisation): no row yet
+    assert msg == ("instance 'b' failed its step at t = 0 s: in initialisation mode, input b.cnt (UInt64) "
+                   "(connection a.neg -> b.cnt): the value -1.0 cannot be set exactly: a negative value into an "
+                   "unsigned input; the run stops instead of passing a wrong value")
+    assert res.values.shape == (0, 2)
 
 
 @pytest.mark.parametrize("loop,flag", LOOPS)
@@ -122,7 +124,7 @@ def test_a_count_turning_negative_is_refused_at_its_step(counter, loop, flag, mo
     # m = 2, 1, 0, -1 after steps 0..2; Jacobi sets b.cnt = -1 at step 3 (t = 3 ms)
     res, err, _ = run(pair(counter, "a.m", {"m0": 2}), flag, monkeypatch)
     assert err.instance == "b" and err.variable == "cnt" and err.time == pytest.approx(3 * H, abs=1e-15)
-    assert [int(v) for v in res.values[:, 1]] == [0, 2, 1, 0]
+    assert [int(v) for v in res.values[:, 1]] == [2, 2, 1, 0]   # t = 0: cnt = a.m(0) = m0
 
 
 @pytest.mark.parametrize("loop,flag", LOOPS)
@@ -130,7 +132,7 @@ def test_a_fraction_after_factor_is_refused(counter, loop, flag, monkeypatch):
     res, err, _ = run(pair(counter, "a.n", {"n0": 1000}, factor=0.5), flag, monkeypatch)
     # cnt = 0.5 n: 500 at step 0, 500.5 at step 1
     assert "the value 500.5 cannot be set exactly: not a whole number" in str(err)
-    assert err.time == pytest.approx(H, abs=1e-15) and [int(v) for v in res.values[:, 1]] == [0, 500]
+    assert err.time == pytest.approx(H, abs=1e-15) and [int(v) for v in res.values[:, 1]] == [500, 500]  # t = 0: 0.5 n0
 
 
 def test_the_rules_match_exact_integer_arithmetic():

@@ -25,6 +25,10 @@ class Counter64(Fmi3Slave):
         self.register_variable(Float64("seen", causality=Fmi3Causality.output))
         self.steps = 0
 
+    def enter_initialization_mode(self):
+        # outputs answered in initialisation mode, as the project's FMUs do (docs/cosim.md, Initialisation)
+        self.n, self.m, self.neg = self.n0, self.m0, self.k0
+
     def exit_initialization_mode(self):
         self.n, self.m, self.neg = self.n0, self.m0, self.k0
         self.echo, self.seen = self.cnt, float(self.cnt)
