@@ -161,3 +161,106 @@ def parse_xml(data: bytes, what: str):
     if info.doctype or info.internalDTD is not None or info.externalDTD is not None or info.system_url:
         raise UnsafeArchive(f"{what}: DOCTYPE/ENTITY declarations are not allowed")
     return root
+
+
+# -- extractions shared by content (batch sweeps: the main process and every worker) ----------
+CACHE_MANIFEST = ".co_sim_extraction.json"
+
+
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 of the file's bytes (the key of its shared extraction)."""
+    import hashlib
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def cache_root() -> Path | None:
+    """The folder of shared extractions: $CO_SIM_EXTRACT_CACHE, else co_sim_extract_<uid> in
+    the temporary folder (made private to this user); None with CO_SIM_EXTRACT_CACHE=off."""
+    import os
+    env = os.environ.get("CO_SIM_EXTRACT_CACHE")
+    if env is not None and env.strip().lower() in ("off", "0", "no", "false"):
+        return None
+    uid = os.getuid() if hasattr(os, "getuid") else 0
+    return Path(env) if env else Path(tempfile.gettempdir()) / f"co_sim_extract_{uid}"
+
+
+EXTRACTED = {"extracted": 0, "reused": 0, "repaired": 0}   # cached_extract calls in this process
+
+
+def _manifest(folder: Path) -> dict:
+    files = {}
+    for p in sorted(folder.rglob("*")):
+        if p.is_file() and not p.is_symlink() and p.name != CACHE_MANIFEST:
+            files[p.relative_to(folder).as_posix()] = [p.stat().st_size, file_sha256(p)]
+    return files
+
+
+def _intact(folder: Path) -> dict | None:
+    """The manifest of folder if every file it lists is there with its size and SHA-256, else None."""
+    import json
+    try:
+        files = json.loads((folder / CACHE_MANIFEST).read_text())["files"]
+        for rel, (size, digest) in files.items():
+            p = folder / rel
+            if p.is_symlink() or p.stat().st_size != size or file_sha256(p) != digest:
+                return None
+        return files
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def cached_extract(archive: str | Path, root: str | Path, budget: Budget | None = None,
+                   key: str | None = None) -> tuple[Path, bool]:
+    """(folder, extracted now) of archive's extraction in root/<SHA-256 of its bytes>.
+
+    The extraction is made once (``safe_extract`` into a private folder beside it, a manifest of
+    every file's size and SHA-256, then one rename: concurrent sweeps either publish it or take
+    the one published first) and reused by every later caller; a reused one is checked against
+    its manifest first, and one that differs (a file changed or missing) is moved aside, removed
+    and extracted again. The bytes of a reused extraction are taken from budget like written ones.
+    The folder is never removed by its users (other sweeps may be reading it).
+    """
+    import json
+    import os
+    archive, root = Path(archive), Path(root)
+    key = key or file_sha256(archive)
+    root.mkdir(parents=True, exist_ok=True, mode=0o700)
+    if hasattr(os, "getuid") and root.stat().st_uid != os.getuid():
+        raise UnsafeArchive(f"extraction cache {root} belongs to another user")
+    dest = root / key
+    for _ in range(3):
+        if dest.is_dir():
+            files = _intact(dest)
+            if files is not None:
+                if budget is not None:
+                    budget.take(sum(s for s, _ in files.values()), archive, "(its shared extraction)")
+                EXTRACTED["reused"] += 1
+                return dest, False
+            bad = root / f".bad-{key[:16]}-{os.getpid()}-{os.urandom(4).hex()}"
+            try:
+                os.rename(dest, bad)
+                EXTRACTED["repaired"] += 1
+            except OSError:
+                pass   # another process moved it first
+            shutil.rmtree(bad, ignore_errors=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".new-{key[:16]}-", dir=root))
+        try:
+            safe_extract(archive, tmp, budget=budget)
+            files = _manifest(tmp)
+            (tmp / CACHE_MANIFEST).write_text(json.dumps({"archive": archive.name, "files": files}))
+            try:
+                os.rename(tmp, dest)
+                EXTRACTED["extracted"] += 1
+                return dest, True
+            except OSError:   # published by another process meanwhile: check and take that one
+                shutil.rmtree(tmp, ignore_errors=True)
+                if budget is not None:
+                    budget.left += sum(s for s, _ in files.values())
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+    raise UnsafeArchive(f"{archive}: its shared extraction in {dest} keeps changing")

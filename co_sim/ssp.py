@@ -260,8 +260,13 @@ class SspSystem:
         self.system, self.start, self.stop, self.step = system, start, stop, step
         self.algorithm, self.folder = algorithm, folder
 
+    shared = False   # the folders are in a shared extraction cache: close leaves them
+
     def close(self):
         """Remove the archive's folder and the FMU folders the System extracted (it cannot run after)."""
+        if self.shared:
+            self.system._unzip_cache.clear()
+            return
         _remove_extractions(self.system)
         shutil.rmtree(self.folder, ignore_errors=True)
 
@@ -273,7 +278,10 @@ class SspSystem:
 
 
 def _remove_extractions(system: System) -> None:
+    cache = getattr(system, "extract_cache", None)
     for d, _ in system._unzip_cache.values():
+        if cache is not None and Path(d).parent == Path(cache):
+            continue
         shutil.rmtree(d, ignore_errors=True)
     system._unzip_cache.clear()
 
@@ -327,12 +335,20 @@ def _read_params(ps, what: str) -> dict:
     return out
 
 
-def import_ssp(path: str | Path, max_total: int | None = None) -> SspSystem:
-    """Read an SSP archive into a System (FMUs extracted to a temporary folder)."""
+def import_ssp(path: str | Path, max_total: int | None = None, cache: str | Path | None = None) -> SspSystem:
+    """Read an SSP archive into a System (FMUs extracted to a temporary folder).
+
+    cache: a folder of extractions shared by content (``archive.cached_extract``): the archive
+    and each FMU in it are extracted there once and reused (never removed by ``close``).
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"SSP file {path} does not exist")
     budget = Budget(max_total or MAX_TOTAL_BYTES)
+    if cache is not None:
+        from .archive import cached_extract
+        folder = cached_extract(path, cache, budget)[0]
+        return _import(path, folder, budget, Path(cache))
     folder = safe_extract(path, budget=budget)
     try:
         return _import(path, folder, budget)
@@ -341,7 +357,7 @@ def import_ssp(path: str | Path, max_total: int | None = None) -> SspSystem:
         raise
 
 
-def _import(path: Path, folder: Path, budget: Budget) -> SspSystem:
+def _import(path: Path, folder: Path, budget: Budget, cache: Path | None = None) -> SspSystem:
     ssd_file = folder / "SystemStructure.ssd"
     if not ssd_file.is_file():
         raise SystemDefinitionError(f"{path}: no SystemStructure.ssd in the archive")
@@ -356,6 +372,7 @@ def _import(path: Path, folder: Path, budget: Budget) -> SspSystem:
         raise SystemDefinitionError(f"{path}: nested systems are not supported")
     system = System(sysel.get("name") or root.get("name") or path.stem)
     system.extract_budget = budget
+    system.extract_cache = cache
     try:
         return _fill(system, root, sysel, path, folder)
     except BaseException:
@@ -409,6 +426,7 @@ def _fill(system: System, root, sysel, path: Path, folder: Path) -> SspSystem:
         if hint is not None:
             hints[name] = _float(hint, "value", what, positive=True)
         try:
+            _cached_fmu(system, name, fmu)
             comp_ = system.add_fmu(name, fmu)
         except (ValueError, RuntimeError, OSError) as e:
             text = str(e).replace(f"instance {name!r}: {fmu}", "").replace(str(fmu), comp.get("source"))
@@ -453,4 +471,19 @@ def _fill(system: System, root, sysel, path: Path, folder: Path) -> SspSystem:
                                             f"{round(r)} base steps (at most 2^31)")
             system.instances[name].rate = int(round(r))
     system.check()
-    return SspSystem(system, start, stop, step, algorithm, folder)
+    out = SspSystem(system, start, stop, step, algorithm, folder)
+    out.shared = getattr(system, "extract_cache", None) is not None
+    return out
+
+
+def _cached_fmu(system: System, name: str, fmu: Path) -> None:
+    """With a shared extraction cache, the FMU's extraction from it (``System.add_fmu`` then
+    takes it from its own cache instead of extracting again)."""
+    cache = getattr(system, "extract_cache", None)
+    key = fmu.resolve()
+    if cache is None or key in system._unzip_cache:
+        return
+    from .archive import cached_extract
+    from .fmu import load_model_description
+    d = cached_extract(fmu, cache, system.extract_budget)[0]
+    system._unzip_cache[key] = (d, load_model_description(fmu, d, name))

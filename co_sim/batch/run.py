@@ -61,7 +61,10 @@ def sweep(target: str | Path | SweepSpec, *args, **fields) -> SweepResult:
     else:
         spec = SweepSpec(target, *args, **fields)
     context = executors.mp_context(spec.mp_context) if spec.executor == "processes" else None
-    tgt = load_target(spec.target)
+    # an SSP's extractions are shared by content with the workers on this machine
+    from ..archive import cache_root
+    cache = cache_root() if spec.executor != "dask" or not spec.scheduler else None
+    tgt = load_target(spec.target, cache)
     grid = {ref: check_param(tgt, ref, vals, "grid") for ref, vals in spec.grid.items()}
     constants = {ref: check_param(tgt, ref, [v], "constants")[0] for ref, v in spec.constants.items()}
     for ref in spec.samples:
@@ -105,12 +108,13 @@ def sweep(target: str | Path | SweepSpec, *args, **fields) -> SweepResult:
     for note in store.repaired:
         log.warning("sweep %s: %s", store.out, note)
     try:
-        return _run(spec, tgt, tasks, store, ms, names, param_cols, start, stop, step, algorithm, context, t0)
+        return _run(spec, tgt, tasks, store, ms, names, param_cols, start, stop, step, algorithm, context, t0,
+                    cache)
     finally:
         store.close()
 
 
-def _run(spec, tgt, tasks, store, ms, names, param_cols, start, stop, step, algorithm, context, t0):
+def _run(spec, tgt, tasks, store, ms, names, param_cols, start, stop, step, algorithm, context, t0, cache=None):
     # workers on this machine write the signal files themselves (the main process only journals);
     # workers of a scheduler given by address may not see the folder and send the signals back
     local = spec.executor != "dask" or not spec.scheduler
@@ -123,7 +127,7 @@ def _run(spec, tgt, tasks, store, ms, names, param_cols, start, stop, step, algo
     job = Job(tgt.kind, tgt.sha256, str(tgt.path.resolve()), tgt.path.name, start, stop, step, algorithm,
               tuple(record) if record else None, tuple(ms), spec.signals,
               str(store.signals.resolve()) if spec.signals and local else None, spec.signals_format,
-              kernel.enabled())
+              kernel.enabled(), None if cache is None else str(cache))
     done = store.done()
     keep = {rid: rec for rid, rec in done.items() if rec["status"] == "ok" or not spec.retry_failed}
     todo = [t for t in tasks if t.run_id not in keep]

@@ -49,11 +49,13 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def load_target(path: str | Path) -> Target:
+def load_target(path: str | Path, cache: str | Path | None = None) -> Target:
     """Read an .ssp or .fmu once in this process: its variables and default experiment.
 
     An .fmu goes through the same safe extraction as an SSP's FMUs (``co_sim.archive``) and
-    its modelDescription.xml through the same XML checks before fmpy reads it.
+    its modelDescription.xml through the same XML checks before fmpy reads it. cache: an SSP
+    and its FMUs are extracted into this shared folder (``archive.cached_extract``), where the
+    sweep's workers find them.
     """
     path = Path(path)
     if not path.is_file():
@@ -61,7 +63,7 @@ def load_target(path: str | Path) -> Target:
     suffix = path.suffix.lower()
     if suffix == ".ssp":
         from ..ssp import import_ssp
-        with import_ssp(path) as ssp:
+        with import_ssp(path, cache=cache) as ssp:
             sysm = ssp.system
             variables, fmi_types = {}, {}
             for n, inst in sysm.instances.items():

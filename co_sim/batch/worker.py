@@ -61,6 +61,8 @@ class Job:
     signals_format: str = "csv"     # or "npy" (store.write_signals)
     kernel: bool = True            # the compiled kernel and the prepared fast path (CO_SIM_KERNEL of
     #                                the sweep's process); False: the Python loop, as before issue 18
+    cache: str | None = None       # folder of the shared extractions (archive.cached_extract); None:
+    #                                each worker extracts the target into its own temporary folder
 
 
 @dataclass
@@ -81,9 +83,9 @@ class SystemRunner:
     free, after a fatal error only free), so the next run instantiates them again.
     """
 
-    def __init__(self, archive: Path):
+    def __init__(self, archive: Path, cache: str | None = None):
         from ..ssp import import_ssp
-        self.ssp = import_ssp(archive)
+        self.ssp = import_ssp(archive, cache=cache)
         self.fmus: list[FmuComponent] = []
         self.base = {}
         self.prepared = None        # PreparedSystem of the last experiment, False: not possible
@@ -273,7 +275,7 @@ def runner_for(job: Job, data: bytes | None = None):
     if r is None:
         _register_cleanup()
         archive = _archive(job, data)
-        r = SystemRunner(archive) if job.kind == "ssp" else FmuRunner(archive)
+        r = SystemRunner(archive, job.cache if data is None else None) if job.kind == "ssp" else FmuRunner(archive)
         cache[key] = r
         with _lock:
             _all_runners.append((key, cache, r))
