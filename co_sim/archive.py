@@ -177,17 +177,6 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def cache_root() -> Path | None:
-    """The folder of shared extractions: $CO_SIM_EXTRACT_CACHE, else co_sim_extract_<uid> in
-    the temporary folder (made private to this user); None with CO_SIM_EXTRACT_CACHE=off."""
-    import os
-    env = os.environ.get("CO_SIM_EXTRACT_CACHE")
-    if env is not None and env.strip().lower() in ("off", "0", "no", "false"):
-        return None
-    uid = os.getuid() if hasattr(os, "getuid") else 0
-    return Path(env) if env else Path(tempfile.gettempdir()) / f"co_sim_extract_{uid}"
-
-
 EXTRACTED = {"extracted": 0, "reused": 0, "repaired": 0}   # cached_extract calls in this process
 
 

@@ -61,9 +61,31 @@ def sweep(target: str | Path | SweepSpec, *args, **fields) -> SweepResult:
     else:
         spec = SweepSpec(target, *args, **fields)
     context = executors.mp_context(spec.mp_context) if spec.executor == "processes" else None
-    # an SSP's extractions are shared by content with the workers on this machine
-    from ..archive import cache_root
-    cache = cache_root() if spec.executor != "dask" or not spec.scheduler else None
+    cache, own = _extraction_cache(spec)
+    try:
+        return _sweep(spec, context, cache, t0)
+    finally:
+        if own:   # the workers are gone
+            import shutil
+            shutil.rmtree(cache, ignore_errors=True)
+
+
+def _extraction_cache(spec) -> tuple[Path | None, bool]:
+    """(folder, removed at the end) of the extractions the sweep's process shares with its workers
+    on this machine (``archive.cached_extract``): $CO_SIM_EXTRACT_CACHE if set (kept, shared by
+    every sweep using it), none with CO_SIM_EXTRACT_CACHE=off or a scheduler given by address,
+    else a temporary folder of this sweep."""
+    import os
+    import tempfile
+    env = os.environ.get("CO_SIM_EXTRACT_CACHE", "").strip()
+    if env.lower() in ("off", "0", "no", "false") or (spec.executor == "dask" and spec.scheduler):
+        return None, False
+    if env:
+        return Path(env), False
+    return Path(tempfile.mkdtemp(prefix="co_sim_sweep_")), True
+
+
+def _sweep(spec, context, cache, t0) -> SweepResult:
     tgt = load_target(spec.target, cache)
     grid = {ref: check_param(tgt, ref, vals, "grid") for ref, vals in spec.grid.items()}
     constants = {ref: check_param(tgt, ref, [v], "constants")[0] for ref, v in spec.constants.items()}

@@ -371,8 +371,13 @@ def _register_cleanup() -> None:
         _finalize_pid[0] = os.getpid()
 
 
+_worker_id = [None, ""]   # (pid, id): the host name is looked up once per process
+
+
 def worker_id() -> str:
-    return f"{socket.gethostname()}:{os.getpid()}"
+    if _worker_id[0] != os.getpid():
+        _worker_id[:] = [os.getpid(), f"{socket.gethostname()}:{os.getpid()}"]
+    return _worker_id[1]
 
 
 def run_task(job: Job, task: Task, data: bytes | None = None) -> dict:

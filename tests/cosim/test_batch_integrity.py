@@ -242,7 +242,8 @@ def test_kill_9_of_the_sweep_leaves_no_process_and_the_restart_cleans_its_scratc
     grid = ["--param", "robot.r=0.04:0.06:12"]
     args = [str(ref_ssp), *grid, "--metric", "x=final(robot.x)", "--stop", "20", "--step", "0.01",
             "--workers", "2", "--chunk", "1", "--no-plots", "--no-progress", "--out", str(out)]
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    # workers extracting into the scratch (with the shared extraction cache they extract nothing)
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "CO_SIM_EXTRACT_CACHE": "off"}
     main = subprocess.Popen([sys.executable, "-c", "import sys; from co_sim.batch import main; "
                              "sys.exit(main(sys.argv[1:]))", *args], env=env, cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
