@@ -65,7 +65,8 @@ for job in jobs:
                 continue
             (setr if vr[k][1] in ("Real", "Float64") else seti)([vr[k][0]], [v])
     def outs():
-        return [(getr if vr[n][1] in ("Real", "Float64") else geti)([vr[n][0]])[0] for n in job["outputs"]]
+        return [f.getUInt64([vr[n][0]])[0] if vr[n][1] == "UInt64" else
+                (getr if vr[n][1] in ("Real", "Float64") else geti)([vr[n][0]])[0] for n in job["outputs"]]
     setu(job["schedule"][0][2])
     f.exitInitializationMode()
     rows = [outs()]

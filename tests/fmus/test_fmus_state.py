@@ -140,7 +140,7 @@ def test_all_fmus_at_once_interleaved_match_their_references(built_fmus, fmi):
                     inst.step(t, h)
                     rows.append(inst.get(*[o.name for o in d.outputs]))
         for name, (d, inst, sched, rows) in runs.items():
-            _, ref = read_reference(d)
+            _, ref = read_reference(d, fmi=fmi)
             np.testing.assert_allclose(np.array(rows, dtype=float),
                                        np.array(ref, dtype=float)[:, 1 + len(d.inputs):], rtol=0, atol=1e-12,
                                        err_msg=name)

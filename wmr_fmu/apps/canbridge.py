@@ -233,7 +233,7 @@ def hil_main(argv) -> int:
         lines = str(e).splitlines()
         errors = [ln.strip() for ln in lines[1:] if "ERROR" in ln]
         text = "; ".join(lines[:1] + errors)
-        if "Initialization" in lines[0]:  # a component refused its parameters: bad input
+        if "Initialization" in lines[0] or "in initialisation mode" in lines[0]:  # refused parameters: bad input
             p.error(text)
         print(f"can-bridge hil: {text}", file=sys.stderr)
         return EXIT_BUS
