@@ -113,16 +113,19 @@ def gap_ambiguous(gap, max_wheel_speed, cpr, bits):
     return tick_bound(max_wheel_speed, cpr, gap) >= float(1 << (bits - 1))
 
 
+def _arc_terms(phi, dphi, method):
+    """(heading of the chord, chord scale s, ds/d(dphi), d(ang)/d(dphi)) of one step of ``method``."""
+    if method == "euler":
+        return phi, 1.0, 0.0, 0.0
+    if method == "rk2":
+        return phi + 0.5 * dphi, 1.0, 0.0, 0.5
+    s, ds = sinc_and_derivative(0.5 * dphi)
+    return phi + 0.5 * dphi, s, 0.5 * ds, 0.5
+
+
 def _jacobian_rows(phi, dx, dy, dphi, method, xp):
     """Rows of (F_q, F_d) as nested lists of floats or broadcastable arrays (xp: math or numpy)."""
-    if method == "euler":
-        ang, s, ds, h = phi, 1.0, 0.0, 0.0
-    elif method == "rk2":
-        ang, s, ds, h = phi + 0.5 * dphi, 1.0, 0.0, 0.5
-    else:
-        ang, h = phi + 0.5 * dphi, 0.5
-        s, ds = sinc_and_derivative(0.5 * dphi)
-        ds = 0.5 * ds
+    ang, s, ds, h = _arc_terms(phi, dphi, method)
     c, sn = xp.cos(ang), xp.sin(ang)
     gx = c * dx - sn * dy  # global displacement before scaling
     gy = sn * dx + c * dy
@@ -159,14 +162,7 @@ def _scalar_step(x, y, phi, P6, dx, dy, dphi, B, Q, method):
 
     P6 = [p00, p01, p02, p11, p12, p22]; B: 3 rows of n_wheels; Q: per-wheel variances.
     Returns ((x, y, phi), P6)."""
-    if method == "euler":
-        ang, s, ds, h = phi, 1.0, 0.0, 0.0
-    elif method == "rk2":
-        ang, s, ds, h = phi + 0.5 * dphi, 1.0, 0.0, 0.5
-    else:
-        ang, h = phi + 0.5 * dphi, 0.5
-        s, ds = sinc_and_derivative(0.5 * dphi)
-        ds = 0.5 * ds
+    ang, s, ds, h = _arc_terms(phi, dphi, method)
     c, sn = math.cos(ang), math.sin(ang)
     gx = c * dx - sn * dy
     gy = sn * dx + c * dy
