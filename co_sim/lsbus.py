@@ -37,6 +37,7 @@ from pathlib import Path
 
 from .archive import parse_xml
 from .component import Component, StepFailed
+from .pacing import pace
 
 MIME_CAN = 'application/org.fmi-standard.fmi-ls-bus.can; version="1.0.0"'
 NETWORK_TERMINAL = "org.fmi-ls-bus.network-terminal"
@@ -697,14 +698,7 @@ def run_loop(sim, comps, z, recorder, rec_idx, result, t0, h, n_steps, realtime,
                 i = 0
             recorder.i = i
         if realtime:
-            target = wall0 + (k + 1) * h / rt_factor
-            now = _time.perf_counter()
-            if now > target:
-                misses += 1
-                late_max = max(late_max, now - target)
-            else:
-                while (now := _time.perf_counter()) < target:
-                    _time.sleep(min(target - now, 1e-3) if target - now > 2e-4 else 0)
+            misses, late_max = pace(wall0, k, h, rt_factor, misses, late_max)
     result.wall_time = _time.perf_counter() - wall0
     result.flags += net.flags
     if realtime:

@@ -42,6 +42,7 @@ import numpy as np
 from . import kernel
 from .component import Component, StepFailed, Variable
 from .exchange import ExchangeError
+from .pacing import pace
 from .results import Recorder, Result
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
@@ -874,14 +875,7 @@ class Simulation:
                     i = 0
                 recorder.i = i
             if realtime:
-                target = wall0 + (k + 1) * h / rt_factor
-                now = _time.perf_counter()
-                if now > target:
-                    misses += 1
-                    late_max = max(late_max, now - target)
-                else:
-                    while (now := _time.perf_counter()) < target:
-                        _time.sleep(min(target - now, 1e-3) if target - now > 2e-4 else 0)
+                misses, late_max = pace(wall0, k, h, rt_factor, misses, late_max)
         result.wall_time = _time.perf_counter() - wall0
         if watch and not peak <= DIVERGENCE * (1.0 + start_mag):
             loops = "; ".join(" -> ".join(c + [c[0]]) for c in self.loops)
