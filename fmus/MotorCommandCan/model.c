@@ -33,16 +33,12 @@ void model_init(Instance *inst) {
 void model_outputs(Instance *inst) { (void)inst; }
 
 static void check_stale(Instance *inst, double now) {
-    int m, any = 0;
-    for (m = 0; m < I(n_wheels) / 2; m++) {
-        if (LS.seen[m] && !LS.stale[m] && now - LS.last_rx[m] > V(timeout)) {
-            LS.stale[m] = 1;
-            I(stale)++;
+    int m;
+    unsigned gone = ls_check_stale(I(n_wheels) / 2, LS.seen, LS.stale, LS.last_rx, now, V(timeout), &I(stale),
+                                   &B(is_stale));
+    for (m = 0; m < I(n_wheels) / 2; m++)
+        if (gone & (1u << m))
             *w_of(inst, 2 * m) = *w_of(inst, 2 * m + 1) = *u_of(inst, 2 * m) = *u_of(inst, 2 * m + 1) = 0.0;
-        }
-        any |= LS.stale[m];
-    }
-    B(is_stale) = any;
 }
 
 WmrStatus model_step(Instance *inst, double h) {

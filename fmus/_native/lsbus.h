@@ -89,6 +89,25 @@ static inline uint64_t ls_sensor_raw(double t) {
     return (uint64_t)n & (((uint64_t)1 << LS_SENSOR_BITS) - 1);
 }
 
+/* Stale receive messages: message m < n_msg, received before (seen[m]) and silent for more than
+ * timeout [s] at now [s], becomes stale once (counted in *count). Returns a bit mask of the
+ * messages that became stale now; *any: whether one is stale. */
+static inline unsigned ls_check_stale(int n_msg, const int32_t *seen, int32_t *stale, const double *last_rx,
+                                      double now, double timeout, int32_t *count, int32_t *any) {
+    unsigned now_stale = 0;
+    int m;
+    *any = 0;
+    for (m = 0; m < n_msg; m++) {
+        if (seen[m] && !stale[m] && now - last_rx[m] > timeout) {
+            stale[m] = 1;
+            (*count)++;
+            now_stale |= 1u << m;
+        }
+        *any |= stale[m];
+    }
+    return now_stale;
+}
+
 /* worst-case bits of a bit-stuffed classic CAN data frame with an 11-bit id and n data bytes
  * (inter-frame space included): 8n + 47 + floor((34 + 8n - 1)/4); 29-bit id: 8n + 67 + floor((54 + 8n - 1)/4) */
 static inline int ls_can_frame_bits(int n, int extended) {

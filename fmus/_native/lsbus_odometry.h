@@ -58,15 +58,7 @@ void model_outputs(Instance *inst) {
 }
 
 static void check_stale(Instance *inst, double now) {
-    int m, any = 0;
-    for (m = 0; m < N_MSG; m++) {
-        if (LS.seen[m] && !LS.stale[m] && now - LS.last_rx[m] > V(timeout)) {
-            LS.stale[m] = 1;
-            I(stale)++;
-        }
-        any |= LS.stale[m];
-    }
-    B(is_stale) = any;
+    ls_check_stale(N_MSG, LS.seen, LS.stale, LS.last_rx, now, V(timeout), &I(stale), &B(is_stale));
 }
 
 WmrStatus model_step(Instance *inst, double h) {
