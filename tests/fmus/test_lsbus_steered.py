@@ -214,21 +214,31 @@ def test_registered_in_the_catalog():
 def test_direct_connection_equals_the_odometry_fmu(fmus, node, case):
     """WheelEncoderCan -> node (direct) gives exactly the <Drive>Odometry FMU on the same counts and the same
     (DBC-quantised) steering angles, sample by sample; distances from the cumulative counts."""
+    _direct(fmus, node, case, 3)
+
+
+def test_direct_connection_across_the_sensor_clock_wrap(fmus):
+    """11 s: the 20-bit SensorTime wraps at 10.48576 s; the steering pairing and the checks go on through it."""
+    _direct(fmus, "AckermannOdometryCan", {"alpha_max": 0.5}, 11)
+
+
+def _direct(fmus, node, case, stop):
     ref_name, inputs = REFS[node]
     n, steered = len(inputs), node in STEERED
-    ch = SteerChain(fmus, node, n, steered, case).run(3_000_000_000)
+    n_ev = 100 * stop + 1
+    ch = SteerChain(fmus, node, n, steered, case).run(stop * 1_000_000_000)
     ref = Reference(fmus, ref_name, case)
     try:
         steer = dict(ch.steer_sent())
         if steered:
-            assert len(steer) == 301
+            assert len(steer) == n_ev
             for t, a in steer.items():  # the frame's Alpha is the angle to 0.0001 rad (cantools decode)
                 assert abs(a - alpha(t)) <= 0.5e-4 + 1e-12
         else:
             assert steer == {}
         # one event per 10 ms: the encoder frame(s) and the WMR_STEER frame of a tick in one Rx_Data
-        assert len(ch.rows) == 301
-        assert ch.odo.get("accepted") == 301 * ((n + 1) // 2 + steered)
+        assert len(ch.rows) == n_ev
+        assert ch.odo.get("accepted") == n_ev * ((n + 1) // 2 + steered)
         for k, (t, got) in enumerate(ch.rows):
             want = ref.step(t, inputs, counts(t, n), steer.get(t))
             for v in ref.outs:
@@ -237,7 +247,7 @@ def test_direct_connection_equals_the_odometry_fmu(fmus, node, case):
                 assert got["alpha"] == steer[t]
         last = ch.rows[-1][1]
         r = ch.odo.get("r")
-        for i, dn in enumerate(a - b for a, b in zip(counts(3.0, n), counts(0.0, n))):
+        for i, dn in enumerate(a - b for a, b in zip(counts(float(stop), n), counts(0.0, n))):
             assert last[f"distance_{i}"] == pytest.approx(r * 2 * math.pi * dn / 1024, rel=1e-12)
         assert abs(last["phi"] - ref.s.getFloat64([ref.vr["phi0"]])[0]) > 0.1 and last["x"] != 0.0
         for c in ("bad_checksum", "counter_gap", "late", "implausible", "duplicate", "stale", "incomplete",
