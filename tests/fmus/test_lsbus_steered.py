@@ -264,9 +264,10 @@ def test_bus_with_drops_pairs_steering_by_sensor_time(fmus):
     """WheelEncoderCan -> CanBus (seeded drops) -> AckermannOdometryCan: WMR_STEER (260) arrives one frame time
     after WMR_ENC_01 (256) of its tick. Each update equals the AckermannOdometry FMU stepped at the node's
     event times on the received samples, with the newest received steering angle whose SensorTime is not
-    after the sample's (the FMU holds alpha over the following interval); counter_gap = the frames missed."""
+    after the sample's (the FMU holds alpha over the following interval); counter_gap = the frames missed.
+    11 s: through the wrap of the 20-bit SensorTime at 10.48576 s."""
     ch = SteerChain(fmus, "AckermannOdometryCan", 2, True, {}, {"bit_rate": 500_000, "drop_rate": 0.15, "seed": 5})
-    ch.run(2_000_000_000)
+    ch.run(11_000_000_000)
     ref = Reference(fmus, "AckermannOdometry", {})
     try:
         steer, enc = [], []  # (event t, SensorTime raw, Alpha) / (event t, SensorTime raw, (Ticks0, Ticks1))
@@ -281,11 +282,14 @@ def test_bus_with_drops_pairs_steering_by_sensor_time(fmus):
                 else:
                     d = ENC01.decode(f["data"], scaling=False)
                     enc.append((t, d["SensorTime"], (d["Ticks0"], d["Ticks1"])))
+        steer = [(t, st, a) for (t, _, a), st in zip(steer, unwrap([x[1] for x in steer]))]
+        enc = [(t, st, n) for (t, _, n), st in zip(enc, unwrap([x[1] for x in enc]))]
+        assert enc[-1][1] > 2 ** 20 and steer[-1][1] > 2 ** 20
         dropped = ch.bus.get("frames_dropped")
         assert dropped > 10 and ch.odo.get("bus_errors") == dropped
         assert [e[1] for e in enc[:3]] == [0, 1000, 2000] and [s_[1] for s_ in steer[:3]] == [0, 1000, 2000]
         gaps = sum((ts[-1] - ts[0]) // 1000 + 1 - len(ts) for ts in ([e[1] for e in enc], [s_[1] for s_ in steer]))
-        assert gaps > 5 and ch.odo.get("counter_gap") == gaps  # no wrap of the 20-bit SensorTime in 2 s
+        assert gaps > 50 and ch.odo.get("counter_gap") == gaps
         assert ch.odo.get("accepted") == len(enc) + len(steer)
         assert all(a < b for (a, *_), (b, *_) in zip(steer, steer[1:])) and len(ch.rows) == len(enc) + len(steer)
         k = 0
@@ -300,22 +304,42 @@ def test_bus_with_drops_pairs_steering_by_sensor_time(fmus):
             for v in ref.outs:
                 assert got[v] == want[v], (k, t, v, got[v], want[v])
             k += 1
-        assert k == len(enc) > 150 and abs(ch.rows[-1][1]["phi"]) > 0.1
+        assert k == len(enc) > 800 and abs(ch.rows[-1][1]["phi"]) > 0.1
         assert ch.odo.get("waiting_aux") == 0 and ch.odo.get("late") == 0 and ch.odo.get("stale") == 0
     finally:
         ref.free()
         ch.free()
 
 
+def unwrap(raw, bits=20):
+    """Increasing SensorTimes [10 us] from their raw values modulo 2^bits."""
+    out, off = [], 0
+    for a, b in zip([None, *raw], raw):
+        if a is not None and b < a - 2 ** (bits - 1):
+            off += 2 ** bits
+        out.append(b + off)
+    return out
+
+
 def enc01(k, ticks, counter=None):
-    """WMR_ENC_01 of tick k (SensorTime k * 10 ms), encoded by cantools, CRC by crccheck."""
-    return _frame(ENC01, {"Counter": k % 16 if counter is None else counter, "SensorTime": k * 0.01,
+    """WMR_ENC_01 of tick k (SensorTime k * 10 ms mod 2^20 x 10 us), encoded by cantools, CRC by crccheck."""
+    return _frame(ENC01, {"Counter": k % 16 if counter is None else counter, "SensorTime": _st(k),
                           "Ticks0": ticks[0] % 65536, "Ticks1": ticks[1] % 65536})
 
 
 def steer_frame(k, a, counter=None, crc_fix=True, length=8):
-    return _frame(STEER, {"Counter": k % 16 if counter is None else counter, "SensorTime": k * 0.01, "Alpha": a},
+    return _frame(STEER, {"Counter": k % 16 if counter is None else counter, "SensorTime": _st(k), "Alpha": a},
                   crc_fix, length)
+
+
+def _st(k):
+    """SensorTime [s] of tick k as the 20-bit signal holds it."""
+    return (k * 1000 % 2 ** 20) * 1e-5
+
+
+def quantised(a):
+    """The Alpha a WMR_STEER frame carries for angle a (cantools encode and decode)."""
+    return STEER.decode(STEER.encode({"CRC": 0, "Counter": 0, "SensorTime": 0, "Alpha": a}))["Alpha"]
 
 
 def _frame(msg, sig, crc_fix=True, length=8):
@@ -360,7 +384,7 @@ def test_steering_frame_checks_and_stale(fmus):
     try:
         for k in range(5):
             _feed(node, k * 0.01, enc01(k, ticks(k)) + steer_frame(k, 0.1 * k))
-        assert node.get("alpha") == STEER.decode(STEER.encode({"CRC": 0, "Counter": 0, "SensorTime": 0, "Alpha": 0.4}))["Alpha"]
+        assert node.get("alpha") == quantised(0.4)
         seq = [  # (k, steer payload, counter expected to grow)
             (5, steer_frame(5, -0.3, crc_fix=False), "bad_checksum"),
             (6, steer_frame(6, -0.3, length=7), "bad_length"),
@@ -407,7 +431,7 @@ def test_no_steering_yet_waits(fmus):
         for k in range(4, 40):
             a = alpha(k * 0.01)
             got = _feed(node, k * 0.01, enc01(k, (cnt(k), 0)) + steer_frame(k, a))
-            a_q = STEER.decode(STEER.encode({"CRC": 0, "Counter": 0, "SensorTime": 0, "Alpha": a}))["Alpha"]
+            a_q = quantised(a)
             if k == 4:
                 assert node.get("waiting_aux") == 4 and got["x"] == 0.0  # the frame of 4 came after its sample
                 ref.step(k * 0.01, ("count_S",), [cnt(k)], a_q)
@@ -497,3 +521,26 @@ def test_random_and_broken_operations_under_sanitizers(tmp_path, name):
     """The ASan + UBSan fuzz run of test_lsbus_fmus (no warning at -Wall -Wextra, no crash, errors logged)."""
     from test_lsbus_fmus import test_random_and_broken_operations_under_sanitizers as fuzz
     fuzz(tmp_path, name)
+
+
+def test_steering_pairing_across_the_wrap_with_a_lost_encoder_frame(fmus):
+    """Ticks 1040..1060 (the 20-bit SensorTime wraps between 1048 and 1049); the encoder frame of 1049 is lost:
+    the update of 1050 takes the angle of 1048 (not the newer wrapped 1049), as the TricycleOdometry FMU
+    stepped on the received samples."""
+    node = Node(fmus["TricycleOdometryCan"], "w")
+    ref = Reference(fmus, "TricycleOdometry", {})
+    cnt = lambda k: math.floor(300.0 * (k - 1040) + 25.0 * math.sin(0.2 * k))  # noqa: E731
+    try:
+        for k in range(1040, 1061):
+            a = 0.6 * math.sin(0.7 * k)  # a new angle every tick, up to 0.6 rad
+            got = _feed(node, k * 0.01, (b"" if k == 1049 else enc01(k, (cnt(k), 0))) + steer_frame(k, a))
+            if k == 1049:
+                continue
+            want = ref.step(k * 0.01, ("count_S",), [cnt(k)], quantised(a))
+            for v in ("x", "y", "phi", "v", "omega", "var_x", "var_phi"):
+                assert got[v] == want[v], (k, v)
+        assert node.get("counter_gap") == 1 and node.get("late") == 0 and node.get("accepted") == 41
+        assert abs(got["phi"]) > 0.05
+    finally:
+        ref.free()
+        node.free()
