@@ -7,7 +7,8 @@
  * the event; pose frames WMR_ODOM_POSE/WMR_ODOM_TWIST out at each tick of the 20 ms Can.Tx_Clock.
  * Steering: the update of the interval (t_(k-1), t_k] takes the Alpha of the newest accepted WMR_STEER
  * frame whose SensorTime is not after t_(k-1) (the <Drive>Odometry FMU holds alpha over the interval),
- * so the result does not depend on the order or latency of the frames on the bus.
+ * so the result does not depend on the order or latency of the frames on the bus (none that old: the
+ * nearest after; none at all: waiting_aux, the estimator starts again at the next sample).
  * The including model.c defines N_WHEELS (1..4), HAS_AUX (0 or 1: the estimator reads V(alpha)) and
  * body() as for encoder_odometry.h; model.h gives N_Z, N_ZI and LS_MODEL_STATE OdoCanState
  * (lsbus_odometry_state.h).
@@ -108,7 +109,7 @@ static int64_t sensor_diff(int64_t a, int64_t b) {
 
 #if HAS_AUX
 /* the steering angle of the interval that starts at the last sample (raw SensorTime sample_raw): the newest
- * kept WMR_STEER frame not after it, else the oldest kept (the nearest after); 0 if none is kept */
+ * kept WMR_STEER frame not after it, else the oldest kept (the nearest after); returns 0 if none is kept */
 static int steer_of_interval(const Instance *inst, double *alpha) {
     int j;
     if (LS.steer_n == 0) return 0;
