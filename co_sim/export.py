@@ -11,6 +11,13 @@ dependency order) gives the same result unless one sweep in instance order does 
 the consistent values (a chain of direct feedthroughs against the instance order, an
 algebraic loop); the export then warns (ExportWarning, naming the signal). See docs/export.md.
 
+An exposed parameter/input the system leaves at its FMU's start gets no container start value, so
+the value an importer sets is kept whenever it sets it. One the system sets to another value
+("pinned") gets the system's value from the container at fmi2SetupExperiment /
+fmi3EnterInitializationMode, after any value an importer set before: FMI 2 keeps what is set
+after fmi2SetupExperiment; FMI 3 exposes pinned variables read-only (calculatedParameter) and
+refuses them when asked for by name. See docs/export.md.
+
 What the engine cannot carry is refused with the instance/connection named: Gauss–Seidel,
 rates other than 1 (one internal step for all FMUs), SSP linear transformations,
 type-changing connections.
@@ -74,7 +81,9 @@ def export_fmu(system, path, fmi: int = 2, step: float | None = None, inputs: Se
     inputs: unconnected inner inputs to expose ('instance.variable'; default all of them).
     outputs: inner outputs to expose (default the recorded signals, else every output).
     parameters: inner parameters to expose (default those the system sets; the others keep
-    the system's values inside). Names, units, descriptions,
+    the system's values inside). FMI 3: a parameter/input the system sets to another value than its
+    FMU's start is exposed read-only (calculatedParameter), and refused when named in inputs/parameters
+    (the container would overwrite what an importer set before initialisation). Names, units, descriptions,
     variability and start values come from the inner modelDescriptions. start/stop [s] go
     to the DefaultExperiment. check_init: run co_sim for one step both ways and warn
     (ExportWarning) when the FMU's initialisation will give another result than co_sim's
@@ -119,6 +128,7 @@ def export_fmu(system, path, fmi: int = 2, step: float | None = None, inputs: Se
 
     unconnected = [f"{n}.{v.name}" for n in system.instances for v in mds[n].modelVariables
                    if v.causality == "input" and f"{n}.{v.name}" not in fed and v.type in _NUMERIC]
+    explicit_inputs, explicit_params = inputs, parameters
     if inputs is None:
         inputs = unconnected
     if outputs is None:
@@ -145,6 +155,20 @@ def export_fmu(system, path, fmi: int = 2, step: float | None = None, inputs: Se
     dup = sorted({r for r in exposed if exposed.count(r) > 1})
     if dup:
         raise ExportError(f"{dup[0]!r} is exported twice (as parameter, input or output)")
+    pinned = {ref: sd for ref in list(params) + list(inputs)
+              if (sd := _pinned_value(system, ref, inner(ref, "exported variable")[1])) is not None}
+    read_only = set()
+    if fmi == 3:
+        asked = [("parameter", r) for r in (explicit_params or ())] + [("input", r) for r in (explicit_inputs or ())]
+        for kind, ref in asked:
+            if ref in pinned:
+                s, d = pinned[ref]
+                raise ExportError(
+                    f"exported {kind} {ref!r}: the system sets it to {s!r}, not its FMU's start {d!r}, and the "
+                    f"FMI 3 container (FMU Manipulation Toolbox 2.0) sets that value again in "
+                    f"fmi3EnterInitializationMode, so a value an importer set before would be lost; export FMI 2, "
+                    f"or leave it at its FMU's start in the system (docs/export.md)")
+        read_only = set(pinned)  # exposed read-only (calculatedParameter): the importer cannot set them
 
     try:
         from fmu_manipulation_toolbox.container.builder import FMUContainer
@@ -166,8 +190,12 @@ def export_fmu(system, path, fmi: int = 2, step: float | None = None, inputs: Se
         try:
             for n in system.instances:
                 c.get_fmu(f"{n}.fmu")
+            exposed_set = set(params) | set(inputs)
             for n, inst in system.instances.items():
                 for p, val in inst.parameters.items():
+                    ref = f"{n}.{p}"
+                    if ref in exposed_set and ref not in pinned:
+                        continue  # the FMU's own start: no container start value, so the importer's value stays
                     c.add_start_value(f"{n}.fmu", p, _value_text(inst.component._value(p, val)))
             for src, dst in system.connections:
                 (i, v), (j, w) = src.split(".", 1), dst.split(".", 1)
@@ -189,6 +217,8 @@ def export_fmu(system, path, fmi: int = 2, step: float | None = None, inputs: Se
                                     for ref in inputs})
         _add_units(tmp, fmi, {ref: inner(ref, "exported variable") for ref in exposed},
                    {n: md.unitDefinitions for n, md in mds.items()})
+        if read_only:
+            _mark_read_only(tmp, read_only)
         path.parent.mkdir(parents=True, exist_ok=True)
         shutil.move(str(tmp), str(path))
     finally:
@@ -211,6 +241,61 @@ def export_fmu(system, path, fmi: int = 2, step: float | None = None, inputs: Se
                 f"initial values, e.g. a chain of direct feedthroughs against the instance order; "
                 f"docs/export.md)"), stacklevel=3)
     return path
+
+
+def _start(v):
+    """The start value of the inner variable v as Python value (None without one)."""
+    if v.start is None:
+        return None
+    text = str(v.start).strip()
+    if v.type == "Boolean":
+        return text in ("true", "1")
+    if v.type in ("Real", "Float64", "Float32"):
+        return float(text)
+    try:
+        return int(text)
+    except ValueError:
+        return None
+
+
+def _pinned_value(system, ref, v):
+    """(system value, FMU start) of the exposed parameter/input ref when the system sets it to another
+    value than its FMU's start (the container must then set it), else None."""
+    i, name = ref.split(".", 1)
+    inst = system.instances[i]
+    if name not in inst.parameters:
+        return None
+    s, d = inst.component._value(name, inst.parameters[name]), _start(v)
+    if d is not None and s == d:
+        return None
+    return s, d
+
+
+def _mark_read_only(fmu: Path, refs: set) -> None:
+    """FMI 3: the exposed variables refs become read-only calculatedParameters (listed as InitialUnknowns): the
+    container sets their system values in fmi3EnterInitializationMode, after any value an importer set before."""
+    from lxml import etree
+
+    def edit(data: bytes) -> bytes:
+        root = etree.fromstring(data)
+        vrs = []
+        for el in root.find("ModelVariables"):
+            if el.get("name") in refs:
+                el.set("causality", "calculatedParameter")
+                el.set("variability", "fixed")
+                el.set("initial", "calculated")
+                el.attrib.pop("start", None)
+                for st in el.findall("Start"):
+                    el.remove(st)
+                vrs.append(el.get("valueReference"))
+        ms = root.find("ModelStructure")
+        known = {u.get("valueReference") for u in ms.findall("InitialUnknown")}
+        after = [c for c in ms if c.tag in ("Output", "ContinuousStateDerivative", "ClockedState", "InitialUnknown")]
+        at = ms.index(after[-1]) + 1 if after else 0
+        for k, vr in enumerate(vr for vr in vrs if vr not in known):
+            ms.insert(at + k, etree.Element("InitialUnknown", valueReference=vr))
+        return etree.tostring(root, xml_declaration=True, encoding="UTF-8")
+    _rewrite(fmu, "modelDescription.xml", edit)
 
 
 def _rewrite(fmu: Path, name: str, edit) -> None:
