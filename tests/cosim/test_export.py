@@ -50,6 +50,60 @@ def run_fmpy(path, names, stop, step, start_values=None):
     return np.load(out)
 
 
+_ORDER_CHILD = """
+import json, shutil, sys, numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
+a = json.loads(sys.argv[1])
+md = read_model_description(a["path"])
+vs = {v.name: v for v in md.modelVariables}
+fmi3 = md.fmiVersion.startswith("3")
+d = extract(a["path"])
+f = (FMU3Slave if fmi3 else FMU2Slave)(guid=md.instantiationToken if fmi3 else md.guid, unzipDirectory=d,
+        modelIdentifier=md.coSimulation.modelIdentifier, instanceName="x")
+def call(kind, names, values=None):
+    t = vs[names[0]].type
+    fn = getattr(f, kind + (t if fmi3 else {"Float64": "Real", "Int32": "Integer"}.get(t, t)))
+    return fn([vs[n].valueReference for n in names], *([values] if values is not None else []))
+def put():
+    for n, x in a["values"].items():
+        call("set", [n], [x])
+f.instantiate()
+if a["when"] == "instantiated": put()
+if fmi3:
+    f.enterInitializationMode(startTime=0.0)
+else:
+    f.setupExperiment(startTime=0.0)
+    if a["when"] == "setup": put()
+    f.enterInitializationMode()
+if a["when"] == "init": put()
+f.exitInitializationMode()
+n = int(round(a["stop"] / a["step"]))
+rows = []
+for k in range(n + 1):
+    rows.append([float(call("get", [name])[0]) for name in a["names"]])
+    if k < n:
+        f.doStep(k * a["step"], a["step"])
+f.terminate(); f.freeInstance(); shutil.rmtree(d, ignore_errors=True)
+np.save(a["out"], np.rec.fromarrays(np.array(rows).T, names=a["names"]))
+"""
+
+
+def run_order(path, when, values, names, stop, step):
+    """The FMU stepped by fmpy's FMI 2/3 slave in a child process, values {name: value} set
+    "instantiated" (right after instantiation), "setup" (FMI 2: after fmi2SetupExperiment),
+    "init" (in initialisation mode) or "never"; names recorded at t = 0 and after every step."""
+    import json
+    import sys
+    out = Path(path).with_name(f"{Path(path).stem}_{when}.npy")
+    arg = dict(path=str(path), when=when, values=values, names=list(names), stop=stop, step=step, out=str(out))
+    r = subprocess.run([sys.executable, "-c", _ORDER_CHILD, json.dumps(arg)], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return np.load(out)
+
+
 def max_diff(ref, out, names, rows=slice(None)):
     return max(float(np.max(np.abs(np.asarray(ref[n], float)[rows] - np.asarray(out[n], float)[rows])))
                for n in names)
@@ -65,15 +119,17 @@ def native_reference(native, fmi, odo_rate=1):
     return demo.reference_system({n: native[n, fmi] for n in demo.FMU_NAMES}, odo_rate=odo_rate)
 
 
-def closed_loop(native, fmi):
-    """The reference system without its trajectory: the PIs track constant wheel speeds."""
+def closed_loop(native, fmi, leave=()):
+    """The reference system without its trajectory: the PIs track constant wheel speeds.
+    leave: 'instance.variable' the system does not set (they keep their FMU's start)."""
     full = native_reference(native, fmi)
     s = System("wheels")
     for n, inst in full.instances.items():
         if n != "traj":
-            s.add_fmu(n, inst.source, parameters=inst.parameters)
+            s.add_fmu(n, inst.source, parameters={p: v for p, v in inst.parameters.items() if f"{n}.{p}" not in leave})
     for n, w in OMEGA_REF.items():
-        s.set_parameters(n, {"omega_ref": w})
+        if f"{n}.omega_ref" not in leave:
+            s.set_parameters(n, {"omega_ref": w})
     for a, b in full.connections:
         if not a.startswith("traj."):
             s.connect(a, b)
@@ -93,9 +149,8 @@ def test_closed_loop_reproduces_co_sim(native, fmi, tmp_path):
     assert np.ptp(out["robot.x"]) > 0.5 and out["enc_L.count"][-1] > 1000  # it drove
 
 
-@pytest.mark.parametrize("fmi", (2, pytest.param(3, marks=pytest.mark.xfail(strict=True, reason=(
-    "the toolbox's FMI 3 container re-applies every start value in fmi3EnterInitializationMode: what the "
-    "importer set before is lost (docs/export.md)")))))
+# FMI 3 exposes the system's pinned values read-only: test_fmi3_pinned_variables_are_read_only_and_refused_by_name
+@pytest.mark.parametrize("fmi", (2,))
 def test_exposed_parameter_and_input_act_like_co_sim(native, fmi, tmp_path):
     s = closed_loop(native, fmi)
     path = s.export_fmu(tmp_path / "wheels.fmu", fmi=fmi, step=1e-3)
@@ -110,6 +165,76 @@ def test_exposed_parameter_and_input_act_like_co_sim(native, fmi, tmp_path):
     assert max_diff(ref, out, s.recorded) <= 1e-9
     base = run_fmpy(path, ["robot.x"], 1.0, 1e-3)
     assert abs(base["robot.x"][-1] - out["robot.x"][-1]) > 1e-3  # the new values acted
+
+
+ORDER_SIGNALS = ["robot.x", "robot.y", "robot.phi", "pi_L.u", "motor_R.tau", "odo_exact.x", "enc_L.count"]
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_free_parameter_and_input_are_kept_in_every_call_order(native, fmi, tmp_path):
+    # robot.m and pi_L.omega_ref left at their FMU's start, pi_L.K_p set to its start: no container start value,
+    # so the importer's value stays whether it is set before setupExperiment/enterInitializationMode or in it
+    s = closed_loop(native, fmi, leave=("robot.m", "pi_L.omega_ref"))
+    assert "m" not in s.instances["robot"].parameters and s.instances["pi_L"].parameters["K_p"] == 1.0
+    path = s.export_fmu(tmp_path / "free.fmu", fmi=fmi, step=1e-3, parameters=["robot.m", "pi_L.K_p"])
+    assert validate_fmu(str(path)) == []
+    vs = {v.name: v for v in read_model_description(str(path)).modelVariables}
+    assert (vs["robot.m"].causality, float(vs["robot.m"].start)) == ("parameter", 10.0)  # DiffDriveDynamics' own
+    assert (vs["pi_L.omega_ref"].causality, float(vs["pi_L.omega_ref"].start)) == ("input", 0.0)
+    assert vs["pi_L.K_p"].causality == "parameter"
+    plain = s.run(stop=1.0, step=1e-3)
+    out = run_order(path, "never", {}, ORDER_SIGNALS, 1.0, 1e-3)
+    assert len(out) == plain.n_rows == 1001 and max_diff(plain, out, ORDER_SIGNALS) <= 1e-9
+    values = {"robot.m": 12.0, "pi_L.omega_ref": 3.0, "pi_L.K_p": 1.5}
+    s.set_parameters("robot", {"m": 12.0})
+    s.set_parameters("pi_L", {"omega_ref": 3.0, "K_p": 1.5})
+    ref = s.run(stop=1.0, step=1e-3)
+    assert abs(ref["robot.x"][-1] - plain["robot.x"][-1]) > 1e-3  # the values act
+    for when in ("instantiated", "init") + (("setup",) if fmi == 2 else ()):
+        out = run_order(path, when, values, ORDER_SIGNALS, 1.0, 1e-3)
+        assert max_diff(ref, out, ORDER_SIGNALS) <= 1e-9, when
+    out = run_fmpy(path, ORDER_SIGNALS, 1.0, 1e-3, start_values=values)
+    assert max_diff(ref, out, ORDER_SIGNALS) <= 1e-9
+
+
+def test_fmi3_pinned_variables_are_read_only_and_refused_by_name(native, tmp_path, capsys):
+    # the FMI 3 container sets its start values again in fmi3EnterInitializationMode, after what an importer set
+    # before: a variable the system sets to another value than its FMU's start is exposed read-only
+    s = closed_loop(native, 3)
+    path = s.export_fmu(tmp_path / "wheels.fmu", fmi=3, step=1e-3)
+    assert validate_fmu(str(path)) == []
+    md = read_model_description(str(path))
+    vs = {v.name: v for v in md.modelVariables}
+    for ref in ("robot.m", "pi_L.omega_ref", "enc_L.cpr", "odo_euler.integrator"):
+        assert (vs[ref].causality, vs[ref].variability, vs[ref].initial, vs[ref].start) == (
+            "calculatedParameter", "fixed", "calculated", None), ref
+        assert vs[ref] in [u.variable for u in md.initialUnknowns], ref
+    assert (vs["robot.b"].causality, float(vs["robot.b"].start)) == ("parameter", 0.3)  # system value = FMU start
+    names = ORDER_SIGNALS + ["robot.m", "pi_L.omega_ref"]
+    out = run_order(path, "never", {}, names, 1.0, 1e-3)
+    ref = s.run(stop=1.0, step=1e-3)
+    assert max_diff(ref, out, ORDER_SIGNALS) <= 1e-9
+    assert out["robot.m"][0] == demo.ROBOT["m"] == 8.0 and out["pi_L.omega_ref"][0] == 8.5  # readable
+    import sys
+    r = subprocess.run([sys.executable, "-c", "import sys; from fmpy import simulate_fmu; "
+                        "simulate_fmu(sys.argv[1], stop_time=0.01, start_values={'robot.m': 12.0})", str(path)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode != 0 and "robot.m" in r.stderr  # fmpy refuses to set it: nothing is lost silently
+    with pytest.raises(ExportError, match=r"exported parameter 'robot.m': the system sets it to 8.0, not its "
+                       r"FMU's start 10.0, .*fmi3EnterInitializationMode.*export FMI 2"):
+        s.export_fmu(tmp_path / "x.fmu", fmi=3, step=1e-3, parameters=["robot.m"])
+    with pytest.raises(ExportError, match=r"exported input 'pi_L.omega_ref': the system sets it to 8.5, not its "
+                       r"FMU's start 0.0"):
+        s.export_fmu(tmp_path / "x.fmu", fmi=3, step=1e-3, inputs=["pi_L.omega_ref"])
+    assert not (tmp_path / "x.fmu").exists()
+    from co_sim.ssp import export_ssp
+    from wmr_fmu.apps.cosim import main
+    ssp = export_ssp(s, tmp_path / "wheels.ssp", step=1e-3, stop=0.5)
+    capsys.readouterr()
+    assert main(["export", str(ssp), "--fmu", str(tmp_path / "y.fmu"), "--fmi", "3", "--parameter", "robot.m"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "'robot.m'" in err[0] and "Traceback" not in err[0]
+    assert not (tmp_path / "y.fmu").exists()
 
 
 @pytest.mark.parametrize("fmi", (2, 3))
@@ -289,14 +414,17 @@ def test_cli_export(native, tmp_path, capsys):
     s = closed_loop(native, 3)
     ssp = export_ssp(s, tmp_path / "wheels.ssp", step=1e-3, stop=0.5)
     fmu = tmp_path / "wheels.fmu"
+    # FMI 3: robot.b is at its FMU's start (settable); the inputs the system sets are read-only
+    # (robot.m, which the system sets, is refused by name: test_fmi3_pinned_variables_are_read_only_and_refused_by_name)
     assert main(["export", str(ssp), "--fmu", str(fmu), "--fmi", "3", "--output", "robot.x",
-                 "--output", "enc_R.count", "--parameter", "robot.m"]) == 0
+                 "--output", "enc_R.count", "--parameter", "robot.b"]) == 0
     assert validate_fmu(str(fmu)) == []
     md = read_model_description(str(fmu))
     assert md.fmiVersion == "3.0"
-    exposed = {v.name: v.causality for v in md.modelVariables if v.causality in ("input", "output", "parameter")}
-    assert exposed == {"robot.x": "output", "enc_R.count": "output", "robot.m": "parameter",
-                       "pi_L.omega_ref": "input", "pi_R.omega_ref": "input"}
+    exposed = {v.name: v.causality for v in md.modelVariables
+               if v.causality in ("input", "output", "parameter", "calculatedParameter")}
+    assert exposed == {"robot.x": "output", "enc_R.count": "output", "robot.b": "parameter",
+                       "pi_L.omega_ref": "calculatedParameter", "pi_R.omega_ref": "calculatedParameter"}
     out = run_fmpy(fmu, ["robot.x", "enc_R.count"], 0.5, 1e-3)
     ref = s.run(stop=0.5, step=1e-3)
     assert max_diff(ref, out, ["robot.x", "enc_R.count"]) <= 1e-9
