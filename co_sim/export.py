@@ -219,6 +219,7 @@ def export_fmu(system, path, fmi: int = 2, step: float | None = None, inputs: Se
                    {n: md.unitDefinitions for n, md in mds.items()})
         if read_only:
             _mark_read_only(tmp, read_only)
+            _refuse_sets(tmp, {ref: inner(ref, "exported variable") for ref in read_only}, mds)
         path.parent.mkdir(parents=True, exist_ok=True)
         shutil.move(str(tmp), str(path))
     finally:
@@ -296,6 +297,53 @@ def _mark_read_only(fmu: Path, refs: set) -> None:
             ms.insert(at + k, etree.Element("InitialUnknown", valueReference=vr))
         return etree.tostring(root, xml_declaration=True, encoding="UTF-8")
     _rewrite(fmu, "modelDescription.xml", edit)
+
+
+def _refuse_sets(fmu: Path, read_only: dict, mds: dict) -> None:
+    """FMI 3: a set of a read-only variable fails (fmi3Error) even from an importer that sets a calculatedParameter
+    anyway (fmusim does): its container port also links to an inner output of its type, preferably of its own
+    instance, which the FMU refuses to set. The port's value is still read from its own variable (first link)."""
+    import zipfile
+    from fmu_manipulation_toolbox.container.types import FMI_TO_CONTAINER, enumeration_as_integer
+    from lxml import etree
+
+    def kind(v):
+        return FMI_TO_CONTAINER[3].get(enumeration_as_integer(v.type, 3))
+
+    with zipfile.ZipFile(fmu) as z:
+        root = etree.fromstring(z.read("modelDescription.xml"))
+    vr_of = {el.get("name"): int(el.get("valueReference")) for el in root.find("ModelVariables")}
+    names = list(mds)
+    guards = {}
+    for ref, (inst, v) in read_only.items():
+        for j in [inst] + [n for n in names if n != inst]:
+            out = next((w for w in mds[j].modelVariables if w.causality == "output" and kind(w) == kind(v)), None)
+            if out is not None:
+                guards[vr_of[ref]] = (kind(v), names.index(j), out.valueReference)
+                break
+    if not guards:
+        return
+
+    def edit(data: bytes) -> bytes:
+        lines = data.decode("utf-8").split("\n")
+        section, header = None, None
+        for k, line in enumerate(lines):
+            if line.startswith("# CONTAINER I/O"):
+                section = ""
+            elif section is not None and line.startswith("# "):
+                if line[2:] not in FMI_TO_CONTAINER[3].values():
+                    break
+                section, header = line[2:], k + 1
+            elif section and k != header:
+                tok = line.split()
+                g = guards.get(int(tok[0])) if tok else None
+                if g is not None and g[0] == section:
+                    tok[2] = str(int(tok[2]) + 1)
+                    lines[k] = " ".join(tok + [str(g[1]), str(g[2])])
+                    n_ports, n_links = lines[header].split()
+                    lines[header] = f"{n_ports} {int(n_links) + 1}"
+        return "\n".join(lines).encode("utf-8")
+    _rewrite(fmu, "resources/container.txt", edit)
 
 
 def _rewrite(fmu: Path, name: str, edit) -> None:

@@ -90,16 +90,19 @@ np.save(a["out"], np.rec.fromarrays(np.array(rows).T, names=a["names"]))
 """
 
 
-def run_order(path, when, values, names, stop, step):
+def run_order(path, when, values, names, stop, step, ok=True):
     """The FMU stepped by fmpy's FMI 2/3 slave in a child process, values {name: value} set
     "instantiated" (right after instantiation), "setup" (FMI 2: after fmi2SetupExperiment),
-    "init" (in initialisation mode) or "never"; names recorded at t = 0 and after every step."""
+    "init" (in initialisation mode) or "never"; names recorded at t = 0 and after every step.
+    ok=False: the child's CompletedProcess, for a run expected to fail."""
     import json
     import sys
     out = Path(path).with_name(f"{Path(path).stem}_{when}.npy")
     arg = dict(path=str(path), when=when, values=values, names=list(names), stop=stop, step=step, out=str(out))
     r = subprocess.run([sys.executable, "-c", _ORDER_CHILD, json.dumps(arg)], capture_output=True, text=True,
                        timeout=300)
+    if not ok:
+        return r
     assert r.returncode == 0, r.stderr[-2000:]
     return np.load(out)
 
@@ -195,6 +198,14 @@ def test_free_parameter_and_input_are_kept_in_every_call_order(native, fmi, tmp_
         assert max_diff(ref, out, ORDER_SIGNALS) <= 1e-9, when
     out = run_fmpy(path, ORDER_SIGNALS, 1.0, 1e-3, start_values=values)
     assert max_diff(ref, out, ORDER_SIGNALS) <= 1e-9
+    if FMUSIM.is_file():
+        csv = tmp_path / "out.csv"
+        sv = [a for n, x in values.items() for a in ("--start-value", n, repr(x))]
+        r = subprocess.run([str(FMUSIM), "--interface-type", "cs", "--stop-time", "1", "--output-interval", "1e-3",
+                            *sv, "--output-file", str(csv), str(path)], capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        data = np.genfromtxt(csv, delimiter=",", names=True, deletechars="", dtype=float)
+        assert len(data) == ref.n_rows and max_diff(ref, data, ORDER_SIGNALS) <= 1e-9
 
 
 def test_fmi3_pinned_variables_are_read_only_and_refused_by_name(native, tmp_path, capsys):
@@ -220,6 +231,15 @@ def test_fmi3_pinned_variables_are_read_only_and_refused_by_name(native, tmp_pat
                         "simulate_fmu(sys.argv[1], stop_time=0.01, start_values={'robot.m': 12.0})", str(path)],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode != 0 and "robot.m" in r.stderr  # fmpy refuses to set it: nothing is lost silently
+    # an importer that sets it anyway gets Error (its port also links to an inner output of its type)
+    for when in ("instantiated", "init"):
+        r = run_order(path, when, {"robot.m": 12.0}, ["robot.x"], 0.01, 1e-3, ok=False)
+        assert r.returncode != 0 and "fmi3SetFloat64 failed with status 3" in r.stderr, when
+    if FMUSIM.is_file():
+        r = subprocess.run([str(FMUSIM), "--interface-type", "cs", "--stop-time", "0.01", "--start-value", "robot.m",
+                            "12", "--output-file", str(tmp_path / "o.csv"), str(path)], capture_output=True,
+                           text=True, timeout=300)
+        assert r.returncode != 0 and "failed to set Float64" in r.stdout + r.stderr
     with pytest.raises(ExportError, match=r"exported parameter 'robot.m': the system sets it to 8.0, not its "
                        r"FMU's start 10.0, .*fmi3EnterInitializationMode.*export FMI 2"):
         s.export_fmu(tmp_path / "x.fmu", fmi=3, step=1e-3, parameters=["robot.m"])
