@@ -1,0 +1,161 @@
+"""An FMU Manipulation Toolbox 2.0 LS-BUS container (co_sim.export / the toolbox API) run in fmpy against co_sim.
+
+Issue 16: "an FMU Manipulation Toolbox LS-BUS container of encoder + bus + odometry runs in fmpy and gives the
+co_sim result". With fmu-manipulation-toolbox 2.0 this is BLOCKED by the toolbox (docs/can_lsbus.md, "FMU
+Manipulation Toolbox containers"): its builder schedules only ``countdown`` clocks, so our nodes' ``constant``
+Tx_Clock never ticks inside the container; and its runtime never delivers a Binary clocked by a clock it
+schedules itself (a bus simulation's countdown Tx_Clock), so no receiver behind a bus gets a frame whatever
+clock kind the nodes use. Each test runs the real container and the co_sim run of the same system, compares
+them where the container works, and reports xfail only when the container shows exactly that defect (the
+co_sim run then exchanges frames, the container none); any other difference fails.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import shutil
+
+import numpy as np
+import pytest
+
+from co_sim.component import Component, Variable
+from co_sim.system import System
+
+import lsbus_examples
+
+fmpy = pytest.importorskip("fmpy")
+pytest.importorskip("fmu_manipulation_toolbox.container.builder")
+
+BLOCKED_CLOCKS = ("FMU Manipulation Toolbox 2.0 schedules only countdown clocks (container/builder.py: ClockList gets "
+                  "a link's target only if intervalVariability == 'countdown'): the constant Tx_Clock of "
+                  "WheelEncoderCan never ticks in the container (docs/can_lsbus.md)")
+BLOCKED_DELIVERY = ("FMU Manipulation Toolbox 2.0 runtime drops every Binary clocked by a clock it schedules "
+                    "(container.c container_proceed_event reads it, container_clocks_deactivate clears the clock "
+                    "before container_update_discrete_state -> fmu_set_clocked_inputs, which sets only inputs "
+                    "whose clock is active): the bus's frames never reach the nodes (docs/can_lsbus.md)")
+
+POSE = ("x", "y", "phi", "v", "omega", "var_x", "var_y", "var_phi")
+
+
+@pytest.fixture(scope="module")
+def ours():
+    from wmr_fmu.native import build
+    if lsbus_examples.compiler() is None:
+        pytest.skip("no C compiler to build the native FMUs")
+    out = build.DIST.parent / "native-lsbus-linux64" / "fmi3"
+    return {n: build.build_one(n, 3, out=out, platforms="linux64")
+            for n in ("WheelEncoderCan", "CanBus", "DiffDriveOdometryCan")}
+
+
+def wheel_angles(t):
+    """Wheel angles [rad] of a turning robot."""
+    return 40.0 * t + 3.0 * math.sin(2.0 * t), 62.0 * t + 0.1 * t * t
+
+
+class Wheels(Component):
+    """theta_L, theta_R = wheel_angles(t) after the step [t, t + h]: what the container's encoder sees at an
+    event at t + h, where its inputs are still those the importer set for the step [t, t + h]."""
+
+    name = "wheels"
+    variables = {"theta_L": Variable("theta_L", "output", "Real", "rad", depends_on=()),
+                 "theta_R": Variable("theta_R", "output", "Real", "rad", depends_on=())}
+
+    def do_step(self, t, h):
+        a, b = wheel_angles(t)
+        self.set_output("theta_L", a)
+        self.set_output("theta_R", b)
+
+
+def chain(ours, wheels):
+    s = System("lsbus_container")
+    if wheels:
+        s.add_component(Wheels())
+    s.add_fmu("enc", ours["WheelEncoderCan"])
+    s.add_fmu("bus", ours["CanBus"])
+    s.add_fmu("odo", ours["DiffDriveOdometryCan"])
+    if wheels:
+        s.connect("wheels.theta_L", "enc.theta_0")
+        s.connect("wheels.theta_R", "enc.theta_1")
+    s.connect_bus("bus", "enc", "odo")
+    return s
+
+
+SIGNALS = [f"odo.{n}" for n in POSE] + ["odo.accepted", "odo.frames_rx", "enc.frames_sent", "bus.frames_delivered"]
+
+
+def test_container_of_encoder_bus_odometry_gives_the_co_sim_result(ours, tmp_path):
+    T, h = 0.5, 1e-3
+    ref = chain(ours, wheels=True)
+    ref.record(*SIGNALS)
+    want = ref.run(stop=T, step=h, algorithm="jacobi")
+    n_frames = int(want["odo.accepted"][-1])
+    assert n_frames >= 45 and want["enc.frames_sent"][-1] > n_frames  # co_sim: the frames get through
+
+    s = chain(ours, wheels=False)
+    s.record(*SIGNALS)
+    fmu = s.export_fmu(tmp_path / "lsbus_container.fmu", fmi=3, step=h, inputs=["enc.theta_0", "enc.theta_1"],
+                       check_init=False)
+    t = np.arange(int(round(T / h)) + 1) * h
+    table = np.zeros(len(t), dtype=[("time", float), ("enc.theta_0", float), ("enc.theta_1", float)])
+    table["time"] = t
+    table["enc.theta_0"], table["enc.theta_1"] = np.array([wheel_angles(float(x)) for x in t]).T  # as Wheels
+    got = fmpy.simulate_fmu(str(fmu), stop_time=T, step_size=h, output_interval=h, input=table, output=SIGNALS)
+
+    if got["enc.frames_sent"][-1] == 0 and got["odo.accepted"][-1] == 0:
+        pytest.xfail(BLOCKED_CLOCKS)
+    np.testing.assert_allclose(got["time"], want["time"], rtol=0, atol=1e-12)
+    assert got["odo.accepted"][-1] > 0, "the odometry in the container accepted no frame"
+    for name in ("odo.accepted", "odo.frames_rx", "enc.frames_sent", "bus.frames_delivered"):
+        np.testing.assert_array_equal(got[name], want[name], err_msg=name)
+    for name in POSE:
+        np.testing.assert_allclose(got[f"odo.{name}"], want[f"odo.{name}"], rtol=0, atol=1e-9, err_msg=name)
+
+
+def test_container_of_the_lsbus_examples_delivers_the_bus_frames(tmp_path):
+    """The toolbox's own LS-BUS setup (its docs/user-guide/fmucontainer/ls-bus.md: the LS-BUS examples' two
+    triggered-output nodes on their bus simulation, one container) against co_sim: the nodes must log the
+    frames the bus delivered to them ("Received CAN frame", App.c) as often as in co_sim."""
+    if lsbus_examples.compiler() is None:
+        pytest.skip("no C compiler (cc/gcc) to build the FMI-LS-BUS examples")
+    from pathlib import Path
+
+    from fmu_manipulation_toolbox.container.builder import FMUContainer
+
+    ex = lsbus_examples.build(Path(__file__).resolve().parents[2] / "tmp" / "cache")
+    ref = System("ls")
+    for n in ("n1", "n2"):
+        ref.add_fmu(n, ex["can-node-triggered-output"])
+    ref.add_fmu("bus", ex["can-bus-simulation"])
+    ref.connect_bus("bus", "n1", "n2")
+    res = ref.run(stop=1.0, step=0.1)
+    want = {n: ref.instances[n].component.log().count("Received CAN frame with ID 1") for n in ("n1", "n2")}
+    sent = sum(1 for _, src, _, _ in res.bus_trace if src.startswith("n") and src.endswith("Tx_Data"))
+    assert want == {"n1": 3, "n2": 3} and sent > 0
+
+    work = tmp_path / "parts"
+    work.mkdir()
+    shutil.copyfile(ex["can-bus-simulation"], work / "bus.fmu")
+    for n in ("n1", "n2"):
+        shutil.copyfile(ex["can-node-triggered-output"], work / f"{n}.fmu")
+    c = FMUContainer("examples", work, fmi_version=3)
+    for n in ("bus", "n1", "n2"):
+        c.get_fmu(f"{n}.fmu")
+    c.add_link("n1.fmu", "CanChannel", "bus.fmu", "Node1")
+    c.add_link("n2.fmu", "CanChannel", "bus.fmu", "Node2")
+    c.make_fmu(tmp_path / "examples.fmu", step_size=0.1)
+    logs = []
+
+    def log(*a):
+        m = a[-1]
+        logs.append(m.decode("utf-8", "replace") if isinstance(m, bytes) else str(m))
+
+    fmpy.simulate_fmu(str(tmp_path / "examples.fmu"), stop_time=1.0, step_size=0.1, output_interval=0.1,
+                      logger=log, debug_logging=True)
+    got = {n: sum(1 for m in logs if re.match(rf"{n}\.fmu: Received CAN frame with ID 1", m)) for n in ("n1", "n2")}
+    bus_rx = sum(1 for m in logs if m.startswith("bus.fmu: Received CAN frame with ID 1"))
+    bus_tx = sum(1 for m in logs if m.startswith("bus.fmu: Sending CAN frame with ID 1"))
+    assert bus_rx == 6 and bus_tx == 6  # node -> bus works in the container: the nodes' triggered output clocks
+    if got == {"n1": 0, "n2": 0} and not any(re.match(r"n\d\.fmu: Set RX buffer", m) for m in logs):
+        pytest.xfail(BLOCKED_DELIVERY)
+    assert got == want
