@@ -25,6 +25,25 @@ static WmrStatus ls_evaluate(Instance *inst) {
 
 static void ls_touch(Instance *inst) { inst->s.ls_dirty = 1; }
 
+/* A node's countdown Tx_Clock (can_terminal(tx="countdown", tx_interval=P): IVAR 'd', PERIOD_CLK = P > 0) is
+ * scheduled here, not by the model: clk_interval holds the time of its next tick [s] (the start + P, then
+ * every P); at every event its interval is the time left, announced as fmi3IntervalChanged (FMI-LS-BUS 1.0.0:
+ * a countdown interval may change in any Event Mode), so an importer needs no previous interval. */
+static int ls_node_countdown(int k) { return IVAR_CLK[k] == 'd' && PERIOD_CLK[k] > 0.0; }
+
+static void ls_schedule_countdown(Instance *inst) {
+    int k;
+    double now = inst->s.time, tol = 1e-9 * (1.0 + fabs(now));
+    for (k = 0; k < N_CLK; k++) {
+        if (!ls_node_countdown(k)) continue;
+        if (!inst->s.clk[k] && inst->s.clk_qualifier[k] == fmi3IntervalNotYetKnown)
+            inst->s.clk_interval[k] = now + PERIOD_CLK[k]; /* the first event: first tick one period later */
+        else if (inst->s.clk[k])
+            while (inst->s.clk_interval[k] <= now + tol) inst->s.clk_interval[k] += PERIOD_CLK[k];
+        inst->s.clk_qualifier[k] = fmi3IntervalChanged;
+    }
+}
+
 static WmrStatus ls_get_binary(Instance *inst, const fmi3ValueReference vr[], size_t nvr, size_t sizes[],
                                fmi3Binary values[], size_t nValues) {
     size_t j;
@@ -117,7 +136,11 @@ static WmrStatus ls_get_interval(Instance *inst, const fmi3ValueReference vr[], 
                      "reference %u", vr[j]);
             return WMR_ERROR;
         }
-        if (IVAR_CLK[k] == 'd') {
+        if (ls_node_countdown(k)) {
+            double left = inst->s.clk_interval[k] - inst->s.time;
+            intervals[j] = inst->s.clk_qualifier[k] == fmi3IntervalNotYetKnown ? 0.0 : left > 0.0 ? left : 0.0;
+            qualifiers[j] = (fmi3IntervalQualifier)inst->s.clk_qualifier[k];
+        } else if (IVAR_CLK[k] == 'd') {
             intervals[j] = inst->s.clk_interval[k];
             qualifiers[j] = (fmi3IntervalQualifier)inst->s.clk_qualifier[k];
             if (inst->s.clk_qualifier[k] == fmi3IntervalChanged) inst->s.clk_qualifier[k] = fmi3IntervalUnchanged;
@@ -168,6 +191,7 @@ static WmrStatus ls_update(Instance *inst, int *next_defined, double *next_time)
         core_log(inst, WMR_ERROR, "logStatusError", "%s", inst->message);
         return WMR_ERROR;
     }
+    ls_schedule_countdown(inst);
     for (k = 0; k < N_BIN; k++)
         if (inst->s.clk[CLK_OF_BIN[k]]) inst->s.bin_len[k] = 0;
     for (k = 0; k < N_CLK; k++) inst->s.clk[k] = 0;

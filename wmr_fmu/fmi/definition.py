@@ -115,6 +115,8 @@ class Variable:
     interval_variability: str | None = None  # Clock: one of CLOCK_KINDS
     interval: float | None = None         # Clock: intervalDecimal [s] (constant/fixed/tunable)
     shift: float | None = None            # Clock: shiftDecimal [s]
+    cycle: float | None = None            # Clock (countdown Tx_Clock of a node): the FMU's own send period [s];
+    #                                       announced with fmi3GetIntervalDecimal, not in the modelDescription
     width: str | None = None
 
     def __post_init__(self):
@@ -235,6 +237,10 @@ class Variable:
                                  f"got {self.interval!r}")
         elif self.interval is not None:
             raise ValueError(f"variable {self.name}: a {self.interval_variability} Clock takes no interval")
+        if self.cycle is not None and not (self.interval_variability == "countdown" and self.causality == "input"
+                                           and math.isfinite(self.cycle) and self.cycle > 0):
+            raise ValueError(f"variable {self.name}: cycle is the period > 0 [s] of a countdown input Clock, got "
+                             f"{self.cycle!r} on a {self.interval_variability} {self.causality} Clock")
         if self.start is not None or self.clocks or self.mime_type or self.max_size:
             raise ValueError(f"variable {self.name}: a Clock takes no start, clocks, mime_type or max_size")
         self.initial = None
@@ -393,24 +399,34 @@ def binary_output(name, description, clock, max_size=2048, mime_type=CAN_MIME, d
                     mime_type=mime_type, clocks=(clock,), depends=tuple(depends))
 
 
-def clock(name, causality, interval_variability, description, interval=None, shift=None):
+def clock(name, causality, interval_variability, description, interval=None, shift=None, cycle=None):
     return Variable(name, causality, type="Clock", description=description,
-                    interval_variability=interval_variability, interval=interval, shift=shift)
+                    interval_variability=interval_variability, interval=interval, shift=shift, cycle=cycle)
 
 
 LSBUS_VERSION = "1.0.0"  # the FMI-LS-BUS release whose CAN definitions the FMUs follow (third_party/fmi-ls-bus)
+TX_CLOCKS = ("triggered", "constant", "countdown")  # Tx_Clock kinds of can_terminal
 
 
 def can_terminal(terminal, tx="triggered", tx_interval=None, max_size=2048, tx_depends=()):
     """The four variables of one FMI-LS-BUS CAN Low-Cut terminal ``terminal``: ``<terminal>.Rx_Data``
     clocked by the triggered input ``Rx_Clock``, ``<terminal>.Tx_Data`` clocked by ``Tx_Clock``:
-    tx="triggered" (output clock), "constant" (time-based input clock, period tx_interval [s]) or
-    "countdown" (time-based input clock whose intervals the FMU announces, as a bus simulation)."""
+    tx="triggered" (output clock), "constant" (time-based input clock, period tx_interval [s] from the
+    modelDescription, first tick at the start) or "countdown" (time-based input clock whose intervals the FMU
+    announces: a bus simulation's frame times without tx_interval; a node's send period tx_interval [s], first
+    tick one period after the start, announced with fmi3GetIntervalDecimal (fmi3IntervalChanged) at every event,
+    FMI-LS-BUS 1.0.0 "Time-based Tx Clocks")."""
+    if tx not in TX_CLOCKS:
+        raise ValueError(f"{terminal}: tx must be one of {TX_CLOCKS}, got {tx!r}")
     mime = f'{CAN_MIME}; version="{LSBUS_VERSION}"'
     t = f"{terminal}."
-    txc = (clock(t + "Tx_Clock", "output", "triggered", f"{terminal}: ticks when Tx_Data holds bus operations")
-           if tx == "triggered" else
-           clock(t + "Tx_Clock", "input", tx, f"{terminal}: time-based clock of Tx_Data", interval=tx_interval))
+    if tx == "triggered":
+        txc = clock(t + "Tx_Clock", "output", "triggered", f"{terminal}: ticks when Tx_Data holds bus operations")
+    elif tx == "countdown":
+        txc = clock(t + "Tx_Clock", "input", tx, f"{terminal}: time-based clock of Tx_Data" + (
+            f" (the FMU announces its ticks every {tx_interval:g} s)" if tx_interval else ""), cycle=tx_interval)
+    else:
+        txc = clock(t + "Tx_Clock", "input", tx, f"{terminal}: time-based clock of Tx_Data", interval=tx_interval)
     return [
         binary_input(t + "Rx_Data", f"{terminal}: bus operations received (FMI-LS-BUS CAN)", t + "Rx_Clock",
                      max_size, mime),

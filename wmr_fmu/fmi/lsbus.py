@@ -48,8 +48,9 @@ def gate_parameters():
     ]
 
 
-def odometry_can(name, drive, description, drive_parameters, wheels, lateral=False):
-    """The Definition of the odometry CAN node ``name`` of ``drive``; ``wheels``: names of wheels 0.. (2 or 4)."""
+def odometry_can(name, drive, description, drive_parameters, wheels, lateral=False, tx_clock="constant"):
+    """The Definition of the odometry CAN node ``name`` of ``drive``; ``wheels``: names of wheels 0.. (2 or 4);
+    ``tx_clock``: kind of Can.Tx_Clock, "constant" or "countdown" (definition.can_terminal)."""
     msgs = "WMR_ENC_01" if len(wheels) == 2 else "WMR_ENC_01 and WMR_ENC_23"
     return Definition(**rx_feedthrough(dict(
         name=name,
@@ -64,7 +65,7 @@ def odometry_can(name, drive, description, drive_parameters, wheels, lateral=Fal
             *pose_parameters(),
             integrator_parameter(),
             *gate_parameters(),
-            *can_terminal("Can", tx="constant", tx_interval=POSE_CYCLE),
+            *can_terminal("Can", tx=tx_clock, tx_interval=POSE_CYCLE),
             *odometry_outputs(lateral=lateral),
             *[output(f"distance_{i}", "m", f"travel of wheel {i} ({w}), from the cumulative counts")
               for i, w in enumerate(wheels)],

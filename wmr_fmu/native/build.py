@@ -143,6 +143,8 @@ def _token(name, fmi, defn, files) -> str:
             h.update(repr(("fmi2_type", v.fmi2_type)).encode())
         if v.type in LSBUS_TYPES:
             h.update(repr((v.mime_type, v.max_size, v.clocks, v.interval_variability, v.interval, v.shift)).encode())
+            if v.cycle is not None:
+                h.update(repr(("cycle", v.cycle)).encode())
     for _, p in files:
         h.update(p.read_bytes())
     d = h.hexdigest()
@@ -322,7 +324,7 @@ def lsbus_vars_h(defn, vr):
            table("char", "KIND_CLK", [f"'{_kind(v)}'" for v in clks]),
            table("char *const", "NAME_CLK", [f'"{v.name}"' for v in clks]),
            table("char", "IVAR_CLK", [f"'{CLOCK_KIND_CODE[v.interval_variability]}'" for v in clks]),
-           table("double", "PERIOD_CLK", [_cnum(v.interval or 0.0) for v in clks]),
+           table("double", "PERIOD_CLK", [_cnum(v.interval or v.cycle or 0.0) for v in clks]),
            table("double", "SHIFT_CLK", [_cnum(v.shift or 0.0) for v in clks])]
     return pub, lay
 
