@@ -12,9 +12,12 @@ co_sim run then exchanges frames, the container none); any other difference fail
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import re
 import shutil
+import struct
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,22 +33,40 @@ pytest.importorskip("fmu_manipulation_toolbox.container.builder")
 BLOCKED_CLOCKS = ("FMU Manipulation Toolbox 2.0 schedules only countdown clocks (container/builder.py: ClockList gets "
                   "a link's target only if intervalVariability == 'countdown'): the constant Tx_Clock of "
                   "WheelEncoderCan never ticks in the container (docs/can_lsbus.md)")
-BLOCKED_DELIVERY = ("FMU Manipulation Toolbox 2.0 runtime drops every Binary clocked by a clock it schedules "
-                    "(container.c container_proceed_event reads it, container_clocks_deactivate clears the clock "
-                    "before container_update_discrete_state -> fmu_set_clocked_inputs, which sets only inputs "
-                    "whose clock is active): the bus's frames never reach the nodes (docs/can_lsbus.md)")
+BLOCKED_DELIVERY = ("FMU Manipulation Toolbox 2.0 runtime drops every Binary clocked by a clock it schedules, a "
+                    "countdown Tx_Clock (container.c container_proceed_event reads it, container_clocks_deactivate "
+                    "clears the clock before container_update_discrete_state -> fmu_set_clocked_inputs, which sets "
+                    "only inputs whose clock is active): no receiver gets those frames (docs/can_lsbus.md)")
 
 POSE = ("x", "y", "phi", "v", "omega", "var_x", "var_y", "var_phi")
 
 
+ROOT = Path(__file__).resolve().parents[2]
+
+
 @pytest.fixture(scope="module")
 def ours():
+    """The catalog's nodes (constant Tx_Clock) and CanBus, and key "countdown": the nodes with tx_clock="countdown"."""
+    from wmr_fmu.fmi.definition import parameter
+    from wmr_fmu.fmi.lsbus import odometry_can
     from wmr_fmu.native import build
     if lsbus_examples.compiler() is None:
         pytest.skip("no C compiler to build the native FMUs")
     out = build.DIST.parent / "native-lsbus-linux64" / "fmi3"
-    return {n: build.build_one(n, 3, out=out, platforms="linux64")
-            for n in ("WheelEncoderCan", "CanBus", "DiffDriveOdometryCan")}
+    paths = {n: build.build_one(n, 3, out=out, platforms="linux64")
+             for n in ("WheelEncoderCan", "CanBus", "DiffDriveOdometryCan")}
+    spec = importlib.util.spec_from_file_location("wheel_encoder_can", ROOT / "fmus" / "WheelEncoderCan" / "definition.py")
+    enc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(enc)
+    odo = odometry_can("DiffDriveOdometryCan", "DiffDrive", "docs/models.md §4",
+                       [parameter("r", 0.05, "m", "wheel radius", gt=0.0),
+                        parameter("L", 0.3, "m", "wheel separation", gt=0.0)],
+                       wheels=("left", "right"), tx_clock="countdown")
+    cd = out.parent.parent / "native-lsbus-countdown-linux64" / "fmi3"
+    paths["countdown"] = dict(paths, WheelEncoderCan=build.build_one(
+        "WheelEncoderCan", 3, out=cd, defn=enc.make("countdown"), platforms="linux64"),
+        DiffDriveOdometryCan=build.build_one("DiffDriveOdometryCan", 3, out=cd, defn=odo, platforms="linux64"))
+    return paths
 
 
 def wheel_angles(t):
@@ -84,15 +105,57 @@ def chain(ours, wheels):
 SIGNALS = [f"odo.{n}" for n in POSE] + ["odo.accepted", "odo.frames_rx", "enc.frames_sent", "bus.frames_delivered"]
 
 
-def test_container_of_encoder_bus_odometry_gives_the_co_sim_result(ours, tmp_path):
+def enc_frames(result):
+    """(t [s], Ticks 32|16 and 48|16, SensorTime 12|20) of the CAN Transmit operations the encoder sent; the
+    operation read with the layout of fmi3LsBusCan.h (header opCode, length; id, ide, rtr, dataLength; data)."""
+    out = []
+    for t, src, dst, d in result.bus_trace:
+        if src == "enc.Can.Tx_Data" and d:
+            code, length, _id, _ide, _rtr, n = struct.unpack_from("<IIIBBH", d)
+            assert (code, length, n) == (0x10, 24, 8)
+            p = int.from_bytes(d[16:24], "little")
+            out.append((t, p >> 32, (p >> 12) & 0xFFFFF))
+    return out
+
+
+def test_countdown_nodes_in_co_sim(ours):
+    """tx_clock="countdown": the encoder sends every 10 ms from 10 ms on (its fmi3GetIntervalDecimal), the same
+    samples as the constant clock's frames after the first; the odometry starts from the frame of 10 ms, so its
+    heading and wheel travels are the constant run's minus their values at that frame."""
+    from fmpy.validation import validate_fmu
+    for n in ("WheelEncoderCan", "DiffDriveOdometryCan"):
+        assert validate_fmu(str(ours["countdown"][n])) == [], n
     T, h = 0.5, 1e-3
-    ref = chain(ours, wheels=True)
+    rec = ("odo.phi", "odo.distance_0", "odo.distance_1", "odo.accepted", "odo.counter_gap", "enc.frames_sent")
+    runs = {}
+    for kind, fmus in (("constant", ours), ("countdown", ours["countdown"])):
+        s = chain(fmus, wheels=True)
+        s.record(*rec)
+        runs[kind] = s.run(stop=T, step=h, algorithm="jacobi")
+    a, b = runs["constant"], runs["countdown"]
+    fa, fb = enc_frames(a), enc_frames(b)
+    assert [t for t, *_ in fa] == pytest.approx([0.01 * k for k in range(51)], abs=1e-12)
+    assert [t for t, *_ in fb] == pytest.approx([0.01 * k for k in range(1, 51)], abs=1e-12)
+    assert [f[1:] for f in fb] == [f[1:] for f in fa[1:]]
+    assert a["odo.accepted"][-1] == 50 and b["odo.accepted"][-1] == 49 and b["odo.counter_gap"][-1] == 0
+    first = int(np.flatnonzero(np.diff(b["odo.accepted"]) > 0)[0]) + 1  # row of the frame of 10 ms (+0.27 ms)
+    assert first == 11 and a["odo.accepted"][first] == 2
+    for n in ("odo.phi", "odo.distance_0", "odo.distance_1"):
+        np.testing.assert_allclose(b[n][first:], a[n][first:] - a[n][first], rtol=0, atol=1e-12, err_msg=n)
+    assert abs(b["odo.phi"][-1]) > 0.5
+
+
+@pytest.mark.parametrize("tx_clock", ["constant", "countdown"])
+def test_container_of_encoder_bus_odometry_gives_the_co_sim_result(ours, tmp_path, tx_clock):
+    T, h = 0.5, 1e-3
+    fmus = ours if tx_clock == "constant" else ours["countdown"]
+    ref = chain(fmus, wheels=True)
     ref.record(*SIGNALS)
     want = ref.run(stop=T, step=h, algorithm="jacobi")
     n_frames = int(want["odo.accepted"][-1])
     assert n_frames >= 45 and want["enc.frames_sent"][-1] > n_frames  # co_sim: the frames get through
 
-    s = chain(ours, wheels=False)
+    s = chain(fmus, wheels=False)
     s.record(*SIGNALS)
     fmu = s.export_fmu(tmp_path / "lsbus_container.fmu", fmi=3, step=h, inputs=["enc.theta_0", "enc.theta_1"],
                        check_init=False)
@@ -101,10 +164,15 @@ def test_container_of_encoder_bus_odometry_gives_the_co_sim_result(ours, tmp_pat
     table["time"] = t
     table["enc.theta_0"], table["enc.theta_1"] = np.array([wheel_angles(float(x)) for x in t]).T  # as Wheels
     got = fmpy.simulate_fmu(str(fmu), stop_time=T, step_size=h, output_interval=h, input=table, output=SIGNALS)
-
-    if got["enc.frames_sent"][-1] == 0 and got["odo.accepted"][-1] == 0:
-        pytest.xfail(BLOCKED_CLOCKS)
     np.testing.assert_allclose(got["time"], want["time"], rtol=0, atol=1e-12)
+
+    if tx_clock == "constant" and got["enc.frames_sent"][-1] == 0 and got["odo.accepted"][-1] == 0:
+        pytest.xfail(BLOCKED_CLOCKS)
+    if tx_clock == "countdown":
+        # the toolbox ticks the countdown clock as co_sim does: the encoder sends the same frames at the same rows
+        np.testing.assert_array_equal(got["enc.frames_sent"], want["enc.frames_sent"])
+        if got["bus.frames_delivered"][-1] == 0 and got["odo.frames_rx"][-1] == 0:
+            pytest.xfail(BLOCKED_DELIVERY)
     assert got["odo.accepted"][-1] > 0, "the odometry in the container accepted no frame"
     for name in ("odo.accepted", "odo.frames_rx", "enc.frames_sent", "bus.frames_delivered"):
         np.testing.assert_array_equal(got[name], want[name], err_msg=name)
@@ -118,11 +186,9 @@ def test_container_of_the_lsbus_examples_delivers_the_bus_frames(tmp_path):
     frames the bus delivered to them ("Received CAN frame", App.c) as often as in co_sim."""
     if lsbus_examples.compiler() is None:
         pytest.skip("no C compiler (cc/gcc) to build the FMI-LS-BUS examples")
-    from pathlib import Path
-
     from fmu_manipulation_toolbox.container.builder import FMUContainer
 
-    ex = lsbus_examples.build(Path(__file__).resolve().parents[2] / "tmp" / "cache")
+    ex = lsbus_examples.build(ROOT / "tmp" / "cache")
     ref = System("ls")
     for n in ("n1", "n2"):
         ref.add_fmu(n, ex["can-node-triggered-output"])
