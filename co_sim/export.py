@@ -102,6 +102,7 @@ def export_fmu(system, path, fmi: int = 2, step: float | None = None, inputs: Se
     for dst, (f, o) in system.transforms.items():
         raise ExportError(f"connection into {dst} has a linear transformation (factor {f:g}, offset {o:g}): "
                           f"the container engine copies values unchanged")
+    _warn_lsbus(system)
     mds = {n: inst.component.md for n, inst in system.instances.items()}
     mvs = {n: {v.name: v for v in md.modelVariables} for n, md in mds.items()}
 
@@ -247,6 +248,20 @@ def _keep_importer_inputs(fmu: Path, exposed: set) -> None:
             out.append(line)
         return "\n".join(out).encode("utf-8")
     _rewrite(fmu, "resources/container.txt", edit)
+
+
+def _warn_lsbus(system) -> None:
+    """ExportWarning for a system with Clock/Binary (FMI-LS-BUS) connections: FMU Manipulation Toolbox 2.0
+    ticks only countdown clocks and never delivers a Binary clocked by a clock it schedules, so no bus
+    operation gets through the container (docs/can_lsbus.md, "FMU Manipulation Toolbox containers")."""
+    ev = system.event_connections()
+    if ev:
+        import warnings
+        warnings.warn(ExportWarning(
+            f"system {system.name!r}: {len(ev)} Clock/Binary connections (e.g. {ev[0][0]} -> {ev[0][1]}): the "
+            f"FMU Manipulation Toolbox 2.0 container passes no bus operation between its FMUs (constant clocks "
+            f"never tick, the Binary of a countdown clock is never set on the receiver), so its result differs "
+            f"from co_sim's (docs/can_lsbus.md)"), stacklevel=3)
 
 
 _BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")

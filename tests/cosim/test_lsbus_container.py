@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 from co_sim.component import Component, Variable
+from co_sim.export import ExportWarning
 from co_sim.system import System
 
 import lsbus_examples
@@ -157,8 +158,9 @@ def test_container_of_encoder_bus_odometry_gives_the_co_sim_result(ours, tmp_pat
 
     s = chain(fmus, wheels=False)
     s.record(*SIGNALS)
-    fmu = s.export_fmu(tmp_path / "lsbus_container.fmu", fmi=3, step=h, inputs=["enc.theta_0", "enc.theta_1"],
-                       check_init=False)
+    with pytest.warns(ExportWarning, match=r"8 Clock/Binary connections .*passes no bus operation"):
+        fmu = s.export_fmu(tmp_path / "lsbus_container.fmu", fmi=3, step=h,
+                           inputs=["enc.theta_0", "enc.theta_1"], check_init=False)
     t = np.arange(int(round(T / h)) + 1) * h
     table = np.zeros(len(t), dtype=[("time", float), ("enc.theta_0", float), ("enc.theta_1", float)])
     table["time"] = t
