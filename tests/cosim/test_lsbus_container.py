@@ -56,7 +56,8 @@ def ours():
     out = build.DIST.parent / "native-lsbus-linux64" / "fmi3"
     paths = {n: build.build_one(n, 3, out=out, platforms="linux64")
              for n in ("WheelEncoderCan", "CanBus", "DiffDriveOdometryCan")}
-    spec = importlib.util.spec_from_file_location("wheel_encoder_can", ROOT / "fmus" / "WheelEncoderCan" / "definition.py")
+    spec = importlib.util.spec_from_file_location("wheel_encoder_can",
+                                                  ROOT / "fmus" / "WheelEncoderCan" / "definition.py")
     enc = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(enc)
     odo = odometry_can("DiffDriveOdometryCan", "DiffDrive", "docs/models.md §4",
