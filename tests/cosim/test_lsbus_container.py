@@ -228,3 +228,50 @@ def test_container_of_the_lsbus_examples_delivers_the_bus_frames(tmp_path):
     if got == {"n1": 0, "n2": 0} and not any(re.match(r"n\d\.fmu: Set RX buffer", m) for m in logs):
         pytest.xfail(BLOCKED_DELIVERY)
     assert got == want
+
+
+# --- FMU Manipulation Toolbox 2.0 + third_party/fmu_manipulation_toolbox/ls-bus-clocks.patch ---------------------
+
+@pytest.fixture(scope="module")
+def patched_toolbox():
+    """(patched container.so, patched builder module); skip without gcc."""
+    import toolbox_runtime
+    if shutil.which("gcc") is None:
+        pytest.skip("no gcc to build the patched container runtime")
+    return toolbox_runtime.runtime(ROOT / "tmp" / "cache"), toolbox_runtime.patched_builder()
+
+
+def test_patched_container_of_encoder_bus_odometry_gives_the_co_sim_result(ours, tmp_path, patched_toolbox,
+                                                                           monkeypatch):
+    """Countdown nodes + CanBus in a container built by the patched builder (the bus's Rx_Clocks connected) and
+    run by the patched runtime (Binaries of scheduled clocks delivered) in fmpy: the co_sim result, frame for
+    frame (counts equal at every 1 ms row) and the pose to 1e-9."""
+    import fmu_manipulation_toolbox.container.builder as stock
+    import toolbox_runtime
+    so, builder = patched_toolbox
+    T, h = 0.5, 1e-3
+    fmus = ours["countdown"]
+    ref = chain(fmus, wheels=True)
+    ref.record(*SIGNALS)
+    want = ref.run(stop=T, step=h, algorithm="jacobi")
+    n_frames = int(want["odo.accepted"][-1])
+    assert n_frames >= 45 and want["bus.frames_delivered"][-1] >= n_frames
+
+    s = chain(fmus, wheels=False)
+    s.record(*SIGNALS)
+    monkeypatch.setattr(stock, "FMUContainer", builder.FMUContainer)
+    with pytest.warns(ExportWarning):
+        fmu = s.export_fmu(tmp_path / "lsbus_container.fmu", fmi=3, step=h,
+                           inputs=["enc.theta_0", "enc.theta_1"], check_init=False)
+    toolbox_runtime.substitute_runtime(fmu, so)
+    t = np.arange(int(round(T / h)) + 1) * h
+    table = np.zeros(len(t), dtype=[("time", float), ("enc.theta_0", float), ("enc.theta_1", float)])
+    table["time"] = t
+    table["enc.theta_0"], table["enc.theta_1"] = np.array([wheel_angles(float(x)) for x in t]).T  # as Wheels
+    got = fmpy.simulate_fmu(str(fmu), stop_time=T, step_size=h, output_interval=h, input=table, output=SIGNALS)
+    np.testing.assert_allclose(got["time"], want["time"], rtol=0, atol=1e-12)
+    assert got["odo.accepted"][-1] > 0, "the odometry in the patched container accepted no frame"
+    for name in ("odo.accepted", "odo.frames_rx", "enc.frames_sent", "bus.frames_delivered"):
+        np.testing.assert_array_equal(got[name], want[name], err_msg=name)
+    for name in POSE:
+        np.testing.assert_allclose(got[f"odo.{name}"], want[f"odo.{name}"], rtol=0, atol=1e-9, err_msg=name)
