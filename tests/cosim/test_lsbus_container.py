@@ -241,23 +241,28 @@ def patched_toolbox():
     return toolbox_runtime.runtime(ROOT / "tmp" / "cache"), toolbox_runtime.patched_builder()
 
 
+@pytest.mark.parametrize("bit_rate", [500000, 250000])
 def test_patched_container_of_encoder_bus_odometry_gives_the_co_sim_result(ours, tmp_path, patched_toolbox,
-                                                                           monkeypatch):
+                                                                           monkeypatch, bit_rate):
     """Countdown nodes + CanBus in a container built by the patched builder (the bus's Rx_Clocks connected) and
     run by the patched runtime (Binaries of scheduled clocks delivered) in fmpy: the co_sim result, frame for
-    frame (counts equal at every 1 ms row) and the pose to 1e-9."""
+    frame (counts equal at every 1 ms row) and the pose to 1e-9. At 250 kbit/s a frame takes 0.54 ms, so the
+    third frame queued at 20 ms ends at 21.08 ms, after the container step's end (the patch's hunk for a cut
+    step)."""
     import fmu_manipulation_toolbox.container.builder as stock
     import toolbox_runtime
     so, builder = patched_toolbox
     T, h = 0.5, 1e-3
     fmus = ours["countdown"]
     ref = chain(fmus, wheels=True)
+    ref.set_parameters("bus", {"bit_rate": bit_rate})
     ref.record(*SIGNALS)
     want = ref.run(stop=T, step=h, algorithm="jacobi")
     n_frames = int(want["odo.accepted"][-1])
     assert n_frames >= 45 and want["bus.frames_delivered"][-1] >= n_frames
 
     s = chain(fmus, wheels=False)
+    s.set_parameters("bus", {"bit_rate": bit_rate})
     s.record(*SIGNALS)
     monkeypatch.setattr(stock, "FMUContainer", builder.FMUContainer)
     with pytest.warns(ExportWarning):
