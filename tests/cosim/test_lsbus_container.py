@@ -280,3 +280,47 @@ def test_patched_container_of_encoder_bus_odometry_gives_the_co_sim_result(ours,
         np.testing.assert_array_equal(got[name], want[name], err_msg=name)
     for name in POSE:
         np.testing.assert_allclose(got[f"odo.{name}"], want[f"odo.{name}"], rtol=0, atol=1e-9, err_msg=name)
+
+
+def test_patched_container_of_the_lsbus_examples_delivers_the_bus_frames(tmp_path, patched_toolbox):
+    """The toolbox's own LS-BUS setup (the LS-BUS examples' two triggered-output nodes on their bus simulation)
+    built by the patched builder and run by the patched runtime: each node logs the frames the bus delivered
+    ("Received CAN frame", App.c) as often as in co_sim, and the bus as many as in co_sim."""
+    import toolbox_runtime
+    if lsbus_examples.compiler() is None:
+        pytest.skip("no C compiler (cc/gcc) to build the FMI-LS-BUS examples")
+    so, builder = patched_toolbox
+    ex = lsbus_examples.build(ROOT / "tmp" / "cache")
+    ref = System("ls")
+    for n in ("n1", "n2"):
+        ref.add_fmu(n, ex["can-node-triggered-output"])
+    ref.add_fmu("bus", ex["can-bus-simulation"])
+    ref.connect_bus("bus", "n1", "n2")
+    ref.run(stop=1.0, step=0.1)
+    want = {n: ref.instances[n].component.log().count("Received CAN frame with ID 1") for n in ("n1", "n2")}
+    want_bus = ref.instances["bus"].component.log().count("Received CAN frame with ID 1")
+    assert want == {"n1": 3, "n2": 3} and want_bus == 6
+
+    work = tmp_path / "parts"
+    work.mkdir()
+    shutil.copyfile(ex["can-bus-simulation"], work / "bus.fmu")
+    for n in ("n1", "n2"):
+        shutil.copyfile(ex["can-node-triggered-output"], work / f"{n}.fmu")
+    c = builder.FMUContainer("examples", work, fmi_version=3)
+    for n in ("bus", "n1", "n2"):
+        c.get_fmu(f"{n}.fmu")
+    c.add_link("n1.fmu", "CanChannel", "bus.fmu", "Node1")
+    c.add_link("n2.fmu", "CanChannel", "bus.fmu", "Node2")
+    c.make_fmu(tmp_path / "examples.fmu", step_size=0.1)
+    toolbox_runtime.substitute_runtime(tmp_path / "examples.fmu", so)
+    logs = []
+
+    def log(*a):
+        m = a[-1]
+        logs.append(m.decode("utf-8", "replace") if isinstance(m, bytes) else str(m))
+
+    fmpy.simulate_fmu(str(tmp_path / "examples.fmu"), stop_time=1.0, step_size=0.1, output_interval=0.1,
+                      logger=log, debug_logging=True)
+    got = {n: sum(1 for m in logs if re.match(rf"{n}\.fmu: Received CAN frame with ID 1", m)) for n in ("n1", "n2")}
+    assert sum(1 for m in logs if m.startswith("bus.fmu: Received CAN frame with ID 1")) == want_bus
+    assert got == want
