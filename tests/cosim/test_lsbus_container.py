@@ -8,6 +8,10 @@ schedules itself (a bus simulation's countdown Tx_Clock), so no receiver behind 
 clock kind the nodes use. Each test runs the real container and the co_sim run of the same system, compares
 them where the container works, and reports xfail only when the container shows exactly that defect (the
 co_sim run then exchanges frames, the container none); any other difference fails.
+
+The ``patched`` tests build the same containers with third_party/fmu_manipulation_toolbox/ls-bus-clocks.patch
+(tests/cosim/toolbox_runtime.py: patched builder copy, patched runtime built with gcc) and require the co_sim
+result; with countdown nodes they pass.
 """
 
 from __future__ import annotations
