@@ -43,7 +43,7 @@ def sdist(cache_root: Path) -> Path:
     if not path.is_file():
         cache_root.mkdir(parents=True, exist_ok=True)
         r = subprocess.run([sys.executable, "-m", "pip", "download", "--no-deps", "--no-binary", ":all:",
-                            "--no-build-isolation", "fmu-manipulation-toolbox==2.0", "-d", str(cache_root)],
+                            "fmu-manipulation-toolbox==2.0", "-d", str(cache_root)],
                            capture_output=True, text=True)
         if r.returncode or not path.is_file():
             raise RuntimeError(f"pip download fmu-manipulation-toolbox==2.0 failed:\n{r.stdout}\n{r.stderr}")
