@@ -66,9 +66,11 @@ def steer_variables():
     ]
 
 
-def odometry_can(name, drive, description, drive_parameters, wheels, lateral=False, steer=False):
+def odometry_can(name, drive, description, drive_parameters, wheels, lateral=False, steer=False,
+                 tx_clock="constant"):
     """The Definition of the odometry CAN node ``name`` of ``drive``; ``wheels``: names of wheels 0.. (1 to 4,
-    wheel i in signal Ticks<i>); ``steer``: the estimator takes the measured steering angle (WMR_STEER)."""
+    wheel i in signal Ticks<i>); ``steer``: the estimator takes the measured steering angle (WMR_STEER);
+    ``tx_clock``: kind of Can.Tx_Clock, "constant" or "countdown" (definition.can_terminal)."""
     msgs = encoder_messages(len(wheels)) + (" and WMR_STEER (Alpha)" if steer else "")
     return Definition(**rx_feedthrough(dict(
         name=name,
@@ -83,7 +85,7 @@ def odometry_can(name, drive, description, drive_parameters, wheels, lateral=Fal
             *pose_parameters(),
             integrator_parameter(),
             *gate_parameters(),
-            *can_terminal("Can", tx="constant", tx_interval=POSE_CYCLE),
+            *can_terminal("Can", tx=tx_clock, tx_interval=POSE_CYCLE),
             *odometry_outputs(lateral=lateral),
             *[output(f"distance_{i}", "m", f"travel of wheel {i} ({w}), from the cumulative counts")
               for i, w in enumerate(wheels)],
