@@ -15,10 +15,19 @@ Its receive thread works like ``can.Notifier`` (``bus.recv``, listener callbacks
 ``on_error``) and in addition, whenever the bus has no frame waiting, lets the
 bridge apply what it has (``OdometryBridge.drain``): one estimator update per
 burst, and within a long burst every ``max_wait`` seconds.
+
+Latency (docs/can_speed.md, "Live path"): ``rt_priority`` 1..99 (default: the environment
+variable ``CAN_BRIDGE_RT_PRIORITY``, else 0 = the scheduler as it is) runs the receive thread
+under SCHED_FIFO, so other processes cannot preempt it between frames; a refusal (no
+CAP_SYS_NICE) is a note in ``rt_notes`` and the log, never an error. ``gc_freeze`` (default
+True) calls ``gc.freeze()`` when the bus is first opened, so a full garbage collection during
+the loop does not scan the objects made at start-up (the DBC, numpy, the mapping).
 """
 
 from __future__ import annotations
 
+import gc
+import os
 import signal
 import threading
 import time
@@ -35,6 +44,37 @@ def _undecodable(exc) -> bool:
     cause = exc.__cause__
     return isinstance(exc, can.CanOperationError) and cause is not None and not isinstance(cause, OSError) \
         and "unpack" in str(exc)
+
+
+RT_ENV = "CAN_BRIDGE_RT_PRIORITY"
+
+
+def check_rt_priority(value, where="rt_priority") -> int:
+    """0 (the default scheduler) or a SCHED_FIFO priority 1..99; else ValueError naming ``where``."""
+    try:
+        v = int(str(value).strip()) if not isinstance(value, bool) else None
+    except ValueError:
+        v = None
+    if v is None or not 0 <= v <= 99:
+        raise ValueError(f"{where} must be 0 (the default scheduler) or a SCHED_FIFO priority 1..99, got {value!r}")
+    return v
+
+
+def _rt_default() -> int:
+    text = os.environ.get(RT_ENV)
+    return 0 if not text else check_rt_priority(text, RT_ENV)
+
+
+def enter_rt(priority: int) -> str | None:
+    """Put the calling thread under SCHED_FIFO at ``priority`` (0: nothing); a note saying what
+    became of it (None for 0). A refusal is a note, not an error."""
+    if not priority:
+        return None
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))  # 0: this thread (Linux)
+    except (OSError, AttributeError) as e:
+        return f"SCHED_FIFO refused ({getattr(e, 'strerror', None) or e}); default scheduler"
+    return f"SCHED_FIFO priority {priority}"
 
 
 class _Tap:
@@ -67,12 +107,18 @@ class BridgeRunner:
 
     record: log path for every frame received and sent (None: no log);
     csv_path: pose CSV; bus_factory: how a bus is made (default ``can.Bus``); start: pose
-    (x [m], y [m], phi [rad]) at the first sample (default the mapping's ``[start]``).
+    (x [m], y [m], phi [rad]) at the first sample (default the mapping's ``[start]``);
+    rt_priority: SCHED_FIFO priority of the receive thread (0: off; None: ``CAN_BRIDGE_RT_PRIORITY``);
+    gc_freeze: ``gc.freeze()`` at the first open (see the module docstring).
     """
 
     def __init__(self, bmap: BridgeMap, config: dict, *, record=None, csv_path=None,
                  coalesce: bool = True, bus_factory=can.Bus, backoff=(0.1, 5.0),
-                 heartbeat: bool = True, poll: float = 0.05, max_wait: float = 0.005, log=None, start=None):
+                 heartbeat: bool = True, poll: float = 0.05, max_wait: float = 0.005, log=None, start=None,
+                 rt_priority: int | None = None, gc_freeze: bool = True):
+        self.rt_priority = _rt_default() if rt_priority is None else check_rt_priority(rt_priority)
+        self.rt_notes = []  # what became of rt_priority, one note per receive thread started
+        self.gc_freeze = gc_freeze
         self.map, self.config = bmap, dict(config)
         self.bus_factory = bus_factory
         self.backoff = backoff
@@ -102,6 +148,8 @@ class BridgeRunner:
             self.bus = None
             return False
         self.bridge.bus = self.bus
+        if self.gc_freeze and not self.opens:
+            gc.freeze()
         self.opens += 1
         self._rx_stop = threading.Event()
         self.notifier = threading.Thread(target=self._rx, args=(self.bus, self._rx_stop, _Tap(self)),
@@ -110,6 +158,10 @@ class BridgeRunner:
         return True
 
     def _rx(self, bus, stop, tap):
+        note = enter_rt(self.rt_priority)
+        if note is not None:
+            self.rt_notes.append(note)
+            self.log(f"can-bridge: receive thread: {note}")
         last = time.perf_counter()
         while not stop.is_set():
             try:
@@ -156,6 +208,8 @@ class BridgeRunner:
         return self
 
     def _supervise(self):
+        if self.rt_priority:  # it takes the GIL now and then: preempted with it, it would stall the receiver
+            enter_rt(self.rt_priority)
         period = self.bridge._period("status") or 0.1
         next_beat = time.monotonic()
         delay = self.backoff[0]
