@@ -110,7 +110,8 @@ class Sample:
 class _Rule:
     __slots__ = ("name", "codec", "p", "wheels", "aux", "is_wheel", "last_counter", "last_t",
                  "last_rx", "stale", "clock", "timeout", "cycle", "max_step", "candidates",
-                 "before", "last_raw", "dirs", "gyro")
+                 "before", "last_raw", "dirs", "gyro", "timed", "ts_scale", "half_s", "max_step_s",
+                 "rx_gate", "tick_wheels", "speed_wheels")
 
     def __init__(self, name, codec, wheels, aux, is_wheel, cycle, max_step):
         self.name, self.codec, self.p = name, codec, codec.p
@@ -126,6 +127,14 @@ class _Rule:
         self.last_raw = None
         self.dirs = ()              # direction signals of this message (held for wheels of other messages)
         self.gyro = None            # the yaw-rate signal, if this message carries it
+        # constants of the gate's hot path (OdometryBridge._plausible_next)
+        self.timed = bool(self.p.timestamp)
+        self.ts_scale = self.p.timestamp_scale if self.timed else None
+        self.rx_gate = self.timed and math.isfinite(max_step)
+        self.half_s = (1 << (self.p.timestamp_bits - 1)) * self.p.timestamp_scale if self.rx_gate else None
+        self.max_step_s = max_step * self.p.timestamp_scale if self.rx_gate else None
+        self.tick_wheels = tuple((i, sig) for i, sig, speed in wheels if speed is None)
+        self.speed_wheels = any(speed is not None for _, _, speed in wheels)
 
 
 class OdometryBridge(can.Listener):
@@ -177,6 +186,8 @@ class OdometryBridge(can.Listener):
                 rule.gyro = bmap.gyro.signal
         self._init_signs(bmap)
         self._init_decoders()
+        self._n_aux = len(bmap.aux)
+        self._gyro_on = bmap.gyro is not None
         self._wheel_rules = [r for r in self._rules.values() if r.is_wheel]
         self._n_wheel_msgs = len(self._wheel_rules)
         self._clocks: dict = {}
@@ -246,7 +257,7 @@ class OdometryBridge(can.Listener):
             c.late += 1
             self._candidate(rule, t, raw, msg.timestamp, k, "late")
             return
-        if not self._plausible(rule, raw, t, msg.timestamp):
+        if not self._plausible_next(rule, raw, t, msg.timestamp):
             c.implausible += 1
             self._candidate(rule, t, raw, msg.timestamp, k, "implausible")
             return
@@ -295,6 +306,48 @@ class OdometryBridge(can.Listener):
                 dt = max(dt, (t - self._t_sample) * self._tick)
             dn = self._tick_step(i, raw[sig], None if ref is None else ref[1][sig])
             if abs(dn) > self._tick_bound(i, dt) + self.gate.tick_margin:
+                return False
+        return True
+
+    def _plausible_next(self, rule, raw, t, rx) -> bool:
+        """``_plausible(rule, raw, t, rx)`` (against the last accepted frame and sample): the same
+        tests in the same integer and float operations, with the rule's constants precomputed."""
+        last_t = rule.last_t
+        if last_t is None:
+            return self._speeds_ok(rule, raw)
+        step_t = t - last_t
+        if step_t <= 0:
+            return False
+        if rule.timed:
+            if step_t > rule.max_step:
+                return False
+            dt = step_t * rule.ts_scale
+            if rule.rx_gate:
+                rx_ref = rule.last_rx
+                if rx_ref is not None and rx - rx_ref > max(rule.half_s, dt + rule.max_step_s):
+                    return False
+        else:
+            dt = step_t
+        if rule.speed_wheels and not self._speeds_ok(rule, raw):
+            return False
+        t_sample = self._t_sample
+        if t_sample == -math.inf or self._gap_override is not None or not self._ticks_gate:
+            return True
+        if not rule.timed and rule.cycle:
+            dt = max(dt, rule.cycle)
+        if not rule.tick_wheels:
+            return True
+        if rule.is_wheel and self._tick is not None:
+            dt = max(dt, (t - t_sample) * self._tick)
+        bits = self.estimator.bits
+        half, mask = 1 << (bits - 1), (1 << bits) - 1
+        counts, rate, w_dir, margin = self._counts, self._tick_rate, self._w_dir, self.gate.tick_margin
+        for i, sig in rule.tick_wheels:
+            if w_dir[i] is None:
+                dn = ((int(raw[sig]) - int(counts[i]) + half) & mask) - half  # _wrap, as _tick_step
+            else:
+                dn = self._tick_step(i, raw[sig])
+            if abs(dn) > rate[i] * dt + margin:
                 return False
         return True
 
@@ -462,12 +515,12 @@ class OdometryBridge(can.Listener):
             gap = gap_rx if gap is None else max(gap, gap_rx)
         if self._gap_override is not None:
             gap, self._gap_override = self._gap_override, None
-        if len(self._hold) < len(self.map.aux) or not self._held_all():
+        if len(self._hold) < self._n_aux or (self._need is not None and not self._held_all()):
             self.counters.waiting_aux += 1
             return
         self.counters.samples += 1
         s = Sample(t, tuple(self._counts), dict(self._hold), rx, gap)
-        if self.map.gyro is not None:
+        if self._gyro_on:
             s.aux["gyro_rate"] = self._gyro_step()
         if self.coalesce:
             self._queue.append(s)
