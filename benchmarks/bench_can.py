@@ -239,7 +239,9 @@ def steal() -> tuple[int, int]:
 def live_tx(n, rate, ready, sender_rt=0, spin=SPIN):
     """Sender process: n WMR_ENC_01 frames at ``rate`` frames/s on udp_multicast. It sleeps to
     ``spin`` seconds before each frame's due time (timer slack 1 ns) and spins the rest, so it
-    takes a fraction of a core instead of all of one (a real bus costs the host nothing)."""
+    takes a fraction of a core instead of all of one (a real bus costs the host nothing). When it
+    falls behind (preempted), it keeps at least 1/rate between frames, as a bus would, instead of
+    sending the missed frames in a burst; lateness is measured against the nominal schedule."""
     from can_bridge.codec import EncoderFrames
     bm = mapping.load(mapping.builtin("diffdrive"))
     enc = EncoderFrames(bm)
@@ -260,14 +262,15 @@ def live_tx(n, rate, ready, sender_rt=0, spin=SPIN):
     with can.Bus(interface="udp_multicast", channel=GROUP, port=PORT) as bus:
         cpu0 = time.process_time()
         t0 = time.perf_counter()
+        due = t0 - 1.0
         for i, f in enumerate(frames):
-            due = t0 + i / rate
+            late[i] = time.perf_counter() - (t0 + i / rate)  # behind the nominal schedule
+            due = max(t0 + i / rate, due + 1.0 / rate)  # late, it keeps the bus's frame spacing: no burst
             d = due - time.perf_counter()
             if d > spin:
                 time.sleep(d - spin)
             while time.perf_counter() < due:
                 pass
-            late[i] = time.perf_counter() - due
             bus.send(f)
         took = time.perf_counter() - t0
         cpu = time.process_time() - cpu0
@@ -305,10 +308,17 @@ def live_rx(n, seconds, ready, out, rt_priority=0):
     s0, r0, w0 = steal(), resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
     Path(ready).touch()
     end = time.monotonic() + seconds + 20
+    got, w1, r1 = 0, w0, r0
     while b.counters.frames_rx < n and time.monotonic() < end:
         time.sleep(0.05)  # rarely: each wake-up takes the GIL from the receive thread
+        if b.counters.frames_rx > got:  # the CPU share counts up to the last frame received
+            got, w1, r1 = b.counters.frames_rx, time.perf_counter(), resource.getrusage(resource.RUSAGE_SELF)
+        elif got and time.perf_counter() - w1 > 2.0 + seconds:
+            break  # nothing more is coming (frames were dropped)
     time.sleep(0.05)
-    s1, r1, w1 = steal(), resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+    if b.counters.frames_rx > got:
+        w1, r1 = time.perf_counter(), resource.getrusage(resource.RUSAGE_SELF)
+    s1 = steal()
     gc.callbacks.remove(gc_watch)
     runner.stop()
     c = b.counters
