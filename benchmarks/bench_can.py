@@ -17,7 +17,8 @@ Modes (ratios are measured in one run and printed):
   estimator update done), the machine's steal time over the run (/proc/stat) and load average,
   the CPU share of sender and receiver, how often the receiver was preempted and its GC pauses;
   one run per ``--rt-priority`` (default: the default scheduler, then the receive thread under
-  SCHED_FIFO 50). The sender sleeps between frames and spins only the last ``SPIN`` seconds.
+  SCHED_FIFO 50). The sender sleeps between frames and spins only the last ``SPIN`` seconds;
+  sender and receiver are pinned to CPUs 0 and 1.
 
     python benchmarks/bench_can.py [replay-robot|replay-car|live|all] [--frames 100000] [--seconds 3]
                                    [--rt-priority 0 50]
@@ -236,6 +237,14 @@ def steal() -> tuple[int, int]:
     return v[7] if len(v) > 7 else 0, sum(v[:8])
 
 
+def _pin(cpu):
+    """Keep this process on one CPU (sender 0, receiver 1) where there are two or more: a sender
+    that wakes 9,009 times a second would otherwise preempt the receiver whenever they share one."""
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) >= 2:
+        os.sched_setaffinity(0, {cpus[cpu]})
+
+
 def live_tx(n, rate, ready, sender_rt=0, spin=SPIN):
     """Sender process: n WMR_ENC_01 frames at ``rate`` frames/s on udp_multicast. It sleeps to
     ``spin`` seconds before each frame's due time (timer slack 1 ns) and spins the rest, so it
@@ -253,6 +262,7 @@ def live_tx(n, rate, ready, sender_rt=0, spin=SPIN):
         ctypes.CDLL(None).prctl(29, 1, 0, 0, 0)  # PR_SET_TIMERSLACK: 1 ns
     except (OSError, AttributeError):
         pass
+    _pin(0)
     if sender_rt:  # a bus is hardware: the harness's sender should not wait for the scheduler either
         from can_bridge.runner import enter_rt
         enter_rt(sender_rt)
@@ -284,6 +294,7 @@ def live_rx(n, seconds, ready, out, rt_priority=0):
     import resource
     from can_bridge.bridge import stats
     from can_bridge.runner import BridgeRunner
+    _pin(1)
     bm = mapping.load(mapping.builtin("diffdrive"))
 
     def bus_factory(**cfg):  # a 4 MiB socket receive buffer, as a host sets net.core.rmem_max for a busy bus
