@@ -241,7 +241,7 @@ def _pin(cpu):
     """Keep this process on one CPU (sender 0, receiver 1) where there are two or more: a sender
     that wakes 9,009 times a second would otherwise preempt the receiver whenever they share one."""
     cpus = sorted(os.sched_getaffinity(0))
-    if len(cpus) >= 2:
+    if len(cpus) >= 2 and not os.environ.get("BENCH_CAN_NO_PIN"):
         os.sched_setaffinity(0, {cpus[cpu]})
 
 
@@ -349,7 +349,7 @@ def live_mode(seconds, rate=RATE, rt_priority=0, sender_rt=0):
     n = int(seconds * rate)
     d = Path(tempfile.mkdtemp(prefix="bench-can-live-"))
     py, me = sys.executable, Path(__file__).resolve()
-    env = f"PYTHONPATH={os.environ.get('PYTHONPATH', '')}"
+    env = f"PYTHONPATH={os.environ.get('PYTHONPATH', '')} BENCH_CAN_NO_PIN={os.environ.get('BENCH_CAN_NO_PIN', '')}"
     script = textwrap.dedent(f"""
         set -e
         ip link set lo up
@@ -397,9 +397,12 @@ def main(argv=None) -> int:
     p.add_argument("--rt-priority", type=int, nargs="+", default=[0, 50], metavar="P",
                    help="live: one run per value, the receive thread under SCHED_FIFO at P (0: the default "
                         "scheduler; default: %(default)s)")
+    p.add_argument("--no-pin", action="store_true", help="live: leave sender and receiver to the scheduler's placement")
     p.add_argument("--sender-rt", type=int, default=0, metavar="P",
                    help="live: the sender process under SCHED_FIFO at P (0: the default scheduler)")
     a = p.parse_args(argv)
+    if a.no_pin:
+        os.environ["BENCH_CAN_NO_PIN"] = "1"  # read by the sender and receiver processes
     ok = True
     print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}, python {sys.version.split()[0]}, "
           f"python-can {can.__version__}")
@@ -422,8 +425,8 @@ def main(argv=None) -> int:
             lat = rx["latency"]
             good = rx["drops"] == 0 and lat["p99"] <= 2e-3
             met.append(good)
-            print(f"  receive thread: {rx['rt']}; load average {load:.2f}; steal time {rx['steal_percent']:.2f} % "
-                  f"of CPU time over the run")
+            print(f"  receive thread: {rx['rt']}{'' if a.no_pin else ' (sender on CPU 0, receiver on CPU 1)'}; "
+                  f"load average {load:.2f}; steal time {rx['steal_percent']:.2f} % of CPU time over the run")
             print(f"    {rx['frames']} frames at {tx['rate']:.0f} frames/s (target {RATE:.0f}; sender lateness p99 "
                   f"{tx['lateness_p99'] * 1e3:.3f} ms, sender CPU {100 * tx['cpu_share']:.0f} % of a core); drops "
                   f"{rx['drops']} (received {rx['frames_rx']}, accepted {rx['accepted']}, counter gap "
