@@ -18,7 +18,8 @@ burst, and within a long burst every ``max_wait`` seconds.
 
 Latency (docs/can_speed.md, "Live path"): ``rt_priority`` 1..99 (default: the environment
 variable ``CAN_BRIDGE_RT_PRIORITY``, else 0 = the scheduler as it is) runs the receive thread
-under SCHED_FIFO, so other processes cannot preempt it between frames; a refusal (no
+under SCHED_FIFO, so other processes cannot preempt it between frames (and the supervisor thread,
+which takes the GIL now and then); a refusal (no
 CAP_SYS_NICE) is a note in ``rt_notes`` and the log, never an error. ``gc_freeze`` (default
 True) calls ``gc.freeze()`` when the bus is first opened, so a full garbage collection during
 the loop does not scan the objects made at start-up (the DBC, numpy, the mapping).
@@ -108,7 +109,8 @@ class BridgeRunner:
     record: log path for every frame received and sent (None: no log);
     csv_path: pose CSV; bus_factory: how a bus is made (default ``can.Bus``); start: pose
     (x [m], y [m], phi [rad]) at the first sample (default the mapping's ``[start]``);
-    rt_priority: SCHED_FIFO priority of the receive thread (0: off; None: ``CAN_BRIDGE_RT_PRIORITY``);
+    rt_priority: SCHED_FIFO priority of the receive and supervisor threads (0: off; None:
+    ``CAN_BRIDGE_RT_PRIORITY``);
     gc_freeze: ``gc.freeze()`` at the first open (see the module docstring).
     """
 
