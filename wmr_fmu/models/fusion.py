@@ -21,14 +21,112 @@ true yaw rate; over a window the quantisation is one count, however long the win
 
 from __future__ import annotations
 
+import math
 
 import numpy as np
 
 from . import _checks
+from . import odometry as _odometry
 from .integrate import body_step
-from .odometry import EncoderOdometry, step_jacobians
+from .odometry import _METHOD, EncoderOdometry, _arc_terms, step_jacobians
 
 MODES = ("fused", "gyro")
+_TRIU = np.triu_indices(4)
+
+
+def _gyro_step(st, dx, dy, dphi_w, w_g, dt, B, Q, method, fused, nd2, bw2, window, qvar):
+    """One step of ``GyroOdometry.update`` in scalar float arithmetic (the operations of
+    ``wmr_gyro_run`` in odometry_kernel.c, so ``run`` gives the same numbers compiled or not).
+
+    st: [x, y, phi, b, P upper triangle (p00 p01 p02 p03 p11 p12 p13 p22 p23 p33), window sums z T R];
+    B: 3 rows of n_wheels; Q: per-wheel variances [m²]. Returns the new st. The products of F, P
+    and the Joseph form are written out for the sparse F = [[F_q, -dt F_d[:, 2]], [0, 1]] and
+    K H = K (0, 0, 0, T), upper triangle only (P stays exactly symmetric)."""
+    x, y, phi, bias, p00, p01, p02, p03, p11, p12, p13, p22, p23, p33, az, aT, aR = st
+    dphi = (w_g - bias) * dt
+    ang, s, ds, h = _arc_terms(phi, dphi, method)
+    c, sn = math.cos(ang), math.sin(ang)
+    gx = c * dx - sn * dy
+    gy = sn * dx + c * dy
+    a = -s * gy
+    b = s * gx
+    f00, f01, f02 = s * c, -s * sn, -h * s * gy + ds * gx
+    f10, f11, f12 = s * sn, s * c, h * s * gx + ds * gy
+    e0, e1, e2 = -dt * f02, -dt * f12, -dt
+    m00 = p00 + a * p02 + e0 * p03
+    m01 = p01 + a * p12 + e0 * p13
+    m02 = p02 + a * p22 + e0 * p23
+    m03 = p03 + a * p23 + e0 * p33
+    m11 = p11 + b * p12 + e1 * p13
+    m12 = p12 + b * p22 + e1 * p23
+    m13 = p13 + b * p23 + e1 * p33
+    m22 = p22 + e2 * p23
+    m23 = p23 + e2 * p33
+    s00 = s01 = s11 = 0.0
+    for b0, b1, q in zip(B[0], B[1], Q):
+        g0 = f00 * b0 + f01 * b1
+        g1 = f10 * b0 + f11 * b1
+        s00 = s00 + g0 * g0 * q
+        s01 = s01 + g0 * g1 * q
+        s11 = s11 + g1 * g1 * q
+    qn = nd2 * dt
+    p00 = (m00 + a * m02 + e0 * m03) + s00 + qn * (f02 * f02)
+    p01 = (m01 + b * m02 + e1 * m03) + s01 + qn * (f02 * f12)
+    p02 = (m02 + e2 * m03) + qn * f02
+    p03 = m03
+    p11 = (m11 + b * m12 + e1 * m13) + s11 + qn * (f12 * f12)
+    p12 = (m12 + e2 * m13) + qn * f12
+    p13 = m13
+    p22 = (m22 + e2 * m23) + qn
+    p23 = m23
+    p33 = p33 + bw2 * dt
+    x = x + s * gx
+    y = y + s * gy
+    phi = phi + dphi
+    if fused:
+        z = w_g * dt - dphi_w
+        T = dt
+        r = 0.0
+        for b2, q in zip(B[2], Q):
+            r = r + b2 * (q * b2)
+        R = r + qn
+        if window > 0:
+            az, aT, aR = az + z, aT + dt, aR + R
+            z, T, R = az, aT, aR
+            if T >= window:
+                r = 0.0
+                for b2 in B[2]:
+                    r = r + b2 * (qvar * b2)
+                R = R + r
+                az = aT = aR = 0.0
+            else:
+                R = -1.0
+        S = T * p33 * T + R
+        if R >= 0 and S > 0:
+            k0, k1, k2, k3 = p03 * T / S, p13 * T / S, p23 * T / S, p33 * T / S
+            innov = z - bias * T
+            x = x + k0 * innov
+            y = y + k1 * innov
+            phi = phi + k2 * innov
+            bias = bias + k3 * innov
+            u0, u1, u2, u3 = k0 * T, k1 * T, k2 * T, k3 * T
+            c03, c13, c23, c33 = p03 - u0 * p33, p13 - u1 * p33, p23 - u2 * p33, p33 - u3 * p33
+            r0, r1, r2, r3 = R * k0, R * k1, R * k2, R * k3
+            p00, p01, p02, p03, p11, p12, p13, p22, p23, p33 = (
+                (p00 - u0 * p03) - u0 * c03 + r0 * k0, (p01 - u0 * p13) - u1 * c03 + r0 * k1,
+                (p02 - u0 * p23) - u2 * c03 + r0 * k2, c03 - u3 * c03 + r0 * k3,
+                (p11 - u1 * p13) - u1 * c13 + r1 * k1, (p12 - u1 * p23) - u2 * c13 + r1 * k2,
+                c13 - u3 * c13 + r1 * k3, (p22 - u2 * p23) - u2 * c23 + r2 * k2,
+                c23 - u3 * c23 + r2 * k3, c33 - u3 * c33 + r3 * k3)
+    return [x, y, phi, bias, p00, p01, p02, p03, p11, p12, p13, p22, p23, p33, az, aT, aR]
+
+
+def _full4(P10):
+    """(..., 10) upper triangles to (..., 4, 4) symmetric matrices."""
+    i = np.zeros((4, 4), dtype=np.int64)
+    i[_TRIU] = np.arange(10)
+    i.T[_TRIU] = np.arange(10)
+    return np.asarray(P10, dtype=float)[..., i]
 
 
 class GyroOdometry:
@@ -117,6 +215,79 @@ class GyroOdometry:
         odo.pose = self.pose.copy()
         self.v, self.omega = dx / dt, w_g - self.bias
         return self.pose
+
+    def run(self, counts, gyro_rate, dt, gap=None, **aux):
+        """``update`` over a series of n samples at once; returns (poses (n, 3), P (n, 4, 4)).
+
+        counts: (n, n_wheels) raw readings; gyro_rate [rad/s], dt [s], gap [s] (NaN: dt): (n,) per
+        sample, as n ``update(counts[k], gyro_rate[k], dt[k], gap[k], **aux_k)`` calls (if not yet
+        latched, row 0 latches: ``reset``). The pose, bias and covariance recurrence is
+        ``_gyro_step`` (compiled: ``wmr_gyro_run``, the same numbers), the wheel steps
+        ``EncoderOdometry`` 's series form. Not bit-equal to ``update``, whose matrix products go
+        through BLAS in another order: within 1e-12 (docs/can_speed.md). ``self.steps``: the series'
+        dx, dy [m], omega [rad/s] (gyro rate minus the bias after each step), bias, total_counts."""
+        odo = self.odo
+        a = np.asarray(counts)
+        m = odo.n_wheels
+        if a.ndim != 2 or a.shape[1] != m:
+            raise ValueError(f"counts must have shape (n, {m}) = [{', '.join(odo.wheels)}], got shape {a.shape}")
+        n = a.shape[0]
+        w_g = np.broadcast_to(np.asarray(gyro_rate, dtype=float), (n,))
+        dt = np.broadcast_to(np.asarray(dt, dtype=float), (n,))
+        gap = np.full(n, np.nan) if gap is None else np.broadcast_to(np.asarray(gap, dtype=float), (n,))
+        aux = {k: np.broadcast_to(np.asarray(v, dtype=float), (n,)) for k, v in odo._aux(aux).items()}
+        poses, P = np.zeros((n, 3)), np.zeros((n, 10))
+        i0 = 0
+        if n and self.pose is None:
+            self.reset(a[0])
+            poses[0] = self.pose
+            P[0] = self.P[_TRIU]
+            i0 = 1
+        empty = {"dx": np.zeros(0), "dy": np.zeros(0), "omega": np.zeros(0), "bias": np.zeros(0),
+                 "total_counts": np.zeros((0, m), dtype=np.int64)}
+        if n <= i0:
+            self.steps = empty
+            return poses, _full4(P)
+        for name, v, ok in (("dt", dt[i0:], dt[i0:] > 0), ("gyro_rate", w_g[i0:], np.isfinite(w_g[i0:]))):
+            bad = np.flatnonzero(~(ok & np.isfinite(v)))
+            if bad.size:
+                raise ValueError(f"{name} must be {'positive' if name == 'dt' else 'finite'}, "
+                                 f"got {float(v[bad[0]])!r} at sample {i0 + int(bad[0])}")
+        if odo._last.shape != (m,):
+            raise ValueError(f"run is for one robot: the estimator is latched with shape {odo._last.shape}")
+        dx, dy, dphi_w, B, b_step, Q, tc = odo._series_steps(a[i0:], dt[i0:], gap[i0:],
+                                                             {k: v[i0:] for k, v in aux.items()})
+        d = np.ascontiguousarray(np.stack([dx, dy, dphi_w, w_g[i0:], dt[i0:]], -1))
+        st = np.array([*self.pose, self.bias, *self.P[_TRIU], *self._acc], dtype=float)
+        out = np.zeros((n - i0, 14))
+        self._run_series(d, B, b_step, Q, st, out)
+        poses[i0:], P[i0:] = out[:, :3], out[:, 4:]
+        self.pose, self.bias, self.P = st[:3].copy(), float(st[3]), _full4(st[4:14])
+        self._acc = tuple(float(v) for v in st[14:])
+        odo.pose = self.pose.copy()
+        omega = w_g[i0:] - out[:, 3]
+        self.v, self.omega = float(dx[-1]) / float(dt[-1]), float(omega[-1])
+        self.steps = {"dx": dx, "dy": dy, "omega": omega, "bias": out[:, 3].copy(), "total_counts": tc}
+        return poses, _full4(P)
+
+    def _run_series(self, d, B, b_step, Q, st, out):
+        """``_gyro_step`` over the rows of d (dx, dy, dphi_wheels, omega_g, dt): compiled when a C
+        compiler is there, else in a Python loop (the same numbers). st is updated in place."""
+        n, m = d.shape[0], Q.shape[1]
+        method, fused = self.odo.method, self.mode == "fused"
+        nd2, bw2 = self.noise_density ** 2, self.bias_walk ** 2
+        lib = _odometry._kernel_lib() if n > 8 else None
+        if lib is not None:
+            lib.wmr_gyro_run(n, m, _METHOD[method], int(fused), nd2, bw2, self.window, self._q_var,
+                             st.ctypes.data, d.ctypes.data, B.ctypes.data, b_step, Q.ctypes.data, out.ctypes.data)
+            return
+        s = st.tolist()
+        Bl = B.reshape(-1, 3, m).tolist() if b_step else [B.tolist()]
+        for k, (dk, qk) in enumerate(zip(d.tolist(), Q.tolist())):
+            s = _gyro_step(s, dk[0], dk[1], dk[2], dk[3], dk[4], Bl[k if b_step else 0], qk, method, fused,
+                           nd2, bw2, self.window, self._q_var)
+            out[k] = s[:14]
+        st[:] = s
 
     # the wheel odometry's geometry and bookkeeping (r, cpr, bits, wheels, aux, distance, ...)
     v = omega = None

@@ -241,6 +241,9 @@ def _kernel_lib():
     p, i64 = ctypes.c_void_p, ctypes.c_int64
     lib.wmr_odometry_run.restype = None
     lib.wmr_odometry_run.argtypes = [i64, i64, ctypes.c_int, p, p, p, p, i64, p, p, p]
+    f64, i32 = ctypes.c_double, ctypes.c_int
+    lib.wmr_gyro_run.restype = None
+    lib.wmr_gyro_run.argtypes = [i64, i64, i32, i32, f64, f64, f64, f64, p, p, p, i64, p, p]
     _lib = lib
     return lib
 
@@ -504,23 +507,8 @@ class EncoderOdometry:
             self.reset(a[0])
             i0 = 1
         if n > i0:
-            u = _counter("counts", a[i0:], self.bits)
-            prev = np.concatenate([self._last[None, :], u[:-1]])
-            dn = wrap_delta(u, prev, self.bits)
-            self._last = u[-1].copy()
-            tc = self.total_counts + np.cumsum(dn, axis=0)
-            self.total_counts = tc[-1].copy()
-            ds = self.r * (2.0 * math.pi) * np.asarray(dn, dtype=float) / self.cpr
-            self.path_length = np.cumsum(np.concatenate([self.path_length[None, :], np.abs(ds)]), axis=0)[-1]
-            ax = {k: v[i0:] for k, v in aux.items()}
-            dx, dy, dphi = (np.ascontiguousarray(np.broadcast_to(np.asarray(b, dtype=float), (n - i0,)))
-                            for b in self._body(ds, **ax))
-            if self.aux:
-                B, b_step = np.ascontiguousarray(self._wheel_jacobian(ds.shape, ax)), 3 * m
-            else:
-                B, b_step = np.ascontiguousarray(self._const_B(ax)), 0
-            g = np.where(np.isnan(gap[i0:]), dt[i0:], gap[i0:])
-            Q = np.ascontiguousarray(self._slip_q(ds, g), dtype=float)
+            dx, dy, dphi, B, b_step, Q, tc = self._series_steps(a[i0:], dt[i0:], gap[i0:],
+                                                                {k: v[i0:] for k, v in aux.items()})
             d = np.ascontiguousarray(np.stack([dx, dy, dphi], -1))
             P0 = self.P
             P6 = np.array([P0[0, 0], P0[0, 1], P0[0, 2], P0[1, 1], P0[1, 2], P0[2, 2]], dtype=float)
@@ -537,6 +525,30 @@ class EncoderOdometry:
             self.steps = {"dx": np.zeros(0), "dy": np.zeros(0), "dphi": np.zeros(0),
                           "total_counts": np.zeros((0, m), dtype=np.int64)}
         return poses, _full(P)
+
+    def _series_steps(self, counts, dt, gap, aux):
+        """The steps of ``run`` from the latched state over the raw readings counts (n, n_wheels):
+        latches them (``total_counts``, ``path_length``, ``wrap_ambiguous`` as n ``update`` calls) and
+        returns (dx, dy, dphi (n,), B (n, 3, m) or (3, m), its row stride (0: one B), Q (n, m) slip +
+        outage variances, cumulative total_counts (n, m)); gap NaN means dt (``update``'s None)."""
+        n, m = counts.shape[0], self.n_wheels
+        u = _counter("counts", counts, self.bits)
+        prev = np.concatenate([self._last[None, :], u[:-1]])
+        dn = wrap_delta(u, prev, self.bits)
+        self._last = u[-1].copy()
+        tc = self.total_counts + np.cumsum(dn, axis=0)
+        self.total_counts = tc[-1].copy()
+        ds = self.r * (2.0 * math.pi) * np.asarray(dn, dtype=float) / self.cpr
+        self.path_length = np.cumsum(np.concatenate([self.path_length[None, :], np.abs(ds)]), axis=0)[-1]
+        dx, dy, dphi = (np.ascontiguousarray(np.broadcast_to(np.asarray(b, dtype=float), (n,)))
+                        for b in self._body(ds, **aux))
+        if self.aux:
+            B, b_step = np.ascontiguousarray(self._wheel_jacobian(ds.shape, aux)), 3 * m
+        else:
+            B, b_step = np.ascontiguousarray(self._const_B(aux)), 0
+        g = np.where(np.isnan(gap), dt, gap)
+        Q = np.ascontiguousarray(self._slip_q(ds, g), dtype=float)
+        return dx, dy, dphi, B, b_step, Q, tc
 
     def _wheel_travel(self, u) -> np.ndarray:
         """Latch the counter readings u (from ``_counts``); the wheels' ground travel since the last
