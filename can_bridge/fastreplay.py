@@ -17,7 +17,9 @@ flags, CSV rows, poses, covariance) for mappings ``supports`` accepts:
    very code of the live path;
 4. the samples of a run go to ``EncoderOdometry.run``: poses and covariance through the
    compiled recurrence, which does the operations of the per-sample ``update`` in the same
-   order (bit-equal results, see docs/can_speed.md).
+   order (bit-equal results, see docs/can_speed.md); with a ``[gyro]`` to ``GyroOdometry.run``
+   (the EKF's compiled scalar recurrence: within 1e-12 of ``update``, whose matrix products go
+   through BLAS), with the yaw rate of each step and direction-signed pulse counts vectorised.
 """
 
 from __future__ import annotations
@@ -47,9 +49,6 @@ def supports(bmap: BridgeMap, estimator=None) -> str | None:
         return f"the estimator {type(est).__name__} is not wheel odometry"
     if not isinstance(est, EncoderOdometry) and getattr(bmap, "gyro", None) is None:
         return f"the estimator {type(est).__name__} without a [gyro]"
-    for w in bmap.wheels:
-        if getattr(w, "direction", None) is not None and w.kind != "speed":
-            return f"wheel {w.name!r} is a pulse counter with a direction signal (signed pulse by pulse)"
     for m in bmap.input_messages:
         msg = bmap.message(m)
         if msg.is_multiplexed():
@@ -407,10 +406,17 @@ class _Run:
             for i, sig, speed in r.wheels:
                 if speed is not None:
                     continue
-                init = np.int64(b._counts[i])
+                new = d.raw[sig][ev["lo"]:ev["lo"] + nin]
+                directed = b._w_dir[i] is not None   # _tick_step: unsigned pulses since the last reading
+                init = np.int64(b._counts[i] if not directed else b._raw_prev[i] or 0)
                 col = np.concatenate([[init], counts_after[:, i]]) if counts_after.size else np.array([init])
                 prev = col[nb]
-                dn = _wd(d.raw[sig][ev["lo"]:ev["lo"] + nin] - prev, est.bits)
+                if not directed:
+                    dn = _wd(new - prev, est.bits)
+                else:
+                    dn = (new - prev) % b._cmod
+                    if b._raw_prev[i] is None:
+                        dn[nb == 0] = 0
                 bound = tick_bound(b.max_speed[i], est.cpr, dt) + b.gate.tick_margin
                 bad |= check & (np.abs(dn) > bound)
             hit = np.flatnonzero(bad)
@@ -445,33 +451,57 @@ class _Run:
         for r in b._wheel_rules:
             for i, sig, speed in r.wheels:
                 if speed is None:
-                    out[:, i] = self._group_values(samples, r.name, sig)
+                    raw = self._group_values(samples, r.name, sig)
+                    out[:, i] = raw if ticks_only or b._w_dir[i] is None else self._pulse_counts(samples, r, i, raw)
                 elif not ticks_only:
                     out[:, i] = self._speed_counts(samples, r, i, sig, speed)
         return out
+
+    def _signs(self, samples, r, i):
+        """Sign of wheel i at each sample (``OdometryBridge._sign``: the direction signal of the
+        wheel's frame, or the one held from another message; a value neither forward nor reverse
+        holds the last sign and counts ``direction_unknown``)."""
+        b = self.b
+        d = b._w_dir[i]
+        if d.message == r.name:
+            v = self._group_values(samples, r.name, d.signal)
+            ok = np.ones(v.size, dtype=bool)
+        else:
+            v, ok = self._held(("dir", d.message, d.signal), b._dir_hold.get((d.message, d.signal)),
+                               samples["at"])
+        vals = np.asarray(v[ok].tolist())
+        rev = np.isin(vals, list(d.reverse))
+        fwd = np.isin(vals, list(d.forward)) if d.forward else np.ones(vals.size, dtype=bool)
+        code = np.zeros(v.size, dtype=np.int64)
+        code[ok] = np.where(rev, -1, np.where(fwd, 1, 0))
+        if d.forward:
+            b.counters.direction_unknown += int(np.count_nonzero(~rev & ~fwd))
+        pos = np.where(code != 0, np.arange(code.size), -1)
+        pos = np.maximum.accumulate(pos)
+        sign = np.where(pos >= 0, code[np.maximum(pos, 0)], b._w_sign[i])
+        b._w_sign[i] = int(sign[-1])
+        return sign
+
+    def _pulse_counts(self, samples, r, i, raw):
+        """Direction-signed pulse counts of wheel i after each sample (``_directed_count``: the
+        pulses since the last reading, modulo 2^bits, times the sample's sign)."""
+        b = self.b
+        sign = self._signs(samples, r, i)
+        prev = b._raw_prev[i]
+        inc = np.empty(raw.size, dtype=np.int64)
+        inc[1:] = (raw[1:] - raw[:-1]) % b._cmod
+        inc[0] = 0 if prev is None else (int(raw[0]) - int(prev)) % b._cmod
+        counts = b._vcount[i] + np.cumsum(sign * inc)
+        b._raw_prev[i] = raw[-1].item()
+        b._vcount[i] = counts[-1].item()
+        return counts
 
     def _speed_counts(self, samples, r, i, sig, speed):
         b = self.b
         s = r.codec.message.get_signal_by_name(sig)
         w = (self._group_values(samples, r.name, sig) * s.scale + s.offset) * speed + b._w_offset[i]
-        d = b._w_dir[i]
-        if d is not None:                            # _sign: this frame's direction or the held one
-            if d.message == r.name:
-                v = self._group_values(samples, r.name, d.signal).astype(object)
-                ok = np.ones(v.size, dtype=bool)
-            else:
-                v, ok = self._held(("dir", d.message, d.signal), b._dir_hold.get((d.message, d.signal)),
-                                   samples["at"])
-            vl = v.tolist()
-            code = np.array([0 if not o else -1 if x in d.reverse else 1 if (x in d.forward or not d.forward)
-                             else 0 for x, o in zip(vl, ok.tolist())], dtype=np.int64)
-            b.counters.direction_unknown += sum(1 for x, o in zip(vl, ok.tolist())
-                                                if o and x not in d.reverse and d.forward and x not in d.forward)
-            pos = np.where(code != 0, np.arange(code.size), -1)
-            pos = np.maximum.accumulate(pos)
-            sign = np.where(pos >= 0, code[np.maximum(pos, 0)], b._w_sign[i])
-            b._w_sign[i] = int(sign[-1])
-            w = w * sign
+        if b._w_dir[i] is not None:                  # _sign: this frame's direction or the held one
+            w = w * self._signs(samples, r, i)
         t = samples["t"]
         tsec = t * b._tick if b._tick is not None else t.astype(float)
         prev = b._speed.get(i)
@@ -624,6 +654,18 @@ class _Run:
             b._update(s)
         b.counters.wrap_ambiguous = getattr(b.estimator, "wrap_ambiguous", 0)
 
+    def _gyro_rates(self, at):
+        """[rad/s] yaw rate over the step to each sample completed at frames ``at``
+        (``OdometryBridge._gyro_step``: the mean of the rates held at the step's two ends)."""
+        b = self.b
+        yaw = self._held(("gyro",), b._yaw, at)[0].astype(float)
+        prev = np.concatenate([[yaw[0] if b._yaw_sample is None else b._yaw_sample], yaw[:-1]])
+        rate = 0.5 * (prev + yaw)
+        if b._yaw_sample is None:
+            rate[0] = yaw[0]
+        b._yaw = b._yaw_sample = float(yaw[-1])
+        return rate
+
     def _held(self, key, init, at):
         """(values, ok) of a held signal at the frames ``at``: the newest accepted value at or
         before each, else ``init`` (None: not held yet)."""
@@ -706,9 +748,13 @@ class _Run:
             dt = tu - prev_u
         dt = np.where(dt > 0, dt, np.nan)
         est = b.estimator
-        if not isinstance(est, EncoderOdometry):    # the fused EKF: the bridge's own update per sample
-            self._per_sample(samples, sel, tu, cu, gu, au)
-            return
+        gyro = not isinstance(est, EncoderOdometry)
+        if gyro:                                     # the fused EKF: GyroOdometry.run over the samples
+            if b._t_update is None and b.start is None and est.pose is not None \
+                    or np.any(np.isnan(dt[1 if b._t_update is None else 0:])):
+                self._per_sample(samples, sel, tu, cu, gu, au)   # a sample without a time step
+                return
+            au = {**au, "gyro_rate": self._gyro_rates(samples["at"][sel])}
         poses = np.zeros((sel.size, 3))
         dist = np.zeros((sel.size, len(b._counts)))
         vv = np.full(sel.size, np.nan)
@@ -719,7 +765,7 @@ class _Run:
             i0 = 1
         if sel.size > i0:
             latched = est._last is not None
-            poses[i0:], _ = est.run(cu[i0:], dt[i0:], **{"gap": gu[i0:]}, **{k: v[i0:] for k, v in au.items()})
+            poses[i0:], _ = est.run(cu[i0:], dt=dt[i0:], gap=gu[i0:], **{k: v[i0:] for k, v in au.items()})
             st = est.steps
             off = i0 + (0 if latched else 1)
             if not latched:
@@ -729,7 +775,7 @@ class _Run:
                 dist[off:] = est.r * (2.0 * math.pi) * tc / est.cpr
             with np.errstate(invalid="ignore"):
                 vv[off:] = st["dx"] / dt[off:]
-                ww[off:] = st["dphi"] / dt[off:]
+                ww[off:] = st["omega"] if gyro else st["dphi"] / dt[off:]
         b._t_update = tu[-1].item()
         c.updates += sel.size
         c.wrap_ambiguous = getattr(est, "wrap_ambiguous", 0)

@@ -136,24 +136,66 @@ def write(path, frames):
     return path
 
 
+EKF_TOL = 1e-12   # [m, rad, rad/s] the fused EKF's series form against its per-sample update (BLAS order)
+
+
+def ekf_close(got, want, what):
+    """Poses (m, rad) and yaw rates within EKF_TOL; covariances within EKF_TOL of their largest entry."""
+    got, want = np.asarray(got, dtype=float), np.asarray(want, dtype=float)
+    assert got.shape == want.shape, what
+    scale = (float(np.abs(want).max()) or 1.0) if what == "P" else 1.0
+    err = float(np.abs(got - want).max()) if got.size else 0.0
+    assert err <= EKF_TOL * scale, f"{what}: {err:.3g} > {EKF_TOL * scale:.3g}"
+    return err
+
+
+def csv_rows(path):
+    import csv
+    with open(path) as f:
+        return list(csv.reader(f))
+
+
 def same(log, bm, tmp_path, **kw):
-    """Replay ``log`` both ways; assert identical results; returns (per-frame, fast) bridges."""
+    """Replay ``log`` both ways; assert identical results; returns (per-frame, fast) bridges.
+
+    With the fused EKF (a [gyro]) the pose, heading, yaw rate, bias and covariance agree within
+    ``EKF_TOL`` (``GyroOdometry.update`` multiplies its matrices through BLAS, ``run`` in a fixed
+    scalar order); everything else (counters, times, speeds, distances, flags) bit for bit."""
     a = replay(log, bm, csv_path=tmp_path / "a.csv", keep_poses=True, fast=False, **kw)
     b = replay(log, bm, csv_path=tmp_path / "b.csv", keep_poses=True, **kw)
     assert b.replay_path == "fast" and a.replay_path == "per-frame"
     assert b.counters.as_dict() == a.counters.as_dict()
-    assert (tmp_path / "b.csv").read_bytes() == (tmp_path / "a.csv").read_bytes()
-    assert b.poses == a.poses
+    ekf = bm.gyro is not None
+    if not ekf:
+        assert (tmp_path / "b.csv").read_bytes() == (tmp_path / "a.csv").read_bytes()
+        assert b.poses == a.poses
+    else:
+        ra, rb = csv_rows(tmp_path / "a.csv"), csv_rows(tmp_path / "b.csv")
+        assert len(ra) == len(rb) and ra[0] == rb[0]
+        for x, y in zip(ra[1:], rb[1:]):
+            assert (x[0], x[4], x[6:]) == (y[0], y[4], y[6:]) and (x[5] == "") == (y[5] == "")
+        num = [[float(v) for v in r[1:4] + [r[5] or "0"]] for r in ra[1:]]
+        ekf_close([[float(v) for v in r[1:4] + [r[5] or "0"]] for r in rb[1:]], num, "CSV x, y, phi, omega")
+        assert [p[0] for p in b.poses] == [p[0] for p in a.poses]
+        ekf_close([p[1:] for p in b.poses], [p[1:] for p in a.poses], "poses")
     assert b.latencies == a.latencies
     if a.estimator.pose is None:
         assert b.estimator.pose is None
-    else:
+    elif not ekf:
         np.testing.assert_array_equal(b.estimator.pose, a.estimator.pose)
         np.testing.assert_array_equal(b.estimator.P, a.estimator.P)
+    else:
+        ekf_close(b.estimator.pose, a.estimator.pose, "pose")
+        ekf_close(b.estimator.P, a.estimator.P, "P")
+        ekf_close(b.estimator.bias, a.estimator.bias, "bias")
+    if a.estimator.pose is not None:
         np.testing.assert_array_equal(b.distance, a.distance)
         np.testing.assert_array_equal(b.estimator.path_length, a.estimator.path_length)
-    assert (b.distance_uncertain, b.estimator.v, b.estimator.omega) == \
-        (a.distance_uncertain, a.estimator.v, a.estimator.omega)
+    assert (b.distance_uncertain, b.estimator.v) == (a.distance_uncertain, a.estimator.v)
+    if ekf and a.estimator.omega is not None:
+        ekf_close(b.estimator.omega, a.estimator.omega, "omega")
+    else:
+        assert b.estimator.omega == a.estimator.omega
     assert (b.log_damage.lines, b.log_damage.error) == (a.log_damage.lines, a.log_damage.error)
     assert [r.stale for r in b._rules.values()] == [r.stale for r in a._rules.values()]
     return a, b
@@ -355,16 +397,17 @@ def test_frame_decoder_equals_cantools_on_every_package_message():
     assert n >= 200 * 15
 
 
-def test_fused_car_mapping_with_gear_direction_and_gyro(tmp_path):
+def test_fused_car_mapping_with_gear_direction_and_gyro(tmp_path, monkeypatch):
     """car_speeds.toml: wheel speeds signed by the gear, steering with an offset, a fused yaw-rate
-    gyro and a start pose: the gate runs vectorised, the EKF per sample through the bridge's own
-    update, with the same results as the per-frame path."""
+    gyro and a start pose: the gate runs vectorised, the EKF over each run's samples at once
+    (GyroOdometry.run), with the per-frame path's results (EKF_TOL for the filter's floats)."""
     import sys
     from pathlib import Path
     sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
     import bench_can
     bm = mapping.load(mapping.MAPS / "car_speeds.toml")
     assert supports(bm) is None
+    series_only(monkeypatch)
     frames = bench_can.car_frames(bm.db, 1500)
     tcu = bm.db.get_message_by_name("TCU_GEAR")
     for k in range(len(frames)):                   # reverse gear for a while: the speeds turn negative
@@ -376,7 +419,7 @@ def test_fused_car_mapping_with_gear_direction_and_gyro(tmp_path):
     log = write(tmp_path / "car.blf", inject(frames, np.random.default_rng(3), rate=0.04))
     a, b = same(log, bm, tmp_path)
     assert a.counters.updates > 1000 and b.replay_frames["vectorised"] > 0.5 * b.counters.frames_rx
-    assert b.estimator.P.shape == (4, 4) and b.estimator.bias == a.estimator.bias
+    assert b.estimator.P.shape == (4, 4) and b.estimator.bias == pytest.approx(a.estimator.bias, abs=EKF_TOL)
     import csv
     with open(tmp_path / "b.csv") as f:
         v = [float(r[4]) for r in list(csv.reader(f))[1:] if r[4]]
@@ -400,3 +443,94 @@ def test_heavy_faults_and_jittered_stamps(tmp_path, name, seed):
     log = write(tmp_path / "heavy.log", frames)
     a, b = same(log, bm, tmp_path)
     assert b.replay_frames["sequential"] > 0 and b.replay_frames["vectorised"] > 0 and a.counters.updates > 300
+
+
+# ---------------------------------------------------------------------------- the EKF series, pulses
+def series_only(monkeypatch):
+    """Fail if the fast path falls back to the per-sample EKF update (it must not on these logs)."""
+    from can_bridge import fastreplay
+
+    def refuse(*a, **k):
+        raise AssertionError("the fast path ran the EKF per sample")
+    monkeypatch.setattr(fastreplay._Run, "_per_sample", refuse)
+
+
+def synthetic_car(variant, seed=15):
+    """test_can_car's car: forward, reverse at full lock (direction changes, STOP values), a loop."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import test_can_car
+    return test_can_car.car_frames(variant, slip=test_can_car.SLIP, seed=seed)[0]
+
+
+def car_map(tmp_path, name, edit=lambda t: t):
+    text = mapping.builtin(name).read_text().replace('dbc = "../dbc/car.dbc"', f'dbc = "{mapping.HERE / "dbc" / "car.dbc"}"')
+    p = tmp_path / f"{name}-edited.toml"
+    p.write_text(edit(text))
+    return mapping.load(p)
+
+
+def outage(frames, t0, t1):
+    """Every frame received in [t0, t1) lost: stale messages, counters that may have wrapped unseen."""
+    return [f for f in frames if not t0 <= f.timestamp < t1]
+
+
+@pytest.mark.parametrize("suffix", [".blf", ".log"])
+def test_pulse_counters_with_direction_signals_on_the_fast_path(tmp_path, monkeypatch, suffix):
+    """car_pulses.toml (8-bit pulse counters signed by per-wheel direction signals, fused gyro with
+    a 1 s window): the synthetic car reverses at full lock, its counters wrap every 256 pulses."""
+    bm = mapping.load(mapping.builtin("car_pulses"))
+    assert supports(bm) is None
+    series_only(monkeypatch)
+    log = write(tmp_path / f"pulses{suffix}", synthetic_car("pulses"))
+    a, b = same(log, bm, tmp_path)
+    c = a.counters
+    assert c.updates > 1300 and c.direction_unknown > 0 and b.replay_frames["sequential"] == 0
+    d = np.array([float(r[-1]) for r in csv_rows(tmp_path / "a.csv")[1:]])   # distance of RR [m]
+    assert d.max() > 10 and np.max(np.maximum.accumulate(d) - d) > 2          # forwards and backwards
+
+
+@pytest.mark.parametrize("seed", [21, 22])
+def test_pulse_counters_with_faults_outage_and_jitter(tmp_path, monkeypatch, seed):
+    """car_pulses.toml on a faulty log: drops, duplicates, swaps, corrupted counters, short frames,
+    unknown ids, error frames, a 2.5 s outage (stale, counters wrapped unseen) and 2 ms jitter."""
+    bm = mapping.load(mapping.builtin("car_pulses"))
+    rng = np.random.default_rng(seed)
+    frames = inject(outage(synthetic_car("pulses", seed), 14.0, 16.5), rng, rate=0.06)
+    for f in frames:
+        f.timestamp += float(rng.normal(0, 0.002))
+    log = write(tmp_path / "pulses.blf", frames)
+    a, b = same(log, bm, tmp_path)
+    c = a.counters
+    assert c.stale >= 1 and c.wrap_ambiguous >= 1 and c.duplicate and c.late and c.counter_gap
+    assert b.replay_frames["vectorised"] > 0.5 * c.frames_rx and c.updates > 1000
+
+
+def test_pulse_counters_with_direction_without_gyro_bit_for_bit(tmp_path):
+    """Without [gyro] (wheel odometry alone) the pulse path is bit-equal to the per-frame path."""
+    import re
+    bm = car_map(tmp_path, "car_pulses", lambda t: re.sub(r"\n\[gyro\].*?\n\n", "\n", t, flags=re.S)
+                 .replace('\n[message.YRS_YAW]\ncounter = "YRS_ALIVE"\n', "\n"))
+    assert bm.gyro is None and supports(bm) is None
+    frames = inject(outage(synthetic_car("pulses", 3), 9.0, 10.0), np.random.default_rng(3), rate=0.05)
+    log = write(tmp_path / "pulses.log", frames)
+    a, _ = same(log, bm, tmp_path)
+    assert a.counters.updates > 1000 and a.counters.stale >= 1
+
+
+@pytest.mark.parametrize("mode,window", [("gyro", 0.0), ("fused", 0.5)])
+def test_speeds_gyro_mode_window_and_start_pose(tmp_path, monkeypatch, mode, window):
+    """car_speeds.toml with the heading from the gyro alone, or fused over a 0.5 s window, from a
+    start pose; the speeds signed by the reverse gear."""
+    bm = car_map(tmp_path, "car_speeds", lambda t: t.replace('mode = "fused"', f'mode = "{mode}"\nwindow = {window}'))
+    assert bm.gyro.mode == mode and bm.gyro.window == window
+    series_only(monkeypatch)
+    frames = inject(synthetic_car("speeds", 8), np.random.default_rng(8), rate=0.04)
+    log = write(tmp_path / "speeds.blf", frames)
+    a, b = same(log, bm, tmp_path, start=(5.0, -3.0, 1.0))
+    assert a.poses[0][1:] == b.poses[0][1:] == (5.0, -3.0, 1.0)
+    assert a.counters.updates > 1000
+    if mode == "gyro":
+        assert b.estimator.bias == a.estimator.bias == bm.gyro.bias
+        assert b.poses == a.poses                     # prediction only: the same scalar arithmetic
