@@ -2,13 +2,14 @@
 
 Modes (ratios are measured in one run and printed):
 
-- ``replay-robot``: a 4-wheel (Mecanum) robot, two encoder messages per 10 ms sample, >= 100 k
-  frames, as BLF and as candump .log: ``can.LogReader`` alone (iterating the log), the fast
-  replay (``can_bridge.replay``) and the per-frame replay (on the first frames, as a rate).
+- ``replay-robot``: a 4-wheel (Mecanum) robot (``can_bridge/maps/mecanum.toml``), two encoder
+  messages per 10 ms sample, >= 100 k frames, as BLF and as candump .log: ``can.LogReader`` alone
+  (iterating the log), the fast replay (``can_bridge.replay``) and the per-frame replay (on the
+  first frames, as a rate).
 - ``replay-car``: a car at 50 Hz with wheel speeds, steering angle, yaw rate and gear
   (``can_bridge/dbc/car.dbc``): the same three timings, for a wheel-speed + steering mapping
-  (fast path) and for the shipped ``car_speeds`` mapping with [gyro] and [direction] (the per-frame
-  path: fusion runs per sample).
+  and for the shipped ``car_speeds`` mapping with [gyro] and [direction] (both on the fast path:
+  the fused EKF runs over the series, ``GyroOdometry.run``).
 - ``live``: a sender process puts WMR_ENC_01 frames on python-can's ``udp_multicast`` at 9,009
   frames/s (8-byte frames, 11-bit ids, 1 Mbit/s: 111 bits worst case with stuffing) inside a
   loopback-only network namespace (``unshare --net``); ``BridgeRunner`` in another process
@@ -43,38 +44,6 @@ from can_bridge.fastdecode import bit_positions
 RATE = 1_000_000 / 111  # frames/s of a saturated 1 Mbit/s bus with 8-byte, 11-bit-id frames
 GROUP, PORT = "239.74.163.2", 43119
 RCVBUF = 4 << 20  # [bytes] receive buffer of the live receiver's socket
-
-FOUR_WHEEL = """
-dbc = "{dbc}"
-[drive]
-odometry = "MecanumOdometry"
-params = {{ r = 0.05, l_x = 0.2, l_y = 0.25, cpr = 4096, bits = 16 }}
-max_wheel_speed = 40.0
-[[wheel]]
-name = "FL"
-message = "WMR_ENC_01"
-signal = "Ticks0"
-[[wheel]]
-name = "FR"
-message = "WMR_ENC_01"
-signal = "Ticks1"
-[[wheel]]
-name = "RL"
-message = "WMR_ENC_23"
-signal = "Ticks2"
-[[wheel]]
-name = "RR"
-message = "WMR_ENC_23"
-signal = "Ticks3"
-[message.WMR_ENC_01]
-counter = "Counter"
-checksum = "CRC"
-timestamp = "SensorTime"
-[message.WMR_ENC_23]
-counter = "Counter"
-checksum = "CRC"
-timestamp = "SensorTime"
-"""
 
 CAR_NO_FUSION = """
 dbc = "{dbc}"
@@ -196,8 +165,7 @@ def replay_mode(kind, frames_target, per_frame_frames=4000):
     try:
         rows = []
         if kind == "robot":
-            (d / "four.toml").write_text(FOUR_WHEEL.format(dbc=mapping.DEFAULT_DBC.as_posix()))
-            maps = {"4-wheel robot": mapping.load(d / "four.toml")}
+            maps = {"4-wheel robot": mapping.load(mapping.builtin("mecanum"))}
             t0 = time.perf_counter()
             frames = robot_frames(maps["4-wheel robot"], frames_target // 2)
         else:

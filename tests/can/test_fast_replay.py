@@ -28,45 +28,9 @@ def diffdrive():
     return mapping.load(mapping.builtin("diffdrive"))
 
 
-FOUR_WHEEL = """
-dbc = "{dbc}"
-[drive]
-odometry = "MecanumOdometry"
-params = {{ r = 0.05, l_x = 0.2, l_y = 0.25, cpr = 4096, bits = 16 }}
-max_wheel_speed = 40.0
-[[wheel]]
-name = "FL"
-message = "WMR_ENC_01"
-signal = "Ticks0"
-[[wheel]]
-name = "FR"
-message = "WMR_ENC_01"
-signal = "Ticks1"
-[[wheel]]
-name = "RL"
-message = "WMR_ENC_23"
-signal = "Ticks2"
-[[wheel]]
-name = "RR"
-message = "WMR_ENC_23"
-signal = "Ticks3"
-[message.WMR_ENC_01]
-counter = "Counter"
-checksum = "CRC"
-timestamp = "SensorTime"
-[message.WMR_ENC_23]
-counter = "Counter"
-checksum = "CRC"
-timestamp = "SensorTime"
-[output]
-pose = "WMR_ODOM_POSE"
-"""
-
-
 def four_wheel(tmp_path):
-    p = tmp_path / "four.toml"
-    p.write_text(FOUR_WHEEL.format(dbc=mapping.DEFAULT_DBC.as_posix()))
-    return mapping.load(p)
+    """The shipped 4-wheel robot (can_bridge/maps/mecanum.toml: two encoder messages per sample)."""
+    return mapping.load(mapping.builtin("mecanum"))
 
 
 def wheel_counts(n, m, seed=0):
