@@ -310,14 +310,15 @@ def main(argv=None) -> int:
     ok = True
     print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}, python {sys.version.split()[0]}, "
           f"python-can {can.__version__}")
-    if a.mode in ("replay-robot", "all"):
-        rows, t_gen = replay_mode("robot", a.frames)
-        print_replay(rows, t_gen, "4-wheel robot")
-        ok &= all(r["ratio"] >= 0.5 for r in rows if r["path"] == "fast")
-    if a.mode in ("replay-car", "all"):
-        rows, t_gen = replay_mode("car", a.frames)
-        print_replay(rows, t_gen, "car at 50 Hz")
-        ok &= all(r["ratio"] >= 0.5 for r in rows if r["path"] == "fast")
+    for mode, kind, label in (("replay-robot", "robot", "4-wheel robot"), ("replay-car", "car", "car at 50 Hz")):
+        if a.mode in (mode, "all"):
+            s0 = steal()
+            rows, t_gen = replay_mode(kind, a.frames)
+            s1 = steal()
+            print_replay(rows, t_gen, label)
+            print(f"  load average {os.getloadavg()[0]:.2f} after the run; steal time "
+                  f"{100.0 * (s1[0] - s0[0]) / max(1, s1[1] - s0[1]):.2f} % of CPU time over it")
+            ok &= all(r["ratio"] >= 0.5 for r in rows if r["path"] == "fast")
     if a.mode in ("live", "all"):
         rx, tx = live_mode(a.seconds)
         lat = rx["latency"]
