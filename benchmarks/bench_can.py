@@ -1,6 +1,7 @@
 """CAN bridge benchmarks: offline replay against can.LogReader, and the live path at a saturated bus.
 
-Modes (ratios are measured in one run and printed):
+Modes (ratios are measured in one run and printed; in the replay modes ``can.LogReader`` and the
+replay are timed alternately twice per log and mapping, and the fastest of each is kept):
 
 - ``replay-robot``: a 4-wheel (Mecanum) robot (``can_bridge/maps/mecanum.toml``), two encoder
   messages per 10 ms sample, >= 100 k frames, as BLF and as candump .log: ``can.LogReader`` alone
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shutil
 import socket
@@ -44,6 +46,7 @@ from can_bridge.fastdecode import bit_positions
 RATE = 1_000_000 / 111  # frames/s of a saturated 1 Mbit/s bus with 8-byte, 11-bit-id frames
 GROUP, PORT = "239.74.163.2", 43119
 RCVBUF = 4 << 20  # [bytes] receive buffer of the live receiver's socket
+REPEAT = 2        # replay modes: reader and replay timed alternately, the fastest of each kept
 
 CAR_NO_FUSION = """
 dbc = "{dbc}"
@@ -148,16 +151,22 @@ def reader_time(log) -> tuple[int, float]:
     return n, time.perf_counter() - t0
 
 
-def time_replay(log, bm, n, per_frame_frames):
+def time_replay(log, bm, n, per_frame_frames, repeat=REPEAT):
+    """(bridge, reader time, replay time, per-frame rate): ``can.LogReader`` and the replay timed
+    alternately ``repeat`` times, the fastest of each kept (a load spike on the shared machine
+    slows one of them, not the ratio)."""
     from can_bridge.replay import per_frame_reason, replay
     m = min(n, per_frame_frames)
-    t0 = time.perf_counter()
-    b = replay(log, bm, limit=None if per_frame_reason(bm) is None else m)  # the per-frame path: a rate
-    t_fast = (time.perf_counter() - t0) * n / b.counters.frames_rx
+    t_reader = t_fast = math.inf
+    for _ in range(repeat):
+        t_reader = min(t_reader, reader_time(log)[1])
+        t0 = time.perf_counter()
+        b = replay(log, bm, limit=None if per_frame_reason(bm) is None else m)  # the per-frame path: a rate
+        t_fast = min(t_fast, (time.perf_counter() - t0) * n / b.counters.frames_rx)
     t0 = time.perf_counter()
     replay(log, bm, fast=False, limit=m)
     t_slow = time.perf_counter() - t0
-    return b, t_fast, m / t_slow
+    return b, t_reader, t_fast, m / t_slow
 
 
 def replay_mode(kind, frames_target, per_frame_frames=4000):
@@ -178,9 +187,9 @@ def replay_mode(kind, frames_target, per_frame_frames=4000):
         t_gen = time.perf_counter() - t0
         for suffix in (".blf", ".log"):
             log = write(d / f"{kind}{suffix}", frames)
-            n, t_reader = reader_time(log)
+            n, _ = reader_time(log)
             for label, bm in maps.items():
-                b, t_fast, pf_fps = time_replay(log, bm, n, per_frame_frames)
+                b, t_reader, t_fast, pf_fps = time_replay(log, bm, n, per_frame_frames)
                 rows.append({"log": suffix, "mapping": label, "frames": n, "reader_fps": n / t_reader,
                              "replay_fps": n / t_fast, "ratio": t_reader / t_fast, "path": b.replay_path,
                              "why": b.replay_path_reason, "per_frame_fps": pf_fps,
