@@ -4,8 +4,9 @@ References: the per-sample ``update`` (the live path's code and the DiffDriveGyr
 the no-compiler Python loop of the same scalar step (bit for bit), and closed forms of the filter
 (a standing robot: the bias is the information-weighted mean of the measurements; the gyro mode's
 heading variance sigma0² t² + q t). ``update`` multiplies its matrices through BLAS, whose order
-differs from the scalar recurrence: poses agree within 1e-12 m (gyro mode: bit for bit, the
-prediction is the same scalar arithmetic), covariances within 1e-12 of their largest entry.
+differs from the scalar recurrence: on these series (poses within 310 m) within 1e-12 m (gyro
+mode: bit for bit, the prediction is the same scalar arithmetic), covariances within 1e-12 of
+their largest entry.
 """
 
 import copy

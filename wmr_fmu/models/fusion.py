@@ -224,7 +224,7 @@ class GyroOdometry:
         latched, row 0 latches: ``reset``). The pose, bias and covariance recurrence is
         ``_gyro_step`` (compiled: ``wmr_gyro_run``, the same numbers), the wheel steps
         ``EncoderOdometry`` 's series form. Not bit-equal to ``update``, whose matrix products go
-        through BLAS in another order: within 1e-12 (docs/can_speed.md). ``self.steps``: the series'
+        through BLAS in another order: within 1e-12 relative (docs/can_speed.md). ``self.steps``: the series'
         dx, dy [m], omega [rad/s] (gyro rate minus the bias after each step), bias, total_counts."""
         odo = self.odo
         a = np.asarray(counts)
