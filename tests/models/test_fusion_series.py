@@ -152,3 +152,13 @@ def test_run_checks_its_inputs():
     ack = estimator("ackermann", "fused", 0.0)
     with pytest.raises(ValueError, match="alpha"):
         ack.run(np.zeros((3, 2)), 0.0, 0.01)
+
+
+def test_the_compiled_recurrence_is_there_when_a_compiler_is():
+    """Else the "compiled" runs above would silently be the Python loop."""
+    import os
+    import shutil
+    if shutil.which(os.environ.get("CC", "cc")) is None:
+        pytest.skip("no C compiler: run uses the Python step")
+    lib = o._kernel_lib()
+    assert lib is not None and lib.wmr_gyro_run.argtypes is not None
