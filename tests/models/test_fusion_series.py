@@ -1,12 +1,10 @@
 """GyroOdometry.run (a series at once, odometry_kernel.c wmr_gyro_run) against n calls of update.
 
-References: the per-sample ``update`` (the live path's code and the DiffDriveGyroOdometry FMU's),
-the no-compiler Python loop of the same scalar step (bit for bit), and closed forms of the filter
+References: the per-sample ``update`` (the live path's code and the DiffDriveGyroOdometry FMU's;
+its EKF step is the scalar ``_gyro_step`` that ``run`` loops, so the two agree bit for bit), the
+no-compiler Python loop of the same scalar step (bit for bit), and closed forms of the filter
 (a standing robot: the bias is the information-weighted mean of the measurements; the gyro mode's
-heading variance sigma0² t² + q t). ``update`` multiplies its matrices through BLAS, whose order
-differs from the scalar recurrence: on these series (poses within 310 m) within 1e-12 m (gyro
-mode: bit for bit, the prediction is the same scalar arithmetic), covariances within 1e-12 of
-their largest entry.
+heading variance sigma0² t² + q t).
 """
 
 import copy
@@ -17,8 +15,6 @@ import pytest
 
 from wmr_fmu.models import odometry as o
 from wmr_fmu.models.fusion import GyroOdometry
-
-TOL = 1e-12
 
 
 def estimator(kind, mode, window):
@@ -85,17 +81,15 @@ def test_run_equals_per_sample_updates(kind, mode, window, monkeypatch):
         np.testing.assert_array_equal(twin.total_counts, est.total_counts)
         np.testing.assert_array_equal(twin.path_length, est.path_length)
         np.testing.assert_array_equal(twin.distance, est.distance)
-        assert twin.v == est.v and abs(twin.omega - est.omega) <= TOL
-        assert np.allclose(twin._acc, est._acc, rtol=1e-12, atol=0)
+        assert twin.v == est.v and twin.omega == est.omega
+        assert twin._acc == est._acc
         if window and mode == "fused":
             assert twin._acc[1] > 0                  # a window open across the end
-        ref = want[:, :3]
-        if mode == "gyro":
-            np.testing.assert_array_equal(q, ref)    # prediction only: the same scalar arithmetic
-            np.testing.assert_array_equal(twin.bias, est.bias)
-        assert np.abs(q - ref).max() <= TOL, np.abs(q - ref).max()
-        assert np.abs(P.reshape(n, 16) - want[:, 4:]).max() <= TOL * np.abs(want[:, 4:]).max()
-        assert abs(twin.bias - est.bias) <= TOL
+        np.testing.assert_array_equal(q, want[:, :3])
+        np.testing.assert_array_equal(P.reshape(n, 16), want[:, 4:])
+        np.testing.assert_array_equal(twin.steps["bias"], want[500:, 3])
+        assert twin.bias == est.bias
+        np.testing.assert_array_equal(twin.P, est.P)
         assert np.array_equal(twin.P, twin.P.T) and np.array_equal(twin.pose, twin.odo.pose)
     for a, b in zip(runs["compiled"], runs["python"]):
         np.testing.assert_array_equal(a, b)           # the C recurrence is the Python step, bit for bit

@@ -27,16 +27,18 @@ import numpy as np
 
 from . import _checks
 from . import odometry as _odometry
-from .integrate import body_step
-from .odometry import _METHOD, EncoderOdometry, _arc_terms, step_jacobians
+from .odometry import _METHOD, EncoderOdometry, _arc_terms
 
 MODES = ("fused", "gyro")
 _TRIU = np.triu_indices(4)
+_SYM4 = np.zeros((4, 4), dtype=np.int64)
+_SYM4[_TRIU] = _SYM4.T[_TRIU] = np.arange(10)
 
 
 def _gyro_step(st, dx, dy, dphi_w, w_g, dt, B, Q, method, fused, nd2, bw2, window, qvar):
-    """One step of ``GyroOdometry.update`` in scalar float arithmetic (the operations of
-    ``wmr_gyro_run`` in odometry_kernel.c, so ``run`` gives the same numbers compiled or not).
+    """One step of the EKF in scalar float arithmetic, for ``GyroOdometry.update`` and ``run`` alike
+    (the operations of ``wmr_gyro_run`` in odometry_kernel.c, so ``run`` gives the same numbers
+    compiled or not).
 
     st: [x, y, phi, b, P upper triangle (p00 p01 p02 p03 p11 p12 p13 p22 p23 p33), window sums z T R];
     B: 3 rows of n_wheels; Q: per-wheel variances [m²]. Returns the new st. The products of F, P
@@ -123,10 +125,7 @@ def _gyro_step(st, dx, dy, dphi_w, w_g, dt, B, Q, method, fused, nd2, bw2, windo
 
 def _full4(P10):
     """(..., 10) upper triangles to (..., 4, 4) symmetric matrices."""
-    i = np.zeros((4, 4), dtype=np.int64)
-    i[_TRIU] = np.arange(10)
-    i.T[_TRIU] = np.arange(10)
-    return np.asarray(P10, dtype=float)[..., i]
+    return np.asarray(P10, dtype=float)[..., _SYM4]
 
 
 class GyroOdometry:
@@ -166,7 +165,8 @@ class GyroOdometry:
 
         gap [s] (default dt): time since the previous reading; with ``max_wheel_speed`` set, a gap
         the counters cannot span inflates the wheels' slip variance as ``EncoderOdometry.update``
-        does (``wrap_ambiguous``, ``distance_uncertain``)."""
+        does (``wrap_ambiguous``, ``distance_uncertain``). The EKF step is ``_gyro_step`` (that of
+        ``run`` too: the same numbers, bit for bit)."""
         odo = self.odo
         if self.pose is None:
             return self.reset(counts)
@@ -175,43 +175,13 @@ class GyroOdometry:
         aux = odo._aux(aux)
         ds = odo._wheel_travel(odo._counts(counts))
         dx, dy, dphi_w = (float(v) for v in odo._body(ds, **aux))
-        B = odo._wheel_jacobian(ds.shape, aux)  # d(dx, dy, dphi)/d ds
-        Qs = odo.k * np.abs(ds) + odo._gap_variance(ds.shape, dt if gap is None else gap)
-
-        dphi = (w_g - self.bias) * dt
-        F_q, F_d = step_jacobians(self.pose, dx, dy, dphi, odo.method)
-        F = np.eye(4)
-        F[:3, :3] = F_q
-        F[:3, 3] = -dt * F_d[:, 2]
-        G = F_d[:, :2] @ B[:2, :]  # wheel slip -> pose, through the translation only
-        Q = np.zeros((4, 4))
-        Q[:3, :3] = (G * Qs) @ G.T + self.noise_density ** 2 * dt * np.outer(F_d[:, 2], F_d[:, 2])
-        Q[3, 3] = self.bias_walk ** 2 * dt
-        self.pose = body_step(self.pose, dx, dy, dphi, odo.method)
-        self.P = F @ self.P @ F.T + Q
-
-        if self.mode == "fused":
-            z = w_g * dt - dphi_w
-            T = dt
-            R = float(B[2] @ (Qs * B[2])) + self.noise_density ** 2 * dt
-            if self.window > 0:
-                z, T, R = (a + b for a, b in zip(self._acc, (z, dt, R)))
-                self._acc = (z, T, R)
-                if T >= self.window:
-                    R += float(B[2] @ (self._q_var * B[2]))
-                    self._acc = (0.0, 0.0, 0.0)
-                else:
-                    R = -1.0  # not yet: no measurement this step
-            H = np.array([0.0, 0.0, 0.0, T])
-            S = float(H @ self.P @ H) + R
-            if R >= 0 and S > 0:
-                K = self.P @ H / S
-                innov = z - self.bias * T
-                self.pose = self.pose + K[:3] * innov
-                self.bias = self.bias + float(K[3]) * innov
-                IKH = np.eye(4) - np.outer(K, H)
-                self.P = IKH @ self.P @ IKH.T + R * np.outer(K, K)
-        self.P = 0.5 * (self.P + self.P.T)
+        B = odo._const_B(aux) if not odo.aux else odo._wheel_jacobian(ds.shape, aux)  # d(dx, dy, dphi)/d ds
+        Qs = odo._slip_q(ds, dt if gap is None else gap)
+        st = [*(float(v) for v in self.pose), float(self.bias), *self.P[_TRIU].tolist(), *self._acc]
+        st = _gyro_step(st, dx, dy, dphi_w, w_g, dt, B.tolist(), Qs.tolist(), odo.method, self.mode == "fused",
+                        self.noise_density ** 2, self.bias_walk ** 2, self.window, self._q_var)
+        self.pose, self.bias, self.P = np.array(st[:3]), st[3], _full4(st[4:14])
+        self._acc = tuple(st[14:])
         odo.pose = self.pose.copy()
         self.v, self.omega = dx / dt, w_g - self.bias
         return self.pose
@@ -222,10 +192,9 @@ class GyroOdometry:
         counts: (n, n_wheels) raw readings; gyro_rate [rad/s], dt [s], gap [s] (NaN: dt): (n,) per
         sample, as n ``update(counts[k], gyro_rate[k], dt[k], gap[k], **aux_k)`` calls (if not yet
         latched, row 0 latches: ``reset``). The pose, bias and covariance recurrence is
-        ``_gyro_step`` (compiled: ``wmr_gyro_run``, the same numbers), the wheel steps
-        ``EncoderOdometry`` 's series form. Not bit-equal to ``update``, whose matrix products go
-        through BLAS in another order: within 1e-12 relative (docs/can_speed.md). ``self.steps``: the series'
-        dx, dy [m], omega [rad/s] (gyro rate minus the bias after each step), bias, total_counts."""
+        ``_gyro_step`` as in ``update`` (compiled: ``wmr_gyro_run``, the same numbers), the wheel
+        steps ``EncoderOdometry`` 's series form: bit-equal to the n ``update`` calls. ``self.steps``: the
+        series' dx, dy [m], omega [rad/s] (gyro rate minus the bias after each step), bias, total_counts."""
         odo = self.odo
         a = np.asarray(counts)
         m = odo.n_wheels
