@@ -100,19 +100,6 @@ def write(path, frames):
     return path
 
 
-EKF_TOL = 1e-12   # [m, rad, rad/s] the fused EKF's series form against its per-sample update (BLAS order)
-
-
-def ekf_close(got, want, what):
-    """Poses (m, rad) and yaw rates within EKF_TOL; covariances within EKF_TOL of their largest entry."""
-    got, want = np.asarray(got, dtype=float), np.asarray(want, dtype=float)
-    assert got.shape == want.shape, what
-    scale = (float(np.abs(want).max()) or 1.0) if what == "P" else 1.0
-    err = float(np.abs(got - want).max()) if got.size else 0.0
-    assert err <= EKF_TOL * scale, f"{what}: {err:.3g} > {EKF_TOL * scale:.3g}"
-    return err
-
-
 def csv_rows(path):
     import csv
     with open(path) as f:
@@ -120,46 +107,26 @@ def csv_rows(path):
 
 
 def same(log, bm, tmp_path, **kw):
-    """Replay ``log`` both ways; assert identical results; returns (per-frame, fast) bridges.
-
-    With the fused EKF (a [gyro]) the pose, heading, yaw rate, bias and covariance agree within
-    ``EKF_TOL`` (``GyroOdometry.update`` multiplies its matrices through BLAS, ``run`` in a fixed
-    scalar order); everything else (counters, times, speeds, distances, flags) bit for bit."""
+    """Replay ``log`` both ways; assert identical results (bit for bit, the fused EKF's too: ``update``
+    and ``run`` share its scalar step); returns (per-frame, fast) bridges."""
     a = replay(log, bm, csv_path=tmp_path / "a.csv", keep_poses=True, fast=False, **kw)
     b = replay(log, bm, csv_path=tmp_path / "b.csv", keep_poses=True, **kw)
     assert b.replay_path == "fast" and a.replay_path == "per-frame"
     assert b.counters.as_dict() == a.counters.as_dict()
-    ekf = bm.gyro is not None
-    if not ekf:
-        assert (tmp_path / "b.csv").read_bytes() == (tmp_path / "a.csv").read_bytes()
-        assert b.poses == a.poses
-    else:
-        ra, rb = csv_rows(tmp_path / "a.csv"), csv_rows(tmp_path / "b.csv")
-        assert len(ra) == len(rb) and ra[0] == rb[0]
-        for x, y in zip(ra[1:], rb[1:]):
-            assert (x[0], x[4], x[6:]) == (y[0], y[4], y[6:]) and (x[5] == "") == (y[5] == "")
-        num = [[float(v) for v in r[1:4] + [r[5] or "0"]] for r in ra[1:]]
-        ekf_close([[float(v) for v in r[1:4] + [r[5] or "0"]] for r in rb[1:]], num, "CSV x, y, phi, omega")
-        assert [p[0] for p in b.poses] == [p[0] for p in a.poses]
-        ekf_close([p[1:] for p in b.poses], [p[1:] for p in a.poses], "poses")
+    assert (tmp_path / "b.csv").read_bytes() == (tmp_path / "a.csv").read_bytes()
+    assert b.poses == a.poses
     assert b.latencies == a.latencies
     if a.estimator.pose is None:
         assert b.estimator.pose is None
-    elif not ekf:
+    else:
         np.testing.assert_array_equal(b.estimator.pose, a.estimator.pose)
         np.testing.assert_array_equal(b.estimator.P, a.estimator.P)
-    else:
-        ekf_close(b.estimator.pose, a.estimator.pose, "pose")
-        ekf_close(b.estimator.P, a.estimator.P, "P")
-        ekf_close(b.estimator.bias, a.estimator.bias, "bias")
-    if a.estimator.pose is not None:
         np.testing.assert_array_equal(b.distance, a.distance)
         np.testing.assert_array_equal(b.estimator.path_length, a.estimator.path_length)
-    assert (b.distance_uncertain, b.estimator.v) == (a.distance_uncertain, a.estimator.v)
-    if ekf and a.estimator.omega is not None:
-        ekf_close(b.estimator.omega, a.estimator.omega, "omega")
-    else:
-        assert b.estimator.omega == a.estimator.omega
+        if bm.gyro is not None:
+            assert b.estimator.bias == a.estimator.bias
+    assert (b.distance_uncertain, b.estimator.v, b.estimator.omega) == \
+        (a.distance_uncertain, a.estimator.v, a.estimator.omega)
     assert (b.log_damage.lines, b.log_damage.error) == (a.log_damage.lines, a.log_damage.error)
     assert [r.stale for r in b._rules.values()] == [r.stale for r in a._rules.values()]
     return a, b
@@ -364,7 +331,7 @@ def test_frame_decoder_equals_cantools_on_every_package_message():
 def test_fused_car_mapping_with_gear_direction_and_gyro(tmp_path, monkeypatch):
     """car_speeds.toml: wheel speeds signed by the gear, steering with an offset, a fused yaw-rate
     gyro and a start pose: the gate runs vectorised, the EKF over each run's samples at once
-    (GyroOdometry.run), with the per-frame path's results (EKF_TOL for the filter's floats)."""
+    (GyroOdometry.run), with the per-frame path's results bit for bit."""
     import sys
     from pathlib import Path
     sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
@@ -383,7 +350,7 @@ def test_fused_car_mapping_with_gear_direction_and_gyro(tmp_path, monkeypatch):
     log = write(tmp_path / "car.blf", inject(frames, np.random.default_rng(3), rate=0.04))
     a, b = same(log, bm, tmp_path)
     assert a.counters.updates > 1000 and b.replay_frames["vectorised"] > 0.5 * b.counters.frames_rx
-    assert b.estimator.P.shape == (4, 4) and b.estimator.bias == pytest.approx(a.estimator.bias, abs=EKF_TOL)
+    assert b.estimator.P.shape == (4, 4) and b.estimator.bias == a.estimator.bias
     import csv
     with open(tmp_path / "b.csv") as f:
         v = [float(r[4]) for r in list(csv.reader(f))[1:] if r[4]]
