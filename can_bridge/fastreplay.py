@@ -18,8 +18,8 @@ flags, CSV rows, poses, covariance) for mappings ``supports`` accepts:
 4. the samples of a run go to ``EncoderOdometry.run``: poses and covariance through the
    compiled recurrence, which does the operations of the per-sample ``update`` in the same
    order (bit-equal results, see docs/can_speed.md); with a ``[gyro]`` to ``GyroOdometry.run``
-   (the EKF's compiled scalar recurrence: within 1e-12 of ``update``, whose matrix products go
-   through BLAS), with the yaw rate of each step and direction-signed pulse counts vectorised.
+   (the EKF's compiled scalar recurrence, ``update``'s step: bit-equal too), with the yaw rate of
+   each step and direction-signed pulse counts vectorised.
 """
 
 from __future__ import annotations
