@@ -1,14 +1,16 @@
 """CAN bridge benchmarks: offline replay against can.LogReader, and the live path at a saturated bus.
 
-Modes (ratios are measured in one run and printed):
+Modes (ratios are measured in one run and printed; in the replay modes ``can.LogReader`` and the
+replay are timed alternately twice per log and mapping, and the fastest of each is kept):
 
-- ``replay-robot``: a 4-wheel (Mecanum) robot, two encoder messages per 10 ms sample, >= 100 k
-  frames, as BLF and as candump .log: ``can.LogReader`` alone (iterating the log), the fast
-  replay (``can_bridge.replay``) and the per-frame replay (on the first frames, as a rate).
+- ``replay-robot``: a 4-wheel (Mecanum) robot (``can_bridge/maps/mecanum.toml``), two encoder
+  messages per 10 ms sample, >= 100 k frames, as BLF and as candump .log: ``can.LogReader`` alone
+  (iterating the log), the fast replay (``can_bridge.replay``) and the per-frame replay (on the
+  first frames, as a rate).
 - ``replay-car``: a car at 50 Hz with wheel speeds, steering angle, yaw rate and gear
   (``can_bridge/dbc/car.dbc``): the same three timings, for a wheel-speed + steering mapping
-  (fast path) and for the shipped ``car_speeds`` mapping with [gyro] and [direction] (the per-frame
-  path: fusion runs per sample).
+  and for the shipped ``car_speeds`` mapping with [gyro] and [direction] (both on the fast path:
+  the fused EKF runs over the series, ``GyroOdometry.run``).
 - ``live``: a sender process puts WMR_ENC_01 frames on python-can's ``udp_multicast`` at 9,009
   frames/s (8-byte frames, 11-bit ids, 1 Mbit/s: 111 bits worst case with stuffing) inside a
   loopback-only network namespace (``unshare --net``); ``BridgeRunner`` in another process
@@ -28,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shutil
 import socket
@@ -49,38 +52,7 @@ RATE = 1_000_000 / 111  # frames/s of a saturated 1 Mbit/s bus with 8-byte, 11-b
 GROUP, PORT = "239.74.163.2", 43119
 RCVBUF = 4 << 20  # [bytes] receive buffer of the live receiver's socket
 SPIN = 30e-6      # [s] the live sender spins this long before each frame's due time (sleeps before)
-
-FOUR_WHEEL = """
-dbc = "{dbc}"
-[drive]
-odometry = "MecanumOdometry"
-params = {{ r = 0.05, l_x = 0.2, l_y = 0.25, cpr = 4096, bits = 16 }}
-max_wheel_speed = 40.0
-[[wheel]]
-name = "FL"
-message = "WMR_ENC_01"
-signal = "Ticks0"
-[[wheel]]
-name = "FR"
-message = "WMR_ENC_01"
-signal = "Ticks1"
-[[wheel]]
-name = "RL"
-message = "WMR_ENC_23"
-signal = "Ticks2"
-[[wheel]]
-name = "RR"
-message = "WMR_ENC_23"
-signal = "Ticks3"
-[message.WMR_ENC_01]
-counter = "Counter"
-checksum = "CRC"
-timestamp = "SensorTime"
-[message.WMR_ENC_23]
-counter = "Counter"
-checksum = "CRC"
-timestamp = "SensorTime"
-"""
+REPEAT = 2        # replay modes: reader and replay timed alternately, the fastest of each kept
 
 CAR_NO_FUSION = """
 dbc = "{dbc}"
@@ -185,16 +157,22 @@ def reader_time(log) -> tuple[int, float]:
     return n, time.perf_counter() - t0
 
 
-def time_replay(log, bm, n, per_frame_frames):
+def time_replay(log, bm, n, per_frame_frames, repeat=REPEAT):
+    """(bridge, reader time, replay time, per-frame rate): ``can.LogReader`` and the replay timed
+    alternately ``repeat`` times, the fastest of each kept (a load spike on the shared machine
+    slows one of them, not the ratio)."""
     from can_bridge.replay import per_frame_reason, replay
     m = min(n, per_frame_frames)
-    t0 = time.perf_counter()
-    b = replay(log, bm, limit=None if per_frame_reason(bm) is None else m)  # the per-frame path: a rate
-    t_fast = (time.perf_counter() - t0) * n / b.counters.frames_rx
+    t_reader = t_fast = math.inf
+    for _ in range(repeat):
+        t_reader = min(t_reader, reader_time(log)[1])
+        t0 = time.perf_counter()
+        b = replay(log, bm, limit=None if per_frame_reason(bm) is None else m)  # the per-frame path: a rate
+        t_fast = min(t_fast, (time.perf_counter() - t0) * n / b.counters.frames_rx)
     t0 = time.perf_counter()
     replay(log, bm, fast=False, limit=m)
     t_slow = time.perf_counter() - t0
-    return b, t_fast, m / t_slow
+    return b, t_reader, t_fast, m / t_slow
 
 
 def replay_mode(kind, frames_target, per_frame_frames=4000):
@@ -202,8 +180,7 @@ def replay_mode(kind, frames_target, per_frame_frames=4000):
     try:
         rows = []
         if kind == "robot":
-            (d / "four.toml").write_text(FOUR_WHEEL.format(dbc=mapping.DEFAULT_DBC.as_posix()))
-            maps = {"4-wheel robot": mapping.load(d / "four.toml")}
+            maps = {"4-wheel robot": mapping.load(mapping.builtin("mecanum"))}
             t0 = time.perf_counter()
             frames = robot_frames(maps["4-wheel robot"], frames_target // 2)
         else:
@@ -216,9 +193,9 @@ def replay_mode(kind, frames_target, per_frame_frames=4000):
         t_gen = time.perf_counter() - t0
         for suffix in (".blf", ".log"):
             log = write(d / f"{kind}{suffix}", frames)
-            n, t_reader = reader_time(log)
+            n, _ = reader_time(log)
             for label, bm in maps.items():
-                b, t_fast, pf_fps = time_replay(log, bm, n, per_frame_frames)
+                b, t_reader, t_fast, pf_fps = time_replay(log, bm, n, per_frame_frames)
                 rows.append({"log": suffix, "mapping": label, "frames": n, "reader_fps": n / t_reader,
                              "replay_fps": n / t_fast, "ratio": t_reader / t_fast, "path": b.replay_path,
                              "why": b.replay_path_reason, "per_frame_fps": pf_fps,
@@ -406,14 +383,15 @@ def main(argv=None) -> int:
     ok = True
     print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}, python {sys.version.split()[0]}, "
           f"python-can {can.__version__}")
-    if a.mode in ("replay-robot", "all"):
-        rows, t_gen = replay_mode("robot", a.frames)
-        print_replay(rows, t_gen, "4-wheel robot")
-        ok &= all(r["ratio"] >= 0.5 for r in rows if r["path"] == "fast")
-    if a.mode in ("replay-car", "all"):
-        rows, t_gen = replay_mode("car", a.frames)
-        print_replay(rows, t_gen, "car at 50 Hz")
-        ok &= all(r["ratio"] >= 0.5 for r in rows if r["path"] == "fast")
+    for mode, kind, label in (("replay-robot", "robot", "4-wheel robot"), ("replay-car", "car", "car at 50 Hz")):
+        if a.mode in (mode, "all"):
+            s0 = steal()
+            rows, t_gen = replay_mode(kind, a.frames)
+            s1 = steal()
+            print_replay(rows, t_gen, label)
+            print(f"  load average {os.getloadavg()[0]:.2f} after the run; steal time "
+                  f"{100.0 * (s1[0] - s0[0]) / max(1, s1[1] - s0[1]):.2f} % of CPU time over it")
+            ok &= all(r["ratio"] >= 0.5 for r in rows if r["path"] == "fast")
     if a.mode in ("live", "all"):
         print(f"live, udp_multicast, sender in another process (9,009 frames/s, one WMR_ENC_01 frame each); "
               f"latency = estimator update done (time.time) minus the frame's kernel receive stamp "

@@ -28,45 +28,9 @@ def diffdrive():
     return mapping.load(mapping.builtin("diffdrive"))
 
 
-FOUR_WHEEL = """
-dbc = "{dbc}"
-[drive]
-odometry = "MecanumOdometry"
-params = {{ r = 0.05, l_x = 0.2, l_y = 0.25, cpr = 4096, bits = 16 }}
-max_wheel_speed = 40.0
-[[wheel]]
-name = "FL"
-message = "WMR_ENC_01"
-signal = "Ticks0"
-[[wheel]]
-name = "FR"
-message = "WMR_ENC_01"
-signal = "Ticks1"
-[[wheel]]
-name = "RL"
-message = "WMR_ENC_23"
-signal = "Ticks2"
-[[wheel]]
-name = "RR"
-message = "WMR_ENC_23"
-signal = "Ticks3"
-[message.WMR_ENC_01]
-counter = "Counter"
-checksum = "CRC"
-timestamp = "SensorTime"
-[message.WMR_ENC_23]
-counter = "Counter"
-checksum = "CRC"
-timestamp = "SensorTime"
-[output]
-pose = "WMR_ODOM_POSE"
-"""
-
-
 def four_wheel(tmp_path):
-    p = tmp_path / "four.toml"
-    p.write_text(FOUR_WHEEL.format(dbc=mapping.DEFAULT_DBC.as_posix()))
-    return mapping.load(p)
+    """The shipped 4-wheel robot (can_bridge/maps/mecanum.toml: two encoder messages per sample)."""
+    return mapping.load(mapping.builtin("mecanum"))
 
 
 def wheel_counts(n, m, seed=0):
@@ -136,8 +100,15 @@ def write(path, frames):
     return path
 
 
+def csv_rows(path):
+    import csv
+    with open(path) as f:
+        return list(csv.reader(f))
+
+
 def same(log, bm, tmp_path, **kw):
-    """Replay ``log`` both ways; assert identical results; returns (per-frame, fast) bridges."""
+    """Replay ``log`` both ways; assert identical results (bit for bit, the fused EKF's too: ``update``
+    and ``run`` share its scalar step); returns (per-frame, fast) bridges."""
     a = replay(log, bm, csv_path=tmp_path / "a.csv", keep_poses=True, fast=False, **kw)
     b = replay(log, bm, csv_path=tmp_path / "b.csv", keep_poses=True, **kw)
     assert b.replay_path == "fast" and a.replay_path == "per-frame"
@@ -152,6 +123,8 @@ def same(log, bm, tmp_path, **kw):
         np.testing.assert_array_equal(b.estimator.P, a.estimator.P)
         np.testing.assert_array_equal(b.distance, a.distance)
         np.testing.assert_array_equal(b.estimator.path_length, a.estimator.path_length)
+        if bm.gyro is not None:
+            assert b.estimator.bias == a.estimator.bias
     assert (b.distance_uncertain, b.estimator.v, b.estimator.omega) == \
         (a.distance_uncertain, a.estimator.v, a.estimator.omega)
     assert (b.log_damage.lines, b.log_damage.error) == (a.log_damage.lines, a.log_damage.error)
@@ -355,16 +328,17 @@ def test_frame_decoder_equals_cantools_on_every_package_message():
     assert n >= 200 * 15
 
 
-def test_fused_car_mapping_with_gear_direction_and_gyro(tmp_path):
+def test_fused_car_mapping_with_gear_direction_and_gyro(tmp_path, monkeypatch):
     """car_speeds.toml: wheel speeds signed by the gear, steering with an offset, a fused yaw-rate
-    gyro and a start pose: the gate runs vectorised, the EKF per sample through the bridge's own
-    update, with the same results as the per-frame path."""
+    gyro and a start pose: the gate runs vectorised, the EKF over each run's samples at once
+    (GyroOdometry.run), with the per-frame path's results bit for bit."""
     import sys
     from pathlib import Path
     sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
     import bench_can
     bm = mapping.load(mapping.MAPS / "car_speeds.toml")
     assert supports(bm) is None
+    series_only(monkeypatch)
     frames = bench_can.car_frames(bm.db, 1500)
     tcu = bm.db.get_message_by_name("TCU_GEAR")
     for k in range(len(frames)):                   # reverse gear for a while: the speeds turn negative
@@ -400,3 +374,94 @@ def test_heavy_faults_and_jittered_stamps(tmp_path, name, seed):
     log = write(tmp_path / "heavy.log", frames)
     a, b = same(log, bm, tmp_path)
     assert b.replay_frames["sequential"] > 0 and b.replay_frames["vectorised"] > 0 and a.counters.updates > 300
+
+
+# ---------------------------------------------------------------------------- the EKF series, pulses
+def series_only(monkeypatch):
+    """Fail if the fast path falls back to the per-sample EKF update (it must not on these logs)."""
+    from can_bridge import fastreplay
+
+    def refuse(*a, **k):
+        raise AssertionError("the fast path ran the EKF per sample")
+    monkeypatch.setattr(fastreplay._Run, "_per_sample", refuse)
+
+
+def synthetic_car(variant, seed=15):
+    """test_can_car's car: forward, reverse at full lock (direction changes, STOP values), a loop."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import test_can_car
+    return test_can_car.car_frames(variant, slip=test_can_car.SLIP, seed=seed)[0]
+
+
+def car_map(tmp_path, name, edit=lambda t: t):
+    text = mapping.builtin(name).read_text().replace('dbc = "../dbc/car.dbc"', f'dbc = "{mapping.HERE / "dbc" / "car.dbc"}"')
+    p = tmp_path / f"{name}-edited.toml"
+    p.write_text(edit(text))
+    return mapping.load(p)
+
+
+def outage(frames, t0, t1):
+    """Every frame received in [t0, t1) lost: stale messages, counters that may have wrapped unseen."""
+    return [f for f in frames if not t0 <= f.timestamp < t1]
+
+
+@pytest.mark.parametrize("suffix", [".blf", ".log"])
+def test_pulse_counters_with_direction_signals_on_the_fast_path(tmp_path, monkeypatch, suffix):
+    """car_pulses.toml (8-bit pulse counters signed by per-wheel direction signals, fused gyro with
+    a 1 s window): the synthetic car reverses at full lock, its counters wrap every 256 pulses."""
+    bm = mapping.load(mapping.builtin("car_pulses"))
+    assert supports(bm) is None
+    series_only(monkeypatch)
+    log = write(tmp_path / f"pulses{suffix}", synthetic_car("pulses"))
+    a, b = same(log, bm, tmp_path)
+    c = a.counters
+    assert c.updates > 1300 and c.direction_unknown > 0 and b.replay_frames["sequential"] == 0
+    d = np.array([float(r[-1]) for r in csv_rows(tmp_path / "a.csv")[1:]])   # distance of RR [m]
+    assert d.max() > 10 and np.max(np.maximum.accumulate(d) - d) > 2          # forwards and backwards
+
+
+@pytest.mark.parametrize("seed", [21, 22])
+def test_pulse_counters_with_faults_outage_and_jitter(tmp_path, monkeypatch, seed):
+    """car_pulses.toml on a faulty log: drops, duplicates, swaps, corrupted counters, short frames,
+    unknown ids, error frames, a 2.5 s outage (stale, counters wrapped unseen) and 2 ms jitter."""
+    bm = mapping.load(mapping.builtin("car_pulses"))
+    rng = np.random.default_rng(seed)
+    frames = inject(outage(synthetic_car("pulses", seed), 14.0, 16.5), rng, rate=0.06)
+    for f in frames:
+        f.timestamp += float(rng.normal(0, 0.002))
+    log = write(tmp_path / "pulses.blf", frames)
+    a, b = same(log, bm, tmp_path)
+    c = a.counters
+    assert c.stale >= 1 and c.wrap_ambiguous >= 1 and c.duplicate and c.late and c.counter_gap
+    assert b.replay_frames["vectorised"] > 0.5 * c.frames_rx and c.updates > 1000
+
+
+def test_pulse_counters_with_direction_without_gyro_bit_for_bit(tmp_path):
+    """Without [gyro] (wheel odometry alone) the pulse path is bit-equal to the per-frame path."""
+    import re
+    bm = car_map(tmp_path, "car_pulses", lambda t: re.sub(r"\n\[gyro\].*?\n\n", "\n", t, flags=re.S)
+                 .replace('\n[message.YRS_YAW]\ncounter = "YRS_ALIVE"\n', "\n"))
+    assert bm.gyro is None and supports(bm) is None
+    frames = inject(outage(synthetic_car("pulses", 3), 9.0, 10.0), np.random.default_rng(3), rate=0.05)
+    log = write(tmp_path / "pulses.log", frames)
+    a, _ = same(log, bm, tmp_path)
+    assert a.counters.updates > 1000 and a.counters.stale >= 1
+
+
+@pytest.mark.parametrize("mode,window", [("gyro", 0.0), ("fused", 0.5)])
+def test_speeds_gyro_mode_window_and_start_pose(tmp_path, monkeypatch, mode, window):
+    """car_speeds.toml with the heading from the gyro alone, or fused over a 0.5 s window, from a
+    start pose; the speeds signed by the reverse gear."""
+    bm = car_map(tmp_path, "car_speeds", lambda t: t.replace('mode = "fused"', f'mode = "{mode}"\nwindow = {window}'))
+    assert bm.gyro.mode == mode and bm.gyro.window == window
+    series_only(monkeypatch)
+    frames = inject(synthetic_car("speeds", 8), np.random.default_rng(8), rate=0.04)
+    log = write(tmp_path / "speeds.blf", frames)
+    a, b = same(log, bm, tmp_path, start=(5.0, -3.0, 1.0))
+    assert a.poses[0][1:] == b.poses[0][1:] == (5.0, -3.0, 1.0)
+    assert a.counters.updates > 1000
+    if mode == "gyro":
+        assert b.estimator.bias == a.estimator.bias == bm.gyro.bias
+        assert b.poses == a.poses                     # prediction only: the same scalar arithmetic
