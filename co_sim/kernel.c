@@ -202,3 +202,116 @@ int wmr_kernel_run(const Op *ops, int64_t n_ops, double *z, double *rec, int64_t
     run->k = run->n_steps;
     return 0;
 }
+
+/* -- a chunk of runs of one prepared system (co_sim/batch/prepared.py, PreparedSystem.run_chunk) --
+ * Each run: every instance reset, set up (FMI 2 setupExperiment), given its parameters (one set
+ * call per value type, the values of run r at vals + r * stride), put into initialisation mode;
+ * then System.run's consistent initialisation (co_sim/system.py, _consistent_init, for a system
+ * whose initialisation groups are single instances): every instance's outputs into z, the
+ * exchange (per instance in initialisation order: inputs set from z, outputs read), every instance
+ * leaves initialisation mode, the outputs again, and the exchange once more if z changed; row 0
+ * recorded, the steps (wmr_kernel_run), every instance terminated. The first failing call stops
+ * the chunk (returns 2; the batch says where); the caller runs that run again on the per-run path,
+ * which reports it (the caller also terminates and frees the instances). */
+typedef int (*fn_comp)(void *);
+typedef int (*fn_setup2)(void *, int, double, double, int, double);
+typedef int (*fn_enter3)(void *, bool, double, double, bool, double);
+
+typedef struct {
+    void *fn;
+    const uint32_t *vr;
+    int64_t n;
+    const char *vals;    /* the values of run 0; run r's at vals + r * stride */
+    int64_t stride;      /* [bytes] */
+} ParSet;
+
+typedef struct {
+    int32_t fmi3, n_par;
+    void *comp, *reset, *setup, *enter, *exit_init, *terminate;
+    const ParSet *par;
+} Inst;
+
+typedef struct {
+    int64_t n_runs;
+    int64_t run;          /* in: first run; out: the failed run, or n_runs */
+    int64_t n_inst;
+    const Inst *inst;
+    const int64_t *seq_all; int64_t n_all;   /* op indices: every instance's gets, in plan order */
+    const int64_t *seq_x; int64_t n_x;       /* the initialisation exchange */
+    double start, stop;
+    int32_t stop_defined, fmi3;
+    int64_t n_z;
+    double *z, *before;
+    int64_t rows;         /* rows per run: n_steps + 1 */
+    double *rec;          /* n_runs x rows x (1 + n_rec) */
+    /* out, of the failed run: phase (1 reset, 2 setupExperiment, 3 parameters, 4 enter, 5 the
+     * exchange, 6 exit, 7 the steps), instance, op, status, step */
+    int32_t phase, status;
+    int64_t f_inst, f_op, f_k;
+} Batch;
+
+static int seq(const Op *ops, const int64_t *s, int64_t n, double *z, double t, Batch *b, int64_t *bad) {
+    for (int64_t i = 0; i < n; i++) {
+        int st = call(&ops[s[i]], z, t, bad);
+        if (st > 1) { b->phase = 5; b->f_op = s[i]; b->status = st; return 1; }
+    }
+    return 0;
+}
+
+static void terminate_all(const Batch *b) {
+    for (int64_t i = 0; i < b->n_inst; i++) ((fn_comp)b->inst[i].terminate)(b->inst[i].comp);
+}
+
+int wmr_kernel_batch(const Op *ops, int64_t n_ops, Batch *b, const int64_t *rec_idx, int64_t n_rec, Run *run) {
+    int64_t width = 1 + n_rec, bad = -1;
+    for (int64_t r = b->run; r < b->n_runs; r++) {
+        b->run = r;
+        double t = b->start;
+        for (int64_t i = 0; i < b->n_inst; i++) {
+            const Inst *in = &b->inst[i];
+            int st;
+            b->f_inst = i;
+            if ((st = ((fn_comp)in->reset)(in->comp)) > 1) { b->phase = 1; b->status = st; return 2; }
+            if (!in->fmi3 && (st = ((fn_setup2)in->setup)(in->comp, 0, 0.0, t, b->stop_defined,
+                                                          b->stop_defined ? b->stop : 0.0)) > 1) {
+                b->phase = 2; b->status = st; return 2;
+            }
+            for (int32_t j = 0; j < in->n_par; j++) {
+                const ParSet *p = &in->par[j];
+                void *v = (void *)(p->vals + r * p->stride);
+                st = in->fmi3 ? ((set_get3)p->fn)(in->comp, p->vr, (size_t)p->n, v, (size_t)p->n)
+                              : ((set_get2)p->fn)(in->comp, p->vr, (size_t)p->n, v);
+                if (st > 1) { b->phase = 3; b->status = st; return 2; }
+            }
+            st = in->fmi3 ? ((fn_enter3)in->enter)(in->comp, false, 0.0, t, b->stop_defined != 0,
+                                                   b->stop_defined ? b->stop : 0.0)
+                          : ((fn_comp)in->enter)(in->comp);
+            if (st > 1) { b->phase = 4; b->status = st; return 2; }
+        }
+        double *z = b->z;
+        for (int64_t j = 0; j < b->n_z; j++) z[j] = 0.0;
+        if (seq(ops, b->seq_all, b->n_all, z, t, b, &bad) || seq(ops, b->seq_x, b->n_x, z, t, b, &bad))
+            return 2;
+        for (int64_t j = 0; j < b->n_z; j++) b->before[j] = z[j];
+        for (int64_t i = 0; i < b->n_inst; i++) {
+            int st = ((fn_comp)b->inst[i].exit_init)(b->inst[i].comp);
+            if (st > 1) { b->phase = 6; b->f_inst = i; b->status = st; return 2; }
+        }
+        if (seq(ops, b->seq_all, b->n_all, z, t, b, &bad)) return 2;
+        int changed = 0;
+        for (int64_t j = 0; j < b->n_z && !changed; j++)
+            changed = !(z[j] == b->before[j] || (z[j] != z[j] && b->before[j] != b->before[j]));
+        if (changed && seq(ops, b->seq_x, b->n_x, z, t, b, &bad)) return 2;
+        double *rec = b->rec + r * b->rows * width;
+        rec[0] = b->start;
+        for (int64_t j = 0; j < n_rec; j++) rec[1 + j] = z[rec_idx[j]];
+        run->k = 0;
+        run->row = 1;
+        run->rows = b->rows;
+        int rc = wmr_kernel_run(ops, n_ops, z, rec, width, rec_idx, n_rec, NULL, 0, run);
+        if (rc != 0) { b->phase = 7; b->f_op = run->failed_op; b->status = run->status; b->f_k = run->k; return 2; }
+        terminate_all(b);
+    }
+    b->run = b->n_runs;
+    return 0;
+}

@@ -309,3 +309,38 @@ def _refused(program, i, j, z, t):
         vals[j] = v
         e = exchange.refuse_input(program.names[i], names, range(len(names)), vals, buf.dtype, ftype, j)
     return e.locate(t)
+
+
+# -- a chunk of runs (co_sim.batch.prepared.PreparedSystem.run_chunk) -----------------------------
+class ParSet(ctypes.Structure):
+    _fields_ = [("fn", c_void_p), ("vr", c_void_p), ("n", c_int64), ("vals", c_void_p), ("stride", c_int64)]
+
+
+class Inst(ctypes.Structure):
+    _fields_ = [("fmi3", c_int32), ("n_par", c_int32), ("comp", c_void_p), ("reset", c_void_p),
+                ("setup", c_void_p), ("enter", c_void_p), ("exit_init", c_void_p), ("terminate", c_void_p),
+                ("par", c_void_p)]
+
+
+class Batch(ctypes.Structure):
+    _fields_ = [("n_runs", c_int64), ("run", c_int64), ("n_inst", c_int64), ("inst", c_void_p),
+                ("seq_all", c_void_p), ("n_all", c_int64), ("seq_x", c_void_p), ("n_x", c_int64),
+                ("start", c_double), ("stop", c_double), ("stop_defined", c_int32), ("fmi3", c_int32),
+                ("n_z", c_int64), ("z", c_void_p), ("before", c_void_p), ("rows", c_int64), ("rec", c_void_p),
+                ("phase", c_int32), ("status", c_int32), ("f_inst", c_int64), ("f_op", c_int64), ("f_k", c_int64)]
+
+
+BATCH_PHASES = {1: "reset", 2: "setupExperiment", 3: "setting parameters", 4: "enterInitializationMode",
+                5: "the initialisation exchange", 6: "exitInitializationMode", 7: "stepping"}
+
+
+def batch_function():
+    """``wmr_kernel_batch`` of the loaded library (None without one)."""
+    lib = library()
+    if lib is None:
+        return None
+    f = lib.wmr_kernel_batch
+    if f.argtypes is None:
+        f.restype = ctypes.c_int
+        f.argtypes = [c_void_p, c_int64, ctypes.POINTER(Batch), c_void_p, c_int64, ctypes.POINTER(Run)]
+    return f

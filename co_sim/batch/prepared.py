@@ -37,6 +37,10 @@ class NotPrepared(Exception):
     """The system cannot take the fast path (the reason is the message)."""
 
 
+class NotChunked(Exception):
+    """These runs cannot go to ``run_chunk`` (the reason is the message): run them one by one."""
+
+
 class ResetFailed(StepFailed):
     """fmi2Reset/fmi3Reset returned an error: later runs instantiate anew instead."""
 
@@ -70,6 +74,7 @@ class PreparedSystem:
         self.verified = False
         self._tables: dict[str, _ParamTable] = {}
         self.last_fresh = None   # (params, result) of the last run on freshly instantiated instances
+        self._init_order = None  # instances in initialisation order; False: a cycle (no run_chunk)
 
     # -- the structure: what Simulation.run computes before it steps (same order, same indices) --
     def _layout(self):
@@ -197,6 +202,146 @@ class PreparedSystem:
         if watch and not peak <= DIVERGENCE * (1.0 + start_mag):
             result.flags.append("Jacobi run of an algebraic loop diverged")
         return result
+
+
+    # -- a chunk of runs in one C call (kernel.c, wmr_kernel_batch) ----------------------------------
+    def chunk_ready(self) -> bool:
+        """True if the next runs can go to ``run_chunk``: the reset instances verified against
+        fresh ones, alive, the operation list built for them, no initialisation cycle, no LS-BUS."""
+        names, comps = self.sim.names, self.comps
+        if not (self.verified and self.reset_ok and self.program is not None
+                and getattr(self.sim, "net", None) is None and kernel.batch_function() is not None):
+            return False
+        if not all(comps[n].fmu is not None and not comps[n].fatal for n in names):
+            return False
+        if [comps[n]._comp for n in names] != self._comp_ptrs:
+            return False
+        if self._init_order is None:
+            groups = self.sim._init_groups()
+            self._init_order = [g[0] for g in groups] if all(len(g) == 1 for g in groups) else False
+        return self._init_order is not False
+
+    def run_chunk(self, base: dict[str, dict], overrides: list[dict]):
+        """The runs with parameters base ({instance: {variable: value}}) updated by each of
+        overrides ({"instance.variable": value}, the same keys in every run), as many as can go
+        in one C call: every run as ``run`` on reset instances would make it, bit for bit.
+        Returns (rec, n): rec[r] = the rows (time [s], the recorded signals) of run r for the
+        n runs done; n < len(overrides) when run n failed (its instances are freed: run it
+        again with ``run``, which reports it) or its parameters are refused (``run`` says why)."""
+        names, comps = self.sim.names, self.comps
+        keys = tuple(overrides[0])
+        per0 = {n: dict(b) for n, b in base.items()}
+        split = []
+        for ref in keys:
+            inst, var = ref.split(".", 1)
+            per0[inst][var] = overrides[0][ref]
+            split.append((inst, var))
+        n_runs = len(overrides)
+        for r, o in enumerate(overrides):
+            if tuple(o) != keys:
+                n_runs = r
+                break
+        tables = []   # per instance: [(suffix, vr, values (runs x n))]
+        varied = {}   # (instance, variable) -> (table index, group, column)
+        for n in names:
+            c, p = comps[n], per0[n]
+            for var in p:
+                v = c.variables.get(var)
+                if v is None or v.causality not in ("parameter", "input", "structuralParameter"):
+                    raise NotChunked(f"{n}.{var} is not a parameter")
+            table = _FMI2 if c.fmi == 2 else _FMI3
+            groups: dict[str, tuple[list, list, list]] = {}
+            for var, val in p.items():
+                suffix = _suffix_of(c, var)
+                if suffix == "String":
+                    raise NotChunked(f"{n}.{var}: String parameters are set per run")
+                g = groups.setdefault(suffix, ([], [], []))
+                g[0].append(c._mv[var].valueReference)
+                try:
+                    g[1].append(c._value(var, val))
+                except Exception:   # refused: run() raises it for the first run
+                    return np.zeros((0, self.n_steps + 1, 1 + len(self.rec_idx))), 0
+                g[2].append(var)
+            sets = []
+            for gi, (suffix, (vrs, vals, vars_)) in enumerate(groups.items()):
+                arr = np.empty((max(n_runs, 1), len(vals)), dtype=table[suffix][0])
+                arr[:] = np.array(vals, dtype=table[suffix][0])
+                sets.append((suffix, np.array(vrs, dtype=np.uint32), arr))
+                for j, var in enumerate(vars_):
+                    if (n, var) in split:
+                        varied[n, var] = (len(tables), gi, j)
+            tables.append(sets)
+        for r in range(1, n_runs):
+            o = overrides[r]
+            try:
+                for (inst, var), ref in zip(split, keys):
+                    ti, gi, j = varied[inst, var]
+                    tables[ti][gi][2][r, j] = comps[inst]._value(var, o[ref])
+            except Exception:
+                n_runs = r   # refused: run() raises it for this run
+                break
+        if n_runs == 0:
+            return np.zeros((0, self.n_steps + 1, 1 + len(self.rec_idx))), 0
+        prog, keep = self.program, []
+        insts = (kernel.Inst * len(names))()
+        for i, n in enumerate(names):
+            c = comps[n]
+            f, v = c.fmu._functions, f"fmi{c.fmi}"
+            pars = (kernel.ParSet * max(1, len(tables[i])))()
+            for j, (suffix, vr, arr) in enumerate(tables[i]):
+                pars[j] = kernel.ParSet(kernel._fnptr(f[f"{v}Set{suffix}"]), vr.ctypes.data, len(vr),
+                                        arr.ctypes.data, arr.strides[0])
+            keep += [pars, tables[i]]
+            insts[i] = kernel.Inst(c.fmi == 3, len(tables[i]), c._comp, kernel._fnptr(f[f"{v}Reset"]),
+                                   kernel._fnptr(f["fmi2SetupExperiment"]) if c.fmi == 2 else None,
+                                   kernel._fnptr(f[f"{v}EnterInitializationMode"]),
+                                   kernel._fnptr(f[f"{v}ExitInitializationMode"]), kernel._fnptr(f[f"{v}Terminate"]),
+                                   ctypes.addressof(pars))
+        ops_of = {}
+        for i, (n, kind) in enumerate(zip(prog.names, prog.kinds)):
+            ops_of.setdefault((n, kind), []).append(i)
+        seq_all = np.array([i for n in names for i in ops_of.get((n, "get"), [])], dtype=np.int64)
+        seq_x = np.array([i for n in self._init_order for k in ("set", "get") for i in ops_of.get((n, k), [])],
+                         dtype=np.int64)
+        z, before = np.zeros(self.n_z), np.zeros(self.n_z)
+        rows = self.n_steps + 1
+        rec = np.full((n_runs, rows, 1 + len(self.rec_idx)), np.nan)
+        rec_idx = np.ascontiguousarray(self.rec_idx, dtype=np.int64)
+        b = kernel.Batch(n_runs=n_runs, run=0, n_inst=len(names), inst=ctypes.addressof(insts),
+                         seq_all=seq_all.ctypes.data, n_all=len(seq_all), seq_x=seq_x.ctypes.data, n_x=len(seq_x),
+                         start=self.start, stop=self.stop, stop_defined=1, n_z=self.n_z, z=z.ctypes.data,
+                         before=before.ctypes.data, rows=rows, rec=rec.ctypes.data)
+        run = kernel.Run(k=0, n_steps=self.n_steps, every=1, row=1, rows=rows, t0=self.start, h=self.step,
+                         realtime=0, rt_factor=1.0)
+        for n in names:
+            comps[n]._log.clear()
+        rc = kernel.batch_function()(prog.ops, prog.n_ops, ctypes.byref(b), rec_idx.ctypes.data, len(rec_idx),
+                                     ctypes.byref(run))
+        done = int(b.run) if rc else n_runs
+        for i, n in enumerate(names):
+            comps[n].counts["resets"] += done + (1 if rc else 0)
+        last = overrides[done - 1] if done else None
+        if last is not None:   # what the instances were given last (run() syncs its tables from it)
+            for n in names:
+                comps[n]._params = dict(base[n])
+            for (inst, var), ref in zip(split, keys):
+                comps[inst]._params[var] = last[ref]
+        if rc:
+            if int(b.phase) in (1, 2, 3, 4, 6):
+                failed = comps[names[int(b.f_inst)]]
+            else:
+                failed = comps[prog.names[int(b.f_op)]]
+            if int(b.status) == 4:
+                failed._status(4)
+            if int(b.phase) == 1:
+                self.reset_ok = False
+            for n in names:
+                c = comps[n]
+                if c.fmu is not None and not c.fatal:
+                    _terminate(c)
+                c.free()
+            self.program = None
+        return rec[:done], done
 
 
 def _raw(c: FmuComponent, name: str):

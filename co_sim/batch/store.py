@@ -327,9 +327,11 @@ def write_signals(data: RunData, path: Path, fmt: str = "csv") -> None:
         if not cols.is_file():
             _write_whole(cols, json.dumps({"names": data.names, "units": data.units,
                                            "types": data.types}).encode())
-        rows = np.empty((len(data.time), 1 + len(data.names)))
-        rows[:, 0] = data.time
-        rows[:, 1:] = data.values
+        rows = getattr(data, "block", None)   # a chunk's run: already rows x (time, signals)
+        if rows is None or not rows.flags.c_contiguous or rows.dtype != np.float64:
+            rows = np.empty((len(data.time), 1 + len(data.names)))
+            rows[:, 0] = data.time
+            rows[:, 1:] = data.values
         with open(path, "wb") as f:
             f.write(_npy_header(rows.shape))
             f.write(rows.tobytes())

@@ -31,7 +31,7 @@ import numpy as np
 from .. import kernel
 from ..fmu import FmuComponent
 from .metrics import RunData
-from .prepared import NotPrepared, PreparedSystem, same
+from .prepared import NotChunked, NotPrepared, PreparedSystem, same
 
 _local = threading.local()
 _all_runners: list = []   # (key, the thread's cache, runner) of every thread
@@ -170,6 +170,49 @@ class SystemRunner:
                               "instances (an FMU's reset keeps state); instantiating anew for every run",
                               RuntimeWarning, stacklevel=2)
         return p.run(per)
+
+    def run_chunk(self, job: Job, tasks: list, data: bytes | None = None) -> list[dict]:
+        """The records of tasks (as ``run_task`` makes them): runs on the prepared fast path go
+        to C a chunk at a time (``PreparedSystem.run_chunk``), the others, a run that fails
+        there (run again here, which reports it) and a worker's first runs (instantiating, the
+        check of reset against fresh instances) one by one. The wall and CPU times of the runs
+        of one C call are their mean."""
+        recs, i = [], 0
+        while i < len(tasks):
+            p = self.prepared
+            key = (job.start, job.stop, job.step, job.algorithm, tuple(job.record or self.ssp.system.recorded or ()))
+            if not (job.kernel and p and self._prepared_key == key and p.chunk_ready()):
+                recs.append(run_task(job, tasks[i], data))
+                i += 1
+                continue
+            t0, c0 = time.perf_counter(), time.process_time()
+            part = tasks[i:]
+            try:
+                rec, n = p.run_chunk(self.base, [{**t.params, **t.fmu_seed} for t in part])
+            except NotPrepared:
+                self.prepared = False
+                continue
+            except NotChunked:
+                n = 0
+            out = []
+            for r in range(n):
+                t = part[r]
+                self.fast_runs += 1
+                out.append(_chunk_record(job, t, rec[r], p))
+            stats = self.stats
+            if n:
+                wall, cpu = (time.perf_counter() - t0) / n, (time.process_time() - c0) / n
+                n_fmus = len(self.fmus)
+                for j, r in enumerate(out):
+                    r.update(wall_time_s=wall, cpu_time_s=cpu, worker=worker_id(), **stats)
+                    r["resets"] -= (n - 1 - j) * n_fmus
+                    r["fast_runs"] -= n - 1 - j
+            recs += out
+            i += n
+            if i < len(tasks):   # failed or refused in the chunk: once more alone, which reports it
+                recs.append(run_task(job, tasks[i], data))
+                i += 1
+        return recs
 
     def close(self):
         for c in self.fmus:
@@ -418,8 +461,41 @@ def run_task(job: Job, task: Task, data: bytes | None = None) -> dict:
 
 
 def run_chunk(job: Job, tasks: list[Task], data: bytes | None = None) -> list[dict]:
-    """Several runs in one round trip to the worker, one record each (in order)."""
+    """Several runs in one round trip to the worker, one record each (in order); a native
+    system's runs on the prepared fast path go to C together (``SystemRunner.run_chunk``)."""
+    if job.kind == "ssp" and job.kernel and len(tasks) > 1:
+        try:
+            runner = runner_for(job, data)
+        except Exception:
+            runner = None
+        if isinstance(runner, SystemRunner):
+            with kernel.enabled_as(job.kernel):
+                return runner.run_chunk(job, tasks, data)
     return [run_task(job, t, data) for t in tasks]
+
+
+def _chunk_record(job: Job, task: Task, rows: np.ndarray, p) -> dict:
+    """The record of a run done in a chunk (rows: time [s] and the recorded signals), as run_task."""
+    rec = {"run": task.index, "run_id": task.run_id, "status": "ok", "error": "",
+           "params": dict(task.params), "sample": task.sample, "metrics": {}, "signals": None}
+    if job.keep_signals and job.signals_dir is None:   # the record keeps them, not the chunk's buffer
+        rows = rows.copy()
+    data = RunData(rows[:, 0], p.recorded, p.units, p.types, rows[:, 1:])
+    data.block = rows
+    params = {**task.params, **task.fmu_seed}
+    try:
+        for m in job.metrics:
+            try:
+                rec["metrics"][m.name] = m(data, params)
+            except Exception as e:
+                raise RuntimeError(f"metric {m.name!r} ({m.spec}): {type(e).__name__}: {e}") from e
+        if job.keep_signals:
+            _keep_signals(job, rec, data)
+    except Exception as e:
+        rec["status"] = "failed"
+        rec["error"] = str(e) if isinstance(e, (RuntimeError, ValueError, KeyError)) else f"{type(e).__name__}: {e}"
+        rec["traceback"] = traceback.format_exc(limit=8)
+    return rec
 
 
 def _keep_signals(job: Job, rec: dict, data: RunData) -> None:
