@@ -152,6 +152,7 @@ def _run(spec, tgt, tasks, store, ms, names, param_cols, start, stop, step, algo
               kernel.enabled(), None if cache is None else str(cache))
     done = store.done()
     keep = {rid: rec for rid, rec in done.items() if rec["status"] == "ok" or not spec.retry_failed}
+    tasks = list(tasks)   # once: each task's samples, FMU seed and run id cost ~0.3 ms to make
     todo = [t for t in tasks if t.run_id not in keep]
     skipped = [t.run_id for t in tasks if t.run_id in keep]
     ran: list[str] = []

@@ -339,6 +339,35 @@ def write_signals(data: RunData, path: Path, fmt: str = "csv") -> None:
         data.to_result().to_csv(path)
 
 
+def write_npy_rows(rows: np.ndarray, path: str, tmp: str) -> None:
+    """rows (C-ordered float64: rows x (time [s], the signals)) as an npy signal file at path,
+    written at tmp and renamed (whole or not at all); columns.json is the caller's
+    (``write_columns``)."""
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    try:
+        try:
+            data = [_npy_header(rows.shape), memoryview(np.ascontiguousarray(rows, dtype=np.float64)).cast("B")]
+            n = os.writev(fd, data)
+            if n != len(data[0]) + len(data[1]):
+                os.write(fd, (data[0] + data[1].tobytes())[n:])
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def write_columns(folder: Path, names, units, types) -> None:
+    """The columns.json of a folder of npy signal files (once)."""
+    cols = Path(folder) / COLUMNS
+    if not cols.is_file():
+        _write_whole(cols, json.dumps({"names": list(names), "units": list(units), "types": list(types)}).encode())
+
+
 COLUMNS = "columns.json"
 _HEADERS: dict = {}
 

@@ -195,6 +195,9 @@ class SystemRunner:
             except NotChunked:
                 n = 0
             out = []
+            if n and job.keep_signals and job.signals_dir is not None and job.signals_format == "npy":
+                from .store import write_columns
+                write_columns(Path(job.signals_dir), p.recorded, p.units, p.types)
             for r in range(n):
                 t = part[r]
                 self.fast_runs += 1
@@ -489,7 +492,15 @@ def _chunk_record(job: Job, task: Task, rows: np.ndarray, p) -> dict:
                 rec["metrics"][m.name] = m(data, params)
             except Exception as e:
                 raise RuntimeError(f"metric {m.name!r} ({m.spec}): {type(e).__name__}: {e}") from e
-        if job.keep_signals:
+        if job.keep_signals and job.signals_dir is not None and job.signals_format == "npy":
+            from .store import write_npy_rows
+            path = f"{job.signals_dir}/{task.run_id}.npy"
+            try:
+                write_npy_rows(rows, path, f"{job.signals_dir}/.{task.run_id}.npy.{os.getpid()}.tmp")
+            except OSError as e:
+                raise OSError(f"signals file {path}: {e.strerror or e}") from e
+            rec["signals_file"] = path
+        elif job.keep_signals:
             _keep_signals(job, rec, data)
     except Exception as e:
         rec["status"] = "failed"
