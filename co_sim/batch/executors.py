@@ -77,7 +77,26 @@ def _died(procs) -> str:
     return f"worker process died while running this run ({f'killed by signal {-c}' if c < 0 else f'exit code {c}'})"
 
 
-def _pool(job, queue, n, ctx, on_record, suspects, chunker, scratch=None) -> None:
+def _noop():
+    return None
+
+
+def prestart(job, n, context=None, scratch=None):
+    """A pool of n worker processes for job, started now: each loads the target (and makes its
+    first run, ``worker.init_worker``) while the sweep's process still makes the tasks; the
+    ``processes`` executor takes it (``pool=``)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from .worker import init_worker
+    ex = ProcessPoolExecutor(n, mp_context=mp_context(context), initializer=init_worker,
+                             initargs=(job, None, scratch, os.getpid()))
+    ex.co_sim_workers = n
+    for _ in range(n):   # one process per submit while none is idle
+        ex.submit(_noop)
+    return ex
+
+
+def _pool(job, queue, n, ctx, on_record, suspects, chunker, scratch=None, pool=None) -> None:
     """Run tasks from queue on an n-process pool until it is empty or the pool breaks.
 
     Runs go in chunks (``chunker``). When a worker dies every chunk in flight fails with
@@ -91,8 +110,8 @@ def _pool(job, queue, n, ctx, on_record, suspects, chunker, scratch=None) -> Non
     from .worker import init_worker, run_chunk
     isolate = n == 1 and queue is suspects
     limit = 1 if isolate else n + 1
-    ex = ProcessPoolExecutor(n, mp_context=ctx, initializer=init_worker,
-                             initargs=(job, None, scratch, os.getpid()))
+    ex = pool if pool is not None else ProcessPoolExecutor(n, mp_context=ctx, initializer=init_worker,
+                                                           initargs=(job, None, scratch, os.getpid()))
     procs = []
     try:
         inflight = {}
@@ -147,16 +166,20 @@ def mp_context(context=None):
     return ctx
 
 
-def _processes(job, tasks, on_record, workers=None, context=None, chunk=None, scratch=None, **_):
+def _processes(job, tasks, on_record, workers=None, context=None, chunk=None, scratch=None, pool=None, **_):
     ctx = mp_context(context)
     workers = int(workers or cores())
     chunker = _Chunker(chunk, workers)
     pending, suspects = deque(tasks), deque()
+    if pool is not None and getattr(pool, "co_sim_workers", None) != min(workers, len(pending)):
+        pool.shutdown(wait=True, cancel_futures=True)
+        pool = None
     while pending or suspects:
         if suspects:  # one at a time in a fresh process, to find the run that kills its worker
             _pool(job, suspects, 1, ctx, on_record, suspects, chunker, scratch)
         else:
-            _pool(job, pending, min(workers, len(pending)), ctx, on_record, suspects, chunker, scratch)
+            _pool(job, pending, min(workers, len(pending)), ctx, on_record, suspects, chunker, scratch, pool)
+            pool = None   # shut down by _pool
 
 
 def _dask(job, tasks, on_record, workers=None, scheduler=None, chunk=None, scratch=None, **_):

@@ -152,6 +152,20 @@ def _run(spec, tgt, tasks, store, ms, names, param_cols, start, stop, step, algo
               kernel.enabled(), None if cache is None else str(cache))
     done = store.done()
     keep = {rid: rec for rid, rec in done.items() if rec["status"] == "ok" or not spec.retry_failed}
+    pool = scratch = None
+    if spec.executor == "processes" and len(tasks) > len(keep):   # some run to do: its workers load the
+        scratch = str(store.make_scratch().resolve())              # target while the tasks are made
+        pool = executors.prestart(job, min(int(spec.workers or executors.cores()), len(tasks) - len(keep)),
+                                  context, scratch)
+    try:
+        return _run_tasks(spec, tgt, tasks, store, ms, names, param_cols, job, keep, local, context, t0, scratch,
+                          pool)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_tasks(spec, tgt, tasks, store, ms, names, param_cols, job, keep, local, context, t0, scratch, pool):
     tasks = list(tasks)   # once: each task's samples, FMU seed and run id cost ~0.3 ms to make
     todo = [t for t in tasks if t.run_id not in keep]
     skipped = [t.run_id for t in tasks if t.run_id in keep]
@@ -178,11 +192,12 @@ def _run(spec, tgt, tasks, store, ms, names, param_cols, start, stop, step, algo
 
     # worker processes started for this sweep make their temporary folders in the folder's
     # scratch, removed at the end, or by the next sweep on the folder if this one is killed
-    scratch = str(store.make_scratch().resolve()) if todo and spec.executor != "serial" and local else None
+    if scratch is None:
+        scratch = str(store.make_scratch().resolve()) if todo and spec.executor != "serial" and local else None
     try:
         if todo:
             executors.RUNNERS[spec.executor](job, todo, on_record, workers=spec.workers, scheduler=spec.scheduler,
-                                             context=context, chunk=spec.chunk, scratch=scratch)
+                                             context=context, chunk=spec.chunk, scratch=scratch, pool=pool)
     finally:
         if bar is not None:
             bar.close()
