@@ -82,9 +82,9 @@ def _noop():
 
 
 def prestart(job, n, context=None, scratch=None):
-    """A pool of n worker processes for job, started now: each loads the target (and makes its
-    first run, ``worker.init_worker``) while the sweep's process still makes the tasks; the
-    ``processes`` executor takes it (``pool=``)."""
+    """A pool of n worker processes for job, started now: each loads the target
+    (``worker.init_worker``) while the sweep's process still makes the tasks; the ``processes``
+    executor takes it (``pool=``)."""
     from concurrent.futures import ProcessPoolExecutor
 
     from .worker import init_worker

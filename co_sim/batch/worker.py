@@ -171,22 +171,6 @@ class SystemRunner:
                               RuntimeWarning, stacklevel=2)
         return p.run(per)
 
-    def warm(self, job: Job) -> None:
-        """Instantiate the FMUs and make a run with the target's own parameters on the prepared
-        fast path (a worker's first run, on fresh instances: the next one checks reset against
-        it), so that a pool's workers do it while the sweep's process makes the tasks. A
-        failure here is left to the first task to report."""
-        sysm = self.ssp.system
-        if job.record is not None:
-            sysm.recorded = list(job.record)
-        try:
-            with kernel.enabled_as(job.kernel):
-                self._run_prepared(job, {n: dict(b) for n, b in self.base.items()})
-        except NotPrepared:
-            self.prepared = False
-        except Exception:
-            pass
-
     def run_chunk(self, job: Job, tasks: list, data: bytes | None = None) -> list[dict]:
         """The records of tasks (as ``run_task`` makes them): runs on the prepared fast path go
         to C a chunk at a time (``PreparedSystem.run_chunk``), the others, a run that fails
@@ -359,9 +343,7 @@ def init_worker(job: Job, data: bytes | None = None, scratch: str | None = None,
     if scratch is not None:
         use_scratch(scratch)
     try:
-        r = runner_for(job, data)
-        if job.kernel and isinstance(r, SystemRunner):
-            r.warm(job)
+        runner_for(job, data)
     except Exception:
         pass
 
