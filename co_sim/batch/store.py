@@ -175,7 +175,7 @@ class Store:
             raise SweepAborted(f"signals file of run {rec['run']} ({rec['run_id']}): {e.strerror or e}; "
                                f"{self._kept()}") from None
         if rec.get("signals_file"):
-            rec["signals_file"] = os.path.relpath(rec["signals_file"], self.out)
+            rec["signals_file"] = self._relative(rec["signals_file"])
         line = (json.dumps(rec, default=_json_default) + "\n").encode()
         end = os.fstat(self._fd).st_size
         try:
@@ -189,6 +189,16 @@ class Store:
                 pass
             raise SweepAborted(f"journal {self.journal}: {e.strerror or e}; {self._kept()}") from None
         return rec
+
+    def _relative(self, path: str) -> str:
+        """os.path.relpath(path, self.out), without its two abspath calls for a normalised path
+        inside the folder (the workers' files: ~0.25 ms a record)."""
+        prefix = self.__dict__.get("_prefix")
+        if prefix is None:
+            prefix = self._prefix = os.path.join(os.path.abspath(self.out), "")
+        if isinstance(path, str) and path.startswith(prefix) and os.path.normpath(path) == path:
+            return path[len(prefix):]
+        return os.path.relpath(path, self.out)
 
     def _kept(self) -> str:
         return (f"the runs journalled before are kept in {self.journal}; start the sweep again on "
