@@ -93,6 +93,7 @@ class SystemRunner:
         self.fast_runs = 0
         self.reset_checks = 0
         self.fast_fallbacks = 0
+        self.chunk_broken = False   # the chunked path failed once (not a run): runs one by one
         try:
             for name, inst in self.ssp.system.instances.items():
                 c = inst.component
@@ -181,7 +182,7 @@ class SystemRunner:
         while i < len(tasks):
             p = self.prepared
             key = (job.start, job.stop, job.step, job.algorithm, tuple(job.record or self.ssp.system.recorded or ()))
-            if not (job.kernel and p and self._prepared_key == key and p.chunk_ready()):
+            if not (job.kernel and p and self._prepared_key == key and not self.chunk_broken and p.chunk_ready()):
                 recs.append(run_task(job, tasks[i], data))
                 i += 1
                 continue
@@ -193,6 +194,14 @@ class SystemRunner:
                 self.prepared = False
                 continue
             except NotChunked:
+                n = 0
+            except Exception as e:   # a fault of the chunked path itself: this worker runs one by one
+                self.chunk_broken = True
+                warnings.warn(f"{job.name}: the chunked C path failed ({type(e).__name__}: {e}); "
+                              "this worker makes its runs one by one", RuntimeWarning, stacklevel=2)
+                for c in self.fmus:
+                    c.free()
+                p.program = None
                 n = 0
             out = []
             if n and job.keep_signals and job.signals_dir is not None and job.signals_format == "npy":

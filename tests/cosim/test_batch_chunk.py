@@ -155,3 +155,21 @@ def test_runs_the_chunk_cannot_take_run_one_by_one_with_the_same_result(tmp_path
     for a, b in zip(got, want):
         assert _same_rows(a, b), a["run_id"]
     assert sum(done) >= 2
+
+
+def test_a_fault_of_the_chunked_path_itself_leaves_every_run_right(tmp_path, monkeypatch):
+    """run_chunk raising (not a run failing): one warning, the worker goes on one run at a time
+    and every record equals the Python loop's."""
+    job = _native_job(tmp_path, 2)
+    tasks = list(Plan({}, {"robot.m": Normal(8.0, 0.5)}, 6, 5, {}, "enc_L.seed"))
+
+    def broken(self, base, overrides):
+        raise RuntimeError("injected")
+    monkeypatch.setattr(prepared.PreparedSystem, "run_chunk", broken)
+    with pytest.warns(RuntimeWarning, match="chunked C path failed .*injected"):
+        got = worker.run_chunk(job, tasks)
+    want = _python_loop(job, tasks, tmp_path)
+    assert [r["status"] for r in got] == ["ok"] * 6
+    assert [r["metrics"] for r in got] == [r["metrics"] for r in want]
+    for a, b in zip(got, want):
+        assert _same_rows(a, b), a["run_id"]
