@@ -175,7 +175,7 @@ class Store:
             raise SweepAborted(f"signals file of run {rec['run']} ({rec['run_id']}): {e.strerror or e}; "
                                f"{self._kept()}") from None
         if rec.get("signals_file"):
-            rec["signals_file"] = os.path.relpath(rec["signals_file"], self.out)
+            rec["signals_file"] = self._relative(rec["signals_file"])
         line = (json.dumps(rec, default=_json_default) + "\n").encode()
         end = os.fstat(self._fd).st_size
         try:
@@ -189,6 +189,16 @@ class Store:
                 pass
             raise SweepAborted(f"journal {self.journal}: {e.strerror or e}; {self._kept()}") from None
         return rec
+
+    def _relative(self, path: str) -> str:
+        """os.path.relpath(path, self.out), without its two abspath calls for a normalised path
+        inside the folder (the workers' files: ~0.25 ms a record)."""
+        prefix = self.__dict__.get("_prefix")
+        if prefix is None:
+            prefix = self._prefix = os.path.join(os.path.abspath(self.out), "")
+        if isinstance(path, str) and path.startswith(prefix) and os.path.normpath(path) == path:
+            return path[len(prefix):]
+        return os.path.relpath(path, self.out)
 
     def _kept(self) -> str:
         return (f"the runs journalled before are kept in {self.journal}; start the sweep again on "
@@ -327,14 +337,45 @@ def write_signals(data: RunData, path: Path, fmt: str = "csv") -> None:
         if not cols.is_file():
             _write_whole(cols, json.dumps({"names": data.names, "units": data.units,
                                            "types": data.types}).encode())
-        rows = np.empty((len(data.time), 1 + len(data.names)))
-        rows[:, 0] = data.time
-        rows[:, 1:] = data.values
+        rows = getattr(data, "block", None)   # a chunk's run: already rows x (time, signals)
+        if rows is None or not rows.flags.c_contiguous or rows.dtype != np.float64:
+            rows = np.empty((len(data.time), 1 + len(data.names)))
+            rows[:, 0] = data.time
+            rows[:, 1:] = data.values
         with open(path, "wb") as f:
             f.write(_npy_header(rows.shape))
             f.write(rows.tobytes())
     else:
         data.to_result().to_csv(path)
+
+
+def write_npy_rows(rows: np.ndarray, path: str, tmp: str) -> None:
+    """rows (C-ordered float64: rows x (time [s], the signals)) as an npy signal file at path,
+    written at tmp and renamed (whole or not at all); columns.json is the caller's
+    (``write_columns``)."""
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    try:
+        try:
+            data = [_npy_header(rows.shape), memoryview(np.ascontiguousarray(rows, dtype=np.float64)).cast("B")]
+            n = os.writev(fd, data)
+            if n != len(data[0]) + len(data[1]):
+                os.write(fd, (data[0] + data[1].tobytes())[n:])
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def write_columns(folder: Path, names, units, types) -> None:
+    """The columns.json of a folder of npy signal files (once)."""
+    cols = Path(folder) / COLUMNS
+    if not cols.is_file():
+        _write_whole(cols, json.dumps({"names": list(names), "units": list(units), "types": list(types)}).encode())
 
 
 COLUMNS = "columns.json"
