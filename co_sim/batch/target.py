@@ -4,6 +4,7 @@ and the checks of parameter and signal names and values against it.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import hashlib
 import shutil
@@ -49,17 +50,46 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+_READ: dict = {}   # (suffix, SHA-256 of the file's bytes) -> Target read from those bytes in this process
+_READ_MAX = 8
+
+
 def load_target(path: str | Path, cache: str | Path | None = None) -> Target:
     """Read an .ssp or .fmu once in this process: its variables and default experiment.
 
     An .fmu goes through the same safe extraction as an SSP's FMUs (``co_sim.archive``) and
     its modelDescription.xml through the same XML checks before fmpy reads it. cache: an SSP
     and its FMUs are extracted into this shared folder (``archive.cached_extract``), where the
-    sweep's workers find them.
+    sweep's workers find them. A file whose bytes this process has read before (same SHA-256)
+    is not read again: its Target is reused and the workers extract it into cache themselves.
     """
     path = Path(path)
     if not path.is_file():
         raise SweepError(f"target {path} does not exist (an .ssp system or an .fmu)", "target")
+    suffix = path.suffix.lower()
+    if suffix not in (".ssp", ".fmu"):
+        return _load_target(path, cache)
+    from ..archive import file_sha256
+    try:
+        key = (suffix, file_sha256(path))
+    except OSError:
+        return _load_target(path, cache)
+    tgt = _READ.get(key)
+    if tgt is None:
+        tgt = _load_target(path, cache)
+        try:
+            same = file_sha256(path) == key[1]   # not changed while it was read
+        except OSError:
+            same = False
+        if same:
+            if len(_READ) >= _READ_MAX:
+                _READ.pop(next(iter(_READ)))
+            _READ[key] = tgt
+    return dataclasses.replace(tgt, path=path, variables=dict(tgt.variables), outputs=list(tgt.outputs),
+                               fmi_types=dict(tgt.fmi_types))
+
+
+def _load_target(path: Path, cache: str | Path | None = None) -> Target:
     suffix = path.suffix.lower()
     if suffix == ".ssp":
         from ..ssp import import_ssp
