@@ -158,6 +158,7 @@ class Store:
         The record's line is written with one ``write`` to the end of the journal; if it does
         not all go (disk full), what went is cut off again and :class:`SweepAborted` raised.
         """
+        _preload_table_writer()
         sig = rec.pop("signals", None)
         try:
             if sig is not None:
@@ -225,6 +226,8 @@ class Store:
                 w.writerow(["" if table[c][i] is None else repr(table[c][i]) if isinstance(table[c][i], float)
                             else table[c][i] for c in cols])
         written.append(p)
+        if _PRELOAD["thread"] is not None:
+            _PRELOAD["thread"].join()
         try:
             import pyarrow as pa
             import pyarrow.parquet as pq
@@ -422,3 +425,28 @@ def _write_whole(path: Path, data: bytes) -> None:
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+_PRELOAD = {"thread": None}
+
+
+def _preload_table_writer() -> None:
+    """Import pyarrow's parquet writer in a background thread while the runs go (the sweep's
+    process mostly waits then), not after the last run (~0.3-0.8 s on first import)."""
+    if _PRELOAD["thread"] is not None:
+        return
+    import sys
+    import threading
+    if "pyarrow.parquet" in sys.modules:
+        _PRELOAD["thread"] = threading.Thread()   # nothing to do; join() of an unstarted thread raises
+        _PRELOAD["thread"].start()
+        return
+
+    def load():
+        try:
+            import pyarrow.parquet  # noqa: F401
+        except Exception:
+            pass
+    t = threading.Thread(target=load, name="co_sim-preload-pyarrow", daemon=True)
+    _PRELOAD["thread"] = t
+    t.start()
