@@ -94,31 +94,27 @@ def check_entries(archive: str | Path, max_total: int = MAX_TOTAL_BYTES,
 
 
 def safe_extract(archive: str | Path, dest: str | Path | None = None,
-                 max_total: int = MAX_TOTAL_BYTES, budget: Budget | None = None,
-                 digests: dict | None = None) -> Path:
+                 max_total: int = MAX_TOTAL_BYTES, budget: Budget | None = None) -> Path:
     """Extract archive into dest (a new temporary folder by default) after check_entries.
 
     budget: shared by the extractions of one SSP (the archive and each FMU in it); bytes
     actually written are taken from it, so the cap holds however the sizes are stated.
-    digests: filled with {relative path: [size, SHA-256]} of the files written (the manifest of
-    ``cached_extract``, hashed while writing instead of read back).
     """
     budget = budget or Budget(max_total)
     infos = check_entries(archive, budget=budget)
     if dest is None:
         dest = Path(tempfile.mkdtemp(prefix="co_sim_")).resolve()
         try:
-            return _extract(archive, infos, dest, budget, digests)
+            return _extract(archive, infos, dest, budget)
         except BaseException:
             shutil.rmtree(dest, ignore_errors=True)
             raise
     dest = Path(dest).resolve()
     dest.mkdir(parents=True, exist_ok=True)
-    return _extract(archive, infos, dest, budget, digests)
+    return _extract(archive, infos, dest, budget)
 
 
-def _extract(archive, infos, dest: Path, budget: Budget, digests: dict | None = None) -> Path:
-    import hashlib
+def _extract(archive, infos, dest: Path, budget: Budget) -> Path:
     with zipfile.ZipFile(archive) as zf:
         for info in infos:
             target = (dest / info.filename).resolve()
@@ -130,7 +126,6 @@ def _extract(archive, infos, dest: Path, budget: Budget, digests: dict | None = 
                     continue
                 target.parent.mkdir(parents=True, exist_ok=True)
                 written = 0
-                h = hashlib.sha256() if digests is not None else None
                 with zf.open(info) as src, open(target, "wb") as out:
                     while chunk := src.read(1 << 20):
                         written += len(chunk)
@@ -139,10 +134,6 @@ def _extract(archive, infos, dest: Path, budget: Budget, digests: dict | None = 
                                                 f"its stated size {info.file_size}")
                         budget.take(len(chunk), archive, info.filename)
                         out.write(chunk)
-                        if h is not None:
-                            h.update(chunk)
-                if h is not None:
-                    digests[target.relative_to(dest).as_posix()] = [written, h.hexdigest()]
                 if written != info.file_size:
                     raise UnsafeArchive(f"{archive}: entry {info.filename!r} has {written} bytes, "
                                         f"not its stated size {info.file_size}")
@@ -247,9 +238,8 @@ def cached_extract(archive: str | Path, root: str | Path, budget: Budget | None 
             shutil.rmtree(bad, ignore_errors=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".new-{key[:16]}-", dir=root))
         try:
-            digests: dict = {}
-            safe_extract(archive, tmp.resolve(), budget=budget, digests=digests)
-            files = {rel: digests[rel] for rel in sorted(digests) if Path(rel).name != CACHE_MANIFEST}
+            safe_extract(archive, tmp, budget=budget)
+            files = _manifest(tmp)
             (tmp / CACHE_MANIFEST).write_text(json.dumps({"archive": archive.name, "files": files}))
             try:
                 os.rename(tmp, dest)
