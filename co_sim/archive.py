@@ -221,6 +221,42 @@ def cached_extract(archive: str | Path, root: str | Path, budget: Budget | None 
     if hasattr(os, "getuid") and root.stat().st_uid != os.getuid():
         raise UnsafeArchive(f"extraction cache {root} belongs to another user")
     dest = root / key
+    with _extracting(root, key):
+        return _cached_extract(archive, root, key, dest, budget)
+
+
+def _extracting(root: Path, key: str):
+    """An exclusive lock (flock) on the folder root while an extraction in it is checked or made:
+    processes extracting the same archive at once (a sweep's workers) wait for the first and
+    take its extraction instead of each making one (no lock where fcntl is missing)."""
+    import contextlib
+    import os
+    try:
+        import fcntl
+    except ImportError:
+        return contextlib.nullcontext()
+
+    @contextlib.contextmanager
+    def held():
+        try:
+            fd = os.open(root, os.O_RDONLY)
+        except OSError:
+            yield
+            return
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX)
+            except OSError:
+                pass
+            yield
+        finally:
+            os.close(fd)   # releases the lock
+    return held()
+
+
+def _cached_extract(archive: Path, root: Path, key: str, dest: Path, budget: Budget | None):
+    import json
+    import os
     for _ in range(3):
         if dest.is_dir():
             files = _intact(dest)
