@@ -182,6 +182,29 @@ def _processes(job, tasks, on_record, workers=None, context=None, chunk=None, sc
             pool = None   # shut down by _pool
 
 
+DASK_ALONE_DEATHS = 2   # deaths of its worker while a run runs alone before it is failed
+
+
+def _dask_killed(batch, alone, error, suspects, alone_deaths) -> list[dict]:
+    """What a Dask task whose worker died (KilledWorker) leaves: the records of runs to fail now.
+
+    The scheduler fails every task *assigned* to a dead worker, not just the one it was
+    running (dask/distributed#5234), so a task's KilledWorker does not say which of its runs,
+    nor even whether one of them, killed the worker. Its runs become suspects, run again one
+    at a time with nothing else of the sweep in flight; a run is failed only when its worker
+    died DASK_ALONE_DEATHS times while it ran alone (once may be the worker's own death)."""
+    if not alone:
+        suspects.extend(batch)
+        return []
+    t = batch[0]
+    alone_deaths[t.run_id] = alone_deaths.get(t.run_id, 0) + 1
+    if alone_deaths[t.run_id] < DASK_ALONE_DEATHS:
+        suspects.appendleft(t)
+        return []
+    return [_failed(t, f"worker process died while running this run, {alone_deaths[t.run_id]} times while it "
+                       f"ran alone (Dask KilledWorker: {error})")]
+
+
 def _dask(job, tasks, on_record, workers=None, scheduler=None, chunk=None, scratch=None, **_):
     from concurrent.futures import CancelledError
 
@@ -217,42 +240,38 @@ def _dask(job, tasks, on_record, workers=None, scheduler=None, chunk=None, scrat
         tag = os.urandom(4).hex()
         chunker = _Chunker(chunk, threads)
         queue, futures, done = deque(tasks), {}, as_completed()
-        # one task per worker thread at a time: chunks follow the run times, and a worker that dies
-        # holds no other run the scheduler would blame (allowed-failures 0)
+        # one task per worker thread at a time: chunks follow the run times
         window = threads
-        retried: set[str] = set()
+        suspects: deque = deque()          # runs of tasks whose worker died, to run again alone
+        alone_deaths: dict[str, int] = {}  # run_id -> deaths of its worker while it ran alone
 
-        def submit(batch):
+        def submit(batch, alone=False):
             key = f"co-sim-runs-{batch[0].run_id}-{len(futures) + len(queue)}-{os.urandom(3).hex()}-{tag}"
             f = client.submit(run_chunk, job, batch, data[0], key=key, pure=False)
-            futures[f] = batch
+            futures[f] = (batch, alone)
             done.add(f)
 
         def top_up():
+            if suspects:   # isolation: one suspect, alone in the sweep, once the tasks in flight are done
+                if not futures:
+                    submit([suspects.popleft()], alone=True)
+                return
             while queue and len(futures) < window:
                 submit([queue.popleft() for _ in range(chunker.size(len(queue)))])
 
         top_up()
         for f in done:
-            batch = futures.pop(f)
+            batch, alone = futures.pop(f)
             try:
                 recs = f.result()
             except KilledWorker as e:
-                # again one run per task, and a run once more alone: only the run that kills its worker fails
-                again = [t for t in batch if len(batch) > 1 or t.run_id not in retried]
-                if again:
-                    for t in again:
-                        if len(batch) == 1:
-                            retried.add(t.run_id)
-                        submit([t])
-                    f.release()
-                    continue
-                recs = [_failed(batch[0], f"worker process died while running this run, twice (Dask KilledWorker: {e})")]
+                recs = _dask_killed(batch, alone, e, suspects, alone_deaths)
             except CancelledError as e:
                 if archive is not None and lost["scatters"] < 10:
                     lost["scatters"] += 1
                     data[0] = client.scatter(archive, broadcast=True, hash=False)
-                    submit(batch)
+                    submit(batch, alone)
+                    f.release()
                     continue
                 recs = [_failed(t, f"{type(e).__name__}: {e}") for t in batch]
             except Exception as e:
