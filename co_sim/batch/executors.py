@@ -182,6 +182,46 @@ def _processes(job, tasks, on_record, workers=None, context=None, chunk=None, sc
             pool = None   # shut down by _pool
 
 
+DASK_STALL_S = 60.0   # no task of the sweep finished for this long [s]: is the own cluster short of workers?
+DASK_REBUILDS = 3     # times the own cluster is started anew when it lost workers for good
+DASK_CLOSE_S = 30     # timeout of closing the client and the cluster [s]
+
+
+def _dask_cluster(n: int, scratch=None):
+    """A LocalCluster of n one-thread worker processes for the sweep, and its client.
+
+    One task per worker process, and a task whose worker dies fails at once (the sweep
+    retries, ``_dask_killed``); no sampling of the run's stack every 10 ms (profiler) nor of
+    the GIL every 1 ms (they cost the runs CPU time)."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    from .dask import ScratchPlugin
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0,
+                          "distributed.scheduler.worker-saturation": 1.0,
+                          "distributed.worker.profile.enabled": False,
+                          "distributed.admin.system-monitor.gil.enabled": False}):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=int(os.environ.get("CO_SIM_DASK_LOG", logging.CRITICAL)))
+        client = Client(cluster)
+    if scratch is not None:   # our own workers extract into the sweep's folder
+        client.register_plugin(ScratchPlugin(scratch))
+    return cluster, client
+
+
+def _dask_close(client, cluster) -> None:
+    """Close the client and (if the sweep started it) the cluster, each within DASK_CLOSE_S."""
+    try:
+        client.close(timeout=DASK_CLOSE_S)
+    except Exception:
+        pass
+    if cluster is not None:
+        try:
+            cluster.close(timeout=DASK_CLOSE_S)
+        except Exception:
+            pass
+
+
 DASK_ALONE_DEATHS = 2   # deaths of its worker while a run runs alone before it is failed
 
 
@@ -208,29 +248,17 @@ def _dask_killed(batch, alone, error, suspects, alone_deaths) -> list[dict]:
 def _dask(job, tasks, on_record, workers=None, scheduler=None, chunk=None, scratch=None, **_):
     from concurrent.futures import CancelledError
 
-    import dask
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, wait
     from distributed.scheduler import KilledWorker
 
-    from .dask import ScratchPlugin
     from .worker import release, run_chunk
-    cluster = None
+    cluster, cluster_n, rebuilt = None, 0, {"n": 0}
     if scheduler:
         client = Client(scheduler, timeout=30)
     else:
-        # one task per one-thread worker process, and a run that kills its worker fails at once;
-        # no sampling of the run's stack every 10 ms (profiler) nor of the GIL every 1 ms (they
-        # cost the runs CPU time)
-        with dask.config.set({"distributed.scheduler.allowed-failures": 0,
-                              "distributed.scheduler.worker-saturation": 1.0,
-                              "distributed.worker.profile.enabled": False,
-                              "distributed.admin.system-monitor.gil.enabled": False}):
-            cluster = LocalCluster(n_workers=int(workers or cores()), threads_per_worker=1,
-                                   processes=True, dashboard_address=None, silence_logs=logging.CRITICAL)
-            client = Client(cluster)
+        cluster_n = int(workers or cores())
+        cluster, client = _dask_cluster(cluster_n, scratch)
     try:
-        if cluster is not None and scratch is not None:  # our own workers extract into the sweep's folder
-            client.register_plugin(ScratchPlugin(scratch))
         threads = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values()) or 1
         # our own workers read the archive where it is; remote ones get it scattered (again when
         # the workers holding it died: the tasks needing it are then cancelled)
@@ -239,7 +267,7 @@ def _dask(job, tasks, on_record, workers=None, scheduler=None, chunk=None, scrat
         lost = {"scatters": 0}
         tag = os.urandom(4).hex()
         chunker = _Chunker(chunk, threads)
-        queue, futures, done = deque(tasks), {}, as_completed()
+        queue, futures = deque(tasks), {}
         # one task per worker thread at a time: chunks follow the run times
         window = threads
         suspects: deque = deque()          # runs of tasks whose worker died, to run again alone
@@ -249,37 +277,61 @@ def _dask(job, tasks, on_record, workers=None, scheduler=None, chunk=None, scrat
             key = f"co-sim-runs-{batch[0].run_id}-{len(futures) + len(queue)}-{os.urandom(3).hex()}-{tag}"
             f = client.submit(run_chunk, job, batch, data[0], key=key, pure=False)
             futures[f] = (batch, alone)
-            done.add(f)
 
         def top_up():
             if suspects:   # isolation: one suspect, alone in the sweep, once the tasks in flight are done
                 if not futures:
+                    if cluster is not None:   # not onto a worker the nanny is still restarting
+                        try:
+                            client.wait_for_workers(cluster_n, timeout=DASK_STALL_S)
+                        except Exception:
+                            pass
                     submit([suspects.popleft()], alone=True)
                 return
             while queue and len(futures) < window:
                 submit([queue.popleft() for _ in range(chunker.size(len(queue)))])
 
         top_up()
-        for f in done:
-            batch, alone = futures.pop(f)
+        while futures:
             try:
-                recs = f.result()
-            except KilledWorker as e:
-                recs = _dask_killed(batch, alone, e, suspects, alone_deaths)
-            except CancelledError as e:
-                if archive is not None and lost["scatters"] < 10:
-                    lost["scatters"] += 1
-                    data[0] = client.scatter(archive, broadcast=True, hash=False)
-                    submit(batch, alone)
-                    f.release()
-                    continue
-                recs = [_failed(t, f"{type(e).__name__}: {e}") for t in batch]
-            except Exception as e:
-                recs = [_failed(t, f"{type(e).__name__}: {e}") for t in batch]
-            for rec in recs:
-                chunker.seen(rec)
-                on_record(rec)
-            f.release()
+                fin, _ = wait(list(futures), timeout=DASK_STALL_S, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                fin = ()
+            if not fin:
+                if cluster is not None and len(client.scheduler_info()["workers"]) < cluster_n:
+                    # a nanny that failed to restart its worker leaves the sweep waiting for ever:
+                    # the tasks in flight go back (nothing of them is blamed) to a new cluster
+                    rebuilt["n"] += 1
+                    if rebuilt["n"] > DASK_REBUILDS:
+                        raise RuntimeError(f"the Dask LocalCluster lost its workers {rebuilt['n']} times "
+                                           f"and they did not come back within {DASK_STALL_S:g} s")
+                    for batch, alone in reversed(list(futures.values())):
+                        (suspects.extendleft if alone else queue.extendleft)(reversed(batch))
+                    futures.clear()
+                    _dask_close(client, cluster)
+                    cluster, client = _dask_cluster(cluster_n, scratch)
+                    top_up()
+                continue
+            for f in fin:
+                batch, alone = futures.pop(f)
+                try:
+                    recs = f.result()
+                except KilledWorker as e:
+                    recs = _dask_killed(batch, alone, e, suspects, alone_deaths)
+                except CancelledError as e:
+                    if archive is not None and lost["scatters"] < 10:
+                        lost["scatters"] += 1
+                        data[0] = client.scatter(archive, broadcast=True, hash=False)
+                        submit(batch, alone)
+                        f.release()
+                        continue
+                    recs = [_failed(t, f"{type(e).__name__}: {e}") for t in batch]
+                except Exception as e:
+                    recs = [_failed(t, f"{type(e).__name__}: {e}") for t in batch]
+                for rec in recs:
+                    chunker.seen(rec)
+                    on_record(rec)
+                f.release()
             top_up()
     finally:
         if cluster is None:  # the scheduler's workers outlive the sweep: they let go of its target
@@ -287,9 +339,7 @@ def _dask(job, tasks, on_record, workers=None, scheduler=None, chunk=None, scrat
                 client.run(release, job)
             except Exception:
                 pass
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        _dask_close(client, cluster)
 
 
 RUNNERS = {"serial": _serial, "processes": _processes, "dask": _dask}
