@@ -248,14 +248,20 @@ def _dask_killed(batch, alone, error, suspects, alone_deaths) -> list[dict]:
 def _dask(job, tasks, on_record, workers=None, scheduler=None, chunk=None, scratch=None, **_):
     from concurrent.futures import CancelledError
 
+    import dask
     from distributed import Client, wait
     from distributed.scheduler import KilledWorker
 
     from .worker import release, run_chunk
-    cluster, cluster_n, rebuilt = None, 0, {"n": 0}
+    cluster, cluster_n, rebuilt, keep = None, 0, {"n": 0}, None
     if scheduler:
         client = Client(scheduler, timeout=30)
     else:
+        # the LocalCluster closes for good a nanny whose worker has been gone for
+        # lost-worker-timeout (15 s), read when the worker is removed: a worker killed again
+        # and again by runs loses its nanny, then the sweep has no worker left (and a closing
+        # worker fails the run it holds). The nanny restarts it; the cluster keeps its nannies.
+        keep = dask.config.set({"distributed.deploy.lost-worker-timeout": "3650 days"})
         cluster_n = int(workers or cores())
         cluster, client = _dask_cluster(cluster_n, scratch)
     try:
@@ -340,6 +346,8 @@ def _dask(job, tasks, on_record, workers=None, scheduler=None, chunk=None, scrat
             except Exception:
                 pass
         _dask_close(client, cluster)
+        if keep is not None:
+            keep.__exit__(None, None, None)
 
 
 RUNNERS = {"serial": _serial, "processes": _processes, "dask": _dask}

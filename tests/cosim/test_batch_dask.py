@@ -51,14 +51,17 @@ def test_a_run_sharing_a_worker_with_a_killer_is_not_blamed(ref_ssp, tmp_path, m
     from distributed import LocalCluster
     (tmp_path / "tmp").mkdir()   # the killed workers of a scheduler the sweep did not start cannot clean up
     monkeypatch.setenv("TMPDIR", str(tmp_path / "tmp"))
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+    # no retry by the scheduler; the cluster keeps the nanny of a worker killed again and again
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0,
+                          "distributed.deploy.lost-worker-timeout": "3650 days"}):
         cluster = LocalCluster(n_workers=1, threads_per_worker=2, processes=True, dashboard_address=None)
-    try:
-        res = sweep(ref_ssp, grid={"robot.r": [R], "robot.L": [0.4, 0.3, 0.35]}, metrics=[Metric("x", kill_or_linger)],
-                    out=tmp_path / "out", executor="dask", scheduler=cluster.scheduler_address, chunk=2,
-                    progress=False, plots=False)
-    finally:
-        cluster.close(timeout=30)
+        try:
+            res = sweep(ref_ssp, grid={"robot.r": [R], "robot.L": [0.4, 0.3, 0.35]},
+                        metrics=[Metric("x", kill_or_linger)],
+                        out=tmp_path / "out", executor="dask", scheduler=cluster.scheduler_address, chunk=2,
+                        progress=False, plots=False)
+        finally:
+            cluster.close(timeout=30)
     st = {r["params"]["robot.L"]: r for r in res.rows}
     assert st[0.4]["status"] == "failed" and "worker process died while running this run" in st[0.4]["error"]
     assert f"{DASK_ALONE_DEATHS} times while it ran alone" in st[0.4]["error"] and "KilledWorker" in st[0.4]["error"]
