@@ -303,6 +303,8 @@ def _dask(job, tasks, on_record, workers=None, scheduler=None, chunk=None, scrat
                 fin, _ = wait(list(futures), timeout=DASK_STALL_S, return_when="FIRST_COMPLETED")
             except TimeoutError:
                 fin = ()
+            except CancelledError:   # futures whose scattered archive was lost: handled below
+                fin = [f for f in futures if f.done()]
             if not fin:
                 if cluster is not None and len(client.scheduler_info()["workers"]) < cluster_n:
                     # a nanny that failed to restart its worker leaves the sweep waiting for ever:

@@ -316,8 +316,10 @@ def _archive(job: Job, data: bytes | None) -> Path:
     d.mkdir(parents=True, exist_ok=True)
     _copies.append(d)
     p = d / job.name
-    if not p.is_file():
-        p.write_bytes(data)
+    if not p.is_file():   # written whole, then renamed: another thread never reads half of it
+        tmp = d / f".{job.name}.{threading.get_ident()}"
+        tmp.write_bytes(data)
+        os.replace(tmp, p)
     return p
 
 
