@@ -21,13 +21,12 @@ true yaw rate; over a window the quantisation is one count, however long the win
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
 from . import _checks
 from . import odometry as _odometry
-from .odometry import _METHOD, EncoderOdometry, _arc_terms
+from .odometry import _METHOD, EncoderOdometry, _chord_step
 
 MODES = ("fused", "gyro")
 _TRIU = np.triu_indices(4)
@@ -46,14 +45,7 @@ def _gyro_step(st, dx, dy, dphi_w, w_g, dt, B, Q, method, fused, nd2, bw2, windo
     K H = K (0, 0, 0, T), upper triangle only (P stays exactly symmetric)."""
     x, y, phi, bias, p00, p01, p02, p03, p11, p12, p13, p22, p23, p33, az, aT, aR = st
     dphi = (w_g - bias) * dt
-    ang, s, ds, h = _arc_terms(phi, dphi, method)
-    c, sn = math.cos(ang), math.sin(ang)
-    gx = c * dx - sn * dy
-    gy = sn * dx + c * dy
-    a = -s * gy
-    b = s * gx
-    f00, f01, f02 = s * c, -s * sn, -h * s * gy + ds * gx
-    f10, f11, f12 = s * sn, s * c, h * s * gx + ds * gy
+    s, gx, gy, a, b, f00, f01, f02, f10, f11, f12 = _chord_step(phi, dphi, dx, dy, method)
     e0, e1, e2 = -dt * f02, -dt * f12, -dt
     m00 = p00 + a * p02 + e0 * p03
     m01 = p01 + a * p12 + e0 * p13

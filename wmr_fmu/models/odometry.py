@@ -157,19 +157,25 @@ def step_jacobians(q, dx, dy, dphi, method: str = "exact"):
 _METHOD = {"euler": 0, "rk2": 1, "exact": 2}
 
 
+def _chord_step(phi, dphi, dx, dy, method):
+    """The world-frame chord of one step and its Jacobian terms in float arithmetic (docs/models.md).
+
+    Returns (s, gx, gy, a, b, f00, f01, f02, f10, f11, f12): the pose moves by s (gx, gy); a, b are
+    the heading columns of F_q; f.. are the rows of F_d for the body displacement (dx, dy, dphi)."""
+    ang, s, ds, h = _arc_terms(phi, dphi, method)
+    c, sn = math.cos(ang), math.sin(ang)
+    gx = c * dx - sn * dy
+    gy = sn * dx + c * dy
+    return (s, gx, gy, -s * gy, s * gx, s * c, -s * sn, -h * s * gy + ds * gx,
+            s * sn, s * c, h * s * gx + ds * gy)
+
+
 def _scalar_step(x, y, phi, P6, dx, dy, dphi, B, Q, method):
     """One step of pose and covariance in float arithmetic (operations of odometry_kernel.c).
 
     P6 = [p00, p01, p02, p11, p12, p22]; B: 3 rows of n_wheels; Q: per-wheel variances.
     Returns ((x, y, phi), P6)."""
-    ang, s, ds, h = _arc_terms(phi, dphi, method)
-    c, sn = math.cos(ang), math.sin(ang)
-    gx = c * dx - sn * dy
-    gy = sn * dx + c * dy
-    a = -s * gy
-    b = s * gx
-    f00, f01, f02 = s * c, -s * sn, -h * s * gy + ds * gx
-    f10, f11, f12 = s * sn, s * c, h * s * gx + ds * gy
+    s, gx, gy, a, b, f00, f01, f02, f10, f11, f12 = _chord_step(phi, dphi, dx, dy, method)
     p00, p01, p02, p11, p12, p22 = P6
     m02 = p02 + a * p22
     m12 = p12 + b * p22
@@ -187,7 +193,7 @@ def _scalar_step(x, y, phi, P6, dx, dy, dphi, B, Q, method):
         n11 = n11 + g1 * g1 * q
         n12 = n12 + g1 * g2 * q
         n22 = n22 + g2 * g2 * q
-    pose = (x + s * (c * dx - sn * dy), y + s * (sn * dx + c * dy), phi + dphi)
+    pose = (x + s * gx, y + s * gy, phi + dphi)
     return pose, [n00, n01, n02, n11, n12, n22]
 
 
