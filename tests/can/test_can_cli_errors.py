@@ -58,6 +58,13 @@ def test_odometry_unknown_interface_exits_2(capsys):
     fails(capsys, ["odometry", "--interface", "virtual", "--duration", "0"], "--duration must be > 0 s")
 
 
+def test_odometry_bad_rt_priority_in_the_environment_exits_2_naming_it(capsys, monkeypatch):
+    monkeypatch.setenv("CAN_BRIDGE_RT_PRIORITY", "fifo")
+    last = fails(capsys, ["odometry", "--interface", "virtual", "--duration", "0.1"],
+                 "CAN_BRIDGE_RT_PRIORITY must be 0", "'fifo'")
+    assert "cannot write" not in last
+
+
 def test_odometry_bus_that_never_opens_exits_1(capsys):
     # socketcan on a channel that does not exist: the bus never opens
     rc = cli.main(["odometry", "--interface", "socketcan", "--channel", "nosuchcan9", "--duration", "0.3"])

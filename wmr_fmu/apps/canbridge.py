@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -122,7 +123,11 @@ def odometry_main(argv) -> int:
     except ValueError as e:
         p.error(str(e))
     _interface_ok(p, cfg)
-    from can_bridge.runner import BridgeRunner
+    from can_bridge.runner import RT_ENV, BridgeRunner, check_rt_priority
+    try:
+        check_rt_priority(os.environ.get(RT_ENV) or 0, RT_ENV)
+    except ValueError as e:
+        p.error(str(e))
     try:
         runner = BridgeRunner(bmap, cfg, record=a.record, csv_path=a.out, coalesce=not a.every_sample,
                               log=lambda text: print(text, file=sys.stderr, flush=True), start=start)

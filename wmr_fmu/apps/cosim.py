@@ -139,7 +139,7 @@ def export_main(argv) -> int:
     p.add_argument("--output", action="append", metavar="INST.VAR",
                    help="output to expose (repeat; default: the SSP's recorded signals, else every output)")
     p.add_argument("--parameter", action="append", metavar="INST.VAR",
-                   help="parameter to expose besides those the SSP sets (repeat)")
+                   help="parameter to expose (repeat; default: those the SSP sets); naming any replaces that set")
     a = p.parse_args(argv)
 
     ssp = _open_ssp(a.ssp)
