@@ -15,7 +15,7 @@ import pytest
 from crccheck.crc import Crc8SaeJ1850
 from fmpy import read_model_description
 from fmpy.fmi3 import FMU3Slave
-from test_lsbus_fmus import DBC, ODO_OUT, OUT, Fmu, _unzip, crc_ok, parse_ops, transmit
+from test_lsbus_fmus import DBC, ODO_OUT, OUT, Chain, Fmu, _unzip, crc_ok, parse_ops, transmit
 from test_lsbus_fmus import test_validate_and_package as _validate_and_package
 
 from wmr_fmu.native import build
@@ -50,7 +50,7 @@ def counts(t, n, cpr=1024):
     return [math.floor(a * cpr / (2 * math.pi)) for a in theta(t)[:n]]
 
 
-class SteerChain:
+class SteerChain(Chain):
     """WheelEncoderCan (n wheels, steer) -> [CanBus] -> <Drive>OdometryCan, events on a 1 ns grid (as Chain of
     test_lsbus_fmus). rows: (t, outputs) after each event where the node accepted a frame; steer_sent: the
     WMR_STEER payloads the encoder sent, by tick; to_odo: operations delivered to the node; row_ids: the frame ids
@@ -118,24 +118,10 @@ class SteerChain:
             self.rows.append((t, {v: self.odo.get(v) for v in self.out}))
             self.row_ids.append([f["id"] for _, ops in self.to_odo[n_to_odo:] for k, f in ops if k == "Transmit"])
 
-    def run(self, stop_ns):
-        t_ns = 0
-        while t_ns <= stop_ns:
-            self.event(t_ns)
-            nxt = (t_ns // 10_000_000 + 1) * 10_000_000
-            if self.bus_due is not None and t_ns < self.bus_due < nxt:
-                nxt = self.bus_due
-            t_ns = nxt
-        return self
-
     def steer_sent(self):
         """[(t, Alpha [rad])] of the WMR_STEER frames the encoder sent, decoded by cantools."""
         return [(t, STEER.decode(f["data"])["Alpha"]) for t, ops in self.sent
                 for kind, f in ops if kind == "Transmit" and f["id"] == 260]
-
-    def free(self):
-        for p in self.parts:
-            p.free()
 
 
 def set_param(fmu, md, vr, name, value):
