@@ -187,6 +187,44 @@ def test_container_of_encoder_bus_odometry_gives_the_co_sim_result(ours, tmp_pat
         np.testing.assert_allclose(got[f"odo.{name}"], want[f"odo.{name}"], rtol=0, atol=1e-9, err_msg=name)
 
 
+def _examples_system(ex):
+    """The LS-BUS examples' two triggered-output nodes on their bus simulation, in co_sim."""
+    ref = System("ls")
+    for n in ("n1", "n2"):
+        ref.add_fmu(n, ex["can-node-triggered-output"])
+    ref.add_fmu("bus", ex["can-bus-simulation"])
+    ref.connect_bus("bus", "n1", "n2")
+    return ref
+
+
+def _examples_container_logs(ex, tmp_path, container_cls, runtime=None):
+    """The same system as a toolbox container (built by container_cls; runtime: a container.so put in its
+    place), run 1 s in fmpy; returns its log messages."""
+    work = tmp_path / "parts"
+    work.mkdir()
+    shutil.copyfile(ex["can-bus-simulation"], work / "bus.fmu")
+    for n in ("n1", "n2"):
+        shutil.copyfile(ex["can-node-triggered-output"], work / f"{n}.fmu")
+    c = container_cls("examples", work, fmi_version=3)
+    for n in ("bus", "n1", "n2"):
+        c.get_fmu(f"{n}.fmu")
+    c.add_link("n1.fmu", "CanChannel", "bus.fmu", "Node1")
+    c.add_link("n2.fmu", "CanChannel", "bus.fmu", "Node2")
+    c.make_fmu(tmp_path / "examples.fmu", step_size=0.1)
+    if runtime is not None:
+        import toolbox_runtime
+        toolbox_runtime.substitute_runtime(tmp_path / "examples.fmu", runtime)
+    logs = []
+
+    def log(*a):
+        m = a[-1]
+        logs.append(m.decode("utf-8", "replace") if isinstance(m, bytes) else str(m))
+
+    fmpy.simulate_fmu(str(tmp_path / "examples.fmu"), stop_time=1.0, step_size=0.1, output_interval=0.1,
+                      logger=log, debug_logging=True)
+    return logs
+
+
 def test_container_of_the_lsbus_examples_delivers_the_bus_frames(tmp_path):
     """The toolbox's own LS-BUS setup (its docs/user-guide/fmucontainer/ls-bus.md: the LS-BUS examples' two
     triggered-output nodes on their bus simulation, one container) against co_sim: the nodes must log the
@@ -196,35 +234,13 @@ def test_container_of_the_lsbus_examples_delivers_the_bus_frames(tmp_path):
     from fmu_manipulation_toolbox.container.builder import FMUContainer
 
     ex = lsbus_examples.build(ROOT / "tmp" / "cache")
-    ref = System("ls")
-    for n in ("n1", "n2"):
-        ref.add_fmu(n, ex["can-node-triggered-output"])
-    ref.add_fmu("bus", ex["can-bus-simulation"])
-    ref.connect_bus("bus", "n1", "n2")
+    ref = _examples_system(ex)
     res = ref.run(stop=1.0, step=0.1)
     want = {n: ref.instances[n].component.log().count("Received CAN frame with ID 1") for n in ("n1", "n2")}
     sent = sum(1 for _, src, _, _ in res.bus_trace if src.startswith("n") and src.endswith("Tx_Data"))
     assert want == {"n1": 3, "n2": 3} and sent > 0
 
-    work = tmp_path / "parts"
-    work.mkdir()
-    shutil.copyfile(ex["can-bus-simulation"], work / "bus.fmu")
-    for n in ("n1", "n2"):
-        shutil.copyfile(ex["can-node-triggered-output"], work / f"{n}.fmu")
-    c = FMUContainer("examples", work, fmi_version=3)
-    for n in ("bus", "n1", "n2"):
-        c.get_fmu(f"{n}.fmu")
-    c.add_link("n1.fmu", "CanChannel", "bus.fmu", "Node1")
-    c.add_link("n2.fmu", "CanChannel", "bus.fmu", "Node2")
-    c.make_fmu(tmp_path / "examples.fmu", step_size=0.1)
-    logs = []
-
-    def log(*a):
-        m = a[-1]
-        logs.append(m.decode("utf-8", "replace") if isinstance(m, bytes) else str(m))
-
-    fmpy.simulate_fmu(str(tmp_path / "examples.fmu"), stop_time=1.0, step_size=0.1, output_interval=0.1,
-                      logger=log, debug_logging=True)
+    logs = _examples_container_logs(ex, tmp_path, FMUContainer)
     got = {n: sum(1 for m in logs if re.match(rf"{n}\.fmu: Received CAN frame with ID 1", m)) for n in ("n1", "n2")}
     bus_rx = sum(1 for m in logs if m.startswith("bus.fmu: Received CAN frame with ID 1"))
     bus_tx = sum(1 for m in logs if m.startswith("bus.fmu: Sending CAN frame with ID 1"))
@@ -290,41 +306,17 @@ def test_patched_container_of_the_lsbus_examples_delivers_the_bus_frames(tmp_pat
     """The toolbox's own LS-BUS setup (the LS-BUS examples' two triggered-output nodes on their bus simulation)
     built by the patched builder and run by the patched runtime: each node logs the frames the bus delivered
     ("Received CAN frame", App.c) as often as in co_sim, and the bus as many as in co_sim."""
-    import toolbox_runtime
     if lsbus_examples.compiler() is None:
         pytest.skip("no C compiler (cc/gcc) to build the FMI-LS-BUS examples")
     so, builder = patched_toolbox
     ex = lsbus_examples.build(ROOT / "tmp" / "cache")
-    ref = System("ls")
-    for n in ("n1", "n2"):
-        ref.add_fmu(n, ex["can-node-triggered-output"])
-    ref.add_fmu("bus", ex["can-bus-simulation"])
-    ref.connect_bus("bus", "n1", "n2")
+    ref = _examples_system(ex)
     ref.run(stop=1.0, step=0.1)
     want = {n: ref.instances[n].component.log().count("Received CAN frame with ID 1") for n in ("n1", "n2")}
     want_bus = ref.instances["bus"].component.log().count("Received CAN frame with ID 1")
     assert want == {"n1": 3, "n2": 3} and want_bus == 6
 
-    work = tmp_path / "parts"
-    work.mkdir()
-    shutil.copyfile(ex["can-bus-simulation"], work / "bus.fmu")
-    for n in ("n1", "n2"):
-        shutil.copyfile(ex["can-node-triggered-output"], work / f"{n}.fmu")
-    c = builder.FMUContainer("examples", work, fmi_version=3)
-    for n in ("bus", "n1", "n2"):
-        c.get_fmu(f"{n}.fmu")
-    c.add_link("n1.fmu", "CanChannel", "bus.fmu", "Node1")
-    c.add_link("n2.fmu", "CanChannel", "bus.fmu", "Node2")
-    c.make_fmu(tmp_path / "examples.fmu", step_size=0.1)
-    toolbox_runtime.substitute_runtime(tmp_path / "examples.fmu", so)
-    logs = []
-
-    def log(*a):
-        m = a[-1]
-        logs.append(m.decode("utf-8", "replace") if isinstance(m, bytes) else str(m))
-
-    fmpy.simulate_fmu(str(tmp_path / "examples.fmu"), stop_time=1.0, step_size=0.1, output_interval=0.1,
-                      logger=log, debug_logging=True)
+    logs = _examples_container_logs(ex, tmp_path, builder.FMUContainer, so)
     got = {n: sum(1 for m in logs if re.match(rf"{n}\.fmu: Received CAN frame with ID 1", m)) for n in ("n1", "n2")}
     assert sum(1 for m in logs if m.startswith("bus.fmu: Received CAN frame with ID 1")) == want_bus
     assert got == want
